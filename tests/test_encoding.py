@@ -174,10 +174,11 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
     a_before = lib.get(r1.action_id)
     lib.close()
     con = sqlite3.connect(p)
-    data, groups, match = con.execute("SELECT data, groups, match FROM actions WHERE id=?", (r1.action_id,)).fetchone()
+    data, groups, match, opened = con.execute("SELECT data, groups, match, opened FROM actions WHERE id=?",
+                                              (r1.action_id,)).fetchone()
     assert data[0] == enc.KIND_TRACKS_RC
     old = enc.encode_tracks(enc.decode_tracks(data), old_kind)  # the same action as an older row
-    con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match), r1.action_id))
+    con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match, opened), r1.action_id))
     con.commit()
     con.close()
     lib = Library.open(p)

@@ -19,7 +19,7 @@ def _parse_frames(text):
 
 
 def register(subparsers, bench_subparsers) -> None:
-    p = subparsers.add_parser("library", help="the action library: add (with the duplicate check), list, show, export, stats")
+    p = subparsers.add_parser("library", help="the action library: add (with the duplicate check), list, show, export, stats, reindex")
     p.add_argument("--db", required=True, help="library file (SQLite); created by the first add")
     sub = p.add_subparsers(dest="library_command", metavar="ACTION")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -70,6 +70,11 @@ def register(subparsers, bench_subparsers) -> None:
     d = sub.add_parser("delete", help="delete an action")
     d.add_argument("id", type=int)
     d.set_defaults(func=cmd_delete)
+
+    ri = sub.add_parser("reindex", help="rebuild the derived tables (centroid index) from the records and check them")
+    ri.add_argument("--check", action="store_true", help="only check: report, write nothing")
+    ri.add_argument("--json", action="store_true")
+    ri.set_defaults(func=cmd_reindex)
 
     b = bench_subparsers.add_parser("library", help="search speed and memory on a synthetic library")
     b.add_argument("--actions", type=int, default=450_000)
@@ -239,6 +244,21 @@ def cmd_delete(args) -> int:
     finally:
         lib.close()
     return 0
+
+
+def cmd_reindex(args) -> int:
+    from ..library import Library
+
+    rep = Library.reindex(args.db, write=not args.check)
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        state = "was valid" if rep["index_was_valid"] else (
+            f"rebuilt ({rep['index_rows_differing']} rows differed)" if rep["written"] else
+            f"is NOT valid ({rep['index_rows_differing']} rows differ; run without --check to rebuild)")
+        print(f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} stored as references, "
+              f"{rep['literal']} literal): every record and series checks out; the centroid index {state}")
+    return 0 if rep["index_was_valid"] or rep["written"] else 1
 
 
 def cmd_bench_library(args) -> int:

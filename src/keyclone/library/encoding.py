@@ -346,3 +346,50 @@ def unpack_series(blob: bytes, where: str = "action") -> np.ndarray:
     if len(blob) % 2:
         raise InputError("group-ID series is truncated (odd byte count)", path=where)
     return np.frombuffer(blob, dtype="<u2").astype(np.int64)
+
+
+# -- codebook references (the `actions.opened` column) ----------------------------------
+MAX_REFERENCES = 65535  # a codebook never holds more groups
+
+
+def pack_references(indices) -> bytes:
+    """The groups an action opened, as indices into its decoded points (docs/library-format.md).
+
+    Empty for none; otherwise an MSB-first bit stream: Elias gamma of the count n >= 1,
+    then for each reference the gap ``index_k - index_{k-1}`` (``index_{-1} = -1``) as
+    Elias gamma, padded with zero bits to a whole byte. Indices strictly increase.
+    """
+    idx = [int(x) for x in indices]
+    if not idx:
+        return b""
+    if len(idx) > MAX_REFERENCES or idx[0] < 0 or any(b <= a for a, b in zip(idx, idx[1:])):
+        raise ValueError("reference indices must be 0 <= i_0 < i_1 < ... (at most 65,535)")
+    bw = BitWriter()
+    bw.exp_golomb(len(idx) - 1, 0)  # Elias gamma of x >= 1 is Exp-Golomb order 0 of x - 1
+    prev = -1
+    for i in idx:
+        bw.exp_golomb(i - prev - 1, 0)
+        prev = i
+    return bw.to_bytes()
+
+
+def unpack_references(blob: bytes, where: str = "action") -> np.ndarray:
+    """Inverse of :func:`pack_references`; anything that is not exactly its output raises InputError."""
+    if not isinstance(blob, (bytes, bytearray)):
+        raise InputError("codebook references are not a blob: corrupt", path=where)
+    if not blob:
+        return np.zeros(0, dtype=np.int64)
+    br = BitReader(bytes(blob), where)
+    try:
+        n = br.exp_golomb(0) + 1
+        if n > MAX_REFERENCES or n > 8 * len(blob):
+            raise InputError(f"codebook references are corrupt (claims {n} groups in {len(blob)} bytes)", path=where)
+        out = np.empty(n, dtype=np.int64)
+        prev = -1
+        for k in range(n):
+            prev += br.exp_golomb(0) + 1
+            out[k] = prev
+        br.check_end()
+    except InputError as e:
+        raise InputError(f"codebook references are corrupt ({e.message})", path=where) from e
+    return out

@@ -1,9 +1,12 @@
 """The action library: one SQLite file (WAL), one transaction per action.
 
-Tables (docs/library-format.md): ``meta`` (schema version, configuration),
-``groups`` (the codebook: ID -> 6- or 12-byte centroid), ``actions`` (name, tags, created,
-source, frame count, the encoded action, its key-pose group IDs, its match series and
-a CRC-32 of the three blobs).
+Tables (docs/library-format.md): ``meta`` (schema version, configuration, the centroid
+index's digest), ``actions`` (name, tags, created, source, frame count, the encoded
+action, its key-pose group IDs, its match series, the codebook groups it opened as
+references into its decoded points, and a CRC-32 of the four blobs), ``literal_groups``
+(the centroids no record can give back: ID -> 6- or 12-byte centroid) and ``groups``
+(every centroid: a derived index, verified at open, rebuilt by :meth:`Library.reindex`;
+``derived.py``).
 
 Guarantees: a crash at any point leaves whole actions only (SQLite's atomic commit);
 readers work while a writer adds (WAL; every call first picks up rows committed by
@@ -18,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import sys
 import time
 import zlib
 from dataclasses import asdict, dataclass, field
@@ -27,12 +31,13 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig
 from ..errors import InputError
 from ..kinematics.joints import N_JOINTS, clamp_counts
+from . import derived
 from . import encoding as enc
 from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg, tracks_from_keyposes
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 REPRESENTATIONS = ("tracks", "groups")
 
 
@@ -113,36 +118,23 @@ CREATE TABLE IF NOT EXISTS actions (
     data BLOB NOT NULL,
     groups BLOB NOT NULL,
     match BLOB NOT NULL,
-    crc INTEGER NOT NULL
+    crc INTEGER NOT NULL,
+    opened BLOB NOT NULL DEFAULT x''
 );
+CREATE TABLE IF NOT EXISTS literal_groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL);
 """
 
-# migrations[v] upgrades a schema-v database to v+1 (none yet: v1 is the first)
-MIGRATIONS: dict[int, str] = {}
+# MIGRATIONS[v](conn, config, path, snap) upgrades a schema-v database to v+1, inside one transaction
+MIGRATIONS = derived.MIGRATIONS
+_centroid_blob = derived.centroid_blob
+_centroid_from_blob = derived.centroid_from_blob
+_crc = derived.row_crc  # (data, groups, match, opened=b"")
+_ROW = "id, name, tags, created, source, frames, data, groups, match, crc, opened"
 
 
-def _centroid_blob(c: np.ndarray) -> bytes:
-    """12 bytes (six uint16 counts), or 6 bytes (counts / 16 as uint8) when all are multiples of 16."""
-    c = np.asarray(c, dtype=np.int64)
-    if np.all(c % 16 == 0):
-        return (c // 16).astype(np.uint8).tobytes()
-    return c.astype("<u2").tobytes()
-
-
-def _centroid_from_blob(b: bytes, where: str) -> np.ndarray:
-    if len(b) == 2 * N_JOINTS:
-        c = np.frombuffer(b, dtype="<u2").astype(np.int64)
-    elif len(b) == N_JOINTS:
-        c = np.frombuffer(b, dtype=np.uint8).astype(np.int64) * 16
-    else:
-        raise InputError(f"codebook table is corrupt (a centroid of {len(b)} bytes)", path=where)
-    if not np.array_equal(clamp_counts(c)[0], c):
-        raise InputError("codebook table is corrupt (a centroid outside the Table 6 limits)", path=where)
-    return c
-
-
-def _crc(data: bytes, groups: bytes, match: bytes) -> int:
-    return zlib.crc32(match, zlib.crc32(groups, zlib.crc32(data)))
+def _snapper(cfg: LibraryConfig):
+    """The centroid a point opens a group with, under this library's codebook settings."""
+    return Codebook(None, cfg.codebook.tolerance_deg, cfg.codebook.centroid_step).snap
 
 
 class Library:
@@ -156,6 +148,7 @@ class Library:
         self.index = SearchIndex()
         self._max_id = 0
         self._deletions = -1
+        self._index_crc = 0  # CRC-32 of the centroid blobs loaded so far (the index digest's)
         self._refresh()
 
     # -- opening -------------------------------------------------------------------------
@@ -163,6 +156,36 @@ class Library:
     def open(cls, path, config: LibraryConfig | None = None, *, create: bool = True,
              initial_codebook: Codebook | None = None) -> "Library":
         """Open (or create) a library. ``config`` applies to a new library only."""
+        conn, cfg = cls._connect(path, config, create, initial_codebook)
+        try:
+            return cls(str(path), conn, cfg)
+        except BaseException:
+            conn.close()
+            raise
+
+    @classmethod
+    def reindex(cls, path, *, write: bool = True) -> dict:
+        """Rebuild the derived centroid index from the records and check every derived table.
+
+        Works when the index is missing or corrupt (the library would not open); raises
+        :class:`InputError` when the records themselves are inconsistent. Returns
+        ``derived.rebuild``'s report (groups, referenced, literal, index_was_valid, ...).
+        """
+        conn, cfg = cls._connect(path, None, False, None)
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                rep = derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
+            except sqlite3.DatabaseError as e:
+                raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=str(path)) from e
+            finally:
+                conn.execute("COMMIT" if sys.exc_info()[0] is None else "ROLLBACK")
+            return rep
+        finally:
+            conn.close()
+
+    @staticmethod
+    def _connect(path, config, create, initial_codebook):
         path = str(path)
         if os.path.isdir(path):
             raise InputError("is a directory; give the library's file, e.g. DIR/actions.sqlite", path=path)
@@ -195,31 +218,41 @@ class Library:
                 conn.execute("INSERT INTO meta VALUES ('config', ?)", (cfg.to_json(),))
                 conn.execute("INSERT INTO meta VALUES ('deletions', '0')")
                 conn.execute("INSERT INTO meta VALUES ('created', ?)", (str(time.time()),))
-                if initial_codebook is not None and len(initial_codebook):
-                    conn.executemany("INSERT INTO groups VALUES (?, ?)",
-                                     [(i, _centroid_blob(c)) for i, c in enumerate(initial_codebook.centroids)])
+                cents = initial_codebook.centroids if initial_codebook is not None else np.zeros((0, N_JOINTS))
+                blobs = [(i, _centroid_blob(c)) for i, c in enumerate(cents)]
+                conn.executemany("INSERT INTO groups VALUES (?, ?)", blobs)
+                conn.executemany("INSERT INTO literal_groups VALUES (?, ?)", blobs)  # no record gives them back
+                crc = 0
+                for _, b in blobs:
+                    crc = zlib.crc32(b, crc)
+                conn.execute("INSERT INTO meta VALUES (?, ?)", (derived.INDEX_KEY, derived.index_digest(len(blobs), crc)))
                 conn.execute("COMMIT")
             meta = dict(conn.execute("SELECT key, value FROM meta"))
             ver = int(meta.get("schema_version", "0"))
             if ver > SCHEMA_VERSION:
                 raise InputError(f"library schema {ver} is newer than this keyclone understands ({SCHEMA_VERSION}); "
                                  "upgrade keyclone to open it", path=path)
+            cfg = LibraryConfig.from_json(meta["config"])
             if ver < SCHEMA_VERSION:
                 conn.execute("BEGIN IMMEDIATE")
-                for v in range(ver, SCHEMA_VERSION):
-                    if v not in MIGRATIONS:
-                        raise InputError(f"no migration from schema {v}; the library is corrupt", path=path)
-                    conn.execute(MIGRATIONS[v])
-                conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
-                conn.execute("COMMIT")
-            cfg = LibraryConfig.from_json(meta["config"])
+                try:
+                    ver = int(conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0])
+                    for v in range(ver, SCHEMA_VERSION):  # (another process may have upgraded meanwhile)
+                        if v not in MIGRATIONS:
+                            raise InputError(f"no migration from schema {v}; the library is corrupt", path=path)
+                        MIGRATIONS[v](conn, cfg, path, _snapper(cfg))
+                    conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
+                    conn.execute("COMMIT")
+                except BaseException:
+                    conn.execute("ROLLBACK")
+                    raise
         except InputError:
             conn.close()
             raise
         except (sqlite3.DatabaseError, KeyError, ValueError, TypeError) as e:
             conn.close()
             raise InputError(f"cannot read the library ({type(e).__name__}: {e}); the file is truncated or corrupt", path=path) from e
-        return cls(path, conn, cfg)
+        return conn, cfg
 
     def close(self) -> None:
         if self._conn is not None:
@@ -236,22 +269,38 @@ class Library:
     def _refresh(self) -> None:
         """Load groups and actions committed since the last look (by us or another process)."""
         c = self._conn
+        own = not c.in_transaction  # one read snapshot for the index, its digest and the rows
         try:
+            if own:
+                c.execute("BEGIN")
             dels = int(c.execute("SELECT value FROM meta WHERE key='deletions'").fetchone()[0])
             if dels != self._deletions:
                 self.index = SearchIndex()
                 self._max_id = 0
                 self._deletions = dels
+            digest = c.execute("SELECT value FROM meta WHERE key=?", (derived.INDEX_KEY,)).fetchone()
             rows = c.execute("SELECT id, centroid FROM groups WHERE id >= ? ORDER BY id", (len(self.codebook),)).fetchall()
+            fix = f"; rebuild it with `keyclone library --db {self.path} reindex`"
+            crc = self._index_crc
             if rows:
                 if rows[0][0] != len(self.codebook) or rows[-1][0] != len(self.codebook) + len(rows) - 1:
-                    raise InputError("codebook table is corrupt (missing group IDs)", path=self.path)
-                cents = np.stack([_centroid_from_blob(r[1], self.path) for r in rows])
+                    raise InputError("centroid index is corrupt (missing group IDs)" + fix, path=self.path)
+                for r in rows:
+                    crc = zlib.crc32(r[1] if isinstance(r[1], bytes) else b"", crc)
+            if digest is None or digest[0] != derived.index_digest(len(self.codebook) + len(rows), crc):
+                raise InputError("centroid index fails its check (groups table missing rows or altered)" + fix,
+                                 path=self.path)
+            if rows:
+                cents = np.stack([_centroid_from_blob(r[1], self.path, "centroid index") for r in rows])
                 self.codebook = Codebook(np.concatenate([self.codebook.centroids, cents]), self.codebook.tolerance_deg,
                                          self.codebook.centroid_step)
+                self._index_crc = crc
             rows = c.execute("SELECT id, match FROM actions WHERE id > ? ORDER BY id", (self._max_id,)).fetchall()
         except sqlite3.DatabaseError as e:
             raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
+        finally:
+            if own and c.in_transaction:
+                c.execute("COMMIT")
         if rows:
             ids = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
             lens = np.fromiter((len(r[1]) for r in rows), dtype=np.int64, count=len(rows))
@@ -354,19 +403,33 @@ class Library:
                 return AddResult("duplicate", None, res.action_id, res.similarity, len(kp), 0,
                                  reason=f"matches action {res.action_id} (similarity {res.similarity:.3f})",
                                  error_deg=error_deg)
+            oblob, index_crc = b"", self._index_crc
             if opened:
-                conn.executemany("INSERT INTO groups VALUES (?, ?)",
-                                 [(g, _centroid_blob(self.codebook.centroids[g])) for g in range(n_groups0, len(self.codebook))])
+                new = list(range(n_groups0, len(self.codebook)))
+                blobs = [_centroid_blob(self.codebook.centroids[g]) for g in new]
+                conn.executemany("INSERT INTO groups VALUES (?, ?)", list(zip(new, blobs)))
+                for b in blobs:
+                    index_crc = zlib.crc32(b, index_crc)
+                conn.execute("UPDATE meta SET value=? WHERE key=?",
+                             (derived.index_digest(len(self.codebook), index_crc), derived.INDEX_KEY))
+                ref_ids, ref_idx = self._references(data, group_ids, series, new)
+                oblob = enc.pack_references(ref_idx)
+                lit = set(new) - set(ref_ids)
+                conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
+                                 [(g, b) for g, b in zip(new, blobs) if g in lit])
             gblob = enc.pack_series(group_ids)
             mblob = enc.pack_series(series)
             tags_json = json.dumps([str(x) for x in tags])
             cur = conn.execute(
-                "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc) VALUES (?,?,?,?,?,?,?,?,?)",
-                (name or "", tags_json, time.time(), source, frames, data, gblob, mblob, _crc(data, gblob, mblob)))
+                "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?)",
+                (name or "", tags_json, time.time(), source, frames, data, gblob, mblob,
+                 _crc(data, gblob, mblob, oblob), oblob))
             aid = int(cur.lastrowid)
             if not name:
                 conn.execute("UPDATE actions SET name=? WHERE id=?", (f"action-{aid}", aid))
             conn.execute("COMMIT")
+            self._index_crc = index_crc
         except BaseException:
             if conn.in_transaction:
                 conn.execute("ROLLBACK")
@@ -378,6 +441,18 @@ class Library:
         return AddResult("stored", aid, res.action_id, res.similarity, len(kp), len(data),
                          reason="forced" if res.action_id is not None else "", error_deg=error_deg, groups_opened=opened)
 
+    def _references(self, data: bytes, group_ids, series, new: list[int]):
+        """(referenced group IDs, point indices) of the groups ``new`` this record opened.
+
+        The points are those of the record as stored (decoded as ``get`` decodes it), so a
+        reference always gives back exactly the centroid; the rest stay literal.
+        """
+        pts = derived.record_points(data, self.config.match, self.path)
+        lab = derived.labels_of(group_ids, series, self.config.match)
+        if pts is None or len(pts) != len(lab):
+            return [], []
+        return derived.derive_references(pts, lab, new, self.codebook.centroids, self.codebook.snap)
+
     # -- reading ---------------------------------------------------------------------------
     def _decode_groups_times(self, data: bytes, where="action"):
         g, iv = enc.decode_groups(data, where)
@@ -387,8 +462,7 @@ class Library:
     def get(self, action_id: int) -> StoredAction:
         self._refresh()
         try:
-            row = self._conn.execute("SELECT id, name, tags, created, source, frames, data, groups, match, crc "
-                                     "FROM actions WHERE id=?", (int(action_id),)).fetchone()
+            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
         except sqlite3.DatabaseError as e:
             raise InputError(f"cannot read action {action_id} ({e}); the file is corrupt", path=self.path) from e
         if row is None:
@@ -396,9 +470,9 @@ class Library:
         return self._decode_row(row)
 
     def _decode_row(self, row) -> StoredAction:
-        aid, name, tags, created, source, frames, data, groups, match, crc = row
+        aid, name, tags, created, source, frames, data, groups, match, crc, opened = row
         where = f"{self.path} action {aid}"
-        if not all(isinstance(b, bytes) for b in (data, groups, match)) or _crc(data, groups, match) != crc:
+        if not all(isinstance(b, bytes) for b in (data, groups, match, opened)) or _crc(data, groups, match, opened) != crc:
             raise InputError("record fails its CRC check: the row is corrupt; delete it or restore a backup", path=where)
         gids = enc.unpack_series(groups, where)
         if len(gids) and gids.max() >= len(self.codebook):
@@ -438,12 +512,53 @@ class Library:
                 raise InputError(f"no action {action_id}", path=self.path)
 
     def delete(self, action_id: int) -> None:
+        """Delete an action; the codebook groups it was the reference of become literal centroids."""
         with self._tx():
-            cur = self._conn.execute("DELETE FROM actions WHERE id=?", (int(action_id),))
-            if cur.rowcount == 0:
+            self._refresh()  # the centroid index, verified, as of this transaction
+            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
+            if row is None:
                 raise InputError(f"no action {action_id}", path=self.path)
+            ids = self._opened_ids(row)
+            if len(ids):
+                self._conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
+                                       [(int(g), _centroid_blob(self.codebook.centroids[g])) for g in ids])
+            self._conn.execute("DELETE FROM actions WHERE id=?", (int(action_id),))
             self._conn.execute("UPDATE meta SET value = CAST(value AS INTEGER) + 1 WHERE key='deletions'")
         self._refresh()
+
+    def _opened_ids(self, row) -> np.ndarray:
+        """Group IDs an action row is the reference of (checked against the centroid index).
+
+        A healthy row names them through its own series at the referenced points; a row
+        failing its CRC gets those no other action names (the runs are in id order).
+        """
+        aid, data, groups, match, crc, opened = row[0], row[6], row[7], row[8], row[9], row[10]
+        where = f"{self.path} action {aid}"
+        healthy = all(isinstance(b, bytes) for b in (data, groups, match, opened)) and _crc(data, groups, match, opened) == crc
+        if healthy:
+            idx = enc.unpack_references(opened, where)
+            if not len(idx):
+                return idx
+            lab = derived.labels_of(enc.unpack_series(groups, where), enc.unpack_series(match, where), self.config.match)
+            pts = derived.record_points(data, self.config.match, where)
+            if pts is None or len(pts) != len(lab) or idx[-1] >= len(lab):
+                raise InputError("codebook references disagree with the record: corrupt", path=where)
+            ids = lab[idx]
+            if ids.max() >= len(self.codebook) or not np.array_equal(self.codebook.snap(pts[idx]), self.codebook.centroids[ids]):
+                raise InputError(f"centroid index disagrees with action {aid}'s references; run "
+                                 f"`keyclone library --db {self.path} reindex`", path=where)
+            return ids
+        before = after = 0
+        for oid, ob in self._conn.execute("SELECT id, opened FROM actions WHERE id != ? AND length(opened) > 0",
+                                          (int(aid),)).fetchall():
+            n = len(enc.unpack_references(ob, f"{self.path} action {oid}"))
+            before, after = (before + n, after) if oid < aid else (before, after + n)
+        lit = {int(r[0]) for r in self._conn.execute("SELECT id FROM literal_groups").fetchall()}
+        free = np.array([g for g in range(len(self.codebook)) if g not in lit], dtype=np.int64)
+        if before + after > len(free):
+            raise InputError("codebook references are corrupt (more references than groups); run "
+                             f"`keyclone library --db {self.path} reindex`", path=where)
+        return free[before : len(free) - after]
 
     def _tx(self):
         lib = self
@@ -460,8 +575,7 @@ class Library:
 
     def _stored_motion(self, action_id: int) -> np.ndarray:
         """A stored action's decoded motion for the duplicate decision's stage 2 (no refresh: inside _add)."""
-        row = self._conn.execute("SELECT id, name, tags, created, source, frames, data, groups, match, crc "
-                                 "FROM actions WHERE id=?", (int(action_id),)).fetchone()
+        row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
         a = self._decode_row(row)
         return decision_motion(a.keyposes_counts, a.keyposes_t_s, self.config.match)
 
@@ -490,7 +604,10 @@ class Library:
             "coalesce(sum(length(match)),0), coalesce(sum(length(name)+length(tags)+length(source)+16),0), "
             "coalesce(sum(CASE WHEN frames>0 THEN length(data) ELSE 0 END),0) FROM actions").fetchone()
         n, frames, data_b, groups_b, match_b, meta_b, data_framed = r
-        cb_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
+        ref_b = int(self._conn.execute("SELECT coalesce(sum(length(opened)), 0) FROM actions").fetchone()[0])
+        lit_n, lit_b = self._conn.execute("SELECT count(*), coalesce(sum(length(centroid)), 0) FROM literal_groups").fetchone()
+        idx_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
+        cb_b = ref_b + int(lit_b)  # the codebook as stored: references + literal centroids (the index is derived)
         self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data (best effort)
         db_b = os.path.getsize(self.path) + (os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0)
         kinds = dict(self._conn.execute("SELECT substr(data,1,1), count(*) FROM actions GROUP BY 1").fetchall())
@@ -500,8 +617,10 @@ class Library:
             bytes_per_frame=(data_framed + cb_b) / frames if frames else 0.0,
             db_bytes=db_b,
             breakdown=dict(record_bytes=data_b, keypose_group_series_bytes=groups_b, match_series_bytes=match_b,
-                           metadata_bytes=meta_b, codebook_bytes=cb_b,
-                           sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - cb_b)),
+                           metadata_bytes=meta_b, codebook_bytes=cb_b, codebook_reference_bytes=ref_b,
+                           codebook_literal_bytes=int(lit_b), centroid_index_bytes=idx_b,
+                           sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - cb_b - idx_b)),
+            groups_referenced=len(self.codebook) - int(lit_n), groups_literal=int(lit_n),
             db_bytes_per_action=db_b / n if n else 0.0,
             db_bytes_per_frame=db_b / frames if frames else 0.0,
             raw_bytes_per_frame=12.0,
