@@ -7,7 +7,17 @@ import pytest
 
 from keyclone.library import Library, LibraryConfig, MatchConfig
 from keyclone.library import evaluate as ev
-from keyclone.library.dedupe import decision_motion, find_duplicate, match_series, resample_keyposes, verify_similarity
+from keyclone.library.dedupe import (
+    ARM_JOINTS,
+    PER_ARM_MATCH,
+    decision_motion,
+    find_duplicate,
+    match_series,
+    resample_keyposes,
+    verify_similarity,
+    verify_tolerances_deg,
+)
+from keyclone.library.similarity import lcss_reference
 from keyclone.library.similarity import SearchIndex
 
 from test_library_store import demo_motion
@@ -24,10 +34,11 @@ def _items():
 
 ONE_STAGE = MatchConfig(verify_tolerance_deg=0.0)
 TWO_STAGE = MatchConfig(threshold=0.4, verify_tolerance_deg=25.0, verify_window=0.2)
+PER_ARM = MatchConfig(threshold=0.4, verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_window=0.2)
 
 
 @pytest.mark.parametrize("threshold", [0.5, 0.7])
-@pytest.mark.parametrize("base", [ONE_STAGE, TWO_STAGE], ids=["one-stage", "two-stage"])
+@pytest.mark.parametrize("base", [ONE_STAGE, TWO_STAGE, PER_ARM], ids=["one-stage", "two-stage", "per-arm"])
 def test_simulation_makes_the_library_decisions(tmp_path, threshold, base):
     items = _items()
     order = [items[i] for i in np.random.default_rng(3).permutation(len(items))]
@@ -121,8 +132,56 @@ def test_two_stage_rejects_a_candidate_whose_motion_differs():
     assert res.action_id is None
 
 
+def _arm_motion(n=12, right_amp=900, left=2048, seed=0):
+    """Right arm sweeps (all three joints), left arm hangs at ``left`` counts with a little jitter."""
+    rng = np.random.default_rng(seed)
+    m = np.full((n, 6), 2048, dtype=np.int64)
+    sweep = (2048 + right_amp * np.sin(np.linspace(0, np.pi, n))).astype(np.int64)
+    for j in ARM_JOINTS[1]:
+        m[:, j] = sweep
+    for j in ARM_JOINTS[0]:
+        m[:, j] = left + rng.integers(-20, 21, n)
+    return m
+
+
+def test_per_arm_stage_two_holds_the_moving_arm_and_loosens_the_other():
+    a = _arm_motion(left=2048, seed=1)
+    b = _arm_motion(left=2048 + 280, seed=2)  # the hanging arm ~25 deg elsewhere (an unstable IK roll)
+    tol = verify_tolerances_deg(a, b, PER_ARM_MATCH)
+    assert list(tol[ARM_JOINTS[1]]) == [18.0] * 3 and list(tol[ARM_JOINTS[0]]) == [30.0] * 3
+    assert verify_similarity(a, b, PER_ARM_MATCH) == 1.0
+    every_joint = MatchConfig(verify_tolerance_deg=18.0)
+    assert verify_similarity(a, b, every_joint) == 0.0
+    # mirrored (a left-handed person): the left arm is now held tight
+    am, bm = a[:, [3, 4, 5, 0, 1, 2]], b[:, [3, 4, 5, 0, 1, 2]]
+    tol_m = verify_tolerances_deg(am, bm, PER_ARM_MATCH)
+    assert list(tol_m[ARM_JOINTS[0]]) == [18.0] * 3 and list(tol_m[ARM_JOINTS[1]]) == [30.0] * 3
+    assert verify_similarity(am, bm, PER_ARM_MATCH) == 1.0
+    # the moving arm off by ~25 deg is not a repetition, whatever the other arm does
+    c = b.copy()
+    c[:, ARM_JOINTS[1][0]] += 280
+    assert verify_similarity(a, c, PER_ARM_MATCH) < 0.5
+
+
+def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
+    rng = np.random.default_rng(4)
+    for k in range(30):
+        a = rng.integers(1500, 2600, (int(rng.integers(1, 15)), 6))
+        b = rng.integers(1500, 2600, (int(rng.integers(1, 15)), 6))
+        cfg = MatchConfig(verify_tolerance_deg=float(rng.integers(10, 40)), verify_other_arm_deg=float(rng.integers(20, 90)))
+        assert verify_similarity(a, b, cfg) == verify_similarity(b, a, cfg)
+        assert np.array_equal(verify_tolerances_deg(a, b, cfg), verify_tolerances_deg(b, a, cfg))
+        want = lcss_reference(a, b, verify_tolerances_deg(a, b, cfg) / (360 / 4096), cfg.verify_window)
+        assert verify_similarity(a, b, cfg) == want / max(len(a), len(b))
+    still = np.full((5, 6), 2048)
+    assert list(verify_tolerances_deg(still, still, PER_ARM_MATCH)) == [18.0] * 6
+    off = MatchConfig(verify_tolerance_deg=18.0)
+    assert list(verify_tolerances_deg(_arm_motion(), _arm_motion(seed=3), off)) == [18.0] * 6
+
+
 def test_match_config_validates_stage_two():
-    for bad in (dict(verify_tolerance_deg=-1.0), dict(verify_window=0.0), dict(verify_threshold=1.5)):
+    for bad in (dict(verify_tolerance_deg=-1.0), dict(verify_window=0.0), dict(verify_threshold=1.5),
+                dict(verify_other_arm_deg=-1.0)):
         with pytest.raises(ValueError):
             MatchConfig(**bad)
 

@@ -135,6 +135,28 @@ def test_lcss_fast_equals_reference(a, b, tol, window):
     assert lcss(a, b, tol, window) == lcss_reference(a, b, tol, window)
 
 
+@settings(max_examples=120, deadline=None)
+@given(a=poses, b=poses, tol=st.lists(st.sampled_from([0, 3, 10, 25, 60]), min_size=6, max_size=6),
+       window=st.sampled_from([0.05, 0.2, 0.5, 1.0]))
+def test_lcss_per_joint_tolerance_fast_equals_reference(a, b, tol, window):
+    a = np.array(a, dtype=np.int64).reshape(-1, 6)
+    b = np.array(b, dtype=np.int64).reshape(-1, 6)
+    tol = np.array(tol, dtype=np.float64)
+    assert lcss(a, b, tol, window) == lcss_reference(a, b, tol, window)
+    # one number is the same as that number for every joint
+    assert lcss(a, b, tol[0], window) == lcss(a, b, np.full(6, tol[0]), window)
+
+
+def test_lcss_per_joint_tolerance_applies_per_joint():
+    a = np.zeros((8, 6), dtype=np.int64)
+    b = a.copy()
+    b[:, 4] = 30
+    assert lcss(a, b, [0, 0, 0, 0, 30, 0], 0.2) == 8 == lcss_reference(a, b, [0, 0, 0, 0, 30, 0], 0.2)
+    assert lcss(a, b, [30, 30, 30, 30, 29, 30], 0.2) == 0 == lcss_reference(a, b, [30, 30, 30, 30, 29, 30], 0.2)
+    with pytest.raises(ValueError):
+        lcss(a, b, [1, 2, 3], 0.2)
+
+
 def test_lcss_band_and_tolerance():
     a = np.zeros((10, 6), dtype=np.int64)
     b = a.copy()

@@ -15,7 +15,12 @@ search, now a prefilter returning the ``verify_candidates`` best stored actions 
 similarity reaches ``threshold`` (ties to the lowest ids); stage 2 decodes those few and
 compares motion with motion: LCSS of the resampled poses (every joint within ``verify_tolerance_deg``, the two samples
 within ``verify_window`` of each other in relative time), divided by the longer length.
-The best candidate reaching ``verify_threshold`` is the duplicate. The codebook's
+The best candidate reaching ``verify_threshold`` is the duplicate. With
+``verify_other_arm_deg > 0`` (an option, not the default) stage 2 is per arm: the arm
+that moves more over the two motions (summed joint ranges) is held to
+``verify_tolerance_deg``, the other arm only to ``verify_other_arm_deg`` -- an arm that
+barely moves is where the skeleton's IK is least stable (a hanging arm's shoulder roll
+is nearly undefined). The codebook's
 quantisation (groups 16 deg wide, matched at 25 deg) blurs poses by up to twice a
 group's radius; stage 2 compares the stored motion itself (measured in
 docs/benchmarks/library.md section 3).
@@ -29,8 +34,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..kinematics.joints import DEG_PER_COUNT, N_JOINTS
+from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
 from .similarity import NORMALISERS, SearchIndex, SearchResult, lcss
+
+# the two arms, by joint name through the joint table (stage 2's per-arm option)
+ARM_JOINTS = tuple(np.array([i for i, n in enumerate(JOINT_NAMES) if n.startswith(p)], dtype=np.int64)
+                   for p in ("l_", "r_"))
 
 SERIES = ("resampled", "keyposes")
 
@@ -47,6 +56,8 @@ class MatchConfig:
     verify_threshold: float = 0.72  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
     # (0.72: best F1 at precision >= 0.90 on s01-s03; `keyclone bench dedupe --what dedupe`)
     verify_candidates: int = 5  # stage 2 checks stage 1's best this many candidates (each is decoded: ~1 ms)
+    verify_other_arm_deg: float = 0.0  # > 0: stage 2 holds only the arm moving more to verify_tolerance_deg,
+    # the other arm to this (deg); 0 = every joint to verify_tolerance_deg (docs/benchmarks/library.md section 3)
 
     def __post_init__(self):
         if self.series not in SERIES:
@@ -65,6 +76,8 @@ class MatchConfig:
             raise ValueError(f"verify_window must be in (0, 1], got {self.verify_window!r}")
         if not 0.0 < self.verify_threshold <= 1.0:
             raise ValueError(f"verify_threshold must be in (0, 1], got {self.verify_threshold!r}")
+        if not self.verify_other_arm_deg >= 0:
+            raise ValueError(f"verify_other_arm_deg must be >= 0, got {self.verify_other_arm_deg!r}")
         if not self.verify_candidates >= 1:
             raise ValueError(f"verify_candidates must be >= 1, got {self.verify_candidates!r}")
 
@@ -81,6 +94,10 @@ class MatchConfig:
 PAPER_MATCH = MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.28, verify_tolerance_deg=0.0)
 # the one-stage time-aware fuzzy LCS (the default before the two-stage decision; tuned on s01-s03)
 ONE_STAGE_MATCH = MatchConfig(threshold=0.72, verify_tolerance_deg=0.0)
+# two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
+# s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- an option, measured
+# beside the default in docs/benchmarks/library.md section 3
+PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
 
 
 def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: float) -> np.ndarray:
@@ -126,12 +143,40 @@ def decision_motion(kp_counts: np.ndarray, kp_times_s: np.ndarray, config: Match
     return resample_keyposes(kp_counts, kp_times_s, config.sample_s)
 
 
+def arm_ranges(motion: np.ndarray) -> np.ndarray:
+    """Per arm (left, right) the sum of its joints' ranges (max - min, counts) over a motion."""
+    m = np.asarray(motion, dtype=np.int64).reshape(-1, N_JOINTS)
+    if len(m) == 0:
+        return np.zeros(len(ARM_JOINTS), dtype=np.int64)
+    r = m.max(axis=0) - m.min(axis=0)
+    return np.array([int(r[j].sum()) for j in ARM_JOINTS], dtype=np.int64)
+
+
+def verify_tolerances_deg(a: np.ndarray, b: np.ndarray, config: MatchConfig) -> np.ndarray:
+    """Stage 2's tolerance per joint (deg) for motions a and b.
+
+    Every joint gets ``verify_tolerance_deg``, unless ``verify_other_arm_deg > 0``: then
+    the arm whose joints move less over both motions (summed ranges) gets that instead
+    (a tie keeps both arms tight). Symmetric in a and b.
+    """
+    tol = np.full(N_JOINTS, float(config.verify_tolerance_deg))
+    if config.verify_other_arm_deg > 0:
+        ra, rb = arm_ranges(a) + arm_ranges(b)
+        if ra != rb:
+            tol[ARM_JOINTS[0] if ra < rb else ARM_JOINTS[1]] = config.verify_other_arm_deg
+    return tol
+
+
 def verify_similarity(a: np.ndarray, b: np.ndarray, config: MatchConfig) -> float:
     """Stage 2 similarity of two decision motions: LCSS / longer length (0 when either is empty)."""
     nn = max(len(a), len(b))
     if nn == 0:
         return 0.0
-    return lcss(a, b, config.verify_tolerance_deg / DEG_PER_COUNT, config.verify_window) / nn
+    if config.verify_other_arm_deg > 0:
+        tol = verify_tolerances_deg(a, b, config) / DEG_PER_COUNT
+    else:
+        tol = config.verify_tolerance_deg / DEG_PER_COUNT
+    return lcss(a, b, tol, config.verify_window) / nn
 
 
 def find_duplicate(series: np.ndarray, index: SearchIndex, codebook, config: MatchConfig,

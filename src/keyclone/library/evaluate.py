@@ -29,7 +29,7 @@ import numpy as np
 
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
-from .dedupe import ONE_STAGE_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import ONE_STAGE_MATCH, PER_ARM_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -88,6 +88,8 @@ class Method:
 
 KEYCLONE = Method("keyclone (two stages: fuzzy LCS prefilter, LCSS on the decoded motion)", MatchConfig())
 ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
+PER_ARM = Method("keyclone two stages, stage 2 per arm (arm moving more within 18 deg, the other within 30 deg)",
+                 PER_ARM_MATCH)
 PAPER = Method("paper (LCS on key-pose group IDs)",
                MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
@@ -310,7 +312,7 @@ def run_figures(data_dir=None, what="all", log=print) -> dict:
     out: dict = dict(recordings=len(items))
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [dedupe_figures(items, m, cache, log) for m in (KEYCLONE, ONE_STAGE, PAPER)]
+        out["dedupe"] = [dedupe_figures(items, m, cache, log) for m in (KEYCLONE, PER_ARM, ONE_STAGE, PAPER)]
     if what in ("all", "storage"):
         log("storage:")
         out["storage"] = storage_figures(items, log=log)
@@ -322,8 +324,10 @@ def run_figures(data_dir=None, what="all", log=print) -> dict:
 
 
 # -- cost of the two-stage decision on a large synthetic library ------------------------------
-def two_stage_timing(actions: int = 100_000, queries: int = 100, seed: int = 0) -> dict:
+def two_stage_timing(actions: int = 100_000, queries: int = 100, seed: int = 0, match: MatchConfig | None = None) -> dict:
     """Median ms of the whole duplicate decision (stage 1 + decoding and LCSS of the candidates).
+
+    ``match``: the decision to time (same ``sample_s`` as the library's); default the library's.
 
     The synthetic library of ``keyclone bench library`` (same builder); each query is a
     stored action's series with a fifth of its symbols moved to a neighbour group (or a
@@ -338,7 +342,7 @@ def two_stage_timing(actions: int = 100_000, queries: int = 100, seed: int = 0) 
         db = os.path.join(td, "t.db")
         build(db, actions, seed)
         lib = Library.open(db)
-        cfg = lib.config.match
+        cfg = match if match is not None else lib.config.match
         rel = lib._relation()
         rng = np.random.default_rng(seed + 1)
         neigh = _neighbours(lib.codebook.centroids)

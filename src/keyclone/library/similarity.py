@@ -114,22 +114,36 @@ def in_band(i: int, n: int, j: int, m: int, window: float) -> bool:
     return abs((2 * i + 1) * m - (2 * j + 1) * n) <= 2 * window * n * m + 1e-9
 
 
-def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts: float, window: float) -> int:
+def joint_tolerances(tolerance_counts, n_joints: int) -> np.ndarray:
+    """A tolerance per joint (counts, float64) from one number or one per joint."""
+    tol = np.asarray(tolerance_counts, dtype=np.float64)
+    if tol.ndim == 0:
+        return np.full(n_joints, float(tol))
+    if tol.shape != (n_joints,):
+        raise ValueError(f"need one tolerance or {n_joints}, got shape {tol.shape}")
+    return tol.copy()
+
+
+def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
     """Longest common subsequence of two pose series (rows of joint counts), plain DP.
 
-    Sample i of ``a`` matches sample j of ``b`` when every joint is within
-    ``tolerance_counts`` (Chebyshev) and both lie at about the same relative time
-    (:func:`in_band`): a repetition is the same poses in the same order at about the
-    same phase, whatever its speed.
+    Sample i of ``a`` matches sample j of ``b`` when every joint k is within
+    ``tolerance_counts`` (one number for every joint, or one per joint) and both lie at
+    about the same relative time (:func:`in_band`): a repetition is the same poses in
+    the same order at about the same phase, whatever its speed.
     """
     a = np.asarray(a, dtype=np.int64)
     b = np.asarray(b, dtype=np.int64)
     n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        return 0
+    tol = joint_tolerances(tolerance_counts, a.shape[1])
     prev = [0] * (m + 1)
     for i in range(n):
         cur = [0] * (m + 1)
         for j in range(m):
-            hit = in_band(i, n, j, m, window) and int(np.abs(a[i] - b[j]).max()) <= tolerance_counts
+            hit = in_band(i, n, j, m, window) and all(abs(int(a[i, k]) - int(b[j, k])) <= tol[k]
+                                                      for k in range(a.shape[1]))
             cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
         prev = cur
     return prev[-1]
@@ -138,8 +152,8 @@ def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts: float, window
 _LCSS = None
 
 
-def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts: float, window: float) -> int:
-    """Same as :func:`lcss_reference` (numba)."""
+def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
+    """Same as :func:`lcss_reference` (numba); ``tolerance_counts`` one number or one per joint."""
     global _LCSS
     if _LCSS is None:
         import numba
@@ -156,7 +170,7 @@ def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts: float, window: float) -
                     hit = abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim
                     if hit:
                         for k in range(a.shape[1]):
-                            if abs(a[i, k] - b[j, k]) > tol:
+                            if abs(a[i, k] - b[j, k]) > tol[k]:
                                 hit = False
                                 break
                     if hit:
@@ -172,7 +186,7 @@ def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts: float, window: float) -
     b = np.ascontiguousarray(b, dtype=np.int64)
     if len(a) == 0 or len(b) == 0:
         return 0
-    return int(_LCSS(a, b, float(tolerance_counts), float(window)))
+    return int(_LCSS(a, b, joint_tolerances(tolerance_counts, a.shape[1]), float(window)))
 
 
 # --------------------------------------------------------------------------------------
