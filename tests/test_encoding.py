@@ -54,7 +54,7 @@ def test_round_trip_is_exact(tr, kind):
 
 
 @settings(max_examples=80, deadline=None)
-@given(track_sets(), st.sampled_from([enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1]))
+@given(track_sets(), st.sampled_from([enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1]))
 def test_corrupt_range_coded_record_is_an_error(tr, kind):
     blob = enc.encode_tracks(tr, kind)
     for bad in (blob + b"\x00", blob + b"\x5a\x00", blob + b"\x01"):
@@ -74,17 +74,18 @@ def test_corrupt_range_coded_record_is_an_error(tr, kind):
 def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
     tr, _ = choose_tracks(*demo_motion(2), TrackConfig())
     blob = enc.encode_tracks(tr)
-    assert blob[0] == enc.KIND_TRACKS_RC  # the default
+    assert blob[0] == enc.KIND_TRACKS_RC2 == enc.KIND_DEFAULT  # the default
     with pytest.raises(InputError, match="corrupt"):
         enc.decode_tracks(blob + b"\x00")
     with pytest.raises(InputError, match="not a track record"):
         enc.decode_tracks(b"\x02" + blob[1:])
-    with pytest.raises(InputError, match="unknown kind 0x05"):
-        enc.blob_kind(b"\x05" + blob[1:])
-    try:  # the other priors read other bins: an error or another action, never this one
-        assert not same(enc.decode_tracks(bytes([enc.KIND_TRACKS_RC1]) + blob[1:]), tr)
-    except InputError:
-        pass
+    with pytest.raises(InputError, match="unknown kind 0x06"):
+        enc.blob_kind(b"\x06" + blob[1:])
+    for other in (enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC):  # other priors / model: an error or another action
+        try:
+            assert not same(enc.decode_tracks(bytes([other]) + blob[1:]), tr)
+        except InputError:
+            pass
     with pytest.raises(ValueError):
         enc.encode_tracks(tr, enc.KIND_GROUPS)
 
@@ -92,7 +93,7 @@ def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
 def test_random_corruption_never_leaves_table6_or_raises_otherwise():
     rng = np.random.default_rng(1)
     tr, _ = choose_tracks(*demo_motion(1), TrackConfig())
-    blob = enc.encode_tracks(tr, enc.KIND_TRACKS_RC)
+    blob = enc.encode_tracks(tr, enc.KIND_TRACKS_RC2)
     for _ in range(300):
         b = bytearray(blob)
         for _ in range(rng.integers(1, 4)):
@@ -112,15 +113,17 @@ GOLDEN_TRACKS = enc.Tracks(66667, 20, 46, tuple(np.array(f) for f in ([0, 4, 9, 
 GOLDEN_01 = "0101142e258c882bf2c9f5af3b294291d662d215ddad"  # written by the schema-1 encoder
 GOLDEN_03 = "03f48bf30da63a7ac3a6f33eb9d00a17725e"  # written at commit 05aa69f
 GOLDEN_04 = "04f48d5043ed98e4ca1816f623848a10d9cca3"
+GOLDEN_05 = "05f48f6cc9cc89292a398f01836b60672f13"
 PRIORS_SHA256 = {"PRIORS_V1": "baab5c120c7c387d21edf96f33474a43ff94d30b348093e79a446e4b00af96aa",
-                 "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7"}
+                 "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7",
+                 "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61"}
 
 
 def test_golden_records_still_decode():
     tr = GOLDEN_TRACKS
     assert enc.encode_tracks(tr, enc.KIND_TRACKS).hex() == GOLDEN_01
     assert same(enc.decode_tracks(bytes.fromhex(GOLDEN_01)), tr)
-    for kind, golden in ((enc.KIND_TRACKS_RC1, GOLDEN_03), (enc.KIND_TRACKS_RC, GOLDEN_04)):
+    for kind, golden in ((enc.KIND_TRACKS_RC1, GOLDEN_03), (enc.KIND_TRACKS_RC, GOLDEN_04), (enc.KIND_TRACKS_RC2, GOLDEN_05)):
         rc = enc.encode_tracks(tr, kind)
         assert rc.hex() == golden
         assert same(enc.decode_tracks(bytes.fromhex(golden)), tr)
@@ -130,28 +133,34 @@ def test_golden_records_still_decode():
 def test_priors_and_context_layout_are_frozen():
     for name, want in PRIORS_SHA256.items():
         table = getattr(entropy, name)
-        assert len(table) == entropy.N_CONTEXTS
+        assert len(table) == (entropy.N_CONTEXTS_2 if name == "PRIORS_V3" else entropy.N_CONTEXTS)
         assert all(0 < p < entropy.PROB_ONE for p in table)
         digest = hashlib.sha256(",".join(map(str, table)).encode()).hexdigest()
         assert digest == want, f"{name} changed: that is a new record kind, not an edit"
     assert (entropy.ADAPT_SHIFT, entropy.CAP, entropy.ESC, entropy.REST_COUNTS) == (5, 16, 6, (2254, 2024, 2070, 1886, 2024, 2070))
+    assert (entropy.N_CONTEXTS, entropy.N_CONTEXTS_2, entropy.B_HAZ) == (766, 878, 766)
+    assert entropy.model_of(entropy.PRIORS_V2) == 1 and entropy.model_of(entropy.PRIORS_V3) == 2
 
 
 @pytest.mark.shared_data
 def test_range_coded_records_are_shorter_on_people_the_priors_never_saw(msr_dir):
-    """Priors come from s01-s03; on s04 and s05 the 0x04 records must beat 0x01 clearly (measured ~30 %)."""
+    """Priors come from s01-s03; on s04 and s05 the 0x04 records must beat 0x01 clearly (measured ~30 %),
+    and 0x05 (cross-joint contexts) must beat 0x04 (measured 2.0 % over all of s04-s05)."""
     from keyclone.library.evaluate import load_msr
 
     items = [it for it in load_msr(msr_dir, log=lambda *a: None) if it.subject in (4, 5)][::3]
     assert len(items) >= 25
-    old = new = 0
+    old = new = new5 = 0
     for it in items:
         tr, _ = choose_tracks(it.counts, it.times_s, TrackConfig())
         rc = enc.encode_tracks(tr, enc.KIND_TRACKS_RC)
-        assert same(enc.decode_tracks(rc), tr)
+        rc5 = enc.encode_tracks(tr, enc.KIND_TRACKS_RC2)
+        assert same(enc.decode_tracks(rc), tr) and same(enc.decode_tracks(rc5), tr)
         old += len(enc.encode_tracks(tr, enc.KIND_TRACKS))
         new += len(rc)
+        new5 += len(rc5)
     assert new < 0.8 * old
+    assert new5 < new
 
 
 def test_unusual_motion_costs_little_more_than_exp_golomb():
@@ -161,11 +170,11 @@ def test_unusual_motion_costs_little_more_than_exp_golomb():
         for seed in range(3):
             tr, _ = choose_tracks(*demo_motion(kind, n=60, seed=seed, noise=10.0), TrackConfig())
             old += len(enc.encode_tracks(tr, enc.KIND_TRACKS))
-            new += len(enc.encode_tracks(tr, enc.KIND_TRACKS_RC))
+            new += len(enc.encode_tracks(tr, enc.KIND_TRACKS_RC2))
     assert new < 1.1 * old
 
 
-@pytest.mark.parametrize("old_kind", [enc.KIND_TRACKS, enc.KIND_TRACKS_RC1])
+@pytest.mark.parametrize("old_kind", [enc.KIND_TRACKS, enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC])
 def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind):
     p = tmp_path / "mix.db"
     lib = Library.open(p)
@@ -176,7 +185,7 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
     con = sqlite3.connect(p)
     data, groups, match, opened = con.execute("SELECT data, groups, match, opened FROM actions WHERE id=?",
                                               (r1.action_id,)).fetchone()
-    assert data[0] == enc.KIND_TRACKS_RC
+    assert data[0] == enc.KIND_DEFAULT
     old = enc.encode_tracks(enc.decode_tracks(data), old_kind)  # the same action as an older row
     con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match, opened), r1.action_id))
     con.commit()
@@ -191,7 +200,7 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
 
 
 def test_representation_counts():
-    assert enc.representation_counts({b"\x01": 2, b"\x03": 3, b"\x04": 4, b"\x02": 1}) == {"tracks": 9, "groups": 1}
+    assert enc.representation_counts({b"\x01": 2, b"\x03": 3, b"\x04": 4, b"\x05": 5, b"\x02": 1}) == {"tracks": 14, "groups": 1}
 
 
 # -- choosing the tracks ---------------------------------------------------------------

@@ -9,11 +9,13 @@ Two representations share one blob layout (first byte = kind):
   linearly interpolated there, so the replayed motion is exactly the tracks.
 - ``KIND_GROUPS`` (0x02, the paper's form): the group-ID series and the intervals in ms;
   the decoded key poses are the groups' centroids.
-- ``KIND_TRACKS_RC`` (0x04, default) and ``KIND_TRACKS_RC1`` (0x03): the same tracks,
-  header and breakpoints range-coded with context models (``entropy.py``); the two
-  differ only in the frozen table of initial probabilities (0x03: ``PRIORS_V1``, 0x04:
-  ``PRIORS_V2``). About 22-30 % fewer bytes than 0x01 on people the priors were not
-  trained on. Rows of every kind stay readable.
+- ``KIND_TRACKS_RC2`` (0x05, default), ``KIND_TRACKS_RC`` (0x04) and ``KIND_TRACKS_RC1``
+  (0x03): the same tracks, header and breakpoints range-coded with context models
+  (``entropy.py``); 0x03 and 0x04 differ only in the frozen table of initial
+  probabilities (``PRIORS_V1``, ``PRIORS_V2``), 0x05 codes each step frame by frame
+  with the other joints' breakpoints as context (``PRIORS_V3``). About 22-30 % fewer
+  bytes than 0x01 on people the priors were not trained on (0x05 another 2 %). Rows of
+  every kind stay readable.
 
 Decoding always ends in ``clamp_counts``: whatever a row holds, decoded counts are inside
 Table 6. A blob that does not parse exactly (truncated, trailing bytes, an impossible
@@ -37,9 +39,11 @@ KIND_TRACKS = 0x01
 KIND_GROUPS = 0x02
 KIND_TRACKS_RC1 = 0x03
 KIND_TRACKS_RC = 0x04
-TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC)  # record kinds that decode to Tracks
-KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC)
-_RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2}
+KIND_TRACKS_RC2 = 0x05
+KIND_DEFAULT = KIND_TRACKS_RC2  # what encode_tracks writes unless told
+TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)  # record kinds that decode to Tracks
+KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)
+_RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2, KIND_TRACKS_RC2: entropy.PRIORS_V3}
 
 
 # -- varints and bit streams --------------------------------------------------------
@@ -183,13 +187,13 @@ def _track_bits(tr: Tracks, k_iv: int, k_dv: int) -> BitWriter:
     return bw
 
 
-def encode_tracks(tr: Tracks, kind: int = KIND_TRACKS_RC) -> bytes:
-    """The record of ``tr`` as ``kind`` (0x04 range-coded, default; 0x03 its first priors; 0x01 Exp-Golomb).
+def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
+    """The record of ``tr`` as ``kind`` (0x05 range-coded, default; 0x04 / 0x03 the first model; 0x01 Exp-Golomb).
 
     0x01 blob: kind u8, period code u8 (+ varint period_us when 0), varint last_frame,
     u8 quantum, bit stream; the bit stream opens with the two Exp-Golomb orders (2 bits
     each: intervals, value steps) that make this action's stream shortest, then the six
-    joints' tracks. 0x03 / 0x04 blob: kind u8, then ``entropy.encode_body`` with that kind's priors.
+    joints' tracks. 0x03 / 0x04 / 0x05 blob: kind u8, then ``entropy.encode_body`` with that kind's priors.
     """
     if kind not in TRACK_KINDS:
         raise ValueError(f"not a track record kind: {kind!r}")
@@ -220,7 +224,7 @@ def encode_tracks(tr: Tracks, kind: int = KIND_TRACKS_RC) -> bytes:
 
 
 def decode_tracks(blob: bytes, where: str = "action") -> Tracks:
-    """Tracks of a kind 0x01, 0x03 or 0x04 record; anything that does not parse exactly raises InputError."""
+    """Tracks of a kind 0x01, 0x03, 0x04 or 0x05 record; anything that does not parse exactly raises InputError."""
     if not blob or blob[0] not in TRACK_KINDS:
         raise InputError("action record is not a track record", path=where)
     if blob[0] in _RC_PRIORS:
@@ -326,7 +330,7 @@ def blob_kind(blob: bytes, where: str = "action") -> int:
 
 
 def representation_counts(kinds: dict) -> dict:
-    """{first byte of a record: rows} -> {"tracks": rows, "groups": rows} (0x01, 0x03, 0x04 are all tracks)."""
+    """{first byte of a record: rows} -> {"tracks": rows, "groups": rows} (0x01, 0x03, 0x04, 0x05 are all tracks)."""
     out: dict = {}
     for k, v in kinds.items():
         r = "tracks" if bytes(k)[:1] and bytes(k)[0] in TRACK_KINDS else "groups"

@@ -1,4 +1,4 @@
-"""Context-modelled binary range coder for track records (record kind 0x03).
+"""Context-modelled binary range coder for track records (record kinds 0x03, 0x04, 0x05).
 
 What it is for: the body of a ``KIND_TRACKS_RC`` record -- the same per-joint
 breakpoints as kind 0x01, coded with an adaptive binary range coder (the LZMA
@@ -7,10 +7,15 @@ instead of Exp-Golomb codes. Every number is binarised (truncated unary with one
 adaptive context per bin, an Exp-Golomb escape in equiprobable bits) and each bin's
 context is chosen from what the decoder already knows: the joint, the previous
 interval and value step, the frames left. The initial probability of every context
-comes from a frozen table -- :data:`PRIORS_V1` (record kind 0x03) or :data:`PRIORS_V2`
-(kind 0x04, the default), both trained once on MSR subjects s01-s03 by
-:func:`train_priors`; changing the model or a table is a new record kind, never an
-edit of an existing one -- a test pins their checksums.
+comes from a frozen table -- :data:`PRIORS_V1` (record kind 0x03), :data:`PRIORS_V2`
+(kind 0x04) or :data:`PRIORS_V3` (kind 0x05, the default), all trained once on MSR
+subjects s01-s03 by :func:`train_priors`; changing the model or a table is a new
+record kind, never an edit of an existing one -- a test pins their checksums.
+
+Two models (the table's length says which): model 1 (0x03, 0x04) codes a step as
+"final segment?" then a number; model 2 (0x05) codes it frame by frame ("does the
+joint break here?", one bin a frame), each bin's context saying whether joints coded
+earlier in the record break on that frame -- joints tend to break together.
 
 Exactness: ``decode_body(encode_body(t)) == t`` for every valid track set; a body
 that is not exactly what the encoder would write for what it decodes to (truncated,
@@ -54,6 +59,12 @@ B_DV = B_STEP + _N_STEP * SET
 B_SIGN = B_DV + _N_DV * SET
 B_HDR = B_SIGN + _N_SIGN
 N_CONTEXTS = B_HDR + _N_HDR * SET
+# model 2 (kind 0x05) appends: "breakpoint on this frame?" by (frames since the last one: 1 | 2 | 3 | 4 |
+# 5-6 | 7-9 | 10+) x (earlier joints breaking there: none | one, other arm | one, same arm | two or more)
+# x (the joint's previous step: none | 1-3 | 4-7 | 8+); model 2 leaves the B_FIN and B_STEP contexts unused
+_N_HAZ = 7 * 4 * 4
+B_HAZ = N_CONTEXTS
+N_CONTEXTS_2 = B_HAZ + _N_HAZ
 
 # frame periods common enough to be a small number (1-based; 0 = 32 raw bits follow)
 PERIODS_US = (66667, 33333, 50000, 40000, 16667, 100000, 1000, 33367, 66733, 10000)
@@ -69,6 +80,16 @@ def _iv_class(s: int) -> int:
 def _dv_class(m: int) -> int:
     """Previous |value step| class 0..3 (0 also for 'no previous step')."""
     return 0 if m <= 0 else 1 if m == 1 else 2 if m <= 3 else 3
+
+
+def _t_class(t: int) -> int:
+    """Frames since the joint's last breakpoint (>= 1), class 0..6: 1, 2, 3, 4, 5-6, 7-9, 10+."""
+    return t - 1 if t <= 4 else 4 if t <= 6 else 5 if t <= 9 else 6
+
+
+def _prev_class(s: int) -> int:
+    """The joint's previous step, class 0..3: none (first step), 1-3, 4-7, 8+."""
+    return 0 if s == 0 else 1 if s <= 3 else 2 if s <= 7 else 3
 
 
 def _left_class(r: int) -> int:
@@ -184,9 +205,10 @@ def _number(c, base: int, x, limit=None) -> int:
     return out
 
 
-def _tracks(c, last: int, rest: list[int], frames=None, values=None):
+def _tracks(c, last: int, rest: list[int], frames=None, values=None, model: int = 1):
     """Code (encoder: frames/values given) or decode (None) the six joints' breakpoints."""
     out_f, out_v = [], []
+    seen: dict[int, list[int]] = {}  # model 2: frame -> [earlier joints breaking there, arm mask (1 left, 2 right)]
     for j in range(N_JOINTS):
         f = None if frames is None else [int(x) for x in frames[j]]
         v = None if values is None else [int(x) for x in values[j]]
@@ -205,7 +227,16 @@ def _tracks(c, last: int, rest: list[int], frames=None, values=None):
                 if k >= len(f):
                     raise ValueError(f"joint {j}: breakpoints end before last_frame")
                 s_true = f[k] - f[k - 1]
-            if r == 1:
+            if model == 2:  # frame by frame: does the joint break at ff[-1] + t? (t = r: it must)
+                pc = _prev_class(prev_s)
+                s = 1
+                while s < r:
+                    e = seen.get(ff[-1] + s)
+                    kc = 0 if e is None else 3 if e[0] >= 2 else 1 + ((e[1] >> (j // 3)) & 1)
+                    if c.bit(B_HAZ + (_t_class(s) * 4 + kc) * 4 + pc, None if f is None else s_true == s):
+                        break
+                    s += 1
+            elif r == 1:
                 s = 1
             elif c.bit(B_FIN + _left_class(r), None if f is None else s_true == r):
                 s = r
@@ -227,6 +258,10 @@ def _tracks(c, last: int, rest: list[int], frames=None, values=None):
             k += 1
         if f is not None and len(ff) != len(f):
             raise ValueError(f"joint {j}: breakpoints go past last_frame")
+        for x in ff[1:-1] if model == 2 else ():
+            e = seen.setdefault(x, [0, 0])
+            e[0] += 1
+            e[1] |= 1 << (j // 3)
         out_f.append(np.array(ff, dtype=np.int64))
         out_v.append(np.array(vv, dtype=np.int64))
     return out_f, out_v
@@ -244,7 +279,7 @@ def _raw(c, x, width: int) -> int:
     return v
 
 
-def _record(c, period_us=None, last=None, quantum=None, frames=None, values=None):
+def _record(c, period_us=None, last=None, quantum=None, frames=None, values=None, model: int = 1):
     """Header numbers then the tracks; returns (period_us, last, quantum, frames, values)."""
     enc = period_us is not None
     code = (PERIODS_US.index(period_us) + 1 if period_us in PERIODS_US else 0) if enc else None
@@ -264,23 +299,36 @@ def _record(c, period_us=None, last=None, quantum=None, frames=None, values=None
         quantum = _raw(c, quantum, 8)
         if quantum in (0, DEFAULT_QUANTUM):
             raise InputError(f"action record is corrupt (quantum {quantum})", path=c.where)
-    f, v = _tracks(c, last, _rest(quantum), frames, values)
+    f, v = _tracks(c, last, _rest(quantum), frames, values, model)
     return period_us, last, quantum, f, v
 
 
+def model_of(priors) -> int:
+    """The context layout a priors table belongs to: 1 (``N_CONTEXTS`` entries) or 2 (``N_CONTEXTS_2``)."""
+    n = len(priors)
+    if n not in (N_CONTEXTS, N_CONTEXTS_2):
+        raise ValueError(f"a priors table of {n} contexts fits no model")
+    return 1 if n == N_CONTEXTS else 2
+
+
 def encode_body(period_us: int, last: int, quantum: int, frames, values, priors=None) -> bytes:
-    """Range-coded bytes of the header numbers and the six joints' breakpoints (priors: a table; None = V1)."""
+    """Range-coded bytes of the header numbers and the six joints' breakpoints (priors: a table; None = V1).
+
+    The table selects the model (:func:`model_of`).
+    """
     if not (1 <= period_us < 1 << 32 and 0 <= last <= MAX_LAST_FRAME and 1 <= quantum <= 255):
         raise ValueError(f"period {period_us} us, last frame {last} or quantum {quantum} out of range")
-    c = _Encoder(PRIORS_V1 if priors is None else priors)
-    _record(c, period_us, last, quantum, frames, values)
+    pri = PRIORS_V1 if priors is None else priors
+    c = _Encoder(pri)
+    _record(c, period_us, last, quantum, frames, values, model_of(pri))
     return c.finish()
 
 
 def decode_body(data: bytes, where: str = "action", priors=None):
     """(period_us, last, quantum, frames, values) from :func:`encode_body` bytes; exact or InputError."""
-    c = _Decoder(data, PRIORS_V1 if priors is None else priors, where)
-    out = _record(c)
+    pri = PRIORS_V1 if priors is None else priors
+    c = _Decoder(data, pri, where)
+    out = _record(c, model=model_of(pri))
     if encode_body(*out, priors=priors) != bytes(data):
         raise InputError("action record is corrupt (range-coded body is not what it decodes to)", path=where)
     return out
@@ -292,8 +340,8 @@ class _Counter:
 
     where = "training"
 
-    def __init__(self):
-        self.n = np.zeros((N_CONTEXTS, 2), dtype=np.int64)
+    def __init__(self, n_contexts: int = N_CONTEXTS):
+        self.n = np.zeros((n_contexts, 2), dtype=np.int64)
 
     def bit(self, ctx: int, b) -> int:
         if ctx >= 0:
@@ -301,11 +349,11 @@ class _Counter:
         return 1 if b else 0
 
 
-def train_priors(track_sets) -> tuple[int, ...]:
-    """Initial probability of each context from the bin frequencies of ``Tracks`` objects."""
-    cnt = _Counter()
+def train_priors(track_sets, model: int = 1) -> tuple[int, ...]:
+    """Initial probability of each context (of ``model``'s layout) from the bin frequencies of ``Tracks``."""
+    cnt = _Counter(N_CONTEXTS if model == 1 else N_CONTEXTS_2)
     for tr in track_sets:
-        _record(cnt, tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values)
+        _record(cnt, tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values, model)
     n0, n1 = cnt.n[:, 0].astype(float), cnt.n[:, 1].astype(float)
     p = np.rint(PROB_ONE * (n0 + 0.4) / (n0 + n1 + 0.8)).astype(int)
     return tuple(int(x) for x in np.clip(p, 64, PROB_ONE - 64))
@@ -413,4 +461,64 @@ PRIORS_V2: tuple[int, ...] = (
     2048, 2048, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64,
     64, 64, 4032, 4032, 4032, 3647, 886, 175, 4032, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
     2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+)
+
+
+# trained by train_priors(model=2) on s01-s03's tracks at the default TrackConfig() (value_choice=0; kind 0x05)
+PRIORS_V3: tuple[int, ...] = (
+    657, 1777, 1622, 1513, 1340, 1766, 1408, 186, 652, 735, 241, 241, 241, 843, 282, 282,
+    3814, 282, 2048, 2048, 2048, 2048, 1760, 1315, 3029, 2623, 843, 1695, 1509, 585, 585, 2048,
+    910, 910, 3186, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2264, 1941, 1245, 768,
+    585, 670, 92, 1012, 2493, 989, 341, 1195, 431, 431, 431, 431, 3665, 3665, 1509, 910,
+    2048, 2048, 1185, 2098, 1534, 1344, 540, 1329, 1400, 1669, 843, 989, 341, 341, 1195, 431,
+    431, 431, 3665, 2587, 585, 2048, 2048, 2048, 585, 2885, 3123, 1669, 843, 282, 989, 341,
+    1195, 431, 431, 431, 431, 431, 431, 431, 3665, 3665, 3665, 3665, 431, 2048, 3103, 1117,
+    851, 1222, 1012, 712, 833, 1003, 1785, 1195, 431, 431, 431, 431, 431, 431, 3665, 2587,
+    3511, 3511, 585, 2048, 1891, 3284, 4032, 1527, 2355, 64, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 64, 466,
+    509, 580, 502, 303, 379, 474, 436, 450, 423, 244, 306, 329, 78, 248, 3715, 4032,
+    3679, 3779, 64, 2048, 64, 64, 402, 508, 484, 600, 545, 626, 694, 527, 428, 282,
+    781, 705, 141, 350, 3718, 3320, 3595, 3369, 79, 2048, 64, 147, 284, 383, 509, 461,
+    496, 564, 826, 632, 573, 712, 500, 431, 478, 369, 3785, 3861, 3437, 3078, 64, 2048,
+    285, 384, 462, 359, 405, 515, 648, 520, 636, 656, 565, 588, 569, 569, 426, 272,
+    3744, 3208, 3010, 2684, 64, 2048, 302, 718, 480, 755, 744, 883, 598, 662, 573, 564,
+    650, 431, 703, 662, 148, 260, 3249, 2475, 1243, 989, 910, 2048, 64, 211, 330, 492,
+    558, 667, 533, 850, 768, 756, 473, 1100, 377, 599, 368, 753, 3186, 2767, 881, 431,
+    2048, 2048, 176, 299, 425, 562, 562, 617, 625, 478, 751, 788, 733, 502, 843, 644,
+    1161, 712, 2979, 2587, 1771, 843, 910, 2048, 416, 599, 686, 566, 724, 734, 788, 673,
+    703, 657, 668, 758, 669, 966, 821, 566, 3338, 2465, 1626, 104, 2048, 2048, 724, 931,
+    810, 582, 578, 671, 561, 213, 597, 647, 479, 732, 652, 768, 712, 585, 3118, 2639,
+    1900, 843, 910, 2048, 100, 196, 246, 492, 534, 339, 458, 147, 634, 463, 566, 548,
+    568, 655, 855, 762, 3172, 2286, 1218, 341, 2048, 2048, 411, 539, 634, 846, 576, 363,
+    500, 539, 451, 542, 449, 502, 624, 668, 640, 751, 3836, 3364, 1704, 448, 910, 2048,
+    639, 853, 738, 785, 777, 669, 664, 720, 548, 756, 559, 856, 503, 571, 544, 954,
+    3548, 2587, 1437, 1421, 431, 2048, 1582, 2174, 1166, 875, 835, 537, 230, 643, 400, 824,
+    699, 639, 1612, 1874, 843, 282, 3107, 2901, 1509, 910, 2048, 2048, 578, 669, 724, 705,
+    944, 696, 520, 757, 910, 1141, 833, 1003, 735, 241, 1446, 1195, 3665, 2587, 3511, 2048,
+    910, 2048, 990, 855, 1234, 1803, 1139, 1019, 626, 1222, 782, 664, 448, 1874, 843, 989,
+    341, 341, 2048, 2048, 3186, 910, 2048, 2048, 861, 925, 995, 827, 1081, 1149, 847, 898,
+    794, 1491, 585, 672, 970, 92, 552, 1141, 2916, 1583, 431, 2048, 2048, 2048, 2118, 2110,
+    1879, 1893, 1621, 1243, 768, 910, 1583, 282, 1695, 431, 431, 431, 2587, 3186, 2048, 2048,
+    2048, 2048, 2048, 2048, 760, 1674, 1299, 1509, 1218, 2048, 989, 341, 341, 341, 341, 2048,
+    585, 2048, 910, 3186, 2048, 2048, 2048, 2048, 2048, 2048, 1011, 1050, 1705, 2241, 2048, 1785,
+    1195, 1509, 585, 585, 585, 585, 585, 585, 585, 2048, 910, 2048, 2048, 2048, 2048, 2048,
+    1620, 1136, 1107, 1272, 1491, 1101, 1473, 1180, 1583, 989, 341, 341, 2048, 3511, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 1908, 1870, 1630, 1221, 2532, 2906, 64, 4032, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64,
+    64, 64, 4032, 4032, 4032, 3647, 886, 175, 4032, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 3936, 3306,
+    3542, 3554, 3795, 3046, 3280, 3438, 3632, 2734, 2941, 2571, 2484, 2091, 2583, 2447, 3940, 3164,
+    3401, 3530, 3380, 2854, 3079, 3458, 3129, 2778, 3034, 3022, 3378, 2369, 2838, 2705, 3908, 3284,
+    3185, 3285, 3437, 2999, 2865, 3208, 3475, 2782, 2942, 2979, 2779, 2330, 2768, 2129, 3895, 3286,
+    3278, 3217, 3143, 3035, 3285, 3420, 3548, 2657, 3017, 2792, 3393, 2564, 2463, 2787, 3822, 3325,
+    3376, 3239, 3298, 2925, 2675, 3223, 3578, 2916, 2739, 2723, 3359, 2505, 2504, 3098, 3744, 3519,
+    3459, 3591, 3266, 3143, 3205, 3052, 3287, 3073, 3001, 3163, 3332, 2758, 2881, 3384, 3805, 3742,
+    3681, 3733, 3620, 3750, 3395, 3328, 3546, 3445, 3486, 3473, 3026, 3186, 2812, 2901,
 )
