@@ -49,8 +49,12 @@ def same(a: enc.Tracks, b: enc.Tracks) -> bool:
 @given(track_sets(), st.sampled_from(enc.TRACK_KINDS))
 def test_round_trip_is_exact(tr, kind):
     blob = enc.encode_tracks(tr, kind)
-    assert blob[0] == kind
+    assert enc.blob_kind(blob) == kind
     assert same(enc.decode_tracks(blob), tr)
+    if kind == enc.KIND_TRACKS_RC2:  # the kind byte is dropped exactly when the body allows it
+        assert (blob[0] >= enc.IMPLICIT_MIN) != (blob[0] == kind and (len(blob) == 1 or blob[1] < enc.IMPLICIT_MIN))
+        if blob[0] >= enc.IMPLICIT_MIN:
+            assert same(enc.decode_tracks(bytes([kind]) + blob), tr)  # the explicit form reads the same
 
 
 @settings(max_examples=80, deadline=None)
@@ -74,16 +78,17 @@ def test_corrupt_range_coded_record_is_an_error(tr, kind):
 def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
     tr, _ = choose_tracks(*demo_motion(2), TrackConfig())
     blob = enc.encode_tracks(tr)
-    assert blob[0] == enc.KIND_TRACKS_RC2 == enc.KIND_DEFAULT  # the default
+    assert enc.blob_kind(blob) == enc.KIND_TRACKS_RC2 == enc.KIND_DEFAULT  # the default, its kind implicit
+    assert blob[0] >= enc.IMPLICIT_MIN
     with pytest.raises(InputError, match="corrupt"):
         enc.decode_tracks(blob + b"\x00")
     with pytest.raises(InputError, match="not a track record"):
         enc.decode_tracks(b"\x02" + blob[1:])
-    with pytest.raises(InputError, match="unknown kind 0x06"):
-        enc.blob_kind(b"\x06" + blob[1:])
+    with pytest.raises(InputError, match="unknown kind 0x00"):
+        enc.blob_kind(b"\x00" + blob)
     for other in (enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC):  # other priors / model: an error or another action
         try:
-            assert not same(enc.decode_tracks(bytes([other]) + blob[1:]), tr)
+            assert not same(enc.decode_tracks(bytes([other]) + blob), tr)
         except InputError:
             pass
     with pytest.raises(ValueError):
@@ -113,7 +118,7 @@ GOLDEN_TRACKS = enc.Tracks(66667, 20, 46, tuple(np.array(f) for f in ([0, 4, 9, 
 GOLDEN_01 = "0101142e258c882bf2c9f5af3b294291d662d215ddad"  # written by the schema-1 encoder
 GOLDEN_03 = "03f48bf30da63a7ac3a6f33eb9d00a17725e"  # written at commit 05aa69f
 GOLDEN_04 = "04f48d5043ed98e4ca1816f623848a10d9cca3"
-GOLDEN_05 = "05f48f6cc9cc89292a398f01836b60672f13"
+GOLDEN_05 = "f48f6cc9cc89292a398f01836b60672f13"  # kind 0x05 with its kind byte implicit
 PRIORS_SHA256 = {"PRIORS_V1": "baab5c120c7c387d21edf96f33474a43ff94d30b348093e79a446e4b00af96aa",
                  "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7",
                  "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61"}
@@ -128,6 +133,7 @@ def test_golden_records_still_decode():
         assert rc.hex() == golden
         assert same(enc.decode_tracks(bytes.fromhex(golden)), tr)
         assert len(rc) < len(bytes.fromhex(GOLDEN_01))
+    assert same(enc.decode_tracks(bytes.fromhex("05" + GOLDEN_05)), tr)  # explicit 0x05 reads the same
 
 
 def test_priors_and_context_layout_are_frozen():
@@ -185,7 +191,7 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
     con = sqlite3.connect(p)
     data, groups, match, opened = con.execute("SELECT data, groups, match, opened FROM actions WHERE id=?",
                                               (r1.action_id,)).fetchone()
-    assert data[0] == enc.KIND_DEFAULT
+    assert enc.blob_kind(data) == enc.KIND_DEFAULT
     old = enc.encode_tracks(enc.decode_tracks(data), old_kind)  # the same action as an older row
     con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match, opened), r1.action_id))
     con.commit()

@@ -270,4 +270,40 @@ def migrate_1_to_2(conn, cfg, path: str, snap) -> None:
     conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (INDEX_KEY, index_digest(n, crc)))
 
 
+def opened_ids(conn, row, cfg, codebook, path: str) -> np.ndarray:
+    """Group IDs an action row (``store._ROW`` columns) is the reference of, checked against ``codebook``.
+
+    A healthy row names them through its own series at the referenced points; a row
+    failing its CRC gets those no other action names (the runs are in id order).
+    """
+    aid, data, groups, match, crc, opened = row[0], row[6], row[7], row[8], row[9], row[10]
+    where = f"{path} action {aid}"
+    healthy = (all(isinstance(b, bytes) for b in (data, groups, match, opened))
+               and row_crc(data, groups, match, opened) == crc)
+    if healthy:
+        idx = enc.unpack_references(opened, where)
+        if not len(idx):
+            return idx
+        lab = labels_of(enc.unpack_series(groups, where), enc.unpack_series(match, where), cfg.match)
+        pts = record_points(data, cfg.match, where)
+        if pts is None or len(pts) != len(lab) or idx[-1] >= len(lab):
+            raise InputError("codebook references disagree with the record: corrupt", path=where)
+        ids = lab[idx]
+        if ids.max() >= len(codebook) or not np.array_equal(codebook.snap(pts[idx]), codebook.centroids[ids]):
+            raise InputError(f"centroid index disagrees with action {aid}'s references; run "
+                             f"`keyclone library --db {path} reindex`", path=where)
+        return ids
+    before = after = 0
+    for oid, ob in conn.execute("SELECT id, opened FROM actions WHERE id != ? AND length(opened) > 0",
+                                (int(aid),)).fetchall():
+        n = len(enc.unpack_references(ob, f"{path} action {oid}"))
+        before, after = (before + n, after) if oid < aid else (before, after + n)
+    lit = {int(r[0]) for r in conn.execute("SELECT id FROM literal_groups").fetchall()}
+    free = np.array([g for g in range(len(codebook)) if g not in lit], dtype=np.int64)
+    if before + after > len(free):
+        raise InputError("codebook references are corrupt (more references than groups); run "
+                         f"`keyclone library --db {path} reindex`", path=where)
+    return free[before : len(free) - after]
+
+
 MIGRATIONS = {1: migrate_1_to_2}  # MIGRATIONS[v](conn, cfg, path, snap) upgrades schema v to v+1

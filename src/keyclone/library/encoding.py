@@ -13,7 +13,8 @@ Two representations share one blob layout (first byte = kind):
   (0x03): the same tracks, header and breakpoints range-coded with context models
   (``entropy.py``); 0x03 and 0x04 differ only in the frozen table of initial
   probabilities (``PRIORS_V1``, ``PRIORS_V2``), 0x05 codes each step frame by frame
-  with the other joints' breakpoints as context (``PRIORS_V3``). About 22-30 % fewer
+  with the other joints' breakpoints as context (``PRIORS_V3``) and drops its kind byte
+  when the body's first byte is >= ``IMPLICIT_MIN`` (0x06). About 22-30 % fewer
   bytes than 0x01 on people the priors were not trained on (0x05 another 2 %). Rows of
   every kind stay readable.
 
@@ -41,6 +42,10 @@ KIND_TRACKS_RC1 = 0x03
 KIND_TRACKS_RC = 0x04
 KIND_TRACKS_RC2 = 0x05
 KIND_DEFAULT = KIND_TRACKS_RC2  # what encode_tracks writes unless told
+# a record whose first byte is >= IMPLICIT_MIN is a kind-0x05 body without its kind byte (the writer
+# drops the byte whenever the body starts at or above it: every MSR record); 0x00 is kept for a
+# future "kind follows" escape
+IMPLICIT_MIN = 0x06
 TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)  # record kinds that decode to Tracks
 KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)
 _RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2, KIND_TRACKS_RC2: entropy.PRIORS_V3}
@@ -208,7 +213,10 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
         if v[0] < 0 or v[0] >= (1 << gb):
             raise ValueError(f"joint {j}: first value {v[0]} is off the grid")
     if kind in _RC_PRIORS:
-        return bytes([kind]) + encode_body(tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values, _RC_PRIORS[kind])
+        body = encode_body(tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values, _RC_PRIORS[kind])
+        if kind == KIND_TRACKS_RC2 and body and body[0] >= IMPLICIT_MIN:
+            return body  # the kind is implicit
+        return bytes([kind]) + body
     out = bytearray([KIND_TRACKS])
     if tr.period_us in PERIODS_US:
         out.append(PERIODS_US.index(tr.period_us) + 1)
@@ -225,10 +233,11 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
 
 def decode_tracks(blob: bytes, where: str = "action") -> Tracks:
     """Tracks of a kind 0x01, 0x03, 0x04 or 0x05 record; anything that does not parse exactly raises InputError."""
-    if not blob or blob[0] not in TRACK_KINDS:
+    if not blob or (blob[0] not in TRACK_KINDS and blob[0] < IMPLICIT_MIN):
         raise InputError("action record is not a track record", path=where)
-    if blob[0] in _RC_PRIORS:
-        period_us, last, quantum, frames, values = decode_body(bytes(blob[1:]), where, _RC_PRIORS[blob[0]])
+    if blob[0] >= IMPLICIT_MIN or blob[0] in _RC_PRIORS:
+        body, pri = (bytes(blob), entropy.PRIORS_V3) if blob[0] >= IMPLICIT_MIN else (bytes(blob[1:]), _RC_PRIORS[blob[0]])
+        period_us, last, quantum, frames, values = decode_body(body, where, pri)
         return _checked(Tracks(period_us, last, quantum, tuple(frames), tuple(values)), where)
     if len(blob) < 2:
         raise InputError("action record is truncated (no period byte)", path=where)
@@ -324,6 +333,8 @@ def decode_groups(blob: bytes, where: str = "action") -> tuple[np.ndarray, np.nd
 def blob_kind(blob: bytes, where: str = "action") -> int:
     if not blob:
         raise InputError("action record is empty", path=where)
+    if blob[0] >= IMPLICIT_MIN:
+        return KIND_TRACKS_RC2
     if blob[0] not in KINDS:
         raise InputError(f"action record has unknown kind 0x{blob[0]:02x} (newer keyclone?)", path=where)
     return blob[0]
@@ -333,7 +344,8 @@ def representation_counts(kinds: dict) -> dict:
     """{first byte of a record: rows} -> {"tracks": rows, "groups": rows} (0x01, 0x03, 0x04, 0x05 are all tracks)."""
     out: dict = {}
     for k, v in kinds.items():
-        r = "tracks" if bytes(k)[:1] and bytes(k)[0] in TRACK_KINDS else "groups"
+        b = bytes(k)[:1]
+        r = "tracks" if b and (b[0] in TRACK_KINDS or b[0] >= IMPLICIT_MIN) else "groups"
         out[r] = out.get(r, 0) + v
     return out
 

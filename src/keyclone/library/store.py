@@ -518,47 +518,13 @@ class Library:
             row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
             if row is None:
                 raise InputError(f"no action {action_id}", path=self.path)
-            ids = self._opened_ids(row)
+            ids = derived.opened_ids(self._conn, row, self.config, self.codebook, self.path)
             if len(ids):
                 self._conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
                                        [(int(g), _centroid_blob(self.codebook.centroids[g])) for g in ids])
             self._conn.execute("DELETE FROM actions WHERE id=?", (int(action_id),))
             self._conn.execute("UPDATE meta SET value = CAST(value AS INTEGER) + 1 WHERE key='deletions'")
         self._refresh()
-
-    def _opened_ids(self, row) -> np.ndarray:
-        """Group IDs an action row is the reference of (checked against the centroid index).
-
-        A healthy row names them through its own series at the referenced points; a row
-        failing its CRC gets those no other action names (the runs are in id order).
-        """
-        aid, data, groups, match, crc, opened = row[0], row[6], row[7], row[8], row[9], row[10]
-        where = f"{self.path} action {aid}"
-        healthy = all(isinstance(b, bytes) for b in (data, groups, match, opened)) and _crc(data, groups, match, opened) == crc
-        if healthy:
-            idx = enc.unpack_references(opened, where)
-            if not len(idx):
-                return idx
-            lab = derived.labels_of(enc.unpack_series(groups, where), enc.unpack_series(match, where), self.config.match)
-            pts = derived.record_points(data, self.config.match, where)
-            if pts is None or len(pts) != len(lab) or idx[-1] >= len(lab):
-                raise InputError("codebook references disagree with the record: corrupt", path=where)
-            ids = lab[idx]
-            if ids.max() >= len(self.codebook) or not np.array_equal(self.codebook.snap(pts[idx]), self.codebook.centroids[ids]):
-                raise InputError(f"centroid index disagrees with action {aid}'s references; run "
-                                 f"`keyclone library --db {self.path} reindex`", path=where)
-            return ids
-        before = after = 0
-        for oid, ob in self._conn.execute("SELECT id, opened FROM actions WHERE id != ? AND length(opened) > 0",
-                                          (int(aid),)).fetchall():
-            n = len(enc.unpack_references(ob, f"{self.path} action {oid}"))
-            before, after = (before + n, after) if oid < aid else (before, after + n)
-        lit = {int(r[0]) for r in self._conn.execute("SELECT id FROM literal_groups").fetchall()}
-        free = np.array([g for g in range(len(self.codebook)) if g not in lit], dtype=np.int64)
-        if before + after > len(free):
-            raise InputError("codebook references are corrupt (more references than groups); run "
-                             f"`keyclone library --db {self.path} reindex`", path=where)
-        return free[before : len(free) - after]
 
     def _tx(self):
         lib = self
