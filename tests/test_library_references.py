@@ -324,3 +324,21 @@ def test_newer_schema_and_reindex_of_nothing(tmp_path):
         Library.reindex(p)
     with pytest.raises(InputError, match="no library"):
         Library.reindex(tmp_path / "missing.db")
+
+
+def test_corrupt_literal_group_table_is_an_error(built):
+    p, cents = built
+    lib = Library.open(p)
+    opener = lib._conn.execute("SELECT id FROM actions WHERE length(opened) > 0 ORDER BY id LIMIT 1").fetchone()[0]
+    lib.delete(opener)
+    assert lib.stats()["groups_literal"] > 0
+    lib.close()
+    con = sqlite3.connect(p)
+    con.execute("UPDATE literal_groups SET id = 60000 WHERE id = (SELECT min(id) FROM literal_groups)")
+    con.commit()
+    con.close()
+    with pytest.raises(InputError, match="literal group table is corrupt"):
+        Library.reindex(p)
+    lib = Library.open(p)  # the verified index still answers
+    assert np.array_equal(lib.codebook.centroids, cents)
+    lib.close()

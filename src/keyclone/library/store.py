@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
-import sys
 import time
 import zlib
 from dataclasses import asdict, dataclass, field
@@ -176,10 +175,13 @@ class Library:
             conn.execute("BEGIN IMMEDIATE")
             try:
                 rep = derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
-            except sqlite3.DatabaseError as e:
-                raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=str(path)) from e
-            finally:
-                conn.execute("COMMIT" if sys.exc_info()[0] is None else "ROLLBACK")
+            except BaseException as e:
+                conn.execute("ROLLBACK")  # nothing of a failed rebuild is kept
+                if isinstance(e, sqlite3.DatabaseError):
+                    raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt",
+                                     path=str(path)) from e
+                raise
+            conn.execute("COMMIT")
             return rep
         finally:
             conn.close()
@@ -564,6 +566,12 @@ class Library:
 
     # -- figures -------------------------------------------------------------------------------
     def stats(self) -> dict:
+        try:
+            return self._stats()
+        except sqlite3.DatabaseError as e:
+            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
+
+    def _stats(self) -> dict:
         self._refresh()
         r = self._conn.execute(
             "SELECT count(*), coalesce(sum(frames),0), coalesce(sum(length(data)),0), coalesce(sum(length(groups)),0), "
