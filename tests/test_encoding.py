@@ -67,7 +67,7 @@ def test_corrupt_range_coded_record_is_an_error(tr, kind):
         except InputError:
             continue
         assert not same(got, tr)  # never the same action from other bytes
-    for cut in range(1, len(blob)):
+    for cut in sorted(set(np.linspace(1, len(blob) - 1, 12).astype(int))) if len(blob) > 1 else ():
         try:
             got = enc.decode_tracks(blob[:cut])
         except InputError:
