@@ -275,12 +275,15 @@ def test_track_goal_leads_with_cb_and_stops_at_the_key_pose_without():
         plan = cfg.plan(kp, kt)
         track = _track_reference(plan, cfg)
         goal, speed = np.zeros(6, dtype=np.int64), np.zeros(6)
+        push = cfg.push_counts if cb else 0  # the CB pushes a joint that keeps its way push_counts on
         _track_goal(plan, cfg, track, 0.2, base + 100, goal, speed)
-        np.testing.assert_array_equal(goal, base + 150)  # the trajectory 0.1 s ahead
+        np.testing.assert_array_equal(goal, base + 150 + push)  # the trajectory 0.1 s ahead
         np.testing.assert_allclose(speed, 500.0)  # there on time: 50 counts in 0.1 s
         _track_goal(plan, cfg, track, 0.45, base + 225, goal, speed)
         # with the CB the goal runs on past the key pose at 0.5 s; without, it waits there
-        np.testing.assert_array_equal(goal, base + (275 if cb else 250))
+        np.testing.assert_array_equal(goal, base + (275 + push if cb else 250))
+        _track_goal(plan, cfg, track, 0.95, base + 490, goal, speed)
+        np.testing.assert_array_equal(goal, base + 500)  # the last key pose: never pushed past it
     with pytest.raises(ValueError):
         ReplayConfig(track_lead_s=0.0)
     with pytest.raises(ValueError):
@@ -301,3 +304,58 @@ def test_track_replay_commands_every_step_through_the_safety_layer():
     assert rep.tracking_rms_deg < off.tracking_rms_deg + 1.0
     assert rep.commands >= 0.8 * plan.duration_s / cfg.control_period_s  # a fresh goal nearly every step
     assert abs(rep.duration_s - rep.scheduled_s) < 0.5
+
+
+# -- foresight (speed_feasible) and the keep-moving guard ------------------------------------
+def test_speed_feasible_matches_its_reference_and_is_always_feasible():
+    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax, speed_feasible, speed_feasible_reference
+
+    rng = np.random.default_rng(7)
+    for trial in range(6):
+        dur = float(rng.uniform(1.0, 6.0))
+        kt = np.sort(np.concatenate([[0.0, dur], rng.uniform(0, dur, int(rng.integers(3, 25)))]))
+        kc = np.clip(2048 + np.cumsum(rng.normal(0, 250, (len(kt), 6)), axis=0), MIN_COUNTS, MAX_COUNTS)
+        t = np.arange(0.0, dur, 0.02)
+        fast = speed_feasible(t, kt, kc, vmax)
+        ref = speed_feasible_reference(t, kt, kc, vmax)
+        lim = vmax * np.diff(t)[:, None] + 1e-6
+        assert np.all(np.abs(np.diff(fast, axis=0)) <= lim), trial
+        assert np.all(np.abs(np.diff(ref, axis=0)) <= lim), trial
+        np.testing.assert_allclose(fast, ref, atol=0.05)  # the same least-squares answer
+    # a motion the servo can follow is returned unchanged
+    kt = np.array([0.0, 1.0, 2.0])
+    kc = np.array([[2000] * 6, [2300] * 6, [2100] * 6], dtype=float)
+    t = np.arange(0.0, 2.0, 0.02)
+    np.testing.assert_allclose(speed_feasible(t, kt, kc, vmax), interpolate_counts(kt, kc, t))
+
+
+def test_speed_feasible_handles_a_long_action_without_a_dense_problem():
+    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax, speed_feasible
+
+    rng = np.random.default_rng(3)
+    kt = np.arange(0.0, 300.0, 0.1)  # five minutes: the dense reference would need 15,000^2 floats
+    kc = np.clip(2048 + np.cumsum(rng.normal(0, 150, (len(kt), 6)), axis=0), MIN_COUNTS, MAX_COUNTS)
+    t = np.arange(0.0, 300.0, 0.02)
+    y = speed_feasible(t, kt, kc, vmax)
+    assert y.shape == (len(t), 6) and np.all(np.isfinite(y))
+    assert np.all(np.abs(np.diff(y, axis=0)) <= vmax * 0.02 + 1e-6)
+    # it stays close where the motion was feasible: most samples are the reference itself
+    assert np.mean(np.all(np.abs(y - interpolate_counts(kt, kc, t)) < 1e-6, axis=1)) > 0.3
+
+
+def test_default_replay_never_stands_still_where_foresight_turns_early():
+    """A too-fast jump followed by a slow creep the same way: the foresighted goal starts the
+    jump early and arrives early, so it would wait while the recording still creeps on; the
+    keep-moving guard keeps the arm going, and the default (track) has no standstill."""
+    base = 1900
+    kt = np.array([0.0, 0.5, 0.6, 1.4, 2.0])
+    col = np.array([base, base, base + 180, base + 300, base + 300])  # 180 counts in 0.1 s: too fast
+    kp = np.tile(col[:, None], (1, 6))
+    kp[:, 1:] = 2048
+    cfg = ReplayConfig()
+    plan = cfg.plan(kp, kt)
+    b = PointServo()
+    b.connect()
+    rep = run_replay(b, SafetyLayer(b), plan, cfg)
+    assert rep.advance == "track"
+    assert rep.standstills == 0

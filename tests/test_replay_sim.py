@@ -63,3 +63,37 @@ def test_bench_on_msr_recordings(msr_dir, tmp_path, capsys):
     # raw: the reference is the raw IK output, so both figures are the same measurement
     assert all(abs(r["tracking_rms_vs_raw_deg"] - r["tracking_rms_deg"]) < 1e-3 for r in raw_rows)
     assert "decomposition" in capsys.readouterr().out
+
+
+# Key poses (counts, seconds) the library stored for two real MSR recordings (a02 = "horizontal arm
+# wave", subject 5, executions 1 and 3; raw IK): with foresight the goal arrives
+# at a turn early and, without the keep-moving guard, the arm stood still one period there.
+_FORESIGHT_CASES = {'a02_s05_e01': ([0.0, 1.4667, 1.6667, 1.8, 2.0667, 2.2, 2.4, 2.6, 2.7333, 2.8, 3.0],
+                 [[2346, 1978, 2070, 1702, 2116, 2048], [2324, 1978, 2070, 1662, 2116, 2048],
+                  [2320, 1978, 2070, 1656, 2116, 1822], [2318, 1978, 2070, 1503, 2116, 1656],
+                  [2314, 1978, 2070, 1196, 2116, 1656], [2312, 1978, 2070, 1564, 2116, 1656],
+                  [2309, 1978, 2070, 1495, 2116, 1656], [2306, 1978, 2070, 1426, 2116, 1904],
+                  [2304, 1978, 2070, 1702, 2116, 2048], [2303, 1978, 2070, 1840, 2116, 2048],
+                  [2300, 1978, 2070, 1794, 2116, 2048]]),
+ 'a02_s05_e03': ([0.0, 0.2667, 0.4, 0.6, 0.7333, 0.8, 1.0, 1.0667, 1.2, 1.3333, 1.4, 1.8667],
+                 [[2300, 1978, 2070, 1748, 2116, 2048], [2300, 1978, 2070, 1748, 2116, 2048],
+                  [2300, 1978, 2070, 1633, 2116, 1904], [2300, 1978, 2070, 1460, 2006, 1656],
+                  [2300, 1978, 2070, 1346, 1932, 1656], [2300, 1978, 2070, 1288, 2001, 1656],
+                  [2300, 1978, 2070, 1288, 2208, 1656], [2300, 1978, 2070, 1288, 2190, 1656],
+                  [2300, 1978, 2070, 1288, 2153, 1863], [2300, 1978, 2070, 1625, 2116, 2048],
+                  [2300, 1978, 2070, 1794, 2116, 2048], [2300, 1978, 2070, 1702, 2116, 2048]])}
+
+
+@pytest.mark.parametrize("name", sorted(_FORESIGHT_CASES))
+def test_default_replay_keeps_moving_where_foresight_arrives_early(name):
+    import numpy as np
+
+    kt, kp = (np.asarray(x) for x in _FORESIGHT_CASES[name])
+    cfg = ReplayConfig()
+    b = SimBackend()
+    b.connect()
+    rep = run_replay(b, SafetyLayer(b), cfg.plan(kp, kt), cfg)
+    b.disconnect()
+    assert rep.advance == "track"
+    assert rep.standstills == 0  # 1 each without the guard (measured when it was added)
+    assert rep.tracking_rms_deg < 1.5

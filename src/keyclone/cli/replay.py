@@ -11,6 +11,7 @@ the key poses interpolated linearly in time -- the report says which.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import signal
@@ -30,8 +31,9 @@ def _add_track_args(p) -> None:
                    help="--advance track: how far ahead of now the goal is taken (servo lag)")
     p.add_argument("--track-speed", choices=("arrive", "max"), default=None,
                    help="--advance track: moving speed that reaches the goal on time, or the no-load speed")
-    p.add_argument("--track-anticipate", action="store_true",
-                   help="--advance track: follow the 55 rpm-feasible version of the motion (starts fast moves early)")
+    p.add_argument("--track-anticipate", action=argparse.BooleanOptionalAction, default=None,
+                   help="--advance track: follow the 55 rpm-feasible version of the motion, starting too-fast "
+                        "moves early (default: on)")
 
 
 def _config_extra(args) -> dict:
@@ -41,8 +43,8 @@ def _config_extra(args) -> dict:
         extra["track_lead_s"] = args.track_lead_ms / 1000.0
     if getattr(args, "track_speed", None) is not None:
         extra["track_speed"] = args.track_speed
-    if getattr(args, "track_anticipate", False):
-        extra["track_anticipate"] = True
+    if getattr(args, "track_anticipate", None) is not None:
+        extra["track_anticipate"] = bool(args.track_anticipate)
     return extra
 
 
@@ -65,7 +67,8 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
     p.add_argument("--advance", choices=ADVANCES, default="auto",
                    help="joint: each joint goes on once it took its key pose; taken: the whole pose first; "
                         "timed: on the clock; track: time-aligned goals (the trajectory --track-lead-ms ahead, "
-                        "every step); auto (default): joint with the continuous bit, taken without")
+                        "every step, foresighted by default); auto (default): track with the continuous bit, "
+                        "taken without (the paper's robot without it)")
     _add_track_args(p)
     p.add_argument("--control-period-ms", type=float, default=20.0)
     p.add_argument("--json", action="store_true", help="print the report as JSON")

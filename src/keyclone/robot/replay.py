@@ -30,9 +30,13 @@ joint arrived (the paper's robot without the CB). ``"timed"``: on the clock, ope
 ``track_lead_s`` ahead of now (leading the servo by its lag), optionally its 55 rpm-feasible
 version (:func:`speed_feasible`, ``track_anticipate``); with the CB the goal runs on through
 key poses, without it it waits at each key pose until its time.
-``"auto"`` (default): joint with the CB, taken without. Each segment's speed is the time
-left to its scheduled end into the distance left (``lock_schedule``), so the replay keeps
-the recording's clock.
+``"auto"`` (default): track with the CB (foresighted, its goal pushed ``push_counts`` on in
+the direction of motion while the joint keeps going that way, and a keep-moving guard: while
+the recording moves, the joint it moves most never crawls), taken without (the paper's robot
+without the CB). ``"joint"`` is the paper's continuous bit to the letter, key pose by key pose
+(docs/benchmarks/replay.md compares them). In the key-pose modes each segment's speed is the
+time left to its scheduled end into the distance left (``lock_schedule``), so the replay
+keeps the recording's clock.
 
 This module never sends a goal around the safety layer and never reads files: the CLI
 (``keyclone.cli.replay``) loads actions and recordings.
@@ -67,7 +71,8 @@ class ReplayConfig:
     push_policy: str = "same_direction"  # push only joints that keep their direction ("always": every moving joint)
     control_period_s: float = 0.02  # one control step (read, decide, command)
     advance: str = "auto"  # "taken": next key pose once every joint took this one; "joint": each joint
-    #                         on its own; "timed": on the clock; "auto": joint with CB, taken without
+    #                         on its own; "timed": on the clock; "track": time-aligned goals;
+    #                         "auto": track with CB, taken without
     arrive_tol_counts: int = 3  # a joint within this of its key pose has taken it
     still_counts: int = 1  # a joint that moved at most this in one control period stands still
     moving_counts: int = 3  # the recorded motion moves when some joint moves more than this in one period
@@ -81,7 +86,7 @@ class ReplayConfig:
     start_timeout_s: float = 5.0  # longest wait for the first key pose before the clock starts
     track_lead_s: float = 0.065  # advance="track": goal = the key-pose trajectory this far ahead (servo lag; s01-s03)
     track_speed: str = "arrive"  # track: "arrive" = reach the goal at its time, "max" = no-load speed
-    track_anticipate: bool = False  # track: follow a 55 rpm-feasible version of the trajectory (uses foresight)
+    track_anticipate: bool = True  # track: follow a 55 rpm-feasible version of the trajectory (uses foresight)
 
     def plan(self, kp_counts, kp_t_s) -> "ReplayPlan":
         """``plan_replay`` with this config's continuous bit, speed factor and push settings."""
@@ -292,32 +297,78 @@ def rate_limited(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float) -> np.
     return out
 
 
-def speed_feasible(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float) -> np.ndarray:
+def _feasible_window(ref: np.ndarray, lim: np.ndarray) -> np.ndarray:
+    """Bounded least squares on the per-step increments of one joint's samples ``ref`` (n,):
+    ``y = y0 + cumsum(d)``, ``|d_k| <= lim_k`` (``scipy.optimize.lsq_linear``, dense: short windows)."""
+    from scipy.optimize import lsq_linear
+
+    n = len(ref)
+    a = np.hstack([np.ones((n, 1)), np.tril(np.ones((n, n - 1)), -1)])
+    lo = np.concatenate([[-np.inf], -lim])
+    hi = np.concatenate([[np.inf], lim])
+    sol = lsq_linear(a, ref, bounds=(lo, hi), method="bvls")
+    return a @ sol.x
+
+
+def speed_feasible_reference(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float) -> np.ndarray:
+    """Plain reference for :func:`speed_feasible`: one bounded least-squares problem over the
+    whole trajectory per joint (dense, O(n^2) memory: only for short motions and tests)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    ref = interpolate_counts(ref_t_s, ref_counts, t)
+    if len(t) < 2:
+        return ref.copy()
+    lim = max_speed_counts_per_s * np.diff(t)
+    out = ref.copy()
+    for j in range(ref.shape[1]):
+        if np.any(np.abs(np.diff(ref[:, j])) > lim + 1e-9):
+            out[:, j] = _feasible_window(ref[:, j], lim)
+    return out
+
+
+def speed_feasible(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float,
+                   margin_s: float = 1.5, max_window: int = 400) -> np.ndarray:
     """The trajectory closest (least squares, at the instants ``t_s``) to the reference that
     never moves faster than ``max_speed_counts_per_s``: what a servo that knows the motion in
     advance (a replay does) can follow -- it starts a too-fast move early instead of only
-    lagging behind it (compare :func:`rate_limited`, causal). Bounded least squares on the
-    per-step increments (``scipy.optimize.lsq_linear``), one joint at a time."""
-    from scipy.optimize import lsq_linear
+    lagging behind it (compare :func:`rate_limited`, causal).
 
+    The least-squares answer differs from the reference only around its too-fast parts, so it
+    is solved per window (each too-fast stretch plus ``margin_s`` and the time its excess needs
+    at full speed, either side; at most ``max_window`` steps) and equals the reference
+    elsewhere; a last pass clips any step still too fast at a window's edge, so the result is
+    always feasible. Long actions cost what their too-fast parts cost, not O(n^2).
+    :func:`speed_feasible_reference` solves the whole trajectory at once (tests compare them)."""
     t = np.asarray(t_s, dtype=np.float64)
     ref = interpolate_counts(ref_t_s, ref_counts, t)
     n = len(t)
     if n < 2:
         return ref.copy()
     lim = max_speed_counts_per_s * np.diff(t)
-    # y = y0 + cumsum(d): columns are [1 | lower-triangular ones]; |d_k| <= lim_k
-    a = np.hstack([np.ones((n, 1)), np.tril(np.ones((n, n - 1)), -1)])
-    lo = np.concatenate([[-np.inf], -lim])
-    hi = np.concatenate([[np.inf], lim])
-    out = np.empty_like(ref)
+    dt = float(np.median(np.diff(t))) or 1e-3
+    out = ref.copy()
     for j in range(ref.shape[1]):
-        d0 = np.clip(np.diff(ref[:, j]), -lim, lim)
-        if np.allclose(d0, np.diff(ref[:, j])):
-            out[:, j] = ref[:, j]
+        inc = np.diff(ref[:, j])
+        bad = np.flatnonzero(np.abs(inc) > lim + 1e-9)
+        if not len(bad):
             continue
-        sol = lsq_linear(a, ref[:, j], bounds=(lo, hi), method="bvls")
-        out[:, j] = a @ sol.x
+        # windows: each too-fast step widened by the margin plus the steps its excess needs
+        need = int(margin_s / dt) + (np.abs(inc[bad]) / np.maximum(lim[bad], 1e-9)).astype(np.int64)
+        lo_w = np.maximum(bad - need, 0)
+        hi_w = np.minimum(bad + 1 + need, n - 1)
+        spans: list[list[int]] = []
+        for a_, b_ in sorted(zip(lo_w.tolist(), hi_w.tolist())):
+            if spans and a_ <= spans[-1][1]:
+                spans[-1][1] = max(spans[-1][1], b_)
+            else:
+                spans.append([a_, b_])
+        for a_, b_ in spans:
+            for s0 in range(a_, b_, max_window // 2) if b_ - a_ + 1 > max_window else [a_]:
+                s1 = min(b_, s0 + max_window - 1) if b_ - a_ + 1 > max_window else b_
+                out[s0 : s1 + 1, j] = _feasible_window(out[s0 : s1 + 1, j], lim[s0:s1])
+        # feasibility at the seams: clip forward, then backward (a no-op where already feasible)
+        y = out[:, j]
+        for k in range(1, n):
+            y[k] = y[k - 1] + np.clip(y[k] - y[k - 1], -lim[k - 1], lim[k - 1])
     return out
 
 
@@ -407,7 +458,8 @@ def _track_reference(plan: ReplayPlan, cfg: ReplayConfig) -> tuple[np.ndarray, n
     return tg, interpolate_counts(plan.keyposes_t_s, kp, tg)
 
 
-def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_now, speed_now) -> None:
+def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_now, speed_now,
+                prev=None) -> None:
     """advance="track": time-aligned goals. Each control step commands the trajectory
     ``track_lead_s`` ahead of now (leading the servo by its lag), at the speed that gets
     there on time (``track_speed="arrive"``) or flat out ("max"). With the continuous bit
@@ -422,11 +474,36 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
         if not plan.continuous:
             ahead = np.minimum(ahead, float(plan.keyposes_t_s[s_ + 1]))
     g = np.array([np.interp(ahead[j], tg, traj[:, j]) for j in range(N_JOINTS)])
-    goal_now[:] = np.clip(np.rint(g), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
+    goal = g.copy()
+    g2 = np.array([np.interp(ahead[j] + cfg.control_period_s, tg, traj[:, j]) for j in range(N_JOINTS)])
+    if plan.continuous and cfg.push_counts > 0:
+        # the continuous bit: a joint still moving the same way one period later has its goal pushed
+        # push_counts further, so the servo keeps its speed instead of slowing into the goal
+        d = np.where(np.abs(g2 - g) > 0.5, np.sign(g2 - g), 0.0) * (np.sign(g - pos) == np.sign(g2 - g))
+        goal = g + d * cfg.push_counts
     if cfg.track_speed == "max":
-        speed_now[:] = MX28_NO_LOAD_COUNTS_PER_S
+        speed = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
     else:
-        speed_now[:] = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
+        speed = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
+    if plan.continuous and prev is not None and plan.n_segments:
+        # keep-moving guard (the continuous bit's promise): while the recorded motion moves, the joint
+        # it moves most never crawls slower than crawl_c counts a period -- its goal pushed on its
+        # way (towards the foresighted goal, or the recording's way where that goal is reached), so
+        # the arm never stands still while the recording moves (a foresighted goal turns or settles
+        # early, and a servo sampled once a period at a slow crawl can look stopped).
+        dt = cfg.control_period_s
+        kp, kt = plan.keyposes_counts, plan.keyposes_t_s
+        r = np.array([np.interp(t + dt, kt, kp[:, j]) - np.interp(t, kt, kp[:, j]) for j in range(N_JOINTS)])
+        crawl_c = cfg.still_counts + 2
+        if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
+            j = int(np.argmax(np.abs(r)))
+            off = g[j] - pos[j]
+            way = np.sign(off) if abs(off) >= 1.0 else np.sign(r[j])
+            if speed[j] * dt < crawl_c or np.sign(goal[j] - pos[j]) != way:
+                goal[j] = pos[j] + way * max(cfg.push_counts, abs(off))
+                speed[j] = min(max(speed[j], crawl_c / dt), MX28_NO_LOAD_COUNTS_PER_S)
+    goal_now[:] = np.clip(np.rint(goal), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
+    speed_now[:] = speed
 
 
 def run_replay(
@@ -455,8 +532,8 @@ def run_replay(
     if cfg.continuous != plan.continuous or not np.isclose(cfg.speed_factor, plan.speed_factor):
         raise ValueError("config and plan disagree on the continuous bit or the speed factor; "
                          "make the plan with config.plan(...)")
-    if cfg.advance == "auto":  # the paper: with CB each motor is checked by itself; without, pose by pose
-        cfg = dataclasses.replace(cfg, advance="joint" if plan.continuous else "taken")
+    if cfg.advance == "auto":  # with CB time-aligned foresighted goals; without, the paper's pose by pose
+        cfg = dataclasses.replace(cfg, advance="track" if plan.continuous else "taken")
     dt = cfg.control_period_s
     if reference_counts is not None:
         rc = np.asarray(reference_counts, dtype=np.float64)
@@ -474,6 +551,23 @@ def run_replay(
     commands0 = safety.stats.commands
     clock = _Clock(backend, dt)
     K = plan.n_segments
+    track = _track_reference(plan, cfg) if cfg.advance == "track" else None
+    if track is not None and K > 0:
+        # time-aligned goals lead the servo by its lag; from rest it also needs a period or two to
+        # get going, so the first goal goes out before the clock starts: the clock starts once the
+        # arm moves (at most 3 periods early; only if the recording moves at once)
+        p0 = np.asarray(backend.read_positions(), dtype=np.int64)
+        for _ in range(3):
+            pre_goal, pre_speed = plan.keyposes_counts[0].copy(), np.full(N_JOINTS, np.nan)
+            _track_goal(plan, cfg, track, 0.0, p0, pre_goal, pre_speed, prev=p0)
+            if np.array_equal(pre_goal, plan.keyposes_counts[0]):
+                break
+            safety.command(pre_goal, pre_speed, source="replay")
+            clock.tick()
+            p1 = np.asarray(backend.read_positions(), dtype=np.int64)
+            if np.any(np.abs(p1 - p0) > cfg.still_counts + 1):
+                break
+            p0 = p1
     seg = np.zeros(N_JOINTS, dtype=np.int64)  # each joint's current segment (all equal unless advance="joint")
     late = 0
     last_sent: tuple | None = None
@@ -488,7 +582,6 @@ def run_replay(
     speed_now = np.full(N_JOINTS, np.nan)
     goal_now = final.copy()
     fresh = np.ones(N_JOINTS, dtype=bool)  # joints whose segment just changed: recompute speed
-    track = _track_reference(plan, cfg) if cfg.advance == "track" else None
     for k in range(max_steps):
         t = k * dt
         pos = np.asarray(backend.read_positions(), dtype=np.int64)
@@ -558,7 +651,7 @@ def run_replay(
                 done_t = t
         # -- command -------------------------------------------------------------------------
         if cfg.advance == "track":
-            _track_goal(plan, cfg, track, t, pos, goal_now, speed_now)
+            _track_goal(plan, cfg, track, t, pos, goal_now, speed_now, prev=prev)
             fresh[:] = False
         for j in np.flatnonzero(fresh):
             s_j = int(seg[j])
