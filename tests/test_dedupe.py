@@ -33,7 +33,7 @@ def _items():
 
 
 ONE_STAGE = MatchConfig(verify_tolerance_deg=0.0)
-TWO_STAGE = MatchConfig(threshold=0.4, verify_tolerance_deg=25.0, verify_window=0.2)
+TWO_STAGE = MatchConfig(threshold=0.4, verify_tolerance_deg=25.0, verify_window=0.2, verify_other_arm_deg=0.0)
 PER_ARM = MatchConfig(threshold=0.4, verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_window=0.2)
 
 
@@ -150,7 +150,7 @@ def test_per_arm_stage_two_holds_the_moving_arm_and_loosens_the_other():
     tol = verify_tolerances_deg(a, b, PER_ARM_MATCH)
     assert list(tol[ARM_JOINTS[1]]) == [18.0] * 3 and list(tol[ARM_JOINTS[0]]) == [30.0] * 3
     assert verify_similarity(a, b, PER_ARM_MATCH) == 1.0
-    every_joint = MatchConfig(verify_tolerance_deg=18.0)
+    every_joint = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=0.0)
     assert verify_similarity(a, b, every_joint) == 0.0
     # mirrored (a left-handed person): the left arm is now held tight
     am, bm = a[:, [3, 4, 5, 0, 1, 2]], b[:, [3, 4, 5, 0, 1, 2]]
@@ -175,7 +175,7 @@ def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
         assert verify_similarity(a, b, cfg) == want / max(len(a), len(b))
     still = np.full((5, 6), 2048)
     assert list(verify_tolerances_deg(still, still, PER_ARM_MATCH)) == [18.0] * 6
-    off = MatchConfig(verify_tolerance_deg=18.0)
+    off = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=0.0)
     assert list(verify_tolerances_deg(_arm_motion(), _arm_motion(seed=3), off)) == [18.0] * 6
 
 
@@ -190,3 +190,17 @@ def test_two_stage_timing_runs_the_library_decision():
     r = ev.two_stage_timing(actions=3000, queries=4)
     assert r["actions"] == 3000 and r["config"]["verify_candidates"] == 5
     assert r["decision_ms_median"] > 0 and r["candidates_max"] >= r["candidates_median"] >= 0
+
+
+def test_per_arm_is_the_default_and_old_libraries_keep_their_decision():
+    import json
+
+    from keyclone.library.dedupe import ALL_JOINTS_MATCH
+    from keyclone.library.store import LibraryConfig
+
+    assert MatchConfig() == PER_ARM_MATCH and MatchConfig().verify_other_arm_deg > 0
+    # a library written before the per-arm stage 2 stored no verify_other_arm_deg: every joint alike
+    d = json.loads(LibraryConfig(match=ALL_JOINTS_MATCH).to_json())
+    del d["match"]["verify_other_arm_deg"]
+    old = LibraryConfig.from_json(json.dumps(d))
+    assert old.match == ALL_JOINTS_MATCH and old.match.verify_other_arm_deg == 0.0

@@ -16,7 +16,7 @@ similarity reaches ``threshold`` (ties to the lowest ids); stage 2 decodes those
 compares motion with motion: LCSS of the resampled poses (every joint within ``verify_tolerance_deg``, the two samples
 within ``verify_window`` of each other in relative time), divided by the longer length.
 The best candidate reaching ``verify_threshold`` is the duplicate. With
-``verify_other_arm_deg > 0`` (an option, not the default) stage 2 is per arm: the arm
+``verify_other_arm_deg > 0`` (the default: 18 / 30 deg) stage 2 is per arm: the arm
 that moves more over the two motions (summed joint ranges) is held to
 ``verify_tolerance_deg``, the other arm only to ``verify_other_arm_deg`` -- an arm that
 barely moves is where the skeleton's IK is least stable (a hanging arm's shoulder roll
@@ -51,13 +51,14 @@ class MatchConfig:
     match_tolerance_deg: float = 25.0  # group IDs match when centroids are this close (0 = equal IDs only)
     threshold: float = 0.5  # equation-3 similarity: a duplicate at or above it (one stage), a candidate (two stages)
     normaliser: str = "longer"  # equation 3's n: "longer", "shorter" or "new" (the new action's length)
-    verify_tolerance_deg: float = 25.0  # > 0: stage 2 checks candidates by LCSS of the motion, joints this close (deg)
+    verify_tolerance_deg: float = 18.0  # > 0: stage 2 checks candidates by LCSS of the motion, joints this close (deg)
     verify_window: float = 0.2  # stage 2: matched samples at most this fraction of the duration apart in phase
-    verify_threshold: float = 0.72  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
-    # (0.72: best F1 at precision >= 0.90 on s01-s03; `keyclone bench dedupe --what dedupe`)
+    verify_threshold: float = 0.64  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
+    # (0.64: best F1 at precision >= 0.90 on s01-s03 for the per-arm default; `keyclone bench dedupe --what dedupe`)
     verify_candidates: int = 5  # stage 2 checks stage 1's best this many candidates (each is decoded: ~1 ms)
-    verify_other_arm_deg: float = 0.0  # > 0: stage 2 holds only the arm moving more to verify_tolerance_deg,
-    # the other arm to this (deg); 0 = every joint to verify_tolerance_deg (docs/benchmarks/library.md section 3)
+    verify_other_arm_deg: float = 30.0  # > 0: stage 2 holds only the arm moving more to verify_tolerance_deg,
+    # the other arm to this (deg); 0 = every joint to verify_tolerance_deg (docs/benchmarks/library.md section 3;
+    # 18 / 30 chosen on s01-s03 alone, by leave-one-subject-out within them)
 
     def __post_init__(self):
         if self.series not in SERIES:
@@ -95,9 +96,10 @@ PAPER_MATCH = MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=
 # the one-stage time-aware fuzzy LCS (the default before the two-stage decision; tuned on s01-s03)
 ONE_STAGE_MATCH = MatchConfig(threshold=0.72, verify_tolerance_deg=0.0)
 # two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
-# s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- an option, measured
-# beside the default in docs/benchmarks/library.md section 3
+# s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
 PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
+# two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
+ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
 
 
 def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: float) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
-from .dedupe import ONE_STAGE_MATCH, PER_ARM_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -86,10 +86,11 @@ class Method:
     centroid_step: int = 1  # centroid grid in counts, as the library stores it (16 = one byte a joint)
 
 
-KEYCLONE = Method("keyclone (two stages: fuzzy LCS prefilter, LCSS on the decoded motion)", MatchConfig())
+KEYCLONE = Method("keyclone, default (two stages: fuzzy LCS prefilter, LCSS on the decoded motion per arm: "
+                  "the arm moving more within 18 deg, the other within 30 deg)", MatchConfig())
 ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
-PER_ARM = Method("keyclone two stages, stage 2 per arm (arm moving more within 18 deg, the other within 30 deg)",
-                 PER_ARM_MATCH)
+ALL_JOINTS = Method("keyclone two stages, every joint within 25 deg in stage 2 (the previous default)", ALL_JOINTS_MATCH)
+PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scripts)
 PAPER = Method("paper (LCS on key-pose group IDs)",
                MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
@@ -312,7 +313,7 @@ def run_figures(data_dir=None, what="all", log=print) -> dict:
     out: dict = dict(recordings=len(items))
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [dedupe_figures(items, m, cache, log) for m in (KEYCLONE, PER_ARM, ONE_STAGE, PAPER)]
+        out["dedupe"] = [dedupe_figures(items, m, cache, log) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER)]
     if what in ("all", "storage"):
         log("storage:")
         out["storage"] = storage_figures(items, log=log)

@@ -62,6 +62,7 @@ class LibraryConfig:
     def from_json(cls, text: str) -> "LibraryConfig":
         d = json.loads(text)
         d["match"].setdefault("verify_tolerance_deg", 0.0)  # written before the two-stage decision: one stage
+        d["match"].setdefault("verify_other_arm_deg", 0.0)  # written before the per-arm stage 2: every joint alike
         return cls(representation=d["representation"], codebook=CodebookConfig(**d["codebook"]),
                    tracks=TrackConfig(**d["tracks"]), match=MatchConfig(**d["match"]),
                    keypose_quantum=int(d.get("keypose_quantum", 1)), keypose_algorithm=d.get("keypose_algorithm", ""))

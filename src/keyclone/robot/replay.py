@@ -84,7 +84,7 @@ class ReplayConfig:
     lock_schedule: bool = True  # a late/early segment sets its speed from the time left to its scheduled end
     start_speed_counts_per_s: float = 600.0  # speed of the unrecorded move to the first key pose
     start_timeout_s: float = 5.0  # longest wait for the first key pose before the clock starts
-    track_lead_s: float = 0.065  # advance="track": goal = the key-pose trajectory this far ahead (servo lag; s01-s03)
+    track_lead_s: float = 0.05  # advance="track": goal = the key-pose trajectory this far ahead (servo lag; s01-s03)
     track_speed: str = "arrive"  # track: "arrive" = reach the goal at its time, "max" = no-load speed
     track_anticipate: bool = True  # track: follow a 55 rpm-feasible version of the trajectory (uses foresight)
 
@@ -488,7 +488,7 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
     if plan.continuous and prev is not None and plan.n_segments:
         # keep-moving guard (the continuous bit's promise): while the recorded motion moves, the joint
         # it moves most never crawls slower than crawl_c counts a period -- its goal pushed on its
-        # way (towards the foresighted goal, or the recording's way where that goal is reached), so
+        # way (the foresighted trajectory's way, or the recording's where that trajectory holds), so
         # the arm never stands still while the recording moves (a foresighted goal turns or settles
         # early, and a servo sampled once a period at a slow crawl can look stopped).
         dt = cfg.control_period_s
@@ -497,10 +497,10 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
         crawl_c = cfg.still_counts + 2
         if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
             j = int(np.argmax(np.abs(r)))
-            off = g[j] - pos[j]
-            way = np.sign(off) if abs(off) >= 1.0 else np.sign(r[j])
-            if speed[j] * dt < crawl_c or np.sign(goal[j] - pos[j]) != way:
-                goal[j] = pos[j] + way * max(cfg.push_counts, abs(off))
+            step = g2[j] - g[j]  # the foresighted trajectory's own way (it may turn before the recording)
+            way = np.sign(step) if abs(step) >= 0.5 else np.sign(r[j])
+            if speed[j] * dt < crawl_c:  # only a joint commanded to crawl (near its tracked goal)
+                goal[j] = pos[j] + way * max(cfg.push_counts, abs(g[j] - pos[j]))
                 speed[j] = min(max(speed[j], crawl_c / dt), MX28_NO_LOAD_COUNTS_PER_S)
     goal_now[:] = np.clip(np.rint(goal), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
     speed_now[:] = speed
