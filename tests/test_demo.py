@@ -93,6 +93,7 @@ def test_replay_with_and_without_the_continuous_bit(demo):
     assert c["commands"] > 0 and nc["commands"] > 0
     assert c["duration_s"] > 0 and nc["duration_s"] > 0
     assert c["standstills"] <= nc["standstills"]  # the continuous bit never adds halts
+    assert c["standstills"] == 0 and nc["standstills"] > 0  # Figure 7 against Figure 4
 
 
 def test_outputs_written(demo):

@@ -347,7 +347,8 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
         # early, and a servo sampled once a period at a slow crawl can look stopped).
         dt = cfg.control_period_s
         kp, kt = plan.keyposes_counts, plan.keyposes_t_s
-        r = np.array([np.interp(t + dt, kt, kp[:, j]) - np.interp(t, kt, kp[:, j]) for j in range(N_JOINTS)])
+        t0 = max(t, 0.0)  # before the clock starts (the run-up): the recording's first period
+        r = np.array([np.interp(t0 + dt, kt, kp[:, j]) - np.interp(t0, kt, kp[:, j]) for j in range(N_JOINTS)])
         crawl_c = cfg.still_counts + 2
         if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
             j = int(np.argmax(np.abs(r)))
@@ -408,20 +409,15 @@ def run_replay(
     track = _track_reference(plan, cfg) if cfg.advance == "track" else None
     if track is not None and K > 0:
         # time-aligned goals lead the servo by its lag; from rest it also needs a period or two to
-        # get going, so the first goal goes out before the clock starts: the clock starts once the
-        # arm moves (at most 3 periods early; only if the recording moves at once)
+        # get going, so the track starts two control periods before the clock (goals for t = -2, -1
+        # periods, the recording held at its first pose before 0): at t = 0 the arm is under way
         p0 = np.asarray(backend.read_positions(), dtype=np.int64)
-        for _ in range(3):
+        for k in (2, 1):
             pre_goal, pre_speed = plan.keyposes_counts[0].copy(), np.full(N_JOINTS, np.nan)
-            _track_goal(plan, cfg, track, 0.0, p0, pre_goal, pre_speed, prev=p0)
-            if np.array_equal(pre_goal, plan.keyposes_counts[0]):
-                break
+            _track_goal(plan, cfg, track, -k * dt, p0, pre_goal, pre_speed, prev=p0)
             safety.command(pre_goal, pre_speed, source="replay")
             clock.tick()
-            p1 = np.asarray(backend.read_positions(), dtype=np.int64)
-            if np.any(np.abs(p1 - p0) > cfg.still_counts + 1):
-                break
-            p0 = p1
+            p0 = np.asarray(backend.read_positions(), dtype=np.int64)
     seg = np.zeros(N_JOINTS, dtype=np.int64)  # each joint's current segment (all equal unless advance="joint")
     late = 0
     last_sent: tuple | None = None
