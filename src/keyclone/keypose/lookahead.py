@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from ..kinematics.joints import DEG_PER_COUNT
+from .optimal import segment_cost_nb
 
 
 @dataclass(frozen=True)
@@ -66,18 +67,6 @@ class LookaheadConfig:
 
 # ---------------------------------------------------------------- numba kernel
 @njit(cache=True)
-def _cost_nb(c, t, a, b):
-    m = c.shape[1]
-    s = 0.0
-    inv = 1.0 / (t[b] - t[a])
-    for i in range(a + 1, b):
-        w = (t[i] - t[a]) * inv
-        for j in range(m):
-            s += abs(c[a, j] + w * (c[b, j] - c[a, j]) - c[i, j])
-    return s
-
-
-@njit(cache=True)
 def _relax_nb(c, t, F, B, alive, last, q, lam, W):
     best = np.inf
     arg = -1
@@ -85,7 +74,7 @@ def _relax_nb(c, t, F, B, alive, last, q, lam, W):
     for a in range(lo, q):
         if not alive[a] or F[a] == np.inf:
             continue
-        v = F[a] + _cost_nb(c, t, a, q) + lam
+        v = F[a] + segment_cost_nb(c, t, a, q) + lam
         if v < best:
             best = v
             arg = a

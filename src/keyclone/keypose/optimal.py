@@ -70,18 +70,26 @@ def optimal_indices_reference(counts: np.ndarray, times_s: np.ndarray, k: int) -
 
 # ---------------------------------------------------------------- fast
 @njit(cache=True)
+def segment_cost_nb(c, t, a, b):
+    """Sum of |error| (counts) of frames a+1..b-1 against key poses a and b linear in time (numba;
+    also the lookahead detector's segment cost)."""
+    m = c.shape[1]
+    s = 0.0
+    inv = 1.0 / (t[b] - t[a])
+    for i in range(a + 1, b):
+        w = (t[i] - t[a]) * inv
+        for j in range(m):
+            s += abs(c[a, j] + w * (c[b, j] - c[a, j]) - c[i, j])
+    return s
+
+
+@njit(cache=True)
 def _segment_costs_nb(c: np.ndarray, t: np.ndarray) -> np.ndarray:
-    n, m = c.shape
+    n = c.shape[0]
     cost = np.full((n, n), np.inf)
     for a in range(n):
         for b in range(a + 1, n):
-            s = 0.0
-            inv = 1.0 / (t[b] - t[a])
-            for i in range(a + 1, b):
-                w = (t[i] - t[a]) * inv
-                for j in range(m):
-                    s += abs(c[a, j] + w * (c[b, j] - c[a, j]) - c[i, j])
-            cost[a, b] = s
+            cost[a, b] = segment_cost_nb(c, t, a, b)
     return cost
 
 
