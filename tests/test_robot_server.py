@@ -13,8 +13,12 @@ import numpy as np
 import pytest
 
 from keyclone.kinematics.joints import within_limits
-from keyclone.link.bench import LossySender  # the bench's lossy, reordering sender: test and figure use one
-from keyclone.link.packet import PACKET_BYTES, PacketCodec
+from keyclone.link.bench import (  # the bench's lossy sender and fuzzer: test and figure use one
+    BASE,
+    LossySender,
+    send_fuzz_batch,
+)
+from keyclone.link.packet import PacketCodec
 from keyclone.link.sender import PacketSender
 from keyclone.link.stream import ActionPipeline, FallbackDetector, StreamConfig, stream_actions
 from keyclone.robot.emulation import EmulationConfig
@@ -23,7 +27,6 @@ from keyclone.robot.safety import SafetyConfig
 from keyclone.robot.server import RobotConfig, RobotServer
 
 KEY = os.urandom(32)
-BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
 
 
 @pytest.fixture(autouse=True)
@@ -114,31 +117,6 @@ def _genuine_vs_attacks(srv, th, mock, tmp_path, tx, forger, raw):
     assert mock.violations == 0
 
 
-def mutate(rng: random.Random, good: list[bytes]) -> bytes:
-    g = bytearray(rng.choice(good))
-    kind = rng.randrange(8)
-    if kind == 0:
-        return os.urandom(rng.randrange(0, 200))
-    if kind == 1:
-        return bytes(g[: rng.randrange(0, PACKET_BYTES)])  # truncated
-    if kind == 2:
-        return bytes(g) + os.urandom(rng.randrange(1, 16))  # extended
-    if kind == 3:
-        return bytes(g)  # replayed
-    if kind == 4:
-        g[8:12] = rng.randrange(2**32).to_bytes(4, "big")  # new seq, old tag
-        return bytes(g)
-    if kind == 5:
-        g[28:40] = os.urandom(12)  # other counts, old tag
-        return bytes(g)
-    if kind == 6:
-        return b"KC\x01" + os.urandom(61)  # plausible header, random rest
-    for _ in range(rng.randrange(1, 6)):
-        b = rng.randrange(PACKET_BYTES * 8)
-        g[b // 8] ^= 1 << (b % 8)
-    return bytes(g)
-
-
 def test_fuzz_20000_random_and_mutated_datagrams(tmp_path):
     srv, th, mock = start(tmp_path, log_commands=None)
     rng = random.Random(7)
@@ -148,15 +126,8 @@ def test_fuzz_20000_random_and_mutated_datagrams(tmp_path):
     sent = 0
     N = 20_000
     while sent < N:
-        for _ in range(200):
-            if rng.random() < 0.02 or not good:
-                c = np.clip(BASE + rng.randrange(-300, 300), 0, 4095)
-                _, d = tx.send(c, action=1, frame_time_ms=n_genuine * 66)
-                good.append(d)
-                n_genuine += 1
-            else:
-                tx.send_raw(mutate(rng, good))
-            sent += 1
+        n_genuine = send_fuzz_batch(tx, rng, good, 200, 0.02, n_genuine)
+        sent += 200
         assert wait_for(lambda: srv.receiver.stats.datagrams >= sent - 50, 20)
         assert th.is_alive()
     assert wait_for(lambda: srv.receiver.stats.datagrams >= sent, 20)

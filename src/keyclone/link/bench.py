@@ -69,23 +69,39 @@ def mutate(rng: random.Random, good: list[bytes]) -> bytes:
     if kind == 0:
         return os.urandom(rng.randrange(0, 200))
     if kind == 1:
-        return bytes(g[: rng.randrange(0, PACKET_BYTES)])
+        return bytes(g[: rng.randrange(0, PACKET_BYTES)])  # truncated
     if kind == 2:
-        return bytes(g) + os.urandom(rng.randrange(1, 16))
+        return bytes(g) + os.urandom(rng.randrange(1, 16))  # extended
     if kind == 3:
-        return bytes(g)  # replay
+        return bytes(g)  # replayed
     if kind == 4:
-        g[8:12] = rng.randrange(2**32).to_bytes(4, "big")
+        g[8:12] = rng.randrange(2**32).to_bytes(4, "big")  # new seq, old tag
         return bytes(g)
     if kind == 5:
-        g[28:40] = os.urandom(12)
+        g[28:40] = os.urandom(12)  # other counts, old tag
         return bytes(g)
     if kind == 6:
-        return b"KC\x01" + os.urandom(61)
+        return b"KC\x01" + os.urandom(61)  # plausible header, random rest
     for _ in range(rng.randrange(1, 6)):
         b = rng.randrange(PACKET_BYTES * 8)
         g[b // 8] ^= 1 << (b % 8)
     return bytes(g)
+
+
+def send_fuzz_batch(tx: PacketSender, rng: random.Random, good: list[bytes], count: int, p_genuine: float,
+                    genuine: int) -> int:
+    """Send ``count`` datagrams: a genuine packet near BASE with probability ``p_genuine`` (always
+    while none was sent yet; kept in ``good``), else a :func:`mutate` of an earlier genuine one.
+    ``genuine`` is how many genuine ones were sent before; returns the new count."""
+    for _ in range(count):
+        if rng.random() < p_genuine or not good:
+            c = np.clip(BASE + rng.randrange(-300, 300), 0, 4095)
+            _, d = tx.send(c, action=1, frame_time_ms=genuine * 66)
+            good.append(d)
+            genuine += 1
+        else:
+            tx.send_raw(mutate(rng, good))
+    return genuine
 
 
 def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
@@ -97,15 +113,9 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
     genuine = sent = 0
     t0 = time.perf_counter()
     while sent < n:
-        for _ in range(min(500, n - sent)):
-            if rng.random() < 0.01 or not good:
-                c = np.clip(BASE + rng.randrange(-300, 300), 0, 4095)
-                _, d = tx.send(c, action=1, frame_time_ms=genuine * 66)
-                good.append(d)
-                genuine += 1
-            else:
-                tx.send_raw(mutate(rng, good))
-            sent += 1
+        batch = min(500, n - sent)
+        genuine = send_fuzz_batch(tx, rng, good, batch, 0.01, genuine)
+        sent += batch
         if not _wait(lambda: srv.receiver.stats.datagrams >= sent - 100, 30) or not th.is_alive():
             break
     _wait(lambda: srv.receiver.stats.datagrams >= sent, 30)
