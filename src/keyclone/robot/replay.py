@@ -320,16 +320,16 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
     the goal runs on through key poses; without it the goal never passes the key pose the
     segment ends at before its time (the servo slows into each key pose: Figure 4)."""
     tg, traj = track
-    ahead = np.full(N_JOINTS, t + cfg.track_lead_s)
+    ahead = t + cfg.track_lead_s  # the same instant for every joint
     if plan.n_segments:
         s_ = min(plan.n_segments - 1, max(0, int(np.searchsorted(plan.keyposes_t_s, t + 1e-9, side="right")) - 1))
         # without the CB the goal stops at the key pose until its time. (With the CB, holding back
         # only the joints that turn there was tried: 9-11 standstills on s01-s03 instead of 1-2.)
         if not plan.continuous:
-            ahead = np.minimum(ahead, float(plan.keyposes_t_s[s_ + 1]))
-    g = np.array([np.interp(ahead[j], tg, traj[:, j]) for j in range(N_JOINTS)])
+            ahead = min(ahead, float(plan.keyposes_t_s[s_ + 1]))
+    # the tracked point now and one control period later
+    g, g2 = interpolate_counts(tg, traj, [ahead, ahead + cfg.control_period_s])
     goal = g.copy()
-    g2 = np.array([np.interp(ahead[j] + cfg.control_period_s, tg, traj[:, j]) for j in range(N_JOINTS)])
     if plan.continuous and cfg.push_counts > 0:
         # the continuous bit: a joint still moving the same way one period later has its goal pushed
         # push_counts further, so the servo keeps its speed instead of slowing into the goal
@@ -346,9 +346,9 @@ def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_
         # the arm never stands still while the recording moves (a foresighted goal turns or settles
         # early, and a servo sampled once a period at a slow crawl can look stopped).
         dt = cfg.control_period_s
-        kp, kt = plan.keyposes_counts, plan.keyposes_t_s
         t0 = max(t, 0.0)  # before the clock starts (the run-up): the recording's first period
-        r = np.array([np.interp(t0 + dt, kt, kp[:, j]) - np.interp(t0, kt, kp[:, j]) for j in range(N_JOINTS)])
+        r0, r1 = interpolate_counts(plan.keyposes_t_s, plan.keyposes_counts, [t0, t0 + dt])
+        r = r1 - r0
         crawl_c = cfg.still_counts + 2
         if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
             j = int(np.argmax(np.abs(r)))
