@@ -87,14 +87,15 @@ def test_every_opened_group_is_a_reference(tmp_path):
     assert st_["groups"] == len(lib.codebook) > 8
     assert st_["groups_referenced"] == st_["groups"] and st_["groups_literal"] == 0
     b = st_["breakdown"]
-    assert b["codebook_bytes"] == b["codebook_reference_bytes"] + b["codebook_literal_bytes"]
-    assert b["codebook_literal_bytes"] == 0 and 0 < b["codebook_reference_bytes"] <= 3 * st_["groups"]  # a quarter of literal centroids or less
+    # a tracks library replays its codebook from the records: the references are derived, not stored truth
+    assert st_["codebook_store"] == "replay" and b["codebook_bytes"] == b["codebook_literal_bytes"] == 0
+    assert 0 < b["codebook_reference_bytes"] <= 3 * st_["groups"]  # a quarter of literal centroids or less
     assert b["centroid_index_bytes"] >= 6 * st_["groups"]  # derived, not in bytes_per_frame
     frames = st_["frames"]
     assert st_["bytes_per_frame"] == pytest.approx((b["record_bytes"] + b["codebook_bytes"]) / frames)
     # each reference gives back its centroid from the record alone
     rep = Library.reindex(lib.path, write=False)
-    assert rep["index_was_valid"] and rep["referenced"] == st_["groups"]
+    assert rep["index_was_valid"] and rep["referenced"] == st_["groups"] and rep["replay_checked"]
     lib.close()
 
 

@@ -121,6 +121,14 @@ class Codebook:
         p = np.asarray(poses_counts).reshape(-1, N_JOINTS)
         return np.array([self.assign(x) for x in p], dtype=np.int64)
 
+    def append(self, centroid_counts: np.ndarray) -> int:
+        """Add a group with this centroid (snapped to the grid and Table 6) as the next ID; returns it.
+
+        For rebuilding a codebook whose groups are known (a library's literal groups), never
+        for assigning poses (that is :meth:`assign`).
+        """
+        return self._open(self.snap(np.asarray(centroid_counts).reshape(N_JOINTS)))
+
     def _open(self, pose: np.ndarray) -> int:
         if self._n >= 65535:
             raise InputError("codebook is full (65,535 groups); raise the tolerance or start a new library")

@@ -31,11 +31,19 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, N_JOINTS, clamp_counts
+from ..codebook import Codebook
 from . import encoding as enc
-from .dedupe import resample_keyposes
+from .dedupe import label_action, resample_keyposes
 
 LITERAL_SCHEMA = "CREATE TABLE IF NOT EXISTS literal_groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL)"
 INDEX_KEY = "centroid_index"  # meta key: "<groups> <CRC-32 of the centroid blobs in id order>"
+STORE_KEY = "codebook_store"  # meta key: how the codebook is kept (one of STORES; absent = "references")
+STORES = ("replay", "references")
+# "replay": the codebook is a function of the records -- replaying the assignment rule over the
+#   records in id order, literal groups entering at their IDs, gives back every group, series and
+#   reference (:func:`replay`), so the references are a derived index like the series; the
+#   library enforces it (group IDs are always its own). "tracks" libraries created since schema 3.
+# "references": the references are the stored truth (schema-2 libraries, the paper's group form).
 
 
 # -- blobs and checks ---------------------------------------------------------------------
@@ -137,6 +145,52 @@ def assign_ids(n_groups: int, literal_ids, counts: list[tuple[int, int]], where:
     return out
 
 
+def replay(records, literals: dict, cfg, where: str):
+    """The codebook, series and references recomputed from the track records alone.
+
+    ``records``: ``(action id, data)`` in ascending id order; ``literals``: {group ID:
+    centroid} (groups no record gives back: an initial codebook, deleted openers). Each
+    record's key poses, then its match samples, are assigned by the library's rule
+    (:func:`dedupe.label_action`, the same call a new action goes through), literal groups
+    entering when the codebook reaches their ID. Returns ``(centroids (groups, 6), {id:
+    (key-pose group IDs, match series, reference point indices)})``. Raises
+    :class:`InputError` when the records and literals cannot be the library they claim
+    (a group-ID record, a literal group inside an action's run or past the end).
+    """
+    cb = Codebook(None, cfg.codebook.tolerance_deg, cfg.codebook.centroid_step)
+    lit = sorted((int(g), np.asarray(c, dtype=np.int64)) for g, c in literals.items())
+    k = 0
+    out = {}
+
+    def enter_literals():
+        nonlocal k
+        while k < len(lit) and lit[k][0] == len(cb):
+            cb.append(lit[k][1])
+            k += 1
+
+    for aid, data in records:
+        w = f"{where} action {aid}"
+        enter_literals()
+        if k < len(lit) and lit[k][0] < len(cb):
+            raise InputError(f"literal group {lit[k][0]} lies inside an action's run of groups: corrupt", path=w)
+        if enc.blob_kind(data, w) not in enc.TRACK_KINDS:
+            raise InputError("a group-ID record in a library whose codebook is replayed from its records: corrupt", path=w)
+        kp, kt = enc.decode_tracks(data, w).keyposes()
+        n0 = len(cb)
+        gids, series = label_action(clamp_counts(kp)[0], np.asarray(kt, dtype=np.float64), None, cb, "tracks", cfg.match)
+        if k < len(lit) and lit[k][0] < len(cb):
+            raise InputError(f"literal group {lit[k][0]} lies inside action {aid}'s run of groups: corrupt", path=w)
+        pts = record_points(data, cfg.match, w)
+        ids, idx = derive_references(pts, labels_of(gids, series, cfg.match), range(n0, len(cb)), cb.centroids, cb.snap)
+        if ids != list(range(n0, len(cb))):
+            raise InputError("a group opened by the record is not given back by its points: corrupt", path=w)
+        out[aid] = (gids, series, np.asarray(idx, dtype=np.int64))
+    enter_literals()
+    if k < len(lit):
+        raise InputError(f"literal group {lit[k][0]} is past the codebook's {len(cb)} groups: corrupt", path=where)
+    return cb.centroids.copy(), out
+
+
 # -- SQL: rebuild, verify, migrate ------------------------------------------------------------
 def _decode_kp(data, gids, cents, where):
     """Key poses and times of a record (group-ID records through ``cents``)."""
@@ -204,6 +258,15 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
             smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
             if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
                 raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
+    store = codebook_store(conn, path)
+    if store == "replay":  # the records alone must give back every group, series and reference
+        c2, lab = replay([(aid, data) for aid, data, *_ in rows], {int(g): cents[int(g)] for g in lit_ids}, cfg, path)
+        bad = [aid for aid in refs if not (np.array_equal(lab[aid][0], series[aid][0]) and
+                                           np.array_equal(lab[aid][1], series[aid][1]) and
+                                           np.array_equal(lab[aid][2], refs[aid]))]
+        if bad or not np.array_equal(c2, cents):
+            raise InputError("the codebook replayed from the records disagrees with the stored series or references "
+                             f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
     old = conn.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall()
     blobs = [centroid_blob(c) for c in cents]
     crc = 0
@@ -219,7 +282,22 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
         conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (INDEX_KEY, index_digest(n, crc)))
     return dict(groups=n, referenced=n - len(lit), literal=len(lit), actions=len(rows),
                 index_was_valid=bool(valid), index_rows_differing=differ,
-                written=bool(write and not valid))
+                written=bool(write and not valid), codebook_store=store, replay_checked=store == "replay")
+
+
+def codebook_store(conn, path: str = "library") -> str:
+    """The library's :data:`STORES` mode (``meta`` key ``codebook_store``; absent = "references")."""
+    r = conn.execute("SELECT value FROM meta WHERE key=?", (STORE_KEY,)).fetchone()
+    if r is None:
+        return "references"
+    if r[0] not in STORES:
+        raise InputError(f"meta {STORE_KEY} is {r[0]!r}, not one of {', '.join(STORES)}: the library is corrupt", path=path)
+    return r[0]
+
+
+def migrate_2_to_3(conn, cfg, path: str, snap) -> None:
+    """Schema 2 -> 3: the ``codebook_store`` key. A schema-2 library keeps its references as the truth."""
+    conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (STORE_KEY, "references"))
 
 
 def migrate_1_to_2(conn, cfg, path: str, snap) -> None:
@@ -306,4 +384,4 @@ def opened_ids(conn, row, cfg, codebook, path: str) -> np.ndarray:
     return free[before : len(free) - after]
 
 
-MIGRATIONS = {1: migrate_1_to_2}  # MIGRATIONS[v](conn, cfg, path, snap) upgrades schema v to v+1
+MIGRATIONS = {1: migrate_1_to_2, 2: migrate_2_to_3}  # MIGRATIONS[v](conn, cfg, path, snap) upgrades schema v to v+1

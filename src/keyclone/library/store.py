@@ -36,7 +36,7 @@ from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, l
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg, tracks_from_keyposes
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 REPRESENTATIONS = ("tracks", "groups")
 
 
@@ -149,6 +149,10 @@ class Library:
         self._max_id = 0
         self._deletions = -1
         self._index_crc = 0  # CRC-32 of the centroid blobs loaded so far (the index digest's)
+        try:
+            self.codebook_store = derived.codebook_store(conn, self.path)  # "replay" or "references"
+        except sqlite3.DatabaseError as e:
+            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
         self._refresh()
 
     # -- opening -------------------------------------------------------------------------
@@ -221,6 +225,8 @@ class Library:
                 conn.execute("INSERT INTO meta VALUES ('config', ?)", (cfg.to_json(),))
                 conn.execute("INSERT INTO meta VALUES ('deletions', '0')")
                 conn.execute("INSERT INTO meta VALUES ('created', ?)", (str(time.time()),))
+                conn.execute("INSERT INTO meta VALUES (?, ?)",  # tracks: the codebook is a function of the records
+                             (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"))
                 cents = initial_codebook.centroids if initial_codebook is not None else np.zeros((0, N_JOINTS))
                 blobs = [(i, _centroid_blob(c)) for i, c in enumerate(cents)]
                 conn.executemany("INSERT INTO groups VALUES (?, ?)", blobs)
@@ -389,8 +395,18 @@ class Library:
         try:
             self._refresh()
             n_groups0 = len(self.codebook)
-            group_ids, series = label_action(kp, kt, group_ids, self.codebook, self.config.representation,
-                                             self.config.match)
+            replayed = self.codebook_store == "replay"  # group IDs are the library's own, never given
+            given = group_ids
+            group_ids, series = label_action(kp, kt, None if replayed else group_ids, self.codebook,
+                                             self.config.representation, self.config.match)
+            if replayed and given is not None and not np.array_equal(given, group_ids):
+                conn.execute("ROLLBACK")
+                self.codebook.truncate(n_groups0)
+                k = int(np.flatnonzero(np.asarray(given) != group_ids)[0])
+                return AddResult("rejected", None, None, 0.0, len(kp), 0,
+                                 reason=f"{source or 'key poses'}: group ID {int(given[k])} of key pose {k} is not "
+                                        f"the one this library assigns ({int(group_ids[k])}): its codebook is "
+                                        "replayed from the records; send the key poses without IDs")
             if self.config.representation == "groups":
                 kp = self.codebook.centroids[group_ids]
                 data = enc.encode_groups(group_ids, np.rint(np.diff(kt) * 1000).astype(np.int64))
@@ -418,6 +434,9 @@ class Library:
                 ref_ids, ref_idx = self._references(data, group_ids, series, new)
                 oblob = enc.pack_references(ref_idx)
                 lit = set(new) - set(ref_ids)
+                if replayed and lit:  # cannot happen: records round-trip exactly (tests/test_library_references.py)
+                    raise RuntimeError(f"internal error: groups {sorted(lit)} are not given back by the record; "
+                                       "please report this with the input")
                 conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
                                  [(g, b) for g, b in zip(new, blobs) if g in lit])
             gblob = enc.pack_series(group_ids)
@@ -582,7 +601,9 @@ class Library:
         ref_b = int(self._conn.execute("SELECT coalesce(sum(length(opened)), 0) FROM actions").fetchone()[0])
         lit_n, lit_b = self._conn.execute("SELECT count(*), coalesce(sum(length(centroid)), 0) FROM literal_groups").fetchone()
         idx_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
-        cb_b = ref_b + int(lit_b)  # the codebook as stored: references + literal centroids (the index is derived)
+        # the codebook as stored: literal centroids, plus the references unless they are derived ("replay":
+        # the records give them back, like the series and the centroid index)
+        cb_b = int(lit_b) + (0 if self.codebook_store == "replay" else ref_b)
         self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data (best effort)
         db_b = os.path.getsize(self.path) + (os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0)
         kinds = dict(self._conn.execute("SELECT substr(data,1,1), count(*) FROM actions GROUP BY 1").fetchall())
@@ -594,7 +615,9 @@ class Library:
             breakdown=dict(record_bytes=data_b, keypose_group_series_bytes=groups_b, match_series_bytes=match_b,
                            metadata_bytes=meta_b, codebook_bytes=cb_b, codebook_reference_bytes=ref_b,
                            codebook_literal_bytes=int(lit_b), centroid_index_bytes=idx_b,
-                           sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - cb_b - idx_b)),
+                           sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - ref_b - int(lit_b)
+                                                     - idx_b)),
+            codebook_store=self.codebook_store,
             groups_referenced=len(self.codebook) - int(lit_n), groups_literal=int(lit_n),
             db_bytes_per_action=db_b / n if n else 0.0,
             db_bytes_per_frame=db_b / frames if frames else 0.0,
