@@ -70,3 +70,15 @@ def test_bench_library_small(capsys):
     r = json.loads(capsys.readouterr().out)
     assert r["actions"] == 3000 and r["exactness_mismatches"] == 0
     assert set(r) >= {"actions", "build_s", "open_s", "query_ms_median", "query_ms_p95", "rss_mb", "db_bytes"}
+
+
+def test_add_text_output_says_what_happened(tmp_path, capsys):
+    db = str(tmp_path / "t.db")
+    rc = main(["library", "--db", db, "add", "demo:I", "demo:I", str(tmp_path / "missing.csv")])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 2 and len(out) == 3
+    assert out[0].startswith("demo:I: stored id 1,")
+    assert out[1] == "demo:I: duplicate of action 1 (similarity 1.00); not stored, --force stores it"
+    assert ": rejected " in out[2] and "missing.csv" in out[2]
+    assert main(["library", "--db", db, "add", "--force", "demo:I"]) == 0
+    assert "stored id 2," in (o := capsys.readouterr().out) and "(forced; matches 1, similarity 1.00)" in o

@@ -129,9 +129,15 @@ def cmd_add(args) -> int:
             if args.json:
                 print(json.dumps(row), flush=True)
             else:
-                extra = f" (matches {res.matched_id}, similarity {res.similarity:.2f})" if res.matched_id else ""
-                what = f"id {res.action_id}, {res.keyposes} key poses, {res.bytes} bytes" if res.action_id else res.reason
-                print(f"{inp}: {res.decision}{extra} {what}", flush=True)
+                if res.action_id:  # stored (forced: it matched one, which is said too)
+                    what = f"id {res.action_id}, {res.keyposes} key poses, {res.bytes} bytes"
+                    if res.matched_id:
+                        what += f" (forced; matches {res.matched_id}, similarity {res.similarity:.2f})"
+                elif res.decision == "duplicate":
+                    what = f"of action {res.matched_id} (similarity {res.similarity:.2f}); not stored, --force stores it"
+                else:
+                    what = res.reason
+                print(f"{inp}: {res.decision} {what}", flush=True)
     finally:
         lib.close()
     return rc
@@ -151,6 +157,11 @@ def cmd_stats(args) -> int:
     print(f"per action: {st['bytes_per_action']:.1f} bytes (record + codebook share); whole file {st['db_bytes_per_action']:.0f} bytes")
     print(f"per demonstration frame: {st['bytes_per_frame']:.3f} bytes (raw counts: 12); whole file {st['db_bytes_per_frame']:.1f}")
     print("breakdown: " + ", ".join(f"{k} {v}" for k, v in b.items()))
+    if st["codebook_store"] == "replay":
+        print(f"codebook: replayed from the records ({b['codebook_reference_bytes']} bytes of references kept as a "
+              f"derived index, not counted); {b['codebook_literal_bytes']} bytes of literal centroids counted")
+    else:
+        print(f"codebook: stored as references and literal centroids ({b['codebook_bytes']} bytes, counted)")
     print("paper Table 2: about 3,000 bytes an action (group IDs), 100,000 (motor counts)")
     return 0
 
@@ -256,8 +267,10 @@ def cmd_reindex(args) -> int:
         state = "was valid" if rep["index_was_valid"] else (
             f"rebuilt ({rep['index_rows_differing']} rows differed)" if rep["written"] else
             f"is NOT valid ({rep['index_rows_differing']} rows differ; run without --check to rebuild)")
-        print(f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} stored as references, "
-              f"{rep['literal']} literal): every record and series checks out; the centroid index {state}")
+        how = ("replayed from the records and found equal to the stored series and references"
+               if rep["replay_checked"] else "from the stored references")
+        print(f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} given back by records, "
+              f"{rep['literal']} literal; codebook {how}): every record and series checks out; the centroid index {state}")
     return 0 if rep["index_was_valid"] or rep["written"] else 1
 
 
