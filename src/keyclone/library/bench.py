@@ -101,6 +101,8 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
     conn = sqlite3.connect(db, isolation_level=None)
     conn.execute("PRAGMA journal_mode=WAL")
     conn.execute("BEGIN IMMEDIATE")
+    # the synthetic rows bypass the assignment rule, so their codebook is not a replay of them
+    conn.execute("UPDATE meta SET value='references' WHERE key='codebook_store'")
     now = time.time()
     tsel = rng.integers(0, len(templates), actions)
 
