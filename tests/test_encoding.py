@@ -55,10 +55,15 @@ def test_round_trip_is_exact(tr, kind):
         assert (blob[0] >= enc.IMPLICIT_MIN) != (blob[0] == kind and (len(blob) == 1 or blob[1] < enc.IMPLICIT_MIN))
         if blob[0] >= enc.IMPLICIT_MIN:
             assert same(enc.decode_tracks(bytes([kind]) + blob), tr)  # the explicit form reads the same
+    if kind == enc.KIND_TRACKS_RC3:  # behind the EXTENDED byte, never a byte 0x06
+        assert blob[0] == enc.EXTENDED
+        shortest = enc.encode_tracks(tr, enc.KIND_SHORTEST)
+        assert len(shortest) == min(len(blob), len(enc.encode_tracks(tr, enc.KIND_TRACKS_RC2)))
+        assert same(enc.decode_tracks(shortest), tr)
 
 
 @settings(max_examples=80, deadline=None)
-@given(track_sets(), st.sampled_from([enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1]))
+@given(track_sets(), st.sampled_from([enc.KIND_TRACKS_RC3, enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1]))
 def test_corrupt_range_coded_record_is_an_error(tr, kind):
     blob = enc.encode_tracks(tr, kind)
     for bad in (blob + b"\x00", blob + b"\x5a\x00", blob + b"\x01"):
@@ -84,11 +89,10 @@ def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
         enc.decode_tracks(blob + b"\x00")
     with pytest.raises(InputError, match="not a track record"):
         enc.decode_tracks(b"\x02" + blob[1:])
-    with pytest.raises(InputError, match="unknown kind 0x00"):
-        enc.blob_kind(b"\x00" + blob)
-    for other in (enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC):  # other priors / model: an error or another action
+    assert enc.blob_kind(b"\x00" + blob) == enc.KIND_TRACKS_RC3  # 0x00 opens a model-3 record
+    for prefix in (b"\x00", bytes([enc.KIND_TRACKS_RC1]), bytes([enc.KIND_TRACKS_RC])):  # other priors / model
         try:
-            assert not same(enc.decode_tracks(bytes([other]) + blob), tr)
+            assert not same(enc.decode_tracks(prefix + blob), tr)  # an error or another action
         except InputError:
             pass
     with pytest.raises(ValueError):
@@ -119,9 +123,15 @@ GOLDEN_01 = "0101142e258c882bf2c9f5af3b294291d662d215ddad"  # written by the sch
 GOLDEN_03 = "03f48bf30da63a7ac3a6f33eb9d00a17725e"  # written at commit 05aa69f
 GOLDEN_04 = "04f48d5043ed98e4ca1816f623848a10d9cca3"
 GOLDEN_05 = "f48f6cc9cc89292a398f01836b60672f13"  # kind 0x05 with its kind byte implicit
+GOLDEN_06 = "00f0cadf334b20195fc47680bd8f437c58996663d517"  # kind 0x06 (quantum 46 is not its default: 8 raw bits)
+GOLDEN_TRACKS_68 = enc.Tracks(66667, 20, 68, GOLDEN_TRACKS.frames,
+                              tuple(np.array(v) for v in ([29, 31, 27, 27], [29, 20], [30, 30, 31, 31], [27, 29, 27],
+                                                          [29, 29], [30, 33, 34, 33, 30])))
+GOLDEN_06_68 = "00f0c18ee455e80417f54e97652d6d84853ff003"  # kind 0x06 on its own 6-degree grid
 PRIORS_SHA256 = {"PRIORS_V1": "baab5c120c7c387d21edf96f33474a43ff94d30b348093e79a446e4b00af96aa",
                  "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7",
-                 "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61"}
+                 "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61",
+                 "PRIORS_V4": "61792bcec971aa3373e8b0fa69cfb052fae1a7a21bc1c80245d62a832645b26c"}
 
 
 def test_golden_records_still_decode():
@@ -134,18 +144,30 @@ def test_golden_records_still_decode():
         assert same(enc.decode_tracks(bytes.fromhex(golden)), tr)
         assert len(rc) < len(bytes.fromhex(GOLDEN_01))
     assert same(enc.decode_tracks(bytes.fromhex("05" + GOLDEN_05)), tr)  # explicit 0x05 reads the same
+    for t, golden in ((tr, GOLDEN_06), (GOLDEN_TRACKS_68, GOLDEN_06_68)):
+        assert enc.encode_tracks(t, enc.KIND_TRACKS_RC3).hex() == golden
+        assert same(enc.decode_tracks(bytes.fromhex(golden)), t)
+
+
+def test_a_newer_model_selector_is_refused_not_guessed():
+    """Kind 0x06's first bin is the selector; 1 (the body's first byte >= 0xfc) is left for later kinds."""
+    for body in (b"\xff\xff\xff\xff", b"\xfd\x12\x34"):
+        with pytest.raises(InputError, match="newer kind"):
+            enc.decode_tracks(b"\x00" + body)
 
 
 def test_priors_and_context_layout_are_frozen():
     for name, want in PRIORS_SHA256.items():
         table = getattr(entropy, name)
-        assert len(table) == (entropy.N_CONTEXTS_2 if name == "PRIORS_V3" else entropy.N_CONTEXTS)
+        assert len(table) == {"PRIORS_V3": entropy.N_CONTEXTS_2, "PRIORS_V4": entropy.N_CONTEXTS_3}.get(name, entropy.N_CONTEXTS)
         assert all(0 < p < entropy.PROB_ONE for p in table)
         digest = hashlib.sha256(",".join(map(str, table)).encode()).hexdigest()
         assert digest == want, f"{name} changed: that is a new record kind, not an edit"
     assert (entropy.ADAPT_SHIFT, entropy.CAP, entropy.ESC, entropy.REST_COUNTS) == (5, 16, 6, (2254, 2024, 2070, 1886, 2024, 2070))
     assert (entropy.N_CONTEXTS, entropy.N_CONTEXTS_2, entropy.B_HAZ) == (766, 878, 766)
+    assert (entropy.B_SEL, entropy.N_CONTEXTS_3, entropy.DEFAULT_QUANTUM, entropy.DEFAULT_QUANTUM_3) == (878, 879, 46, 68)
     assert entropy.model_of(entropy.PRIORS_V2) == 1 and entropy.model_of(entropy.PRIORS_V3) == 2
+    assert entropy.model_of(entropy.PRIORS_V4) == 3
 
 
 @pytest.mark.shared_data
@@ -180,7 +202,7 @@ def test_unusual_motion_costs_little_more_than_exp_golomb():
     assert new < 1.1 * old
 
 
-@pytest.mark.parametrize("old_kind", [enc.KIND_TRACKS, enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC])
+@pytest.mark.parametrize("old_kind", [enc.KIND_TRACKS, enc.KIND_TRACKS_RC1, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC3])
 def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind):
     p = tmp_path / "mix.db"
     lib = Library.open(p)
@@ -207,6 +229,7 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
 
 def test_representation_counts():
     assert enc.representation_counts({b"\x01": 2, b"\x03": 3, b"\x04": 4, b"\x05": 5, b"\x02": 1}) == {"tracks": 14, "groups": 1}
+    assert enc.representation_counts({b"\x00": 2, b"\xf4": 3}) == {"tracks": 5}
 
 
 # -- choosing the tracks ---------------------------------------------------------------
@@ -265,3 +288,152 @@ def test_value_choice_needs_fewer_breakpoints_on_real_people(msr_dir):
             if vc:
                 assert _replayed_grid_error_deg(tr, it.counts, it.times_s) <= 1.9 + 1e-9
     assert n1 < 0.97 * n0
+
+
+# -- the rate-aware chooser (TrackConfig(chooser="rate")) ------------------------------------
+RATE = TrackConfig(max_error_deg=1.97, quantum_deg=6.0, chooser="rate")
+
+
+def _resting_on_a_limit(kind, seed, n=40, noise=8.0):
+    """demo_motion with l_shoulder_pitch pressed on its lower limit for the first half (arms down, as people rest)."""
+    c, t = demo_motion(kind, n=n, seed=seed, noise=noise)
+    c[: n // 2, 2] = MIN_COUNTS[2]
+    return c, t
+
+
+class _StaticMeter:
+    """Counts the bits each joint's bins would cost under frozen (non-adapting) priors, through the coder's own binarisation."""
+
+    where = "meter"
+
+    def __init__(self, priors):
+        self.p = np.asarray(priors, dtype=np.float64) / entropy.PROB_ONE
+        self.joint = -1
+        self.bits = np.zeros(N_JOINTS)
+
+    def bit(self, ctx, b):
+        if entropy.B_V0 <= ctx < entropy.B_V0 + N_JOINTS * entropy.SET:
+            self.joint = (ctx - entropy.B_V0) // entropy.SET
+        elif self.joint >= 0 and not entropy.B_V0S <= ctx < entropy.B_V0S + N_JOINTS:  # the first value is no step
+            p0 = self.p[ctx] if ctx >= 0 else 0.5
+            self.bits[self.joint] += -np.log2(1.0 - p0 if b else p0)
+        return 1 if b else 0
+
+
+def test_rate_programme_numba_and_plain_agree():
+    from keyclone.library import tracks as T
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        n = int(rng.integers(2, 16))
+        q = int(rng.choice([23, 46, 68]))
+        x = np.clip(2300 + np.cumsum(rng.normal(0, 60, (n, N_JOINTS)), axis=0), MIN_COUNTS, MAX_COUNTS)
+        g, u, _ = T._clamped_grid(x, q)
+        lmax = int(rng.integers(1, n)) if n > 2 else 1
+        cost = T._clamped_segment_costs(x, u, lmax)
+        ep = np.abs(np.clip(u, MIN_COUNTS, MAX_COUNTS) - x)
+        tabs = T.rate_tables(int(rng.choice([0x05, 0x06])), 1 << 12)
+        kc = rng.integers(0, 4, n).astype(np.int64)
+        lam = float(rng.choice([0.0, 0.4, 3.0, 40.0, 900.0]))
+        for j in range(N_JOINTS):
+            args = (np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]), np.ascontiguousarray(g[:, j]),
+                    kc, lam, *tabs, lmax)
+            (fa, ca), (fb, cb) = T._rate_dp_nb(*args), T._rate_dp_ref(*args)
+            assert np.array_equal(fa, fb) and ca == pytest.approx(cb, rel=1e-12)
+    c, t = _resting_on_a_limit(1, 0, n=13)
+    x, period = T.uniform_grid(c, t)
+    assert same(T._choose_rate(x, period, RATE), T._choose_rate(x, period, RATE, dp=T._rate_dp_ref))
+
+
+def test_rate_programme_minimises_error_plus_the_coders_own_bits():
+    """Per joint: the programme's optimum equals error + lam * bits of its breakpoints with the bits counted by the
+    real binarisation under the frozen priors (its code lengths are the coder's), and no other breakpoint set (one
+    removed, one added, one moved) does better."""
+    from keyclone.library import tracks as T
+
+    c, t = _resting_on_a_limit(2, 1, n=30, noise=12.0)
+    x, period = T.uniform_grid(c, t)
+    n, q = len(x), RATE.quantum
+    g, u, v = T._clamped_grid(x, q)
+    cost = T._clamped_segment_costs(x, u, n - 1)
+    ep = np.abs(v - x)
+    tabs = T.rate_tables(RATE.rate_kind, 1 << 8)
+    rng = np.random.default_rng(0)
+    for lam in (2.0, 25.0):
+        frames, optima, n_brk, arms = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
+        for j in range(N_JOINTS):  # the chooser's own loop, one lam
+            kc = np.where(n_brk == 0, 0, np.where(n_brk >= 2, 3, 1 + ((arms >> (j // 3)) & 1))).astype(np.int64)
+            fr, opt = T._rate_dp_nb(np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]),
+                                    np.ascontiguousarray(g[:, j]), kc, lam, *tabs, n - 1)
+            frames.append(fr)
+            optima.append(opt)
+            n_brk[frames[-1][1:-1]] += 1
+            arms[frames[-1][1:-1]] |= 1 << (j // 3)
+
+        def objective(fr, j):
+            fs = list(frames)
+            fs[j] = fr
+            m = _StaticMeter(getattr(entropy, T.RATE_PRIORS[RATE.rate_kind]))
+            entropy._tracks(m, n - 1, entropy._rest(q), fs, [g[f, jj] for jj, f in enumerate(fs)], 3)
+            return cost[fr[1:], np.diff(fr), j].sum() + ep[fr, j].sum() + lam * m.bits[j]
+
+        for j in range(N_JOINTS):
+            best = objective(frames[j], j)
+            assert best == pytest.approx(optima[j], rel=1e-9)
+            inner = list(frames[j][1:-1])
+            others = [k for k in range(1, n - 1) if k not in inner]
+            trials = [inner[:i] + inner[i + 1:] for i in range(len(inner))]
+            trials += [sorted(inner + [int(k)]) for k in rng.choice(others, min(6, len(others)), replace=False)]
+            trials += [sorted(set(inner[:i] + [inner[i] + d] + inner[i + 1:])) for i in range(len(inner)) for d in (-1, 1)
+                       if 0 < inner[i] + d < n - 1]
+            for tr_ in trials:
+                assert objective(np.array([0] + tr_ + [n - 1]), j) >= best - 1e-6
+
+
+@pytest.mark.parametrize("rate_kind", [0x05, 0x06])
+def test_rate_chooser_keeps_the_bound_on_the_replay_and_the_nearest_decoded_value(rate_kind):
+    from keyclone.library.tracks import uniform_grid
+
+    for kind in range(6):
+        for seed in range(2):
+            c, t = _resting_on_a_limit(kind, seed, n=45, noise=10.0)
+            cfg = TrackConfig(max_error_deg=1.97, quantum_deg=6.0, chooser="rate", rate_kind=rate_kind)
+            tr, err = choose_tracks(c, t, cfg)
+            assert _replayed_grid_error_deg(tr, c, t) == pytest.approx(err, abs=1e-9)
+            assert err <= 1.97 + 1e-9
+            x, _ = uniform_grid(c, t)
+            q = tr.quantum
+            for j in range(N_JOINTS):  # each breakpoint decodes to the grid value nearest the original, limits included
+                f, gi = tr.frames[j], np.asarray(tr.values[j])
+                dec = lambda k: np.abs(np.clip(k * q, MIN_COUNTS[j], MAX_COUNTS[j]) - x[f, j])  # noqa: E731
+                assert np.all(dec(gi) <= dec(gi - 1)) and np.all(dec(gi) <= dec(gi + 1))
+            assert np.all(tr.values[2][tr.frames[2] < 20] * q <= MIN_COUNTS[2])  # resting on the limit: exact there
+            for k in (enc.KIND_TRACKS_RC3, enc.KIND_SHORTEST):
+                assert same(enc.decode_tracks(enc.encode_tracks(tr, k)), tr)
+    with pytest.raises(ValueError):
+        TrackConfig(chooser="rate", value_choice=1)
+    with pytest.raises(ValueError):
+        TrackConfig(chooser="bits")
+    with pytest.raises(ValueError):
+        TrackConfig(chooser="rate", rate_kind=0x04)
+
+
+@pytest.mark.shared_data
+def test_rate_chooser_on_people_the_priors_never_saw(msr_dir):
+    """s04-s05, every action: the replay within 1.97 deg (so under 2.0 whatever the rounding), and kind 0x06 records
+    at least 8 % smaller than today's default (count chooser, kind 0x05; measured 10.7 %)."""
+    from keyclone.library.evaluate import load_msr
+    from keyclone.library.tracks import replay_error_deg
+
+    items = [it for it in load_msr(msr_dir, log=lambda *a: None) if it.subject in (4, 5)]
+    assert len(items) >= 80
+    old = new = 0
+    for it in items:
+        tr, err = choose_tracks(it.counts, it.times_s, RATE)
+        assert err <= 1.97 + 1e-9
+        assert replay_error_deg(*tr.keyposes(), it.counts, it.times_s) < 2.0
+        blob = enc.encode_tracks(tr, enc.KIND_TRACKS_RC3)
+        assert same(enc.decode_tracks(blob), tr)
+        new += len(blob)
+        old += len(enc.encode_tracks(choose_tracks(it.counts, it.times_s, TrackConfig())[0]))
+    assert new < 0.92 * old

@@ -15,8 +15,15 @@ Two representations share one blob layout (first byte = kind):
   probabilities (``PRIORS_V1``, ``PRIORS_V2``), 0x05 codes each step frame by frame
   with the other joints' breakpoints as context (``PRIORS_V3``) and drops its kind byte
   when the body's first byte is >= ``IMPLICIT_MIN`` (0x06). About 22-30 % fewer
-  bytes than 0x01 on people the priors were not trained on (0x05 another 2 %). Rows of
-  every kind stay readable.
+  bytes than 0x01 on people the priors were not trained on (0x05 another 2 %).
+- ``KIND_TRACKS_RC3`` (0x06): model 3 (model 2 behind a selector bin, 6-degree grid as
+  the cheap quantum) with ``PRIORS_V4``, trained on the rate-aware chooser's tracks
+  (``TrackConfig(chooser="rate")``). Its record starts with the byte ``EXTENDED`` (0x00)
+  -- every first byte from 0x06 up already means an implicit 0x05 body -- and the
+  selector bin keeps 0x00 open for later kinds. ``KIND_SHORTEST`` writes whichever of
+  0x05 and 0x06 is shorter.
+
+Rows of every kind stay readable.
 
 Decoding always ends in ``clamp_counts``: whatever a row holds, decoded counts are inside
 Table 6. A blob that does not parse exactly (truncated, trailing bytes, an impossible
@@ -41,14 +48,18 @@ KIND_GROUPS = 0x02
 KIND_TRACKS_RC1 = 0x03
 KIND_TRACKS_RC = 0x04
 KIND_TRACKS_RC2 = 0x05
+KIND_TRACKS_RC3 = 0x06  # written behind the first byte EXTENDED (0x00), never as a byte 0x06
+KIND_SHORTEST = -1  # encode_tracks: the shorter of 0x05 and 0x06 (0x05 on a tie)
 KIND_DEFAULT = KIND_TRACKS_RC2  # what encode_tracks writes unless told
 # a record whose first byte is >= IMPLICIT_MIN is a kind-0x05 body without its kind byte (the writer
-# drops the byte whenever the body starts at or above it: every MSR record); 0x00 is kept for a
-# future "kind follows" escape
+# drops the byte whenever the body starts at or above it: every MSR record)
 IMPLICIT_MIN = 0x06
-TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)  # record kinds that decode to Tracks
-KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2)
-_RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2, KIND_TRACKS_RC2: entropy.PRIORS_V3}
+# a record whose first byte is EXTENDED is a model-3 body: its first bin selects the kind (0 = 0x06; others refused)
+EXTENDED = 0x00
+TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2, KIND_TRACKS_RC3)  # record kinds that decode to Tracks
+KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2, KIND_TRACKS_RC3)
+_RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2, KIND_TRACKS_RC2: entropy.PRIORS_V3,
+              KIND_TRACKS_RC3: entropy.PRIORS_V4}
 
 
 # -- varints and bit streams --------------------------------------------------------
@@ -193,13 +204,19 @@ def _track_bits(tr: Tracks, k_iv: int, k_dv: int) -> BitWriter:
 
 
 def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
-    """The record of ``tr`` as ``kind`` (0x05 range-coded, default; 0x04 / 0x03 the first model; 0x01 Exp-Golomb).
+    """The record of ``tr`` as ``kind`` (0x05 range-coded, default; 0x06 the third model; ``KIND_SHORTEST`` the
+    shorter of those two; 0x04 / 0x03 the first model; 0x01 Exp-Golomb).
 
     0x01 blob: kind u8, period code u8 (+ varint period_us when 0), varint last_frame,
     u8 quantum, bit stream; the bit stream opens with the two Exp-Golomb orders (2 bits
     each: intervals, value steps) that make this action's stream shortest, then the six
-    joints' tracks. 0x03 / 0x04 / 0x05 blob: kind u8, then ``entropy.encode_body`` with that kind's priors.
+    joints' tracks. 0x03 / 0x04 / 0x05 blob: kind u8, then ``entropy.encode_body`` with that kind's priors
+    (0x05 without its kind byte when the body starts at ``IMPLICIT_MIN`` or above). 0x06 blob: ``EXTENDED``,
+    then ``entropy.encode_body`` with ``PRIORS_V4`` (its first bin the selector, 0).
     """
+    if kind == KIND_SHORTEST:
+        a, b = encode_tracks(tr, KIND_TRACKS_RC2), encode_tracks(tr, KIND_TRACKS_RC3)
+        return b if len(b) < len(a) else a
     if kind not in TRACK_KINDS:
         raise ValueError(f"not a track record kind: {kind!r}")
     if not 1 <= tr.quantum <= 255:
@@ -216,7 +233,7 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
         body = encode_body(tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values, _RC_PRIORS[kind])
         if kind == KIND_TRACKS_RC2 and body and body[0] >= IMPLICIT_MIN:
             return body  # the kind is implicit
-        return bytes([kind]) + body
+        return bytes([EXTENDED if kind == KIND_TRACKS_RC3 else kind]) + body
     out = bytearray([KIND_TRACKS])
     if tr.period_us in PERIODS_US:
         out.append(PERIODS_US.index(tr.period_us) + 1)
@@ -232,11 +249,17 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
 
 
 def decode_tracks(blob: bytes, where: str = "action") -> Tracks:
-    """Tracks of a kind 0x01, 0x03, 0x04 or 0x05 record; anything that does not parse exactly raises InputError."""
-    if not blob or (blob[0] not in TRACK_KINDS and blob[0] < IMPLICIT_MIN):
+    """Tracks of a kind 0x01, 0x03, 0x04, 0x05 or 0x06 record; anything that does not parse exactly raises InputError."""
+    # first byte: 0x06..0xFF an implicit 0x05 body (so also 0x06), EXTENDED a 0x06 record, else the kind itself
+    if not blob or not (blob[0] >= IMPLICIT_MIN or blob[0] == EXTENDED or blob[0] in TRACK_KINDS):
         raise InputError("action record is not a track record", path=where)
-    if blob[0] >= IMPLICIT_MIN or blob[0] in _RC_PRIORS:
-        body, pri = (bytes(blob), entropy.PRIORS_V3) if blob[0] >= IMPLICIT_MIN else (bytes(blob[1:]), _RC_PRIORS[blob[0]])
+    if blob[0] >= IMPLICIT_MIN or blob[0] in _RC_PRIORS or blob[0] == EXTENDED:
+        if blob[0] >= IMPLICIT_MIN:
+            body, pri = bytes(blob), entropy.PRIORS_V3
+        elif blob[0] == EXTENDED:
+            body, pri = bytes(blob[1:]), entropy.PRIORS_V4
+        else:
+            body, pri = bytes(blob[1:]), _RC_PRIORS[blob[0]]
         period_us, last, quantum, frames, values = decode_body(body, where, pri)
         return _checked(Tracks(period_us, last, quantum, tuple(frames), tuple(values)), where)
     if len(blob) < 2:
@@ -335,17 +358,19 @@ def blob_kind(blob: bytes, where: str = "action") -> int:
         raise InputError("action record is empty", path=where)
     if blob[0] >= IMPLICIT_MIN:
         return KIND_TRACKS_RC2
+    if blob[0] == EXTENDED:
+        return KIND_TRACKS_RC3
     if blob[0] not in KINDS:
         raise InputError(f"action record has unknown kind 0x{blob[0]:02x} (newer keyclone?)", path=where)
     return blob[0]
 
 
 def representation_counts(kinds: dict) -> dict:
-    """{first byte of a record: rows} -> {"tracks": rows, "groups": rows} (0x01, 0x03, 0x04, 0x05 are all tracks)."""
+    """{first byte of a record: rows} -> {"tracks": rows, "groups": rows} (0x01, 0x03-0x06 are all tracks)."""
     out: dict = {}
     for k, v in kinds.items():
         b = bytes(k)[:1]
-        r = "tracks" if b and (b[0] in TRACK_KINDS or b[0] >= IMPLICIT_MIN) else "groups"
+        r = "tracks" if b and (b[0] in TRACK_KINDS or b[0] >= IMPLICIT_MIN or b[0] == EXTENDED) else "groups"
         out[r] = out.get(r, 0) + v
     return out
 

@@ -1,4 +1,4 @@
-"""Context-modelled binary range coder for track records (record kinds 0x03, 0x04, 0x05).
+"""Context-modelled binary range coder for track records (record kinds 0x03, 0x04, 0x05, 0x06).
 
 What it is for: the body of a ``KIND_TRACKS_RC`` record -- the same per-joint
 breakpoints as kind 0x01, coded with an adaptive binary range coder (the LZMA
@@ -8,14 +8,16 @@ adaptive context per bin, an Exp-Golomb escape in equiprobable bits) and each bi
 context is chosen from what the decoder already knows: the joint, the previous
 interval and value step, the frames left. The initial probability of every context
 comes from a frozen table -- :data:`PRIORS_V1` (record kind 0x03), :data:`PRIORS_V2`
-(kind 0x04) or :data:`PRIORS_V3` (kind 0x05, the default), all trained once on MSR
-subjects s01-s03 by :func:`train_priors`; changing the model or a table is a new
-record kind, never an edit of an existing one -- a test pins their checksums.
+(kind 0x04), :data:`PRIORS_V3` (kind 0x05) or :data:`PRIORS_V4` (kind 0x06), all trained
+once on MSR subjects s01-s03 by :func:`train_priors`; changing the model or a table is a
+new record kind, never an edit of an existing one -- a test pins their checksums.
 
-Two models (the table's length says which): model 1 (0x03, 0x04) codes a step as
+Three models (the table's length says which): model 1 (0x03, 0x04) codes a step as
 "final segment?" then a number; model 2 (0x05) codes it frame by frame ("does the
 joint break here?", one bin a frame), each bin's context saying whether joints coded
-earlier in the record break on that frame -- joints tend to break together.
+earlier in the record break on that frame -- joints tend to break together; model 3
+(0x06) is model 2 behind one selector bin (0 = this model; 1 is kept for later kinds
+and is refused) with the 6-degree grid (``DEFAULT_QUANTUM_3``) as the cheap quantum.
 
 Exactness: ``decode_body(encode_body(t)) == t`` for every valid track set; a body
 that is not exactly what the encoder would write for what it decodes to (truncated,
@@ -65,10 +67,15 @@ N_CONTEXTS = B_HDR + _N_HDR * SET
 _N_HAZ = 7 * 4 * 4
 B_HAZ = N_CONTEXTS
 N_CONTEXTS_2 = B_HAZ + _N_HAZ
+# model 3 (kind 0x06) = model 2 plus one context: the selector bin that opens the body
+B_SEL = N_CONTEXTS_2
+N_CONTEXTS_3 = B_SEL + 1
+_N_CONTEXTS_OF = {1: N_CONTEXTS, 2: N_CONTEXTS_2, 3: N_CONTEXTS_3}
 
 # frame periods common enough to be a small number (1-based; 0 = 32 raw bits follow)
 PERIODS_US = (66667, 33333, 50000, 40000, 16667, 100000, 1000, 33367, 66733, 10000)
-DEFAULT_QUANTUM = 46  # counts: round(4.0 deg / 0.0879); coded as one cheap bin
+DEFAULT_QUANTUM = 46  # counts: round(4.0 deg / 0.0879); coded as one cheap bin (models 1, 2)
+DEFAULT_QUANTUM_3 = 68  # model 3's: round(6.0 deg / 0.0879)
 MAX_LAST_FRAME = 10_000_000
 
 
@@ -227,7 +234,7 @@ def _tracks(c, last: int, rest: list[int], frames=None, values=None, model: int 
                 if k >= len(f):
                     raise ValueError(f"joint {j}: breakpoints end before last_frame")
                 s_true = f[k] - f[k - 1]
-            if model == 2:  # frame by frame: does the joint break at ff[-1] + t? (t = r: it must)
+            if model >= 2:  # frame by frame: does the joint break at ff[-1] + t? (t = r: it must)
                 pc = _prev_class(prev_s)
                 s = 1
                 while s < r:
@@ -258,7 +265,7 @@ def _tracks(c, last: int, rest: list[int], frames=None, values=None, model: int 
             k += 1
         if f is not None and len(ff) != len(f):
             raise ValueError(f"joint {j}: breakpoints go past last_frame")
-        for x in ff[1:-1] if model == 2 else ():
+        for x in ff[1:-1] if model >= 2 else ():
             e = seen.setdefault(x, [0, 0])
             e[0] += 1
             e[1] |= 1 << (j // 3)
@@ -280,8 +287,11 @@ def _raw(c, x, width: int) -> int:
 
 
 def _record(c, period_us=None, last=None, quantum=None, frames=None, values=None, model: int = 1):
-    """Header numbers then the tracks; returns (period_us, last, quantum, frames, values)."""
+    """(Model 3: the selector bin, then) header numbers then the tracks; returns (period_us, last, quantum, frames, values)."""
     enc = period_us is not None
+    if model == 3 and c.bit(B_SEL, 0 if enc else None):
+        raise InputError("action record is of a newer kind (model selector 1): upgrade keyclone", path=c.where)
+    dq = DEFAULT_QUANTUM_3 if model == 3 else DEFAULT_QUANTUM
     code = (PERIODS_US.index(period_us) + 1 if period_us in PERIODS_US else 0) if enc else None
     code = _number(c, B_HDR, code, len(PERIODS_US))
     if code == 0:
@@ -293,22 +303,23 @@ def _record(c, period_us=None, last=None, quantum=None, frames=None, values=None
     last = _number(c, B_HDR + SET, last)
     if last > MAX_LAST_FRAME:
         raise InputError(f"action record is corrupt (last frame {last})", path=c.where)
-    if not c.bit(B_HDR + 2 * SET, None if quantum is None else quantum != DEFAULT_QUANTUM):
-        quantum = DEFAULT_QUANTUM
+    if not c.bit(B_HDR + 2 * SET, None if quantum is None else quantum != dq):
+        quantum = dq
     else:
         quantum = _raw(c, quantum, 8)
-        if quantum in (0, DEFAULT_QUANTUM):
+        if quantum in (0, dq):
             raise InputError(f"action record is corrupt (quantum {quantum})", path=c.where)
     f, v = _tracks(c, last, _rest(quantum), frames, values, model)
     return period_us, last, quantum, f, v
 
 
 def model_of(priors) -> int:
-    """The context layout a priors table belongs to: 1 (``N_CONTEXTS`` entries) or 2 (``N_CONTEXTS_2``)."""
+    """The context layout a priors table belongs to: 1 (``N_CONTEXTS`` entries), 2 (``N_CONTEXTS_2``) or 3 (``N_CONTEXTS_3``)."""
     n = len(priors)
-    if n not in (N_CONTEXTS, N_CONTEXTS_2):
-        raise ValueError(f"a priors table of {n} contexts fits no model")
-    return 1 if n == N_CONTEXTS else 2
+    for model, size in _N_CONTEXTS_OF.items():
+        if n == size:
+            return model
+    raise ValueError(f"a priors table of {n} contexts fits no model")
 
 
 def encode_body(period_us: int, last: int, quantum: int, frames, values, priors=None) -> bytes:
@@ -351,7 +362,7 @@ class _Counter:
 
 def train_priors(track_sets, model: int = 1) -> tuple[int, ...]:
     """Initial probability of each context (of ``model``'s layout) from the bin frequencies of ``Tracks``."""
-    cnt = _Counter(N_CONTEXTS if model == 1 else N_CONTEXTS_2)
+    cnt = _Counter(_N_CONTEXTS_OF[model])
     for tr in track_sets:
         _record(cnt, tr.period_us, tr.last_frame, tr.quantum, tr.frames, tr.values, model)
     n0, n1 = cnt.n[:, 0].astype(float), cnt.n[:, 1].astype(float)
@@ -521,4 +532,65 @@ PRIORS_V3: tuple[int, ...] = (
     3376, 3239, 3298, 2925, 2675, 3223, 3578, 2916, 2739, 2723, 3359, 2505, 2504, 3098, 3744, 3519,
     3459, 3591, 3266, 3143, 3205, 3052, 3287, 3073, 3001, 3163, 3332, 2758, 2881, 3384, 3805, 3742,
     3681, 3733, 3620, 3750, 3395, 3328, 3546, 3445, 3486, 3473, 3026, 3186, 2812, 2901,
+)
+
+
+# trained by train_priors(model=3) on s01-s03's tracks at TrackConfig(1.97, 6.0, chooser="rate", rate_kind=0x05)
+# (the rate chooser with PRIORS_V3's code lengths); kind 0x06, and the code lengths TrackConfig(rate_kind=0x06) minimises
+PRIORS_V4: tuple[int, ...] = (
+    1185, 2334, 1660, 2112, 1918, 186, 1117, 241, 241, 843, 282, 282, 282, 3814, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2024, 3181, 2979, 989, 2048, 585, 2048, 910, 3186, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2215, 1585, 727,
+    670, 782, 2602, 989, 1195, 431, 431, 431, 431, 431, 1509, 2048, 3186, 3186, 910, 2048,
+    2048, 2048, 1448, 2492, 1534, 1238, 1531, 2048, 1446, 341, 1195, 431, 431, 431, 431, 3665,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 1856, 3293, 2919, 282, 989, 1195, 431, 431,
+    431, 431, 431, 431, 431, 431, 431, 431, 3665, 3665, 3665, 431, 2048, 2048, 249, 3525,
+    1689, 1009, 531, 2257, 1195, 431, 431, 431, 431, 1509, 585, 585, 585, 585, 3511, 3511,
+    585, 2048, 2048, 2048, 2199, 2945, 4032, 791, 1371, 3322, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 64, 538,
+    772, 916, 494, 560, 647, 561, 647, 532, 235, 416, 274, 64, 159, 64, 3932, 3997,
+    2553, 160, 910, 2048, 64, 64, 608, 656, 757, 787, 971, 598, 645, 638, 462, 194,
+    369, 311, 823, 170, 4032, 3796, 2580, 83, 2048, 2048, 64, 168, 431, 755, 910, 1018,
+    979, 860, 960, 661, 468, 454, 427, 473, 333, 148, 3836, 3821, 2351, 83, 2048, 2048,
+    439, 569, 688, 544, 703, 767, 857, 866, 757, 704, 580, 596, 559, 697, 585, 173,
+    3991, 3609, 2862, 412, 431, 2048, 223, 640, 747, 1051, 1075, 1073, 903, 803, 724, 1200,
+    768, 1491, 1274, 1560, 2048, 2401, 2048, 910, 2048, 2048, 2048, 2048, 64, 238, 612, 834,
+    809, 961, 838, 1383, 966, 1399, 910, 1429, 1117, 2325, 1446, 1195, 3665, 3665, 431, 2048,
+    2048, 2048, 330, 521, 676, 873, 933, 945, 1000, 755, 1322, 1408, 1322, 871, 1680, 1073,
+    1408, 1117, 3855, 1446, 585, 2048, 2048, 2048, 713, 867, 1077, 768, 1035, 880, 1286, 1139,
+    900, 1110, 768, 1135, 1020, 1577, 1766, 1728, 1260, 585, 2048, 2048, 2048, 2048, 624, 957,
+    1110, 801, 665, 932, 878, 383, 821, 896, 1139, 1019, 1337, 1945, 1669, 241, 2650, 2048,
+    2048, 910, 2048, 2048, 64, 213, 585, 534, 613, 492, 878, 260, 1141, 798, 1057, 1019,
+    1082, 1101, 1933, 2257, 2901, 1509, 910, 2048, 2048, 2048, 658, 963, 1106, 1286, 831, 732,
+    721, 971, 874, 855, 967, 1117, 1509, 664, 1088, 1003, 3886, 2836, 282, 2048, 2048, 2048,
+    1025, 1269, 980, 1045, 1171, 1182, 948, 840, 870, 411, 873, 887, 585, 1284, 741, 1659,
+    3511, 2513, 989, 910, 2048, 2048, 2038, 2601, 1500, 1491, 1250, 827, 92, 1473, 833, 585,
+    186, 1583, 3107, 910, 910, 910, 3186, 3186, 910, 2048, 2048, 2048, 874, 1295, 1281, 743,
+    995, 1299, 970, 1473, 1874, 1446, 2901, 910, 910, 3186, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 1276, 1361, 1926, 2178, 1704, 1703, 910, 1117, 843, 282, 282, 3107, 910, 910,
+    910, 910, 3186, 910, 2048, 2048, 2048, 2048, 1305, 1307, 1083, 1104, 1158, 1329, 1847, 1868,
+    1408, 1117, 241, 1446, 1195, 431, 1509, 585, 585, 2048, 2048, 2048, 2048, 2048, 2177, 2862,
+    3023, 2178, 1260, 1695, 431, 3665, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 609, 2988, 2228, 910, 1117, 843, 1695, 431, 1509, 585, 2048, 3186,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 1031, 1196, 2845, 3230, 2048, 2048,
+    910, 910, 3186, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2084, 1687, 1381, 1329, 1400, 1669, 2650, 585, 585, 585, 2048, 910, 910, 3186, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 1873, 1840, 1656, 1105, 2612, 3063, 64, 4032, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64,
+    64, 64, 4032, 4032, 4032, 3647, 886, 175, 4032, 2048, 2048, 2048, 2048, 2048, 2048, 2048,
+    2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 2048, 4032, 3395,
+    3655, 3670, 3600, 2964, 3356, 3625, 2688, 2428, 2866, 2316, 2048, 1929, 2485, 2236, 4010, 3147,
+    3480, 3628, 3271, 2645, 3149, 3441, 2836, 2540, 3223, 2664, 2518, 2075, 2708, 2669, 3970, 3341,
+    3210, 3449, 3643, 2860, 3117, 2787, 3272, 2431, 2707, 2873, 2518, 2185, 2478, 1706, 3933, 3290,
+    3283, 3195, 3534, 2828, 3168, 3315, 3152, 2604, 2971, 2158, 3400, 2483, 1947, 2361, 3876, 3444,
+    3391, 3241, 3261, 2936, 2462, 3169, 3292, 2584, 2328, 2123, 3000, 2262, 2100, 2688, 3711, 3493,
+    3515, 3589, 3064, 3136, 3304, 3044, 3016, 2748, 3092, 2748, 3035, 2740, 2536, 3424, 3847, 3818,
+    3739, 3957, 3348, 3748, 3030, 3269, 3348, 3176, 3333, 3453, 2934, 3228, 2564, 2507, 4032,
 )

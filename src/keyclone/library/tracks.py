@@ -11,18 +11,36 @@ key poses, rounded and clamped), so it holds for what a robot is commanded. One 
 is shared by the six joints (equal marginal cost, the Lagrangian optimum for the sum)
 and bisected per action until the mean equation-4 error is at most ``max_error_deg``.
 
+``chooser = "rate"`` (an option) replaces the penalty per breakpoint by the code length
+itself: per joint, in the order the record codes them, the programme minimises
+``error + lam * bits``, ``bits`` being the static code length of the joint's bins under
+the frozen priors of ``rate_kind`` (the hazard bins with the exact context of the joints
+coded before it, the value steps, the signs; the state carries the previous step's
+classes, so those contexts are exact too; only the coder's adaptation is left out). Its
+grid is clamp-aware (each breakpoint's index is the one whose decoded, clamped value is
+nearest; with ``rint`` a joint resting at its limit, as both shoulder pitches do, sits
+up to half a grid step off on every frame) and the bound is checked on the replay
+itself. A numba programme (``_rate_dp_nb``) and a plain one (``_rate_dp_ref``) give the
+same breakpoints (tests compare them).
+
 Pure: no I/O.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
+from . import entropy as E
 from .encoding import Tracks
+
+CHOOSERS = ("count", "rate")
+RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entropy table whose code lengths "rate" minimises
 
 
 @dataclass(frozen=True)
@@ -31,6 +49,8 @@ class TrackConfig:
     quantum_deg: float = 4.0  # value grid of the breakpoints (0.088 = lossless counts)
     max_segment_frames: int = 48  # longest interval between two breakpoints of a joint
     value_choice: int = 0  # grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only)
+    chooser: str = "count"  # "count": penalty per breakpoint; "rate": code length under rate_kind's priors (module doc)
+    rate_kind: int = 0x06  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
 
     def __post_init__(self):
         if not (self.max_error_deg >= 0 and np.isfinite(self.max_error_deg)):
@@ -41,6 +61,12 @@ class TrackConfig:
             raise ValueError("max_segment_frames must be >= 2")
         if self.value_choice not in (0, 1, 2):
             raise ValueError(f"value_choice must be 0, 1 or 2 grid steps, got {self.value_choice!r}")
+        if self.chooser not in CHOOSERS:
+            raise ValueError(f"chooser must be one of {', '.join(CHOOSERS)}, got {self.chooser!r}")
+        if self.rate_kind not in RATE_PRIORS:
+            raise ValueError(f"rate_kind must be 0x05 or 0x06, got {self.rate_kind!r}")
+        if self.chooser == "rate" and self.value_choice:
+            raise ValueError("chooser 'rate' keeps the nearest grid value (value_choice 0)")
 
     @property
     def quantum(self) -> int:
@@ -207,6 +233,204 @@ def _choose_with_options(x: np.ndarray, g: np.ndarray, config: TrackConfig) -> t
     return best
 
 
+# -- the rate-aware chooser ---------------------------------------------------------------
+def _clamped_grid(x: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid index whose decoded (clamped) value is nearest each sample (ties: the lower index;
+    beyond a limit, the index nearest the range); the stored and the decoded values (frames, 6)."""
+    g0 = np.floor(x / q).astype(np.int64)
+    d0 = np.clip(g0 * q, MIN_COUNTS, MAX_COUNTS)
+    d1 = np.clip((g0 + 1) * q, MIN_COUNTS, MAX_COUNTS)
+    g = np.where(np.abs(d1 - x) < np.abs(d0 - x), g0 + 1, g0)
+    g = np.where((d0 == d1) & (g0 * q < MIN_COUNTS), g0 + 1, g)
+    return g, (g * q).astype(np.float64), np.clip(g * q, MIN_COUNTS, MAX_COUNTS).astype(np.float64)
+
+
+def _clamped_segment_costs(x: np.ndarray, u: np.ndarray, lmax: int) -> np.ndarray:
+    """cost[k, l, j]: sum over frames strictly between k-l and k of |clamp(line of the stored u) - x| (as decoded)."""
+    n = len(x)
+    cost = np.full((n, lmax + 1, N_JOINTS), np.inf)
+    cost[:, 1, :] = 0.0
+    for length in range(2, lmax + 1):
+        k = np.arange(length, n)
+        if len(k) == 0:
+            break
+        i = k - length
+        w = np.arange(1, length) / length
+        line = np.clip(u[i][:, None, :] + w[None, :, None] * (u[k] - u[i])[:, None, :], MIN_COUNTS, MAX_COUNTS)
+        mid = x[i[:, None] + np.arange(1, length)[None, :]]
+        cost[k, length, :] = np.abs(line - mid).sum(axis=1)
+    return cost
+
+
+@lru_cache(maxsize=8)
+def rate_tables(kind: int, max_step: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Static code lengths in bits under kind's priors: hazard 'no' / 'yes' bins [t class, earlier joints,
+    previous step class], |value step| m = 0..max_step [interval class, previous |step| class], sign [previous
+    sign, long interval, negative]."""
+    p = np.asarray(getattr(E, RATE_PRIORS[kind]), dtype=np.float64) / E.PROB_ONE
+    b0, b1 = -np.log2(p), -np.log2(1.0 - p)  # a 0 bit, a 1 bit
+    haz = E.B_HAZ + np.arange(7 * 4 * 4).reshape(7, 4, 4)
+    dv = np.zeros((5, 4, max_step + 1))
+    for ic in range(5):
+        for dc in range(4):
+            base = E.B_DV + (ic * 4 + dc) * E.SET
+            for m in range(max_step + 1):
+                bits = float(b1[base:base + min(m, E.CAP)].sum())
+                if m < E.CAP:
+                    bits += b0[base + m]
+                else:  # the escape: Elias gamma of m - CAP + 1, its prefix on contexts while they last
+                    nb = (m - E.CAP + 1).bit_length() - 1
+                    bits += sum(b0[base + E.CAP + i] if i < E.ESC else 1.0 for i in range(nb))
+                    bits += (b1[base + E.CAP + nb] if nb < E.ESC else 1.0) + nb
+                dv[ic, dc, m] = bits
+    sign = np.stack([b0[E.B_SIGN:E.B_SIGN + 6], b1[E.B_SIGN:E.B_SIGN + 6]], axis=1).reshape(3, 2, 2)
+    return b0[haz], b1[haz], dv, sign
+
+
+@njit(cache=True)
+def _t_cls(t):
+    return t - 1 if t <= 4 else 4 if t <= 6 else 5 if t <= 9 else 6
+
+
+@njit(cache=True)
+def _prev_cls(s):
+    return 0 if s == 0 else 1 if s <= 3 else 2 if s <= 7 else 3
+
+
+@njit(cache=True)
+def _iv_cls(s):
+    return 0 if s <= 1 else 1 if s <= 3 else 2 if s <= 6 else 3 if s <= 11 else 4
+
+
+@njit(cache=True)
+def _dv_cls(m):
+    return 0 if m <= 0 else 1 if m == 1 else 2 if m <= 3 else 3
+
+
+@njit(cache=True)
+def _rate_dp_nb(seg, ep, g, kc, lam, hz_no, hz_yes, dv, sign, lmax):
+    """One joint: (breakpoints, their error + lam * bits) minimising that. State (frame, previous step class, previous
+    |step| class, previous sign); seg (n, lmax+1) segment costs, ep endpoint errors, g grid indices, kc hazard contexts."""
+    n = len(ep)
+    last = n - 1
+    f = np.full((n, 48), np.inf)
+    back_i = np.zeros((n, 48), dtype=np.int64)
+    back_s = np.zeros((n, 48), dtype=np.int64)
+    f[0, 0] = ep[0]
+    for i in range(last):
+        for st in range(48):
+            fi = f[i, st]
+            if fi == np.inf:
+                continue
+            pc, dc, ps = st // 12, (st // 3) % 4, st % 3
+            no_bits = 0.0
+            for s in range(1, min(lmax, last - i) + 1):
+                k = i + s
+                tc = _t_cls(s)
+                bits = no_bits + (hz_yes[tc, kc[k], pc] if k < last else 0.0)
+                m = abs(g[k] - g[i])
+                ic = _iv_cls(s)
+                bits += dv[ic, dc, m]
+                nps = ps
+                if m:
+                    neg = 1 if g[k] < g[i] else 0
+                    bits += sign[ps, 1 if ic >= 2 else 0, neg]
+                    nps = 2 if neg else 1
+                c = fi + seg[k, s] + ep[k] + lam * bits
+                nst = _prev_cls(s) * 12 + _dv_cls(m) * 3 + nps
+                if c < f[k, nst]:
+                    f[k, nst] = c
+                    back_i[k, nst] = i
+                    back_s[k, nst] = st
+                no_bits += hz_no[tc, kc[k], pc]
+    st = np.argmin(f[last])
+    total = f[last, st]
+    out = [last]
+    k = last
+    while k != 0:
+        k, st = back_i[k, st], back_s[k, st]
+        out.append(k)
+    return np.array(out[::-1], dtype=np.int64), total
+
+
+def _rate_dp_ref(seg, ep, g, kc, lam, hz_no, hz_yes, dv, sign, lmax):
+    """The same programme written plainly with the coder's own context rules (the oracle for the tests)."""
+    n = len(ep)
+    last = n - 1
+    best = {(0, 0, 0, 0): (float(ep[0]), None)}  # (frame, previous step class, |step| class, sign) -> (cost, back)
+    for i in range(last):
+        for (_, pc, dc, ps), (fi, _) in sorted((k, v) for k, v in best.items() if k[0] == i):
+            no_bits = 0.0
+            for s in range(1, min(lmax, last - i) + 1):
+                k = i + s
+                tc = E._t_class(s)
+                bits = no_bits + (hz_yes[tc, kc[k], pc] if k < last else 0.0)
+                m = abs(int(g[k]) - int(g[i]))
+                ic = E._iv_class(s)
+                bits += dv[ic, dc, m]
+                nps = ps
+                if m:
+                    neg = int(g[k] < g[i])
+                    bits += sign[ps, int(ic >= 2), neg]
+                    nps = 2 if neg else 1
+                c = fi + seg[k, s] + ep[k] + lam * bits
+                key = (k, E._prev_class(s), E._dv_class(m), nps)
+                if key not in best or c < best[key][0]:  # strict: the first of equal costs stays (as in _rate_dp_nb)
+                    best[key] = (c, (i, pc, dc, ps))
+                no_bits += hz_no[tc, kc[k], pc]
+    key = min((k for k in best if k[0] == last), key=lambda k: (best[k][0], k[1] * 12 + k[2] * 3 + k[3]))
+    total = best[key][0]
+    out = [last]
+    while key[0] != 0:
+        key = (best[key][1][0],) + best[key][1][1:]
+        out.append(key[0])
+    return np.array(out[::-1], dtype=np.int64), total
+
+
+def _choose_rate(x: np.ndarray, period_us: int, config: TrackConfig, dp=_rate_dp_nb) -> Tracks:
+    """The rate-aware tracks of one uniform-grid demonstration (n >= 2 frames) under the bound on the replay."""
+    n = len(x)
+    q = config.quantum
+    g, u, v = _clamped_grid(x, q)
+    lmax = min(config.max_segment_frames, n - 1)
+    cost = _clamped_segment_costs(x, u, lmax)
+    ep = np.abs(v - x)
+    span = int((g.max(axis=0) - g.min(axis=0)).max())  # the largest value step any segment can take
+    tabs = rate_tables(config.rate_kind, max(E.CAP + 1, 1 << span.bit_length()))
+    budget = config.max_error_deg / DEG_PER_COUNT * N_JOINTS * n
+    arm = np.arange(N_JOINTS) // 3
+
+    def run(lam):
+        n_brk = np.zeros(n, dtype=np.int64)  # earlier-coded joints breaking on each frame, and their arms
+        arms = np.zeros(n, dtype=np.int64)
+        frames = []
+        for j in range(N_JOINTS):
+            kc = np.where(n_brk == 0, 0, np.where(n_brk >= 2, 3, 1 + ((arms >> arm[j]) & 1)))
+            fr, _ = dp(np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]), np.ascontiguousarray(g[:, j]),
+                       kc.astype(np.int64), float(lam), *tabs, lmax)
+            frames.append(fr)
+            n_brk[fr[1:-1]] += 1
+            arms[fr[1:-1]] |= 1 << arm[j]
+        tr = Tracks(period_us, n - 1, q, tuple(frames), tuple(g[f, j] for j, f in enumerate(frames)))
+        return tr, _replayed_error_sum(tr, x)
+
+    best = run(0.0)
+    if best[1] > budget:
+        return best[0]  # the grid alone misses the bound: the finest tracks it allows
+    lo, hi = -6.0, 12.0  # lam = 2^e: the largest keeping the bound, e bisected
+    top = run(2.0 ** hi)
+    if top[1] <= budget:
+        return top[0]
+    for _ in range(18):
+        mid = 0.5 * (lo + hi)
+        cand = run(2.0 ** mid)
+        if cand[1] <= budget:
+            lo, best = mid, cand
+        else:
+            hi = mid
+    return best[0]
+
+
 def _replayed_error_sum(tr: Tracks, x: np.ndarray) -> float:
     """sum over the frame grid and joints of |replay of tr's key poses - x| in counts (rounding and clamping included)."""
     kp, _ = tr.keyposes()
@@ -222,9 +446,14 @@ def choose_tracks(counts: np.ndarray, times_s: np.ndarray, config: TrackConfig =
     n = len(x)
     q = config.quantum
     g, v = _quantise(x, q)
+    if config.chooser == "rate":
+        g, _, v = _clamped_grid(x, q)
     if n == 1:
         tr = Tracks(period_us, 0, q, tuple(np.zeros(1, np.int64) for _ in range(N_JOINTS)), tuple(g[0:1, j] for j in range(N_JOINTS)))
         return tr, float(np.abs(v[0] - x[0]).mean() * DEG_PER_COUNT)
+    if config.chooser == "rate":
+        tr = _choose_rate(x, period_us, config)
+        return tr, float(_replayed_error_sum(tr, x) * DEG_PER_COUNT / (N_JOINTS * n))
     if config.value_choice:
         frames, values, err = _choose_with_options(x, g, config)
         tr = Tracks(period_us, n - 1, q, tuple(frames), tuple(values))
