@@ -9,19 +9,20 @@ Two representations share one blob layout (first byte = kind):
   linearly interpolated there, so the replayed motion is exactly the tracks.
 - ``KIND_GROUPS`` (0x02, the paper's form): the group-ID series and the intervals in ms;
   the decoded key poses are the groups' centroids.
-- ``KIND_TRACKS_RC2`` (0x05, default), ``KIND_TRACKS_RC`` (0x04) and ``KIND_TRACKS_RC1``
+- ``KIND_TRACKS_RC2`` (0x05), ``KIND_TRACKS_RC`` (0x04) and ``KIND_TRACKS_RC1``
   (0x03): the same tracks, header and breakpoints range-coded with context models
   (``entropy.py``); 0x03 and 0x04 differ only in the frozen table of initial
   probabilities (``PRIORS_V1``, ``PRIORS_V2``), 0x05 codes each step frame by frame
   with the other joints' breakpoints as context (``PRIORS_V3``) and drops its kind byte
   when the body's first byte is >= ``IMPLICIT_MIN`` (0x06). About 22-30 % fewer
   bytes than 0x01 on people the priors were not trained on (0x05 another 2 %).
-- ``KIND_TRACKS_RC3`` (0x06): model 3 (model 2 behind a selector bin, 6-degree grid as
+- ``KIND_TRACKS_RC3`` (0x06): model 3 (model 2 behind a selector bin, 5-degree grid as
   the cheap quantum) with ``PRIORS_V4``, trained on the rate-aware chooser's tracks
-  (``TrackConfig(chooser="rate")``). Its record starts with the byte ``EXTENDED`` (0x00)
-  -- every first byte from 0x06 up already means an implicit 0x05 body -- and the
-  selector bin keeps 0x00 open for later kinds. ``KIND_SHORTEST`` writes whichever of
-  0x05 and 0x06 is shorter.
+  (``TrackConfig(chooser="rate")``, the default). Its record starts with the byte
+  ``EXTENDED`` (0x00) -- every first byte from 0x06 up already means an implicit 0x05
+  body -- and the selector bin keeps 0x00 open for later kinds.
+- ``KIND_SHORTEST`` (the default): whichever of 0x05 and 0x06 is shorter (0x06 for the
+  default tracks of people, 0x05 for 4-degree or exact-count tracks).
 
 Rows of every kind stay readable.
 
@@ -50,7 +51,7 @@ KIND_TRACKS_RC = 0x04
 KIND_TRACKS_RC2 = 0x05
 KIND_TRACKS_RC3 = 0x06  # written behind the first byte EXTENDED (0x00), never as a byte 0x06
 KIND_SHORTEST = -1  # encode_tracks: the shorter of 0x05 and 0x06 (0x05 on a tie)
-KIND_DEFAULT = KIND_TRACKS_RC2  # what encode_tracks writes unless told
+KIND_DEFAULT = KIND_SHORTEST  # what encode_tracks writes unless told
 # a record whose first byte is >= IMPLICIT_MIN is a kind-0x05 body without its kind byte (the writer
 # drops the byte whenever the body starts at or above it: every MSR record)
 IMPLICIT_MIN = 0x06
@@ -204,8 +205,8 @@ def _track_bits(tr: Tracks, k_iv: int, k_dv: int) -> BitWriter:
 
 
 def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
-    """The record of ``tr`` as ``kind`` (0x05 range-coded, default; 0x06 the third model; ``KIND_SHORTEST`` the
-    shorter of those two; 0x04 / 0x03 the first model; 0x01 Exp-Golomb).
+    """The record of ``tr`` as ``kind`` (``KIND_SHORTEST``, default: the shorter of 0x05 and 0x06; 0x05 / 0x06
+    range-coded, second / third model; 0x04 / 0x03 the first model; 0x01 Exp-Golomb).
 
     0x01 blob: kind u8, period code u8 (+ varint period_us when 0), varint last_frame,
     u8 quantum, bit stream; the bit stream opens with the two Exp-Golomb orders (2 bits

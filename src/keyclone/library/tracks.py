@@ -3,7 +3,7 @@
 For each joint, a dynamic programme picks breakpoints (frames) minimising
 ``sum of |track - original| + penalty * breakpoints``; values sit on a grid of
 ``quantum`` counts and the costs are computed with those quantised, clamped values.
-With ``value_choice`` > 0 (an option; default 0, see docs/benchmarks/library.md) a breakpoint's value may also be one grid step
+With ``value_choice`` > 0 ("count" only; default 0, see docs/benchmarks/library.md) a breakpoint's value may also be one grid step
 (or two) off the nearest grid value of its frame, chosen by the same programme (state =
 frame and value option): a line through slightly different ends often follows the
 motion with fewer breakpoints; the bound is then checked on the replay itself (union
@@ -11,7 +11,7 @@ key poses, rounded and clamped), so it holds for what a robot is commanded. One 
 is shared by the six joints (equal marginal cost, the Lagrangian optimum for the sum)
 and bisected per action until the mean equation-4 error is at most ``max_error_deg``.
 
-``chooser = "rate"`` (an option) replaces the penalty per breakpoint by the code length
+``chooser = "rate"`` (the default; "count" is the programme above) replaces the penalty per breakpoint by the code length
 itself: per joint, in the order the record codes them, the programme minimises
 ``error + lam * bits``, ``bits`` being the static code length of the joint's bins under
 the frozen priors of ``rate_kind`` (the hazard bins with the exact context of the joints
@@ -45,11 +45,11 @@ RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entro
 
 @dataclass(frozen=True)
 class TrackConfig:
-    max_error_deg: float = 1.9  # mean eq.-4 error the stored motion may have against the input
-    quantum_deg: float = 4.0  # value grid of the breakpoints (0.088 = lossless counts)
+    max_error_deg: float = 1.97  # mean eq.-4 error the stored motion may have against the input ("count": 1.9 before)
+    quantum_deg: float = 5.0  # value grid of the breakpoints (0.088 = lossless counts; "count": 4.0 before)
     max_segment_frames: int = 48  # longest interval between two breakpoints of a joint
     value_choice: int = 0  # grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only)
-    chooser: str = "count"  # "count": penalty per breakpoint; "rate": code length under rate_kind's priors (module doc)
+    chooser: str = "rate"  # "rate": code length under rate_kind's priors (module doc); "count": penalty per breakpoint
     rate_kind: int = 0x06  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
 
     def __post_init__(self):
