@@ -414,8 +414,8 @@ def test_rate_chooser_keeps_the_bound_on_the_replay_and_the_nearest_decoded_valu
             assert np.all(tr.values[2][tr.frames[2] < 20] * q <= MIN_COUNTS[2])  # resting on the limit: exact there
             for k in (enc.KIND_TRACKS_RC3, enc.KIND_SHORTEST):
                 assert same(enc.decode_tracks(enc.encode_tracks(tr, k)), tr)
-    with pytest.raises(ValueError):
-        TrackConfig(chooser="rate", value_choice=1)
+    c, t = _resting_on_a_limit(0, 0)  # "rate" keeps the nearest decoded value: value_choice (an old library's) is ignored
+    assert same(choose_tracks(c, t, TrackConfig(value_choice=1))[0], choose_tracks(c, t, TrackConfig())[0])
     with pytest.raises(ValueError):
         TrackConfig(chooser="bits")
     with pytest.raises(ValueError):

@@ -1,27 +1,29 @@
 """Choosing what to store: per-joint piecewise-linear tracks under an error bound.
 
-For each joint, a dynamic programme picks breakpoints (frames) minimising
-``sum of |track - original| + penalty * breakpoints``; values sit on a grid of
-``quantum`` counts and the costs are computed with those quantised, clamped values.
-With ``value_choice`` > 0 ("count" only; default 0, see docs/benchmarks/library.md) a breakpoint's value may also be one grid step
-(or two) off the nearest grid value of its frame, chosen by the same programme (state =
-frame and value option): a line through slightly different ends often follows the
-motion with fewer breakpoints; the bound is then checked on the replay itself (union
-key poses, rounded and clamped), so it holds for what a robot is commanded. One penalty
-is shared by the six joints (equal marginal cost, the Lagrangian optimum for the sum)
-and bisected per action until the mean equation-4 error is at most ``max_error_deg``.
+Two programmes (``TrackConfig.chooser``); both bound the mean equation-4 error of an
+action by ``max_error_deg``, one multiplier shared by the six joints (equal marginal
+cost, the Lagrangian optimum for the sum) and bisected per action.
 
-``chooser = "rate"`` (the default; "count" is the programme above) replaces the penalty per breakpoint by the code length
-itself: per joint, in the order the record codes them, the programme minimises
-``error + lam * bits``, ``bits`` being the static code length of the joint's bins under
-the frozen priors of ``rate_kind`` (the hazard bins with the exact context of the joints
-coded before it, the value steps, the signs; the state carries the previous step's
-classes, so those contexts are exact too; only the coder's adaptation is left out). Its
-grid is clamp-aware (each breakpoint's index is the one whose decoded, clamped value is
-nearest; with ``rint`` a joint resting at its limit, as both shoulder pitches do, sits
-up to half a grid step off on every frame) and the bound is checked on the replay
-itself. A numba programme (``_rate_dp_nb``) and a plain one (``_rate_dp_ref``) give the
-same breakpoints (tests compare them).
+``"rate"`` (the default): per joint, in the order the record codes them, breakpoints
+minimising ``error + lam * bits``, ``bits`` being the static code length of the joint's
+bins under the frozen priors of ``rate_kind`` (the hazard bins with the exact context of
+the joints coded before it, the value steps, the signs; the state carries the previous
+step's classes, so those contexts are exact too; only the coder's adaptation is left
+out). Its grid is clamp-aware (each breakpoint's index is the one whose decoded, clamped
+value is nearest; with ``rint`` a joint resting at its limit, as both shoulder pitches
+do, sits up to half a grid step off on every frame) and the bound is checked on the
+replay itself (union key poses, rounded and clamped), so it holds for what a robot is
+commanded. A numba programme (``_rate_dp_nb``) and a plain one (``_rate_dp_ref``) give
+the same breakpoints (tests compare them).
+
+``"count"`` (the default before; ``TrackConfig(1.9, 4.0, chooser="count")``): breakpoints
+minimising ``sum of |track - original| + penalty * breakpoints``; values on a grid of
+``quantum`` counts (``rint``), the costs computed with those quantised, clamped values.
+With ``value_choice`` > 0 (its option; default 0, see docs/benchmarks/library.md) a
+breakpoint's value may also be one grid step (or two) off the nearest grid value of its
+frame, chosen by the same programme (state = frame and value option): a line through
+slightly different ends often follows the motion with fewer breakpoints; the bound is
+then checked on the replay itself; with 0 it is on the per-joint tracks.
 
 Pure: no I/O.
 """
@@ -48,7 +50,7 @@ class TrackConfig:
     max_error_deg: float = 1.97  # mean eq.-4 error the stored motion may have against the input ("count": 1.9 before)
     quantum_deg: float = 5.0  # value grid of the breakpoints (0.088 = lossless counts; "count": 4.0 before)
     max_segment_frames: int = 48  # longest interval between two breakpoints of a joint
-    value_choice: int = 0  # grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only)
+    value_choice: int = 0  # "count": grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only); "rate" ignores it
     chooser: str = "rate"  # "rate": code length under rate_kind's priors (module doc); "count": penalty per breakpoint
     rate_kind: int = 0x06  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
 
@@ -65,8 +67,6 @@ class TrackConfig:
             raise ValueError(f"chooser must be one of {', '.join(CHOOSERS)}, got {self.chooser!r}")
         if self.rate_kind not in RATE_PRIORS:
             raise ValueError(f"rate_kind must be 0x05 or 0x06, got {self.rate_kind!r}")
-        if self.chooser == "rate" and self.value_choice:
-            raise ValueError("chooser 'rate' keeps the nearest grid value (value_choice 0)")
 
     @property
     def quantum(self) -> int:
