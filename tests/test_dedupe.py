@@ -204,3 +204,16 @@ def test_per_arm_is_the_default_and_old_libraries_keep_their_decision():
     del d["match"]["verify_other_arm_deg"]
     old = LibraryConfig.from_json(json.dumps(d))
     assert old.match == ALL_JOINTS_MATCH and old.match.verify_other_arm_deg == 0.0
+
+
+def test_libraries_from_before_the_rate_chooser_keep_storing_as_they_did():
+    import json
+
+    from keyclone.library.store import LibraryConfig
+    from keyclone.library.tracks import TrackConfig
+
+    d = json.loads(LibraryConfig(tracks=TrackConfig(1.9, 4.0, chooser="count")).to_json())
+    del d["tracks"]["chooser"], d["tracks"]["rate_kind"]  # what a library written before them holds
+    old = LibraryConfig.from_json(json.dumps(d))
+    assert old.tracks == TrackConfig(1.9, 4.0, chooser="count") != TrackConfig()
+    assert LibraryConfig.from_json(LibraryConfig().to_json()).tracks == TrackConfig()  # new ones: as written

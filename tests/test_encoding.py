@@ -18,6 +18,9 @@ from keyclone.library.tracks import TrackConfig, choose_tracks
 
 from test_library_store import demo_motion
 
+RATE = TrackConfig(1.97, 5.0, chooser="rate", rate_kind=0x06)  # the 5-deg option with its own record kind
+DEFAULT = TrackConfig()  # chooser "rate", 4-deg grid, 1.97 deg, code lengths of kind 0x05
+
 
 @st.composite
 def track_sets(draw):
@@ -81,7 +84,7 @@ def test_corrupt_range_coded_record_is_an_error(tr, kind):
 
 
 def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
-    tr, _ = choose_tracks(*demo_motion(2), TrackConfig())
+    tr, _ = choose_tracks(*demo_motion(2), RATE)
     assert enc.KIND_DEFAULT == enc.KIND_SHORTEST and enc.blob_kind(enc.encode_tracks(tr)) == enc.KIND_TRACKS_RC3
     old, _ = choose_tracks(*demo_motion(2), TrackConfig(1.9, 4.0, chooser="count"))
     assert enc.encode_tracks(old) == enc.encode_tracks(old, enc.KIND_TRACKS_RC2)  # 4-deg tracks: 0x05 is shorter
@@ -217,7 +220,7 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
     con = sqlite3.connect(p)
     data, groups, match, opened = con.execute("SELECT data, groups, match, opened FROM actions WHERE id=?",
                                               (r1.action_id,)).fetchone()
-    assert enc.blob_kind(data) == enc.KIND_TRACKS_RC3  # the default tracks of a demonstration: 0x06 is shorter
+    assert enc.blob_kind(data) in (enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC3)  # the shorter of 0x05 / 0x06
     old = enc.encode_tracks(enc.decode_tracks(data), old_kind)  # the same action as an older row
     con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match, opened), r1.action_id))
     con.commit()
@@ -295,7 +298,6 @@ def test_value_choice_needs_fewer_breakpoints_on_real_people(msr_dir):
 
 
 # -- the rate-aware chooser (TrackConfig(chooser="rate")) ------------------------------------
-RATE = TrackConfig()  # the default: chooser "rate", 5-deg grid, 1.97 deg, rate_kind 0x06
 
 
 def _resting_on_a_limit(kind, seed, n=40, noise=8.0):
@@ -420,6 +422,28 @@ def test_rate_chooser_keeps_the_bound_on_the_replay_and_the_nearest_decoded_valu
         TrackConfig(chooser="bits")
     with pytest.raises(ValueError):
         TrackConfig(chooser="rate", rate_kind=0x04)
+
+
+def test_default_is_the_rate_chooser_on_the_4_deg_grid():
+    assert (DEFAULT.chooser, DEFAULT.quantum_deg, DEFAULT.max_error_deg, DEFAULT.rate_kind) == ("rate", 4.0, 1.97, 0x05)
+
+
+@pytest.mark.shared_data
+def test_default_tracks_on_people_the_priors_never_saw(msr_dir):
+    """s04-s05: the default's replay within 1.97 deg for every action, records at least 4 % smaller than the
+    previous default's (count chooser, 1.9 deg / 4 deg; measured 0.944 against 1.004 B/frame), as stored."""
+    from keyclone.library.evaluate import load_msr
+    from keyclone.library.tracks import replay_error_deg
+
+    items = [it for it in load_msr(msr_dir, log=lambda *a: None) if it.subject in (4, 5)]
+    old = new = frames = 0
+    for it in items:
+        tr, err = choose_tracks(it.counts, it.times_s, DEFAULT)
+        assert err <= 1.97 + 1e-9 and replay_error_deg(*tr.keyposes(), it.counts, it.times_s) < 2.0
+        new += len(enc.encode_tracks(tr))
+        old += len(enc.encode_tracks(choose_tracks(it.counts, it.times_s, TrackConfig(1.9, 4.0, chooser="count"))[0]))
+        frames += len(it.counts)
+    assert new < 0.96 * old and new / frames < 0.97
 
 
 @pytest.mark.shared_data

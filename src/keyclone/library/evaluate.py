@@ -214,35 +214,48 @@ def storage_figures(items, configs=None, log=print) -> dict:
     """Every action stored (force) in one library per configuration; bytes and error."""
     from .store import Library, LibraryConfig
 
-    configs = configs or [TrackConfig(e, q) for q in (2.5, 4.0, 6.0) for e in (1.0, 1.4, 1.9)]
+    configs = configs or ([TrackConfig(e, q) for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
+                          + [TrackConfig(e, 5.0, rate_kind=0x06) for e in (1.4, 1.97)]
+                          + [TrackConfig(1.9, 4.0, chooser="count")])  # the default is (1.97, 4.0); the one before last
     rows = []
     for tc in configs:
         with tempfile.TemporaryDirectory() as td:
             lib = Library.open(os.path.join(td, "s.db"), LibraryConfig(tracks=tc))
             err_w = 0.0
             frames = 0
+            worst = 0.0
             per_subject: dict[int, list[float]] = {}
+            split = {k: [0, 0, 0.0] for k in ("train_s01_s03", "held_out")}  # record bytes, frames, frame-weighted error
             for it in items:
                 r = lib.memorize(it.counts, it.times_s, force=True)
                 a = lib.get(r.action_id)
                 e = replay_error_deg(a.keyposes_counts, a.keyposes_t_s, it.counts, it.times_s)
                 err_w += e * len(it.counts)
                 frames += len(it.counts)
+                worst = max(worst, e)
                 per_subject.setdefault(it.subject, []).append(e)
+                x = split["train_s01_s03" if it.subject in TRAIN else "held_out"]
+                x[0] += r.bytes
+                x[1] += len(it.counts)
+                x[2] += e * len(it.counts)
             st = lib.stats()
             lib.close()
         b = st["breakdown"]
-        row = dict(max_error_deg=tc.max_error_deg, quantum_deg=tc.quantum_deg, actions=st["actions"], frames=frames,
+        row = dict(max_error_deg=tc.max_error_deg, quantum_deg=tc.quantum_deg, chooser=tc.chooser, rate_kind=tc.rate_kind,
+                   actions=st["actions"], frames=frames,
                    bytes_per_frame=round(st["bytes_per_frame"], 3),
                    record_bytes_per_frame=round(b["record_bytes"] / frames, 3),
                    codebook_bytes_per_frame=round(b["codebook_bytes"] / frames, 3),
                    index_bytes_per_frame=round((b["keypose_group_series_bytes"] + b["match_series_bytes"]) / frames, 3),
                    db_bytes_per_frame=round(st["db_bytes_per_frame"], 2),
                    bytes_per_action=round(st["bytes_per_action"], 1), groups=st["groups"],
-                   error_deg=round(err_w / frames, 3),
-                   error_deg_by_subject={f"s{s:02d}": round(float(np.mean(v)), 3) for s, v in sorted(per_subject.items())})
-        log(f"  max_error {tc.max_error_deg} deg, quantum {tc.quantum_deg} deg: {row['bytes_per_frame']} B/frame "
-            f"(records {row['record_bytes_per_frame']}, codebook {row['codebook_bytes_per_frame']}), error {row['error_deg']} deg")
+                   error_deg=round(err_w / frames, 3), worst_action_error_deg=round(worst, 3),
+                   error_deg_by_subject={f"s{s:02d}": round(float(np.mean(v)), 3) for s, v in sorted(per_subject.items())},
+                   **{f"{k}_record_bytes_per_frame": round(x[0] / x[1], 3) for k, x in split.items() if x[1]},
+                   **{f"{k}_error_deg": round(x[2] / x[1], 3) for k, x in split.items() if x[1]})
+        log(f"  {tc.chooser} chooser, max_error {tc.max_error_deg} deg, quantum {tc.quantum_deg} deg: {row['bytes_per_frame']} "
+            f"B/frame (records {row['record_bytes_per_frame']}, codebook {row['codebook_bytes_per_frame']}; held-out records "
+            f"{row.get('held_out_record_bytes_per_frame')}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})")
         rows.append(row)
     return dict(curve=rows)
 

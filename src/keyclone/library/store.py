@@ -63,6 +63,7 @@ class LibraryConfig:
         d = json.loads(text)
         d["match"].setdefault("verify_tolerance_deg", 0.0)  # written before the two-stage decision: one stage
         d["match"].setdefault("verify_other_arm_deg", 0.0)  # written before the per-arm stage 2: every joint alike
+        d["tracks"].setdefault("chooser", "count")  # written before the rate-aware chooser: it stores as it did
         return cls(representation=d["representation"], codebook=CodebookConfig(**d["codebook"]),
                    tracks=TrackConfig(**d["tracks"]), match=MatchConfig(**d["match"]),
                    keypose_quantum=int(d.get("keypose_quantum", 1)), keypose_algorithm=d.get("keypose_algorithm", ""))
@@ -351,7 +352,8 @@ class Library:
                 kp, kt = c[idx].astype(np.int64), t[idx] - t[0]
                 data = None
             else:
-                tr, _ = choose_tracks(c, t, TrackConfig(self.config.tracks.max_error_deg, 0.0879, self.config.tracks.max_segment_frames), where)
+                tr, _ = choose_tracks(c, t, TrackConfig(self.config.tracks.max_error_deg, 0.0879, self.config.tracks.max_segment_frames,
+                                                         chooser="count"), where)
                 kp, kt = tr.keyposes()
                 data = None
         except InputError as e:

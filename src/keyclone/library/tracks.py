@@ -48,11 +48,12 @@ RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entro
 @dataclass(frozen=True)
 class TrackConfig:
     max_error_deg: float = 1.97  # mean eq.-4 error the stored motion may have against the input ("count": 1.9 before)
-    quantum_deg: float = 5.0  # value grid of the breakpoints (0.088 = lossless counts; "count": 4.0 before)
+    quantum_deg: float = 4.0  # value grid of the breakpoints (0.088 = lossless counts); 5 deg with rate_kind 0x06
+    # stores 2 % less but moved the duplicate decision's precision under 0.90 (docs/benchmarks/library.md section 2)
     max_segment_frames: int = 48  # longest interval between two breakpoints of a joint
     value_choice: int = 0  # "count": grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only); "rate" ignores it
     chooser: str = "rate"  # "rate": code length under rate_kind's priors (module doc); "count": penalty per breakpoint
-    rate_kind: int = 0x06  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
+    rate_kind: int = 0x05  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
 
     def __post_init__(self):
         if not (self.max_error_deg >= 0 and np.isfinite(self.max_error_deg)):
