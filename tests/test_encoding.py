@@ -431,7 +431,7 @@ def test_default_is_the_rate_chooser_on_the_4_deg_grid():
 @pytest.mark.shared_data
 def test_default_tracks_on_people_the_priors_never_saw(msr_dir):
     """s04-s05: the default's replay within 1.97 deg for every action, records at least 4 % smaller than the
-    previous default's (count chooser, 1.9 deg / 4 deg; measured 0.944 against 1.004 B/frame), as stored."""
+    previous default's (count chooser, 1.9 deg / 4 deg; measured 0.933 against 1.004 B/frame), as stored."""
     from keyclone.library.evaluate import load_msr
     from keyclone.library.tracks import replay_error_deg
 

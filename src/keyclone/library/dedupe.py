@@ -100,7 +100,7 @@ ONE_STAGE_MATCH = MatchConfig(threshold=0.72, verify_tolerance_deg=0.0)
 # s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
 PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.68)
 # two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
-ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.70)
+ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.80)
 
 
 def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: float) -> np.ndarray:
