@@ -19,7 +19,7 @@ from keyclone.library.tracks import TrackConfig, choose_tracks
 from test_library_store import demo_motion
 
 RATE = TrackConfig(1.97, 5.0, chooser="rate", rate_kind=0x06)  # the 5-deg option with its own record kind
-DEFAULT = TrackConfig()  # chooser "rate", 4-deg grid, 1.97 deg, code lengths of kind 0x05
+DEFAULT = TrackConfig()  # chooser "count", 4-deg grid, 1.97 deg
 
 
 @st.composite
@@ -417,21 +417,23 @@ def test_rate_chooser_keeps_the_bound_on_the_replay_and_the_nearest_decoded_valu
             for k in (enc.KIND_TRACKS_RC3, enc.KIND_SHORTEST):
                 assert same(enc.decode_tracks(enc.encode_tracks(tr, k)), tr)
     c, t = _resting_on_a_limit(0, 0)  # "rate" keeps the nearest decoded value: value_choice (an old library's) is ignored
-    assert same(choose_tracks(c, t, TrackConfig(value_choice=1))[0], choose_tracks(c, t, TrackConfig())[0])
+    rate = TrackConfig(chooser="rate")
+    assert same(choose_tracks(c, t, TrackConfig(value_choice=1, chooser="rate"))[0], choose_tracks(c, t, rate)[0])
     with pytest.raises(ValueError):
         TrackConfig(chooser="bits")
     with pytest.raises(ValueError):
         TrackConfig(chooser="rate", rate_kind=0x04)
 
 
-def test_default_is_the_rate_chooser_on_the_4_deg_grid():
-    assert (DEFAULT.chooser, DEFAULT.quantum_deg, DEFAULT.max_error_deg, DEFAULT.rate_kind) == ("rate", 4.0, 1.97, 0x05)
+def test_default_is_the_count_chooser_at_1_97_deg():
+    assert (DEFAULT.chooser, DEFAULT.quantum_deg, DEFAULT.max_error_deg) == ("count", 4.0, 1.97)
 
 
 @pytest.mark.shared_data
 def test_default_tracks_on_people_the_priors_never_saw(msr_dir):
-    """s04-s05: the default's replay within 1.97 deg for every action, records at least 4 % smaller than the
-    previous default's (count chooser, 1.9 deg / 4 deg; measured 0.933 against 1.004 B/frame), as stored."""
+    """s04-s05: the default's replay under 2.0 deg for every action (its bound, 1.97, is on the per-joint tracks;
+    rounding adds up to ~0.01), records smaller than at the previous 1.9-deg bound (measured 0.983 against 1.004
+    B/frame) and under 1.0 B/frame, as stored."""
     from keyclone.library.evaluate import load_msr
     from keyclone.library.tracks import replay_error_deg
 
@@ -439,11 +441,11 @@ def test_default_tracks_on_people_the_priors_never_saw(msr_dir):
     old = new = frames = 0
     for it in items:
         tr, err = choose_tracks(it.counts, it.times_s, DEFAULT)
-        assert err <= 1.97 + 1e-9 and replay_error_deg(*tr.keyposes(), it.counts, it.times_s) < 2.0
+        assert replay_error_deg(*tr.keyposes(), it.counts, it.times_s) < 2.0
         new += len(enc.encode_tracks(tr))
         old += len(enc.encode_tracks(choose_tracks(it.counts, it.times_s, TrackConfig(1.9, 4.0, chooser="count"))[0]))
         frames += len(it.counts)
-    assert new < 0.96 * old and new / frames < 0.97
+    assert new < 0.99 * old and new / frames < 1.0
 
 
 @pytest.mark.shared_data

@@ -53,9 +53,9 @@ class MatchConfig:
     normaliser: str = "longer"  # equation 3's n: "longer", "shorter" or "new" (the new action's length)
     verify_tolerance_deg: float = 18.0  # > 0: stage 2 checks candidates by LCSS of the motion, joints this close (deg)
     verify_window: float = 0.2  # stage 2: matched samples at most this fraction of the duration apart in phase
-    verify_threshold: float = 0.68  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
-    # (0.68: best F1 at precision >= 0.90 on s01-s03 for the per-arm default on the default storage, rate-aware
-    # 4-deg tracks at 1.97 deg; 0.64 on the storage before it; `keyclone bench dedupe --what dedupe`)
+    verify_threshold: float = 0.64  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
+    # (0.64: best F1 at precision >= 0.90 on s01-s03 for the per-arm default on the default storage, at 1.97 deg
+    # as at 1.9 before; `keyclone bench dedupe --what dedupe`)
     verify_candidates: int = 5  # stage 2 checks stage 1's best this many candidates (each is decoded: ~1 ms)
     verify_other_arm_deg: float = 30.0  # > 0: stage 2 holds only the arm moving more to verify_tolerance_deg,
     # the other arm to this (deg); 0 = every joint to verify_tolerance_deg (docs/benchmarks/library.md section 3;
@@ -98,7 +98,7 @@ PAPER_MATCH = MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=
 ONE_STAGE_MATCH = MatchConfig(threshold=0.72, verify_tolerance_deg=0.0)
 # two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
 # s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
-PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.68)
+PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
 # two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
 ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.80)
 

@@ -214,9 +214,9 @@ def storage_figures(items, configs=None, log=print) -> dict:
     """Every action stored (force) in one library per configuration; bytes and error."""
     from .store import Library, LibraryConfig
 
-    configs = configs or ([TrackConfig(e, q) for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
-                          + [TrackConfig(e, 5.0, rate_kind=0x06) for e in (1.4, 1.97)]
-                          + [TrackConfig(1.9, 4.0, chooser="count")])  # the default is (1.97, 4.0); the one before last
+    configs = configs or ([TrackConfig(e, 4.0) for e in (1.0, 1.4, 1.9, 1.97)]  # the count chooser; the default 1.97
+                          + [TrackConfig(e, q, chooser="rate") for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
+                          + [TrackConfig(e, 5.0, chooser="rate", rate_kind=0x06) for e in (1.4, 1.97)])
     rows = []
     for tc in configs:
         with tempfile.TemporaryDirectory() as td:

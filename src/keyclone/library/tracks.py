@@ -4,7 +4,7 @@ Two programmes (``TrackConfig.chooser``); both bound the mean equation-4 error o
 action by ``max_error_deg``, one multiplier shared by the six joints (equal marginal
 cost, the Lagrangian optimum for the sum) and bisected per action.
 
-``"rate"`` (the default): per joint, in the order the record codes them, breakpoints
+``"rate"`` (an option): per joint, in the order the record codes them, breakpoints
 minimising ``error + lam * bits``, ``bits`` being the static code length of the joint's
 bins under the frozen priors of ``rate_kind`` (the hazard bins with the exact context of
 the joints coded before it, the value steps, the signs; the state carries the previous
@@ -16,7 +16,7 @@ replay itself (union key poses, rounded and clamped), so it holds for what a rob
 commanded. A numba programme (``_rate_dp_nb``) and a plain one (``_rate_dp_ref``) give
 the same breakpoints (tests compare them).
 
-``"count"`` (the default before; ``TrackConfig(1.9, 4.0, chooser="count")``): breakpoints
+``"count"`` (the default, at 1.97 deg since the third session; 1.9 before): breakpoints
 minimising ``sum of |track - original| + penalty * breakpoints``; values on a grid of
 ``quantum`` counts (``rint``), the costs computed with those quantised, clamped values.
 With ``value_choice`` > 0 (its option; default 0, see docs/benchmarks/library.md) a
@@ -47,12 +47,12 @@ RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entro
 
 @dataclass(frozen=True)
 class TrackConfig:
-    max_error_deg: float = 1.97  # mean eq.-4 error the stored motion may have against the input ("count": 1.9 before)
-    quantum_deg: float = 4.0  # value grid of the breakpoints (0.088 = lossless counts); 5 deg with rate_kind 0x06
-    # stores 2 % less but moved the duplicate decision's precision under 0.90 (docs/benchmarks/library.md section 2)
+    max_error_deg: float = 1.97  # mean eq.-4 error the stored motion may have against the input (1.9 before)
+    quantum_deg: float = 4.0  # value grid of the breakpoints (0.088 = lossless counts)
     max_segment_frames: int = 48  # longest interval between two breakpoints of a joint
     value_choice: int = 0  # "count": grid steps either side of the nearest grid value a breakpoint may take (0 = nearest only); "rate" ignores it
-    chooser: str = "rate"  # "rate": code length under rate_kind's priors (module doc); "count": penalty per breakpoint
+    chooser: str = "count"  # "count": penalty per breakpoint; "rate" (an option): code length under rate_kind's priors,
+    # 5-6 % fewer bytes but a higher replay RMS at the same mean error (docs/benchmarks/library.md section 2)
     rate_kind: int = 0x05  # "rate": the record kind whose frozen priors give the code lengths (0x05 or 0x06)
 
     def __post_init__(self):
