@@ -95,12 +95,12 @@ class MatchConfig:
 # the paper: plain LCS on the key poses' group IDs; threshold tuned on s01-s03 (docs/benchmarks/library.md)
 PAPER_MATCH = MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.28, verify_tolerance_deg=0.0)
 # the one-stage time-aware fuzzy LCS (the default before the two-stage decision; tuned on s01-s03)
-ONE_STAGE_MATCH = MatchConfig(threshold=0.72, verify_tolerance_deg=0.0)
+ONE_STAGE_MATCH = MatchConfig(threshold=0.82, verify_tolerance_deg=0.0)
 # two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
 # s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
 PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
 # two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
-ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.80)
+ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
 
 
 def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: float) -> np.ndarray:
