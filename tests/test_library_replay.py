@@ -23,6 +23,14 @@ def _rows(path):
     return rows, lit, np.array(cents, dtype=np.int64).reshape(-1, 6)
 
 
+def _forced(path, n):
+    """A new library at ``path`` holding ``n`` demonstrator motions (stored with force)."""
+    lib = Library.open(path)
+    for k in range(n):
+        lib.memorize(*demo_motion(k, seed=k), force=True)
+    return lib
+
+
 def _assert_replay_gives_back(path, cfg):
     rows, lit, cents = _rows(path)
     got_c, got = derived.replay([(aid, data) for aid, data, *_ in rows], lit, cfg, str(path))
@@ -73,9 +81,7 @@ def test_initial_codebook_enters_the_replay_as_literals(tmp_path):
 
 def test_bytes_per_frame_counts_no_references_when_replayed(tmp_path):
     p = tmp_path / "b.db"
-    lib = Library.open(p)
-    for k in range(4):
-        lib.memorize(*demo_motion(k, seed=k), force=True)
+    lib = _forced(p, 4)
     st = lib.stats()
     b = st["breakdown"]
     assert b["codebook_reference_bytes"] > 0 and b["codebook_bytes"] == 0
@@ -111,9 +117,7 @@ def test_given_group_ids_must_be_the_librarys_own(tmp_path):
 
 def test_a_changed_series_is_caught_by_the_replay(tmp_path):
     p = tmp_path / "c.db"
-    lib = Library.open(p)
-    for k in range(4):
-        lib.memorize(*demo_motion(k, seed=k), force=True)
+    lib = _forced(p, 4)
     lib.close()
     con = sqlite3.connect(str(p))
     aid, data, gb, mb, ob = con.execute("SELECT id, data, groups, match, opened FROM actions ORDER BY id DESC").fetchone()
@@ -145,9 +149,7 @@ def test_replay_refuses_inconsistent_literals():
 
 def test_schema_2_library_keeps_its_references_as_truth(tmp_path):
     p = tmp_path / "old.db"
-    lib = Library.open(p)
-    for k in range(3):
-        lib.memorize(*demo_motion(k, seed=k), force=True)
+    lib = _forced(p, 3)
     lib.close()
     con = sqlite3.connect(str(p))  # what a schema-2 keyclone wrote: no codebook_store key
     con.execute("DELETE FROM meta WHERE key=?", (derived.STORE_KEY,))

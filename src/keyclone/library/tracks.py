@@ -107,20 +107,11 @@ def _quantise(x: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _segment_costs(x: np.ndarray, v: np.ndarray, lmax: int) -> np.ndarray:
-    """cost[k, l, j]: sum over frames strictly between k-l and k of |line - x| for joint j."""
-    n = len(x)
-    cost = np.full((n, lmax + 1, N_JOINTS), np.inf)
-    cost[:, 1, :] = 0.0
-    for length in range(2, lmax + 1):
-        k = np.arange(length, n)
-        if len(k) == 0:
-            break
-        i = k - length
-        w = np.arange(1, length) / length  # (length-1,)
-        line = v[i][:, None, :] + w[None, :, None] * (v[k] - v[i])[:, None, :]
-        mid = x[i[:, None] + np.arange(1, length)[None, :]]
-        cost[k, length, :] = np.abs(line - mid).sum(axis=1)
-    return cost
+    """cost[k, l, j]: sum over frames strictly between k-l and k of |line - x| for joint j.
+
+    ``v`` is decoded (inside Table 6), so a line between two of its values is too and the
+    clamped form computes the same sums."""
+    return _clamped_segment_costs(x, v, lmax)
 
 
 def _dp(cost: np.ndarray, penalty: float) -> tuple[list[np.ndarray], float]:
