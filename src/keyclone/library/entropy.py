@@ -536,7 +536,7 @@ PRIORS_V3: tuple[int, ...] = (
 
 
 # trained by train_priors(model=3) on s01-s03's tracks at TrackConfig(1.97, 5.0, chooser="rate", rate_kind=0x05)
-# (the rate chooser with PRIORS_V3's code lengths); kind 0x06, and the code lengths TrackConfig(rate_kind=0x06) minimises
+# (the rate chooser with PRIORS_V3's code lengths); kind 0x06, and the code lengths TrackConfig(chooser="rate", rate_kind=0x06) minimises
 PRIORS_V4: tuple[int, ...] = (
     681, 1876, 2022, 2099, 2151, 585, 652, 735, 241, 241, 843, 282, 282, 282, 3814, 2048,
     2048, 2048, 2048, 2048, 2048, 2048, 1496, 3027, 3328, 989, 341, 2048, 585, 585, 2048, 3186,
