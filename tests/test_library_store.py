@@ -271,6 +271,8 @@ def test_kill9_mid_batch_leaves_whole_actions(tmp_path):
         groups_rows = lb._conn.execute("SELECT count(*), coalesce(max(id), -1) FROM groups").fetchone()
         assert groups_rows[0] == groups_rows[1] + 1 == len(lb.codebook)
         lb.close()
+        rep = Library.reindex(p, write=False)  # the records alone still give back the whole codebook
+        assert rep["replay_checked"] and rep["index_was_valid"] and rep["groups"] == groups_rows[0]
     assert n > 0
 
 
