@@ -6,7 +6,9 @@ action, its key-pose group IDs, its match series, the codebook groups it opened 
 references into its decoded points, and a CRC-32 of the four blobs), ``literal_groups``
 (the centroids no record can give back: ID -> 6- or 12-byte centroid) and ``groups``
 (every centroid: a derived index, verified at open, rebuilt by :meth:`Library.reindex`;
-``derived.py``).
+``derived.py``). In a tracks library (``meta codebook_store = replay``, schema 3) the
+codebook is a function of the records -- ``derived.replay`` gives back every group,
+series and reference -- so only literal centroids count as the codebook stored.
 
 Guarantees: a crash at any point leaves whole actions only (SQLite's atomic commit);
 readers work while a writer adds (WAL; every call first picks up rows committed by
@@ -436,7 +438,7 @@ class Library:
                 ref_ids, ref_idx = self._references(data, group_ids, series, new)
                 oblob = enc.pack_references(ref_idx)
                 lit = set(new) - set(ref_ids)
-                if replayed and lit:  # cannot happen: records round-trip exactly (tests/test_library_references.py)
+                if replayed and lit:  # cannot happen: records round-trip exactly (tests/test_library_replay.py)
                     raise RuntimeError(f"internal error: groups {sorted(lit)} are not given back by the record; "
                                        "please report this with the input")
                 conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
