@@ -71,9 +71,14 @@ def register(subparsers, bench_subparsers) -> None:
     d.add_argument("id", type=int)
     d.set_defaults(func=cmd_delete)
 
-    ri = sub.add_parser("reindex", help="rebuild the derived tables (centroid index) from the records and check them")
-    ri.add_argument("--check", action="store_true", help="only check: report, write nothing")
-    ri.add_argument("--json", action="store_true")
+    ri = sub.add_parser("reindex", help="rebuild the derived tables (centroid index) from the records and check them",
+                        description="Rebuild the centroid index from the records and check every derived table. In a "
+                                    "tracks library (schema 3) the codebook is replayed from the records and must equal "
+                                    "the stored series and references; an inconsistent record is named and nothing is "
+                                    "written. Use it when opening says the centroid index fails its check.")
+    ri.add_argument("--check", action="store_true", help="only check: report, write nothing (exit 1 if the index is stale)")
+    ri.add_argument("--json", action="store_true", help="one JSON object: groups, referenced, literal, index_was_valid, "
+                                                        "written, codebook_store, replay_checked")
     ri.set_defaults(func=cmd_reindex)
 
     b = bench_subparsers.add_parser("library", help="search speed and memory on a synthetic library")
