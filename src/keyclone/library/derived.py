@@ -176,11 +176,12 @@ def replay(records, literals: dict, cfg, where: str):
         if enc.blob_kind(data, w) not in enc.TRACK_KINDS:
             raise InputError("a group-ID record in a library whose codebook is replayed from its records: corrupt", path=w)
         kp, kt = enc.decode_tracks(data, w).keyposes()
+        kp, kt = clamp_counts(kp)[0], np.asarray(kt, dtype=np.float64)  # as record_points decodes, decoded once
         n0 = len(cb)
-        gids, series = label_action(clamp_counts(kp)[0], np.asarray(kt, dtype=np.float64), None, cb, "tracks", cfg.match)
+        gids, series = label_action(kp, kt, None, cb, "tracks", cfg.match)
         if k < len(lit) and lit[k][0] < len(cb):
             raise InputError(f"literal group {lit[k][0]} lies inside action {aid}'s run of groups: corrupt", path=w)
-        pts = record_points(data, cfg.match, w)
+        pts = points_and_times(kp, kt, cfg.match)
         ids, idx = derive_references(pts, labels_of(gids, series, cfg.match), range(n0, len(cb)), cb.centroids, cb.snap)
         if ids != list(range(n0, len(cb))):
             raise InputError("a group opened by the record is not given back by its points: corrupt", path=w)
