@@ -6,8 +6,18 @@ happen inside the handlers.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
+
+
+def _parse_subjects(text: str) -> tuple[int, ...]:
+    if text.strip().lower() in ("none", ""):
+        return ()
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected subject numbers like 1,2,3 or 'none', got {text!r}") from None
 
 
 def _parse_frames(text):
@@ -90,10 +100,45 @@ def register(subparsers, bench_subparsers) -> None:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_library)
 
-    dd = bench_subparsers.add_parser("dedupe", help="duplicate detection and storage figures on MSR Action3D")
-    dd.add_argument("--data", default=None, help="MSR Action3D folder (default ../shared/data/msr-action3d)")
-    dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage", "codebook"])
-    dd.add_argument("--json", action="store_true")
+    dd = bench_subparsers.add_parser(
+        "dedupe", help="duplicate detection and storage figures on real recordings (MSR Action3D or a manifest)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Figures of the action library on real people (issue #3; docs/benchmarks/library.md).
+
+  dedupe    per subject, their actions in a fixed random order (seeded by the subject
+            number) go into an empty library; a skip is right when the library already
+            holds that subject's same action. Precision / recall / F1 of the skips for
+            keyclone's decision, two variants and the paper's LCS: at the threshold tuned
+            on the training subjects (best F1 at precision >= 0.90), at the threshold each
+            method ships with (at_shipped_threshold: what a user gets, untuned), and
+            leave-one-subject-out.
+  storage   every action stored (forced); bytes per demonstration frame and the eq.-4
+            error of the decoded replay against the raw IK, for the storage options
+            (the default: count chooser, 1.97 deg); split training / held out.
+  codebook  the Table 5 analogue: per-joint error with and without the paper's codebook.
+
+Training subjects (default 1,2,3: those keyclone was tuned on) are the ones the
+thresholds are re-tuned on; every other subject is held out. With another dataset
+pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
+        epilog="""\
+examples:
+  keyclone bench dedupe --what dedupe --json          # MSR in ../shared (about 2 minutes)
+  keyclone bench dedupe --data ~/MSRAction3D --what storage
+  keyclone bench dedupe --manifest utk.csv --train-subjects none
+
+manifest (CSV, header first; paths relative to the manifest):
+  path,subject,action,execution,frames,format
+  s01_e01.txt,1,walk,1,252:390,utkinect
+  execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""")
+    dd.add_argument("--data", default=None, help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files "
+                                                 "(default ../shared/data/msr-action3d)")
+    dd.add_argument("--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)")
+    dd.add_argument("--train-subjects", default="1,2,3", type=_parse_subjects,
+                    help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)")
+    dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage", "codebook"],
+                    help="which figures (default all, about 10 minutes on 2 cores)")
+    dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
     dd.set_defaults(func=cmd_bench_dedupe)
 
 
@@ -292,10 +337,13 @@ def cmd_bench_library(args) -> int:
 
 
 def cmd_bench_dedupe(args) -> int:
+    from ..errors import InputError
     from ..library.evaluate import run_figures
 
     log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else (lambda *a: print(*a, flush=True))
-    res = run_figures(args.data, what=args.what, log=log)
+    if args.data and args.manifest:
+        raise InputError("give --data or --manifest, not both")
+    res = run_figures(args.data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
     if args.json:
         print(json.dumps(res))
     return 0

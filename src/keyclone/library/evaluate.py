@@ -14,6 +14,12 @@
   replacing them by codebook centroids (codebook built on s01-s03, measured on s04-s05),
   and the added error against the tolerance.
 
+Other people or another dataset: :func:`load_manifest` reads a CSV that names each
+recording's subject and action (``keyclone bench dedupe --manifest F``), and the
+training subjects can be chosen (``train``; none: nothing is tuned and the figures are
+those of the shipped thresholds). The JSON keeps its field names (``train_s01_s03`` is
+the training subjects' figure whatever they are; ``train_subjects`` lists them).
+
 Reads the data folder it is given; writes nothing but temporary files it removes.
 """
 
@@ -29,7 +35,7 @@ import numpy as np
 
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
-from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -39,7 +45,7 @@ DEFAULT_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / 
 
 @dataclass(frozen=True)
 class Item:
-    action: int  # MSR action class 1..20
+    action: int | str  # MSR action class 1..20 (a manifest's label otherwise)
     subject: int
     execution: int
     path: str
@@ -68,6 +74,92 @@ def load_msr(data_dir=None, log=print) -> list[Item]:
     return items
 
 
+MANIFEST_COLUMNS = ("path", "subject", "action")  # required; optional: execution, frames (A:B), format
+
+
+def load_manifest(manifest, log=print) -> list[Item]:
+    """Recordings named by a CSV with a header: ``path,subject,action[,execution][,frames][,format]``.
+
+    ``path`` is relative to the manifest's folder unless absolute; ``subject`` an integer
+    (it also seeds the subject's order); ``action`` any label (two rows with the same
+    subject and label are executions of one action); ``frames`` ``A:B`` cuts one action out
+    of a longer recording (UTKinect's labels); ``format`` as ``--format`` (default auto).
+    A malformed row is an ``InputError`` naming its line; a recording that cannot be read
+    is skipped and logged, as in :func:`load_msr`.
+    """
+    import csv
+
+    from ..errors import InputError
+    from ..kinematics import solve
+    from ..source import FORMATS, load, parse_frames
+
+    mp = Path(manifest)
+    try:
+        text = mp.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read the manifest: {e}", path=str(mp)) from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise InputError("empty manifest; expected a header path,subject,action[,execution][,frames][,format]", path=str(mp))
+    head = [h.strip().lower() for h in rows[0]]
+    missing = [c for c in MANIFEST_COLUMNS if c not in head]
+    if missing:
+        raise InputError(f"manifest header lacks {', '.join(missing)}; expected path,subject,action"
+                         "[,execution][,frames][,format]", path=str(mp), line=1)
+    col = {h: i for i, h in enumerate(head)}
+    items: list[Item] = []
+    seen: dict[tuple, int] = {}
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(head):
+            raise InputError(f"row has {len(row)} fields, the header {len(head)}", path=str(mp), line=lineno)
+        f = {h: row[i].strip() for h, i in col.items()}
+        try:
+            subject = int(f["subject"])
+        except ValueError:
+            raise InputError(f"subject must be an integer, got {f['subject']!r}", path=str(mp), line=lineno) from None
+        if not f["action"]:
+            raise InputError("empty action label", path=str(mp), line=lineno)
+        action: int | str = int(f["action"]) if f["action"].isdigit() else f["action"]
+        try:
+            frames = parse_frames(f["frames"]) if f.get("frames") else None
+        except InputError as e:
+            raise InputError(e.message.replace("--frames", "frames"), path=str(mp), line=lineno) from None
+        if f.get("format") and f["format"] not in FORMATS:
+            raise InputError(f"unknown format {f['format']!r}; expected one of {', '.join(FORMATS)}", path=str(mp), line=lineno)
+        if f.get("execution"):
+            try:
+                execution = int(f["execution"])
+            except ValueError:
+                raise InputError(f"execution must be an integer, got {f['execution']!r}", path=str(mp), line=lineno) from None
+        else:
+            execution = seen.get((subject, action), 0) + 1
+        seen[(subject, action)] = execution
+        p = Path(f["path"])
+        if not f["path"]:
+            raise InputError("empty path", path=str(mp), line=lineno)
+        if not f["path"].startswith("demo:") and not p.is_absolute():  # demo:NAME is the built-in demonstrator
+            p = mp.parent / p
+        try:
+            tr = solve(load(p if not f["path"].startswith("demo:") else f["path"], fmt=f.get("format") or "auto",
+                            frames=frames))
+        except InputError as e:
+            log(f"  skipped line {lineno} ({p.name}): {e.message[:90]}")
+            continue
+        items.append(Item(action, subject, execution, f"{p if not f['path'].startswith('demo:') else f['path']}"
+                          f"#{f.get('frames') or ''}", tr.counts, tr.times_s - tr.times_s[0]))
+    if not items:
+        raise InputError("no recording of the manifest could be read", path=str(mp))
+    return items
+
+
+def shipped_threshold(method: "Method") -> float:
+    """The decision threshold the method ships with (stage 2's when it verifies)."""
+    m = method.match
+    return float(m.verify_threshold if m.verifies else m.threshold)
+
+
 def subject_order(items: list[Item], subject: int) -> list[Item]:
     mine = [it for it in items if it.subject == subject]
     rng = np.random.default_rng(subject)
@@ -91,8 +183,7 @@ KEYCLONE = Method("keyclone, default (two stages: fuzzy LCS prefilter, LCSS on t
 ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
 ALL_JOINTS = Method("keyclone two stages, every joint within 25 deg in stage 2 (the previous default)", ALL_JOINTS_MATCH)
 PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scripts)
-PAPER = Method("paper (LCS on key-pose group IDs)",
-               MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
+PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH,
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
                centroid_step=1)
 
@@ -111,8 +202,12 @@ def storage_keyposes(item: Item, method: Method, cache: dict) -> tuple[np.ndarra
     return cache[key]
 
 
-def train_codebook(items: list[Item], method: Method, cache: dict) -> Codebook:
-    poses = np.concatenate([storage_keyposes(it, method, cache)[0] for it in items if it.subject in TRAIN])
+def train_codebook(items: list[Item], method: Method, cache: dict, train=TRAIN) -> Codebook | None:
+    """The paper's codebook, clustered from the training subjects' key poses (None without any)."""
+    kps = [storage_keyposes(it, method, cache)[0] for it in items if it.subject in train]
+    if not kps:
+        return None
+    poses = np.concatenate(kps)
     return build_codebook(poses, CodebookConfig(tolerance_deg=method.codebook_tolerance_deg,
                                                 centroid_step=method.centroid_step))
 
@@ -183,35 +278,56 @@ def tune(items, method, subjects, cache, codebook0) -> float:
     return float(best[1])
 
 
-def dedupe_figures(items, method: Method, cache: dict, log=print) -> dict:
+def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -> dict:
+    """P / R / F1 of the skips: at the threshold tuned on ``train``, at the shipped one, LOSO.
+
+    ``at_shipped_threshold`` is what a library with the method's own configuration does
+    on these people, untuned (the figure to compare on new people); without training
+    subjects here only it and leave-one-subject-out are reported.
+    """
     subjects = sorted({it.subject for it in items})
-    cb0 = train_codebook(items, method, cache) if method.initial_codebook == "train" else None
-    th = tune(items, method, TRAIN, cache, cb0)
-    res = dict(method=method.name, match=method.match.to_dict(), threshold_tuned_on_s01_s03=th,
-               codebook_groups_initial=len(cb0) if cb0 is not None else 0)
+    train_here = [s for s in subjects if s in train]
+    held = [s for s in subjects if s not in train]
+    cb0 = train_codebook(items, method, cache, train) if method.initial_codebook == "train" else None
     run = lambda subs, t: score([_run(items, method, s, t, cache, cb0) for s in subs])  # noqa: E731
-    res["train_s01_s03"] = run(TRAIN, th)
-    for s in subjects:
-        if s not in TRAIN:
+    shipped = shipped_threshold(method)
+    res = dict(method=method.name, match=method.match.to_dict(), train_subjects=train_here,
+               codebook_groups_initial=len(cb0) if cb0 is not None else 0)
+    res["at_shipped_threshold"] = dict(threshold=shipped, all=run(subjects, shipped),
+                                       **({"held_out": run(held, shipped)} if held else {}),
+                                       **{f"s{s:02d}": run([s], shipped) for s in subjects})
+    if train_here:
+        th = tune(items, method, train_here, cache, cb0)
+        res["threshold_tuned_on_s01_s03"] = th
+        res["train_s01_s03"] = run(train_here, th)
+        for s in held:
             res[f"held_out_s{s:02d}"] = run([s], th)
-    held = [s for s in subjects if s not in TRAIN]
-    res["held_out_all"] = run(held, th)
-    # leave one subject out: tune on the others (a codebook from s01-s03 stays as it is)
-    loso = []
-    for s in subjects:
-        t = tune(items, method, [x for x in subjects if x != s], cache, cb0)
-        loso.append(_run(items, method, s, t, cache, cb0))
-    res["leave_one_subject_out"] = score(loso)
+        if held:
+            res["held_out_all"] = run(held, th)
+    if len(subjects) >= 2:  # leave one subject out: tune on the others (a codebook from the training subjects stays)
+        loso = []
+        for s in subjects:
+            t = tune(items, method, [x for x in subjects if x != s], cache, cb0)
+            loso.append(_run(items, method, s, t, cache, cb0))
+        res["leave_one_subject_out"] = score(loso)
     # the whole threshold curve, so the sensitivity of the tuned point is visible
-    res["curve"] = [dict(threshold=float(t), train=run(TRAIN, t), held_out=run(held, t))
+    res["curve"] = [dict(threshold=float(t), **({"train": run(train_here, t)} if train_here else {}),
+                         **({"held_out": run(held, t)} if held else {}))
                     for t in THRESHOLDS if 0.4 <= t <= 0.9 and round(t * 50) % 2 == 0]
-    log(f"  {method.name}: threshold {th}; train {res['train_s01_s03']}; held out {res['held_out_all']}; LOSO {res['leave_one_subject_out']}")
+    if train_here:
+        log(f"  {method.name}: threshold {res['threshold_tuned_on_s01_s03']}; train {res['train_s01_s03']}; "
+            f"held out {res.get('held_out_all')}; LOSO {res.get('leave_one_subject_out')}")
+    log(f"  {method.name}: at its shipped threshold {shipped}: all {res['at_shipped_threshold']['all']}")
     return res
 
 
 # -- storage ------------------------------------------------------------------------------
-def storage_figures(items, configs=None, log=print) -> dict:
-    """Every action stored (force) in one library per configuration; bytes and error."""
+def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
+    """Every action stored (force) in one library per configuration; bytes and error.
+
+    ``train``: the subjects the entropy priors were trained on (MSR s01-s03); every other
+    subject counts as held out.
+    """
     from .store import Library, LibraryConfig
 
     configs = configs or ([TrackConfig(e, 4.0) for e in (1.0, 1.4, 1.9, 1.97)]  # the count chooser; the default 1.97
@@ -234,7 +350,7 @@ def storage_figures(items, configs=None, log=print) -> dict:
                 frames += len(it.counts)
                 worst = max(worst, e)
                 per_subject.setdefault(it.subject, []).append(e)
-                x = split["train_s01_s03" if it.subject in TRAIN else "held_out"]
+                x = split["train_s01_s03" if it.subject in train else "held_out"]
                 x[0] += r.bytes
                 x[1] += len(it.counts)
                 x[2] += e * len(it.counts)
@@ -260,14 +376,17 @@ def storage_figures(items, configs=None, log=print) -> dict:
     return dict(curve=rows)
 
 
-def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print) -> list[dict]:
+def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print, train=TRAIN) -> list[dict]:
     """The paper's form: detector key poses -> group IDs of a codebook built on s01-s03 (closed/open)."""
     out = []
+    test = [it for it in items if it.subject not in train]
+    if not test or not any(it.subject in train for it in items):
+        log("  paper form: needs training and held-out subjects; skipped")
+        return out
     for tol in tolerances:
         m = replace(PAPER, codebook_tolerance_deg=tol)
-        cb = train_codebook(items, m, cache)
+        cb = train_codebook(items, m, cache, train)
         n0 = len(cb)
-        test = [it for it in items if it.subject not in TRAIN]
         err_closed = err_open = 0.0
         frames = 0
         nbytes = 0
@@ -291,9 +410,12 @@ def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print) -> list
     return out
 
 
-def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print) -> dict:
+def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print, train=TRAIN) -> dict:
     """Per-joint error of key poses without and with clustering (closed codebook from s01-s03)."""
-    test = [it for it in items if it.subject not in TRAIN]
+    test = [it for it in items if it.subject not in train]
+    if not test or not any(it.subject in train for it in items):
+        log("  Table 5 analogue: needs training and held-out subjects; skipped")
+        return {}
     m = PAPER
     def per_joint(use_cb):
         tot = np.zeros(N_JOINTS)
@@ -310,7 +432,7 @@ def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print
     without = per_joint(None)
     rows = []
     for tol in tolerances:
-        cb = train_codebook(items, replace(m, codebook_tolerance_deg=tol), cache)  # 12-byte centroids (paper)
+        cb = train_codebook(items, replace(m, codebook_tolerance_deg=tol), cache, train)  # 12-byte centroids (paper)
         w = per_joint(cb)
         rows.append(dict(tolerance_deg=tol, groups=len(cb), per_joint_deg=dict(zip(JOINT_NAMES, np.round(w, 3).tolist())),
                          mean_deg=round(float(w.mean()), 3), added_deg=round(float(w.mean() - without.mean()), 3)))
@@ -319,21 +441,24 @@ def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print
                 without_mean_deg=round(float(without.mean()), 3), with_closed_codebook=rows)
 
 
-def run_figures(data_dir=None, what="all", log=print) -> dict:
-    items = load_msr(data_dir, log=log)
-    log(f"{len(items)} recordings, subjects {sorted({it.subject for it in items})}")
+def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN) -> dict:
+    """Every figure of ``keyclone bench dedupe``: MSR from ``data_dir``, or the recordings a ``manifest`` names."""
+    items = load_manifest(manifest, log=log) if manifest else load_msr(data_dir, log=log)
+    train = tuple(train)
+    subjects = sorted({it.subject for it in items})
+    log(f"{len(items)} recordings, subjects {subjects}; training subjects {[s for s in subjects if s in train] or 'none'}")
     cache: dict = {}
-    out: dict = dict(recordings=len(items))
+    out: dict = dict(recordings=len(items), subjects=subjects, train_subjects=[s for s in subjects if s in train])
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [dedupe_figures(items, m, cache, log) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER)]
+        out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER)]
     if what in ("all", "storage"):
         log("storage:")
-        out["storage"] = storage_figures(items, log=log)
-        out["paper_storage"] = paper_storage(items, cache, log=log)
+        out["storage"] = storage_figures(items, log=log, train=train)
+        out["paper_storage"] = paper_storage(items, cache, log=log, train=train)
     if what in ("all", "codebook"):
         log("clustering (Table 5 analogue):")
-        out["table5"] = table5(items, cache, log=log)
+        out["table5"] = table5(items, cache, log=log, train=train)
     return out
 
 
