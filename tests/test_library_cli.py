@@ -82,3 +82,30 @@ def test_add_text_output_says_what_happened(tmp_path, capsys):
     assert ": rejected " in out[2] and "missing.csv" in out[2]
     assert main(["library", "--db", db, "add", "--force", "demo:I"]) == 0
     assert "stored id 2," in (o := capsys.readouterr().out) and "(forced; matches 1, similarity 1.00)" in o
+
+
+def test_add_warns_when_the_sensor_only_inferred_the_arms(tmp_path, capsys):
+    import dataclasses
+
+    import numpy as np
+
+    from keyclone.source import load, write_csv
+
+    sk = load("demo:II", frames=(0, 99))
+    conf = np.ones_like(sk.confidence)
+    clean = tmp_path / "clean.csv"
+    write_csv(dataclasses.replace(sk, confidence=conf), clean)
+    wrist = sk.joint_names.index("wrist_right")
+    conf = conf.copy()
+    conf[10:60, wrist] = 0.0  # half the frames: the right wrist was the sensor's guess
+    guessed = tmp_path / "guessed.csv"
+    write_csv(dataclasses.replace(sk, confidence=conf), guessed)
+    db = str(tmp_path / "w.db")
+    assert main(["library", "--db", db, "add", str(clean), str(guessed), "--json", "--force"]) == 0
+    a, b = (json.loads(x) for x in capsys.readouterr().out.splitlines())
+    assert a["inferred"] == 0.0 and "warning" not in a
+    assert b["inferred"] == 0.5 and "50%" in b["warning"] and b["decision"] == "stored"
+    assert main(["library", "--db", db, "add", str(guessed)]) == 0
+    line = capsys.readouterr().out
+    assert "duplicate of action" in line and "; warning: the sensor only inferred an elbow or wrist in 50%" in line
+    assert load(guessed).inferred_fraction(("wrist_left",)) == 0.0  # that joint was always seen

@@ -41,7 +41,9 @@ def register(subparsers, bench_subparsers) -> None:
     a.add_argument("--name", default=None, help="name of the stored action (default action-ID)")
     a.add_argument("--tag", action="append", default=[], help="tag (repeatable)")
     a.add_argument("--force", action="store_true", help="store even when the library already knows the action")
-    a.add_argument("--json", action="store_true", help="one JSON line per input")
+    a.add_argument("--json", action="store_true", help="one JSON line per input: input, decision (stored | duplicate | "
+                   "rejected), action_id, matched_id, similarity, keyposes, bytes, error_deg, inferred (fraction of "
+                   "frames with an elbow or wrist the sensor only inferred), reason / warning when there is one")
     a.add_argument("--paper", action="store_true",
                    help="a NEW library in the paper's form (detector key poses, group IDs, plain LCS)")
     a.set_defaults(func=cmd_add)
@@ -153,6 +155,7 @@ def cmd_add(args) -> int:
     from ..errors import InputError
     from ..kinematics import solve
     from ..source import load
+    from ..source.skeleton import INFERRED_WARN_FRACTION
 
     frames = _parse_frames(args.frames)
     lib = _open(args, create=True)
@@ -160,6 +163,7 @@ def cmd_add(args) -> int:
     try:
         for inp in args.inputs:
             try:
+                skel = None
                 skel = load(inp, fmt=args.format, frames=frames)
                 traj = solve(skel)
                 res = lib.memorize(traj.counts, traj.times_s, name=args.name, source=str(inp), tags=tuple(args.tag),
@@ -176,6 +180,15 @@ def cmd_add(args) -> int:
                 row["reason"] = res.reason
             if res.error_deg == res.error_deg:
                 row["error_deg"] = round(res.error_deg, 3)
+            inferred = skel.inferred_fraction() if skel is not None else None
+            warn = ""
+            if inferred is not None:
+                row["inferred"] = round(inferred, 3)
+                if inferred > INFERRED_WARN_FRACTION:
+                    warn = (f"; warning: the sensor only inferred an elbow or wrist in {inferred:.0%} of the frames: "
+                            "the motion read may not be what was shown, and repetitions of it may go unrecognised; "
+                            "demonstrate it again facing the sensor, arms clear of the body")
+                    row["warning"] = warn[len("; warning: "):]
             if args.json:
                 print(json.dumps(row), flush=True)
             else:
@@ -187,7 +200,7 @@ def cmd_add(args) -> int:
                     what = f"of action {res.matched_id} (similarity {res.similarity:.2f}); not stored, --force stores it"
                 else:
                     what = res.reason
-                print(f"{inp}: {res.decision} {what}", flush=True)
+                print(f"{inp}: {res.decision} {what}{warn}", flush=True)
     finally:
         lib.close()
     return rc

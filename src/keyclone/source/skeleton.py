@@ -26,6 +26,12 @@ IK_JOINTS: tuple[str, ...] = (
     "elbow_left", "elbow_right", "wrist_left", "wrist_right",
 )
 
+# The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
+# is the sensor's guess; on MSR Action3D most repetitions keyclone cannot recognise have one).
+ARM_TRACKING_JOINTS: tuple[str, ...] = ("elbow_left", "elbow_right", "wrist_left", "wrist_right")
+# ``library add`` warns above this fraction of frames with an arm joint inferred
+INFERRED_WARN_FRACTION = 0.3
+
 
 @dataclass(frozen=True)
 class Skeleton:
@@ -65,6 +71,17 @@ class Skeleton:
         except ValueError:
             raise KeyError(f"joint {name!r} not in this skeleton ({', '.join(self.joint_names)})") from None
         return self.positions_m[:, k, :]
+
+    def inferred_fraction(self, joints: tuple[str, ...] = ARM_TRACKING_JOINTS) -> float:
+        """Fraction of frames in which any of ``joints`` the skeleton has is inferred (confidence 0).
+
+        Gap-filled frames count (the loader gives them confidence 0): the sensor did not
+        see those joints there. 0.0 for an empty skeleton or when it has none of them.
+        """
+        ks = [self.joint_names.index(n) for n in joints if n in self.joint_names]
+        if not ks or self.n_frames == 0:
+            return 0.0
+        return float((self.confidence[:, ks] <= 0.0).any(axis=1).mean())
 
     def slice(self, start: int, stop: int) -> "Skeleton":
         """Frames ``start:stop`` with times re-based to the first kept frame."""
