@@ -262,6 +262,8 @@ THRESHOLDS = tuple(np.round(np.arange(0.10, 0.96, 0.02), 2))
 
 def _run(items, method, sub, th, cache, codebook0):
     key = ("run", method, sub, float(th), id(codebook0))
+    if codebook0 is not None:
+        cache[("codebook", id(codebook0))] = codebook0  # held while the cache lives: its id is never reused
     if key not in cache:
         cache[key] = simulate(subject_order(items, sub), method, th, cache, codebook0)
     return cache[key]
