@@ -131,7 +131,7 @@ examples:
 
 manifest (CSV, header first; paths relative to the manifest):
   path,subject,action,execution,frames,format
-  s01_e01.txt,1,walk,1,252:390,utkinect
+  joints_s01_e01.txt,1,walk,1,252:390,utkinect
   execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""")
     dd.add_argument("--data", default=None, help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files "
                                                  "(default ../shared/data/msr-action3d)")
@@ -139,7 +139,7 @@ manifest (CSV, header first; paths relative to the manifest):
     dd.add_argument("--train-subjects", default="1,2,3", type=_parse_subjects,
                     help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)")
     dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage", "codebook"],
-                    help="which figures (default all, about 10 minutes on 2 cores)")
+                    help="which figures (default all; dedupe alone takes about 2 minutes on 2 cores)")
     dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
     dd.set_defaults(func=cmd_bench_dedupe)
 
