@@ -136,19 +136,18 @@ def load_manifest(manifest, log=print) -> list[Item]:
         else:
             execution = seen.get((subject, action), 0) + 1
         seen[(subject, action)] = execution
-        p = Path(f["path"])
         if not f["path"]:
             raise InputError("empty path", path=str(mp), line=lineno)
-        if not f["path"].startswith("demo:") and not p.is_absolute():  # demo:NAME is the built-in demonstrator
-            p = mp.parent / p
+        src = f["path"]  # demo:NAME is the built-in demonstrator; a file is relative to the manifest
+        if not src.startswith("demo:") and not Path(src).is_absolute():
+            src = str(mp.parent / src)
         try:
-            tr = solve(load(p if not f["path"].startswith("demo:") else f["path"], fmt=f.get("format") or "auto",
-                            frames=frames))
+            tr = solve(load(src, fmt=f.get("format") or "auto", frames=frames))
         except InputError as e:
-            log(f"  skipped line {lineno} ({p.name}): {e.message[:90]}")
+            log(f"  skipped line {lineno} ({Path(src).name}): {e.message[:90]}")
             continue
-        items.append(Item(action, subject, execution, f"{p if not f['path'].startswith('demo:') else f['path']}"
-                          f"#{f.get('frames') or ''}", tr.counts, tr.times_s - tr.times_s[0]))
+        items.append(Item(action, subject, execution, f"{src}#{f.get('frames') or ''}", tr.counts,
+                          tr.times_s - tr.times_s[0]))
     if not items:
         raise InputError("no recording of the manifest could be read", path=str(mp))
     return items
