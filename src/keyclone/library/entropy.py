@@ -325,8 +325,25 @@ def model_of(priors) -> int:
 def encode_body(period_us: int, last: int, quantum: int, frames, values, priors=None) -> bytes:
     """Range-coded bytes of the header numbers and the six joints' breakpoints (priors: a table; None = V1).
 
-    The table selects the model (:func:`model_of`).
+    The table selects the model (:func:`model_of`). Compiled (``entropy_fast``): exactly :func:`encode_body_reference`.
     """
+    from . import entropy_fast
+
+    return entropy_fast.encode_body(period_us, last, quantum, frames, values, priors)
+
+
+def decode_body(data: bytes, where: str = "action", priors=None):
+    """(period_us, last, quantum, frames, values) from :func:`encode_body` bytes; exact or InputError.
+
+    Compiled (``entropy_fast``): exactly :func:`decode_body_reference` (frames / values: views into one buffer).
+    """
+    from . import entropy_fast
+
+    return entropy_fast.decode_body(data, where, priors)
+
+
+def encode_body_reference(period_us: int, last: int, quantum: int, frames, values, priors=None) -> bytes:
+    """The plain Python :func:`encode_body` (the definition the compiled one is tested against)."""
     if not (1 <= period_us < 1 << 32 and 0 <= last <= MAX_LAST_FRAME and 1 <= quantum <= 255):
         raise ValueError(f"period {period_us} us, last frame {last} or quantum {quantum} out of range")
     pri = PRIORS_V1 if priors is None else priors
@@ -335,12 +352,12 @@ def encode_body(period_us: int, last: int, quantum: int, frames, values, priors=
     return c.finish()
 
 
-def decode_body(data: bytes, where: str = "action", priors=None):
-    """(period_us, last, quantum, frames, values) from :func:`encode_body` bytes; exact or InputError."""
+def decode_body_reference(data: bytes, where: str = "action", priors=None):
+    """The plain Python :func:`decode_body` (the definition the compiled one is tested against)."""
     pri = PRIORS_V1 if priors is None else priors
     c = _Decoder(data, pri, where)
     out = _record(c, model=model_of(pri))
-    if encode_body(*out, priors=priors) != bytes(data):
+    if encode_body_reference(*out, priors=priors) != bytes(data):
         raise InputError("action record is corrupt (range-coded body is not what it decodes to)", path=where)
     return out
 
