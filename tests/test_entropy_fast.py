@@ -333,3 +333,32 @@ def test_msr_records_round_trip_and_match_the_reference(msr_files):
                 assert all(np.array_equal(a, b) for a, b in zip(back.frames + back.values, tr.frames + tr.values))
         done += 1
     assert done >= 40
+
+
+
+def _outcome(blob, reference):
+    try:
+        t = enc.decode_tracks(blob, reference=reference)
+    except InputError as e:
+        return "error", str(e)
+    return (t.period_us, t.last_frame, t.quantum), [x.tolist() for x in t.frames + t.values]
+
+
+def test_decode_tracks_reference_flag_reads_the_same_tracks():
+    from keyclone.library.tracks import TrackConfig, choose_tracks
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 37, 200):
+        x = np.cumsum(rng.normal(0, 30, (n, 6)), axis=0) + 2048
+        tr, _ = choose_tracks(x, np.arange(n) / 30.0, TrackConfig())
+        blob = enc.encode_tracks(tr)
+        got = _outcome(blob, False)
+        assert got == _outcome(blob, True)
+        assert got == ((tr.period_us, tr.last_frame, tr.quantum), [np.asarray(v).tolist() for v in tr.frames + tr.values])
+    errors = 0
+    for k in range(len(blob)):  # every single-bit flip of the last record: the same tracks or the same error
+        bad = blob[:k] + bytes([blob[k] ^ (1 << (k % 8))]) + blob[k + 1:]
+        out = _outcome(bad, False)
+        assert out == _outcome(bad, True)
+        errors += out[0] == "error"
+    assert errors > len(blob) // 2

@@ -69,6 +69,7 @@ def test_bench_library_small(capsys):
     assert main(["bench", "library", "--actions", "3000", "--queries", "20", "--check", "10", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["actions"] == 3000 and r["exactness_mismatches"] == 0
+    assert r["record_decode_checked"] == 300 and r["record_decode_mismatches"] == 0  # compiled coder == reference
     assert set(r) >= {"actions", "build_s", "open_s", "query_ms_median", "query_ms_p95", "rss_mb", "db_bytes"}
 
 

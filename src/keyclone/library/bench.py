@@ -177,6 +177,7 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
             b = sub.search(s, match=rel, n_symbols=len(lib.codebook), threshold=lib.config.match.threshold,
                            normaliser=lib.config.match.normaliser)
             mismatches += a != (b.action_id, b.similarity)
+    decode = _decode_timing(lib)
     st = os.path.getsize(db) + (os.path.getsize(db + "-wal") if os.path.exists(db + "-wal") else 0)
     lib.close()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -185,13 +186,35 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
                rss_mb=round(rss_mb, 1), db_bytes=st, queries=queries, found=found,
                candidates_median=int(np.median(cands)), lcs_computed_median=int(np.median(computed)),
                groups=len(cents), neighbours_per_group=round(float(neigh_count), 1),
-               exactness_checked=min(check, queries), exactness_mismatches=mismatches, cpus=os.cpu_count())
+               exactness_checked=min(check, queries), exactness_mismatches=mismatches, **decode, cpus=os.cpu_count())
     if tmpdir:
         for suffix in ("", "-wal", "-shm"):
             if os.path.exists(db + suffix):
                 os.remove(db + suffix)
         os.rmdir(tmpdir)
     return res
+
+
+def _decode_timing(lib, n: int = 300) -> dict:
+    """Median ms to decode one stored record, compiled coder and plain Python reference, same records, same process."""
+    from .encoding import decode_tracks
+
+    blobs = [r[0] for r in lib._conn.execute("SELECT data FROM actions ORDER BY random() LIMIT ?", (n,))]
+    decode_tracks(blobs[0])  # compile / warm up
+    fast, ref, differ = [], [], 0
+    for b in blobs:
+        t0 = time.perf_counter()
+        a = decode_tracks(b)
+        t1 = time.perf_counter()
+        r = decode_tracks(b, reference=True)
+        t2 = time.perf_counter()
+        fast.append((t1 - t0) * 1000)
+        ref.append((t2 - t1) * 1000)
+        differ += (a.period_us, a.last_frame, a.quantum) != (r.period_us, r.last_frame, r.quantum) or not all(
+            np.array_equal(x, y) for x, y in zip(a.frames + a.values, r.frames + r.values))
+    mf, mr = float(np.median(fast)), float(np.median(ref))
+    return dict(record_decode_ms_median=round(mf, 4), record_decode_ms_median_reference=round(mr, 4),
+                record_decode_speedup=round(mr / mf, 1), record_decode_checked=len(blobs), record_decode_mismatches=differ)
 
 
 if __name__ == "__main__":  # the build child process

@@ -249,8 +249,11 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
     return bytes(out) + _track_bits(tr, best[1], best[2]).to_bytes()
 
 
-def decode_tracks(blob: bytes, where: str = "action") -> Tracks:
-    """Tracks of a kind 0x01, 0x03, 0x04, 0x05 or 0x06 record; anything that does not parse exactly raises InputError."""
+def decode_tracks(blob: bytes, where: str = "action", reference: bool = False) -> Tracks:
+    """Tracks of a kind 0x01, 0x03, 0x04, 0x05 or 0x06 record; anything that does not parse exactly raises InputError.
+
+    ``reference``: range-coded kinds through the plain Python coder (``entropy.decode_body_reference``,
+    the definition the compiled one is tested against; for benchmarks and tests)."""
     # first byte: 0x06..0xFF an implicit 0x05 body (so also 0x06), EXTENDED a 0x06 record, else the kind itself
     if not blob or not (blob[0] >= IMPLICIT_MIN or blob[0] == EXTENDED or blob[0] in TRACK_KINDS):
         raise InputError("action record is not a track record", path=where)
@@ -261,7 +264,7 @@ def decode_tracks(blob: bytes, where: str = "action") -> Tracks:
             body, pri = bytes(blob[1:]), entropy.PRIORS_V4
         else:
             body, pri = bytes(blob[1:]), _RC_PRIORS[blob[0]]
-        period_us, last, quantum, frames, values = decode_body(body, where, pri)
+        period_us, last, quantum, frames, values = (entropy.decode_body_reference if reference else decode_body)(body, where, pri)
         return _checked(Tracks(period_us, last, quantum, tuple(frames), tuple(values)), where)
     if len(blob) < 2:
         raise InputError("action record is truncated (no period byte)", path=where)
