@@ -89,6 +89,17 @@ def _left_class(r):
     return 0 if r <= 2 else 1 if r <= 4 else 2 if r <= 8 else 3 if r <= 16 else 4 if r <= 32 else 5
 
 
+@njit(cache=True)
+def _increment(buf, last):
+    """Add one to the big-endian number buf[0..last], carrying through 0xff bytes (a carry out of buf[0] is dropped)."""
+    q = last
+    while q >= 0 and buf[q] == 255:
+        buf[q] = 0
+        q -= 1
+    if q >= 0:
+        buf[q] += 1
+
+
 # The coder's state travels as scalars -- (low, rng, pos): encoder low = the 32-bit window, pos = bytes shifted
 # out so far into io; decoder low = code, pos = read position in io -- passed in and returned. Every bin is coded
 # at the one bin site of _unit, written out inline: a numba call with array arguments costs atomic reference
@@ -157,12 +168,7 @@ def _unit(dec, p, io, seen, low, rng, pos, kind, base, x, limit, cur, r, j, pc):
             if low > _MASK32:  # carry out of the window into the bytes already shifted out
                 low -= _MASK32 + 1
                 if pos <= len(io):  # (an undersized pass only counts bytes; it is rerun)
-                    q = pos - 1
-                    while q >= 0 and io[q] == 255:
-                        io[q] = 0
-                        q -= 1
-                    if q >= 0:
-                        io[q] += 1
+                    _increment(io, pos - 1)
         if b:
             rng -= bound
             if ctx >= 0:
@@ -402,12 +408,7 @@ def _finish(buf, nshift, low, rng):
     keep = n - drop
     out = big[:keep].copy()
     if drop > zeros:  # round up (never carries out: the value stays below L + rng < 256**n)
-        i = keep - 1
-        while i >= 0 and out[i] == 255:
-            out[i] = 0
-            i -= 1
-        if i >= 0:
-            out[i] += 1
+        _increment(out, keep - 1)
     return out
 
 

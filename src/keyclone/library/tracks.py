@@ -40,6 +40,10 @@ from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from . import entropy as E
 from .encoding import Tracks
+from .entropy_fast import _dv_class as _dv_cls  # the coder's context classes (compiled), one definition
+from .entropy_fast import _iv_class as _iv_cls
+from .entropy_fast import _prev_class as _prev_cls
+from .entropy_fast import _t_class as _t_cls
 
 CHOOSERS = ("count", "rate")
 RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entropy table whose code lengths "rate" minimises
@@ -277,26 +281,6 @@ def rate_tables(kind: int, max_step: int) -> tuple[np.ndarray, np.ndarray, np.nd
                 dv[ic, dc, m] = bits
     sign = np.stack([b0[E.B_SIGN:E.B_SIGN + 6], b1[E.B_SIGN:E.B_SIGN + 6]], axis=1).reshape(3, 2, 2)
     return b0[haz], b1[haz], dv, sign
-
-
-@njit(cache=True)
-def _t_cls(t):
-    return t - 1 if t <= 4 else 4 if t <= 6 else 5 if t <= 9 else 6
-
-
-@njit(cache=True)
-def _prev_cls(s):
-    return 0 if s == 0 else 1 if s <= 3 else 2 if s <= 7 else 3
-
-
-@njit(cache=True)
-def _iv_cls(s):
-    return 0 if s <= 1 else 1 if s <= 3 else 2 if s <= 6 else 3 if s <= 11 else 4
-
-
-@njit(cache=True)
-def _dv_cls(m):
-    return 0 if m <= 0 else 1 if m == 1 else 2 if m <= 3 else 3
 
 
 @njit(cache=True)
