@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from keyclone.codebook import Codebook, CodebookConfig, build_codebook, chebyshev_deg
 from keyclone.errors import InputError
@@ -84,3 +86,44 @@ def test_centroid_grid_of_16_stays_inside_table6():
         assert np.all(np.abs(c - np.clip(pose, MIN_COUNTS, MAX_COUNTS)) <= 16)
     with pytest.raises(ValueError):
         CodebookConfig(centroid_step=3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 40), st.integers(1, 60), st.sampled_from([4.0, 12.0, 16.0, 30.0]),
+       st.sampled_from([1, 16]))
+def test_assign_many_is_assign_pose_by_pose(seed, n_initial, n_poses, tol_deg, step):
+    rng = np.random.default_rng(seed)
+    base = np.array([2048, 2048, 2048, 2048, 2048, 2048], dtype=np.float64)
+    init = base + rng.integers(-4, 5, (n_initial, 6)) * round(tol_deg / DEG_PER_COUNT / 2) if n_initial else None
+    # clustered poses (ties and near-ties at the tolerance), some beyond Table 6, a few NaN
+    lattice = round(tol_deg / DEG_PER_COUNT / 2)  # poses on a lattice of half the tolerance: exact ties are common
+    poses = base + rng.integers(-4, 5, (n_poses, 6)) * lattice + (rng.random((n_poses, 6)) < 0.1) * rng.normal(0, 40, (n_poses, 6))
+    poses[rng.random(n_poses) < 0.3] = poses[0]
+    poses[rng.random(poses.shape) < 0.02] = np.nan
+    poses[rng.random(poses.shape) < 0.02] = 5000
+    a = Codebook(None if init is None else init, tol_deg, step)
+    b = a.copy()
+    ga, gb = a.assign_many(poses), b.assign_many_reference(poses)
+    assert ga.tolist() == gb.tolist()
+    assert np.array_equal(a.centroids, b.centroids) and a.opened == b.opened
+
+
+def test_assign_many_breaks_ties_to_the_older_group():
+    cb = Codebook(np.array([[2048] * 6]), 10.0)
+    t = int(10.0 / DEG_PER_COUNT) - 1  # just inside the tolerance
+    # the second pose opens a group 2t away; the third is t from both: the older (lower) ID wins
+    got = cb.assign_many(np.array([[2048] * 6, [2048 + 2 * t] + [2048] * 5, [2048 + t] + [2048] * 5]))
+    assert got.tolist() == [0, 1, 0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 300), st.integers(0, 50))
+def test_nearest_many_compiled_is_the_numpy_reference(seed, n_groups, n_poses):
+    rng = np.random.default_rng(seed)
+    lattice = 57  # coarse positions: equal distances to several groups are common
+    cb = Codebook(2048 + rng.integers(-6, 7, (n_groups, 6)) * lattice if n_groups else None, 12.0)
+    poses = 2048 + rng.integers(-6, 7, (n_poses, 6)) * lattice + (rng.random((n_poses, 6)) < 0.2) * rng.integers(-30, 31, (n_poses, 6))
+    (i, d), (ir, dr) = cb.nearest_many(poses), cb.nearest_many_reference(poses)
+    assert i.tolist() == ir.tolist() and d.tolist() == dr.tolist()
+    for k in range(n_poses):  # and the single-pose definition
+        assert (int(i[k]), float(d[k])) == cb.nearest(poses[k])

@@ -13,6 +13,7 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
@@ -21,6 +22,28 @@ LINKAGES = ("complete", "average", "single", "ward")
 _MAGIC = b"KCCB"
 _VERSION = 1
 _HEADER = struct.Struct("<4sBfI")  # magic, version, tolerance_deg, n_groups
+
+
+@njit(cache=True)
+def _nearest_chebyshev(c, n, p):
+    """Per pose (rows of p): the lowest row of c[:n] at the least Chebyshev distance, and that distance (counts)."""
+    out_i = np.empty(len(p), dtype=np.int64)
+    out_d = np.empty(len(p), dtype=np.int64)
+    for k in range(len(p)):
+        best, bi = np.int64(1) << 62, 0
+        for g in range(n):
+            m = 0
+            for j in range(c.shape[1]):
+                x = abs(c[g, j] - p[k, j])
+                if x > m:
+                    m = x
+                    if m >= best:  # cannot beat the best (a tie keeps the lower row)
+                        break
+            if m < best:
+                best, bi = m, g
+        out_i[k] = bi
+        out_d[k] = best
+    return out_i, out_d
 
 
 @dataclass(frozen=True)
@@ -91,7 +114,15 @@ class Codebook:
         return i, float(d[i] * DEG_PER_COUNT)
 
     def nearest_many(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`nearest` over (k, 6) poses (no group is opened)."""
+        """:meth:`nearest` over (k, 6) poses (no group is opened); compiled, exactly :meth:`nearest_many_reference`."""
+        p = np.ascontiguousarray(np.asarray(poses_counts, dtype=np.int64).reshape(-1, N_JOINTS))
+        if self._n == 0:
+            return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
+        i, d = _nearest_chebyshev(self._c, self._n, p)
+        return i, d * DEG_PER_COUNT
+
+    def nearest_many_reference(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`nearest` over (k, 6) poses in numpy (the definition the compiled one is tested against)."""
         p = np.asarray(poses_counts, dtype=np.int64).reshape(-1, N_JOINTS)
         if self._n == 0:
             return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
@@ -117,7 +148,28 @@ class Codebook:
         return self._open(self.snap(pose))
 
     def assign_many(self, poses_counts: np.ndarray) -> np.ndarray:
-        """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones)."""
+        """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones).
+
+        Exactly :meth:`assign_many_reference`, faster: the groups there before the call are
+        searched once for all poses (:meth:`nearest_many`), then each pose is compared only
+        with the groups this call opened (a later ID wins only when strictly nearer).
+        """
+        p = clamp_counts(np.asarray(poses_counts, dtype=np.float64).reshape(-1, N_JOINTS))[0]
+        n0 = self._n
+        near_i, near_d = self.nearest_many(p)
+        out = np.empty(len(p), dtype=np.int64)
+        for k in range(len(p)):
+            i, d = int(near_i[k]), float(near_d[k])
+            if self._n > n0:
+                dn = np.abs(self._c[n0 : self._n] - p[k]).max(axis=1)
+                j = int(np.argmin(dn))
+                if i < 0 or dn[j] * DEG_PER_COUNT < d:
+                    i, d = n0 + j, float(dn[j] * DEG_PER_COUNT)
+            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(p[k]))
+        return out
+
+    def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
+        """The plain definition of :meth:`assign_many`: :meth:`assign`, pose by pose."""
         p = np.asarray(poses_counts).reshape(-1, N_JOINTS)
         return np.array([self.assign(x) for x in p], dtype=np.int64)
 
