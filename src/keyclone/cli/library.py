@@ -125,7 +125,7 @@ thresholds are re-tuned on; every other subject is held out. With another datase
 pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
         epilog="""\
 examples:
-  keyclone bench dedupe --what dedupe --json          # MSR in ../shared (about 2 minutes)
+  keyclone bench dedupe --what dedupe --json          # MSR in ../shared (about 30 s)
   keyclone bench dedupe --data ~/MSRAction3D --what storage
   keyclone bench dedupe --manifest utk.csv --train-subjects none
 
@@ -139,7 +139,7 @@ manifest (CSV, header first; paths relative to the manifest):
     dd.add_argument("--train-subjects", default="1,2,3", type=_parse_subjects,
                     help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)")
     dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage", "codebook"],
-                    help="which figures (default all; dedupe alone takes about 2 minutes on 2 cores)")
+                    help="which figures (default all; dedupe alone takes about 30 s on 2 cores)")
     dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
     dd.set_defaults(func=cmd_bench_dedupe)
 
