@@ -5,7 +5,7 @@ coder costs about half a millisecond a record and every reindex and duplicate de
 ``entropy.encode_body_reference`` / ``entropy.decode_body_reference`` stay the definition; this module
 transliterates ``entropy._Encoder`` / ``_Decoder`` / ``_number`` / ``_raw`` / ``_tracks`` / ``_record`` (all three
 models, both directions in one routine as there) and ``tests/test_entropy_fast.py`` holds the two byte-for-byte
-equal. About 30 times faster a decode (17 us against 490 us for an MSR record, decode and canonical re-encode).
+equal. About 17 times faster a decode (28 us against 490 us for an MSR record, decode and canonical re-encode).
 
 How it differs inside (not in what it returns):
 
@@ -107,7 +107,10 @@ def _increment(buf, last):
 _U_NUMBER, _U_RAW, _U_BIN, _U_RUN = 0, 1, 2, 3
 
 
-@njit(cache=True)
+# one explicit signature: without it numba compiles a specialisation per combination of literal arguments at the
+# call sites (17 of them, ~25 s on a fresh install); with it, one
+@njit("UniTuple(int64, 5)(int64, int64[::1], uint8[::1], uint8[::1], int64, int64, int64, int64, int64, int64, int64, "
+      "int64, int64, int64, int64)", cache=True)
 def _unit(dec, p, io, seen, low, rng, pos, kind, base, x, limit, cur, r, j, pc):
     """Encode x or decode one unit; returns (value, error code, low, rng, pos). kind _U_NUMBER: ``entropy._number``
     on contexts base.. (limit < 0: none); _U_RAW: ``entropy._raw``, ``limit`` bits; _U_BIN: one bin on context
