@@ -73,6 +73,15 @@ def test_bench_library_small(capsys):
     assert set(r) >= {"actions", "build_s", "open_s", "query_ms_median", "query_ms_p95", "rss_mb", "db_bytes"}
 
 
+def test_bench_library_refuses_nonsense_sizes(capsys):
+    for argv in (["--actions", "0"], ["--queries", "-3"], ["--check", "x"]):
+        with pytest.raises(SystemExit) as e:
+            main(["bench", "library", *argv])
+        assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--actions: must be at least 1, got 0" in err and "--queries: must be at least 1" in err and "expected an integer" in err
+
+
 def test_add_text_output_says_what_happened(tmp_path, capsys):
     db = str(tmp_path / "t.db")
     rc = main(["library", "--db", db, "add", "demo:I", "demo:I", str(tmp_path / "missing.csv")])

@@ -93,13 +93,36 @@ def register(subparsers, bench_subparsers) -> None:
                                                         "written, codebook_store, replay_checked")
     ri.set_defaults(func=cmd_reindex)
 
-    b = bench_subparsers.add_parser("library", help="search speed and memory on a synthetic library")
-    b.add_argument("--actions", type=int, default=450_000)
-    b.add_argument("--queries", type=int, default=200)
+    b = bench_subparsers.add_parser(
+        "library", help="search speed and memory on a synthetic library",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Search speed, open time and memory of a library of --actions synthetic actions (issue #3;
+docs/benchmarks/library.md section 1).
+
+The library is shaped like MSR Action3D under the default configuration: match series of
+about 20 symbols (log-normal), 3,000 groups spread like the MSR codebook, real encoded
+records. It is built in a child process (build_s), then opened (open_s: the index into
+memory) and searched with --queries queries, half perturbed copies of stored actions,
+half new (query_ms_median / query_ms_p95: stage 1, the exact LCS search). rss_mb is the
+peak memory of the opening and searching process, db_bytes the file.
+
+Checks and baselines in the same process: --check queries also go through the plain
+dynamic programme on a 2,000-action slice (exactness_mismatches must be 0), and 300
+stored records are decoded by the compiled coder and by the Python reference
+(record_decode_ms_median, record_decode_ms_median_reference, record_decode_speedup,
+record_decode_mismatches must be 0).""",
+        epilog="""\
+examples:
+  keyclone bench library --actions 450000 --json     # the issue's figure: about 25 s, 2 cores
+  keyclone bench library --actions 3000 --queries 20  # a quick look""")
+    b.add_argument("--actions", type=_at_least(1), default=450_000, help="actions in the synthetic library (default 450000)")
+    b.add_argument("--queries", type=_at_least(1), default=200, help="timed queries (default 200)")
     b.add_argument("--db", default=None, help="keep the synthetic library here (default: a temporary file)")
-    b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--check", type=int, default=20, help="queries also run through the reference search to check exactness (small libraries only)")
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--seed", type=int, default=0, help="seed of the synthetic library and queries (default 0)")
+    b.add_argument("--check", type=_at_least(0), default=20,
+                   help="queries also run through the reference search to check exactness (default 20; 0 = none)")
+    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(func=cmd_bench_library)
 
     dd = bench_subparsers.add_parser(
@@ -335,6 +358,19 @@ def cmd_reindex(args) -> int:
         print(f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} given back by records, "
               f"{rep['literal']} literal; codebook {how}): every record and series checks out; the centroid index {state}")
     return 0 if rep["index_was_valid"] or rep["written"] else 1
+
+
+def _at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, got {v}")
+        return v
+
+    return parse
 
 
 def cmd_bench_library(args) -> int:
