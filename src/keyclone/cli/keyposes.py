@@ -133,10 +133,23 @@ def register(subparsers, bench_subparsers) -> None:
     _add_mode_args(pl)
     pl.set_defaults(func=cmd_plot)
 
-    b = bench_subparsers.add_parser("keyposes", help="per-frame cost of each streaming key-pose detector")
+    import argparse
+
+    b = bench_subparsers.add_parser(
+        "keyposes", help="per-frame cost of each streaming key-pose detector",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Per-frame cost of each streaming key-pose detector on one --frames-frame action, the median
+of --repeats runs, and its ratio to uniform sampling timed in the same process (the
+baseline); also each detector's delay in frames (docs/benchmarks/keypose.md). The
+detectors' accuracy on real people is `keyclone evaluate` (Tables 3 and 4).""",
+        epilog="""\
+examples:
+  keyclone bench keyposes              # 250 frames, as the paper
+  keyclone bench keyposes --json""")
     b.add_argument("--frames", type=int, default=250, help="frames in the benchmark action (default 250, as the paper)")
-    b.add_argument("--repeats", type=int, default=15, help="timed repeats; the median is reported")
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--repeats", type=int, default=15, help="timed repeats; the median is reported (default 15)")
+    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(func=cmd_bench_keyposes)
 
 

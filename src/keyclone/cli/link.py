@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import signal
 import sys
@@ -57,12 +58,31 @@ def register(sub, bench_sub) -> None:
                    help="run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)")
     p.set_defaults(func=cmd_robot)
 
-    p = bench_sub.add_parser("link", help="fuzz, authentication, loss and latency figures of the link")
-    p.add_argument("--datagrams", type=int, default=1_000_000, help="random and mutated datagrams to fire")
-    p.add_argument("--latency-packets", type=int, default=3000)
-    p.add_argument("--loss-frames", type=int, default=600)
+    p = bench_sub.add_parser(
+        "link", help="fuzz, authentication, loss and latency figures of the link",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md); one JSON
+object on stdout, progress on stderr, exit 1 when a check fails (field "ok").
+
+  fuzz     --datagrams random and mutated datagrams (and a trickle of genuine ones) at a
+           running robot with the mock backend: nothing crashes, exactly the genuine
+           packets are accepted, no command leaves the joint limits
+  auth     unauthenticated, forged and replayed packets: every one rejected
+  loss     a stream of --loss-frames frames through 30 % loss with reordering
+  latency  --latency-packets packets to a `keyclone robot` subprocess: send time to the
+           logged motor command (median / p99) and the robot's own work per packet
+  filter   jitter and lag of the stream's One Euro filter on MSR Action3D (s01-s03
+           tuning, s04-s05 held out); skipped without the data or with --no-filter""",
+        epilog="""\
+examples:
+  keyclone bench link --msr ../shared/data/msr-action3d --out link.json   # the documented run
+  keyclone bench link --datagrams 20000 --no-filter                        # a quick look""")
+    p.add_argument("--datagrams", type=int, default=1_000_000, help="random and mutated datagrams to fire (default 1000000)")
+    p.add_argument("--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, at least 10)")
+    p.add_argument("--loss-frames", type=int, default=600, help="frames streamed through the lossy link (default 600, at least 10)")
     p.add_argument("--out", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--seed", type=int, default=4)
+    p.add_argument("--seed", type=int, default=4, help="seed of the fuzz and the loss pattern (default 4)")
     p.add_argument("--msr", metavar="DIR", help="MSR Action3D folder for the filter figures "
                    "(default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)")
     p.add_argument("--no-filter", action="store_true", help="skip the filter figures")
