@@ -208,3 +208,30 @@ def test_cli_stream_with_db_sends_group_ids(tmp_path, capsys):
     capsys.readouterr()
     assert main(["stream", "--demo", "I", "--db", str(tmp_path / "none.db"), "--to", "127.0.0.1:9",
                  "--key", str(kp)]) == 2
+
+
+def test_cli_stream_warns_when_the_sensor_only_inferred_an_arm(tmp_path, capsys):
+    import dataclasses
+
+    from keyclone.cli.main import main
+    from keyclone.link.packet import read_key, write_key
+    from keyclone.source import load, write_csv
+
+    sk = load("demo:II", frames=(0, 59))
+    conf = np.ones_like(sk.confidence)
+    clean, guessed = tmp_path / "clean.csv", tmp_path / "guessed.csv"
+    write_csv(dataclasses.replace(sk, confidence=conf), clean)
+    conf[:40, sk.joint_names.index("elbow_left")] = 0.0  # two thirds of the frames: the left elbow was guessed
+    write_csv(dataclasses.replace(sk, confidence=conf), guessed)
+    kp = write_key(tmp_path / "k.key")
+    rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
+    host, port = rx.address
+    try:
+        assert main(["stream", str(clean), str(guessed), "--to", f"{host}:{port}", "--key", str(kp), "--pace", "fast",
+                     "--fast-rate-hz", "3000"]) == 0
+    finally:
+        rx.close()
+    out, err = capsys.readouterr()
+    assert json.loads(out.strip().splitlines()[-1])["actions"] == 2  # warned, still streamed
+    lines = [x for x in err.splitlines() if "warning: the sensor only inferred" in x]
+    assert len(lines) == 1 and lines[0].startswith(f"{guessed}: ") and "in 67% of the frames" in lines[0]

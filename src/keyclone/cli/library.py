@@ -178,7 +178,7 @@ def cmd_add(args) -> int:
     from ..errors import InputError
     from ..kinematics import solve
     from ..source import load
-    from ..source.skeleton import INFERRED_WARN_FRACTION
+    from ..source.skeleton import inferred_warning
 
     frames = _parse_frames(args.frames)
     lib = _open(args, create=True)
@@ -207,11 +207,9 @@ def cmd_add(args) -> int:
             warn = ""
             if inferred is not None:
                 row["inferred"] = round(inferred, 3)
-                if inferred > INFERRED_WARN_FRACTION:
-                    warn = (f"; warning: the sensor only inferred an elbow or wrist in {inferred:.0%} of the frames: "
-                            "the motion read may not be what was shown, and repetitions of it may go unrecognised; "
-                            "demonstrate it again facing the sensor, arms clear of the body")
-                    row["warning"] = warn[len("; warning: "):]
+                if (msg := inferred_warning(inferred)) is not None:
+                    row["warning"] = msg
+                    warn = f"; warning: {msg}"
             if args.json:
                 print(json.dumps(row), flush=True)
             else:

@@ -137,8 +137,13 @@ def _file_actions(paths):
     from ..kinematics import solve
     from ..source import load
 
+    from ..source.skeleton import inferred_warning
+
     for path in paths:
-        traj = solve(load(path))
+        sk = load(path)
+        if (msg := inferred_warning(sk.inferred_fraction())) is not None:  # the robot would imitate and memorize a guess
+            print(f"{path}: warning: {msg}", file=sys.stderr, flush=True)
+        traj = solve(sk)
         yield traj.counts, traj.times_s
 
 

@@ -29,8 +29,17 @@ IK_JOINTS: tuple[str, ...] = (
 # The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
 # is the sensor's guess; on MSR Action3D most repetitions keyclone cannot recognise have one).
 ARM_TRACKING_JOINTS: tuple[str, ...] = ("elbow_left", "elbow_right", "wrist_left", "wrist_right")
-# ``library add`` warns above this fraction of frames with an arm joint inferred
+# ``library add`` and ``stream`` warn above this fraction of frames with an arm joint inferred
 INFERRED_WARN_FRACTION = 0.3
+
+
+def inferred_warning(fraction: float) -> str | None:
+    """What to tell the person when the sensor only inferred an arm in ``fraction`` of the frames (None: nothing)."""
+    if not fraction > INFERRED_WARN_FRACTION:
+        return None
+    return (f"the sensor only inferred an elbow or wrist in {fraction:.0%} of the frames: the motion read may not be "
+            "what was shown, and repetitions of it may go unrecognised; demonstrate it again facing the sensor, "
+            "arms clear of the body")
 
 
 @dataclass(frozen=True)
