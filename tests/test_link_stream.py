@@ -235,3 +235,39 @@ def test_cli_stream_warns_when_the_sensor_only_inferred_an_arm(tmp_path, capsys)
     assert json.loads(out.strip().splitlines()[-1])["actions"] == 2  # warned, still streamed
     lines = [x for x in err.splitlines() if "warning: the sensor only inferred" in x]
     assert len(lines) == 1 and lines[0].startswith(f"{guessed}: ") and "in 67% of the frames" in lines[0]
+
+
+def test_inferred_monitor_warns_once_per_episode():
+    from keyclone.source.skeleton import InferredMonitor
+
+    names = ("shoulder_left", "elbow_left", "wrist_left", "elbow_right", "wrist_right")
+    m = InferredMonitor(names, window_s=1.0)
+    seen, guessed = np.ones(5), np.array([1.0, 0.0, 1.0, 1.0, 1.0])  # the left elbow guessed
+    t = np.arange(0, 6, 0.1)
+    out = [m.update(x, guessed if 1.0 <= x < 2.5 or 4.0 <= x < 5.0 else seen) for x in t]
+    when = [round(x, 1) for x, o in zip(t, out) if o is not None]
+    assert len(when) == 2 and 1.2 <= when[0] <= 1.5 and 4.2 <= when[1] <= 4.5  # once per episode, after 30 % of 1 s
+    assert "elbow or wrist" in next(o for o in out if o)
+    quiet = InferredMonitor(("shoulder_left",), window_s=1.0)  # no arm joint known: never warns
+    assert all(quiet.update(x, np.zeros(1)) is None for x in t)
+    with pytest.raises(ValueError):
+        InferredMonitor(names, window_s=0)
+
+
+def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
+    import dataclasses
+
+    from keyclone.cli.main import main
+    from keyclone.link.packet import write_key
+    from keyclone.source import load, write_csv
+
+    sk = load("demo:II", frames=(0, 89))
+    conf = np.ones_like(sk.confidence)
+    conf[20:80, sk.joint_names.index("wrist_right")] = 0.0
+    guessed = tmp_path / "guessed.csv"
+    write_csv(dataclasses.replace(sk, confidence=conf), guessed)
+    kp = write_key(tmp_path / "k.key")
+    assert main(["stream", "--source", f"file:{guessed}", "--to", "127.0.0.1:9", "--key", str(kp), "--pace", "fast",
+                 "--fast-rate-hz", "3000"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("warning (last 2 s): the sensor only inferred an elbow or wrist") == 1

@@ -171,12 +171,17 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
 
     # a recording replayed as a live source (file:, demo:) may go faster than real time
     opts = {"realtime": False} if fast and parse_spec(spec).kind in ("file", "demo") else {}
+    from ..source.skeleton import InferredMonitor
+
     src = open_live_source(spec, **opts)
     solver = FrameSolver()
     with src:
+        monitor = InferredMonitor(src.joint_names)
         for fr in src.frames():
             if stop.is_set():
                 break
+            if (msg := monitor.update(fr.t_s, fr.confidence)) is not None:
+                print(f"{spec}: warning (last {monitor.window_s:g} s): {msg}", file=sys.stderr, flush=True)
             counts, _ = clamp_counts(angles_to_counts_float(solver.step(fr.positions_m, src.joint_names)))
             yield counts, float(fr.t_s)
 

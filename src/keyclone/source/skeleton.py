@@ -7,6 +7,7 @@ Kinect SDK names below; a source may carry a subset (at least what the IK needs)
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +41,37 @@ def inferred_warning(fraction: float) -> str | None:
     return (f"the sensor only inferred an elbow or wrist in {fraction:.0%} of the frames: the motion read may not be "
             "what was shown, and repetitions of it may go unrecognised; demonstrate it again facing the sensor, "
             "arms clear of the body")
+
+
+class InferredMonitor:
+    """Live form of :func:`inferred_warning`: the fraction of the last ``window_s`` seconds' frames in which
+    any of ``joints`` is inferred; :meth:`update` returns the warning once each time the fraction rises above
+    ``INFERRED_WARN_FRACTION`` (it re-arms when the fraction falls back under it), else None."""
+
+    def __init__(self, joint_names, window_s: float = 2.0, joints: tuple[str, ...] = ARM_TRACKING_JOINTS):
+        if not window_s > 0:
+            raise ValueError(f"window_s must be > 0, got {window_s!r}")
+        self.window_s = float(window_s)
+        self._ks = [list(joint_names).index(n) for n in joints if n in joint_names]
+        self._seen: deque[tuple[float, bool]] = deque()
+        self._armed = True
+
+    def update(self, t_s: float, confidence) -> str | None:
+        bad = bool(self._ks) and bool((np.asarray(confidence)[self._ks] <= 0.0).any())
+        self._seen.append((float(t_s), bad))
+        while self._seen and self._seen[0][0] < t_s - self.window_s:
+            self._seen.popleft()
+        if self._seen[-1][0] - self._seen[0][0] < 0.5 * self.window_s:
+            return None  # not a window's worth yet
+        frac = sum(b for _, b in self._seen) / len(self._seen)
+        msg = inferred_warning(frac)
+        if msg is None:
+            self._armed = True
+            return None
+        if not self._armed:
+            return None
+        self._armed = False
+        return msg
 
 
 @dataclass(frozen=True)
