@@ -136,7 +136,6 @@ def _group_lookup(db_path: str):
 def _file_actions(paths):
     from ..kinematics import solve
     from ..source import load
-
     from ..source.skeleton import inferred_warning
 
     for path in paths:
@@ -168,11 +167,10 @@ def _demo_actions(names):
 def _live_action(spec: str, stop: threading.Event, fast: bool = False):
     from ..kinematics import FrameSolver, angles_to_counts_float, clamp_counts
     from ..source.live import open_live_source, parse_spec  # engineer F
+    from ..source.skeleton import InferredMonitor
 
     # a recording replayed as a live source (file:, demo:) may go faster than real time
     opts = {"realtime": False} if fast and parse_spec(spec).kind in ("file", "demo") else {}
-    from ..source.skeleton import InferredMonitor
-
     src = open_live_source(spec, **opts)
     solver = FrameSolver()
     with src:
