@@ -140,7 +140,8 @@ Figures of the action library on real people (issue #3; docs/benchmarks/library.
             leave-one-subject-out.
   storage   every action stored (forced); bytes per demonstration frame and the eq.-4
             error of the decoded replay against the raw IK, for the storage options
-            (the default: count chooser, 1.97 deg); split training / held out.
+            (the default: count chooser, 1.97 deg); split training / held out; and
+            each subject's sensor jitter (jitter_deg_by_subject), which the bytes follow.
   codebook  the Table 5 analogue: per-joint error with and without the paper's codebook.
 
 Training subjects (default 1,2,3: those keyclone was tuned on) are the ones the

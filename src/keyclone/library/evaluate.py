@@ -374,7 +374,27 @@ def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
             f"B/frame (records {row['record_bytes_per_frame']}, codebook {row['codebook_bytes_per_frame']}; held-out records "
             f"{row.get('held_out_record_bytes_per_frame')}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})")
         rows.append(row)
-    return dict(curve=rows)
+    jitter = {}
+    for it in items:
+        j = jitter_deg(it.counts)
+        if j == j:
+            x = jitter.setdefault(it.subject, [0.0, 0])
+            x[0] += j * len(it.counts)
+            x[1] += len(it.counts)
+    jit = {f"s{s:02d}": round(x[0] / x[1], 3) for s, x in sorted(jitter.items())}
+    log(f"  sensor jitter (mean |raw IK - 5-frame quadratic fit|, deg; the bytes follow it): {jit}")
+    return dict(curve=rows, jitter_deg_by_subject=jit)
+
+
+def jitter_deg(counts: np.ndarray, window: int = 5) -> float:
+    """Mean |counts - their local quadratic fit over ``window`` frames| in degrees (Savitzky-Golay): the sensor's
+    frame-to-frame jitter in the units of the storage bound (NaN for fewer than ``window`` frames)."""
+    from scipy.signal import savgol_filter
+
+    c = np.asarray(counts, dtype=np.float64)
+    if c.ndim != 2 or len(c) < window:
+        return float("nan")
+    return float(np.abs(c - savgol_filter(c, window, 2, axis=0)).mean() * DEG_PER_COUNT)
 
 
 def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print, train=TRAIN) -> list[dict]:
