@@ -204,7 +204,7 @@ def plan_replay(
     tt = (t - t[0]) / float(speed_factor)
     delta = np.diff(kpi, axis=0)
     interval = np.diff(tt)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf is clipped to the max speed below
         speed = np.where(interval > 0, np.abs(delta) / interval, max_speed_counts_per_s)
     speed = np.minimum(speed, max_speed_counts_per_s)
     # a change of at most deadband_counts is noise, not motion: such a joint holds (no push, no turn)
