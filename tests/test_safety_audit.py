@@ -342,7 +342,9 @@ def test_robot_server_on_the_servo_bus_stops_on_an_overload_mid_run(tmp_path):
 
     servos = [FakeServo(i, model_number=29) for i in range(1, 7)]
     with FakeServoBus(1, servos) as bus:
-        b = DynamixelBackend(config=DynamixelConfig(port=bus.port, protocol=1, latency_timer_ms=40.0))
+        # the longest status timeout and 3 retries: the bus thread shares 2 busy cores in CI (a ping once went
+        # unanswered for 2 x 82 ms there); an overload is a status error, never retried, so the test is unchanged
+        b = DynamixelBackend(config=DynamixelConfig(port=bus.port, protocol=1, latency_timer_ms=100.0, retries=3))
         srv = RobotServer(RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"),
                                       health_check_ms=50.0), backend=b)
         srv.start()
