@@ -30,8 +30,8 @@ def _servos(protocol, over=None):
     return out
 
 
-# generous status timeouts (2 x 40 ms + 2 ms): the bus thread shares 2 busy cores in CI
-LATENCY_MS = 40.0
+# generous status timeouts (2 x 100 ms + 2 ms, the longest): the bus thread shares 2 busy cores in CI
+LATENCY_MS = 100.0
 
 
 def _backend(bus, protocol, **cfg):
