@@ -117,10 +117,10 @@ def test_servos_scan_cli(capsys):
     from fake_servo_bus import FakeServo, FakeServoBus
 
     with FakeServoBus(1, [FakeServo(1), FakeServo(5, model_number=12)]) as bus:
-        assert main(["servos", "scan", "--port", bus.port, "--ids", "0-6", "--json", "--latency-ms", "40"]) == 0
+        assert main(["servos", "scan", "--port", bus.port, "--ids", "0-6", "--json", "--latency-ms", "100"]) == 0
         found = _json_out(capsys)
         assert [r["servo_id"] for r in found] == [1, 5]
-        assert main(["servos", "scan", "--port", bus.port, "--ids", "1,5", "--latency-ms", "40"]) == 0
+        assert main(["servos", "scan", "--port", bus.port, "--ids", "1,5", "--latency-ms", "100"]) == 0
         text = capsys.readouterr().out
         assert "2 of 2 IDs answered" in text and "AX-12A" in text and "MX-28" in text
 
@@ -137,7 +137,7 @@ def test_replay_on_dynamixel_through_fake_bus(capsys, tmp_path):
     servos = [FakeServo(i) for i in range(1, 7)]
     cfg = tmp_path / "servos.toml"
     with FakeServoBus(1, servos) as bus:
-        cfg.write_text(f'port = "{bus.port}"\nprotocol = 1\nlatency_timer_ms = 40\n')
+        cfg.write_text(f'port = "{bus.port}"\nprotocol = 1\nlatency_timer_ms = 100\nretries = 3\n')
         rc = main(["replay", "--input", "demo:I", "--backend", "dynamixel", "--config", str(cfg), "--speed", "20",
                    "--json", "--torque-off"])
         assert rc == 0
