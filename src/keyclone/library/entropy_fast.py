@@ -33,6 +33,7 @@ from numba import njit
 from ..errors import InputError
 from ..kinematics.joints import N_JOINTS
 from . import entropy as E
+from .coder_classes import _dv_class, _iv_class, _left_class, _prev_class, _t_class
 
 # the layout, as literals: numba freezes globals into its on-disk cache, which is keyed by this file alone
 # (a change in entropy.py would not recompile); the check below refuses to run on a mismatch
@@ -62,31 +63,6 @@ ERR_ESCAPE, ERR_LIMIT, ERR_PERIOD, ERR_LAST, ERR_QUANTUM, ERR_NEWER, ERR_END, ER
 _REST = np.zeros((256, N_JOINTS), dtype=np.int64)
 for _q in range(1, 256):
     _REST[_q] = E._rest(_q)
-
-
-@njit(cache=True)
-def _iv_class(s):
-    return 0 if s <= 1 else 1 if s <= 3 else 2 if s <= 6 else 3 if s <= 11 else 4
-
-
-@njit(cache=True)
-def _dv_class(m):
-    return 0 if m <= 0 else 1 if m == 1 else 2 if m <= 3 else 3
-
-
-@njit(cache=True)
-def _t_class(t):
-    return t - 1 if t <= 4 else 4 if t <= 6 else 5 if t <= 9 else 6
-
-
-@njit(cache=True)
-def _prev_class(s):
-    return 0 if s == 0 else 1 if s <= 3 else 2 if s <= 7 else 3
-
-
-@njit(cache=True)
-def _left_class(r):
-    return 0 if r <= 2 else 1 if r <= 4 else 2 if r <= 8 else 3 if r <= 16 else 4 if r <= 32 else 5
 
 
 @njit(cache=True)

@@ -40,10 +40,10 @@ from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from . import entropy as E
 from .encoding import Tracks
-from .entropy_fast import _dv_class as _dv_cls  # the coder's context classes (compiled), one definition
-from .entropy_fast import _iv_class as _iv_cls
-from .entropy_fast import _prev_class as _prev_cls
-from .entropy_fast import _t_class as _t_cls
+from .coder_classes import _dv_class as _dv_cls  # the coder's context classes (compiled), one definition
+from .coder_classes import _iv_class as _iv_cls
+from .coder_classes import _prev_class as _prev_cls
+from .coder_classes import _t_class as _t_cls
 
 CHOOSERS = ("count", "rate")
 RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entropy table whose code lengths "rate" minimises
