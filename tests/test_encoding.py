@@ -105,6 +105,22 @@ def test_trailing_zero_bytes_and_wrong_kind_are_rejected():
         enc.encode_tracks(tr, enc.KIND_GROUPS)
 
 
+@pytest.mark.parametrize("reference", [False, True])
+def test_a_body_whose_values_leave_int64_is_a_corrupt_record(monkeypatch, reference):
+    """Both coders raise OverflowError when a body's value steps sum past int64 (the reference's np.array does;
+    the compiled one says the same). Reaching it for real takes ~4 million 40-bit steps (a ~90 MB record), so
+    the coders' own raise is stood in for; what is checked is that decode_tracks turns it into InputError."""
+    tr, _ = choose_tracks(*demo_motion(2), TrackConfig())
+    blob = enc.encode_tracks(tr)
+
+    def overflow(*_a, **_k):
+        raise OverflowError("Python int too large to convert to C long")
+
+    monkeypatch.setattr(entropy if reference else enc, "decode_body_reference" if reference else "decode_body", overflow)
+    with pytest.raises(InputError, match="corrupt .a value far outside the motor range"):
+        enc.decode_tracks(blob, "lib.db action 7", reference=reference)
+
+
 @pytest.mark.parametrize("kind", [enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC3])
 def test_random_corruption_never_leaves_table6_or_raises_otherwise(kind):
     rng = np.random.default_rng(1)

@@ -202,10 +202,37 @@ def test_encoder_errors_and_odd_inputs_are_the_references():
     for pri in list(TABLES.values()) + [list(E.PRIORS_V4), None]:
         for args in cases:
             assert outcome(F.encode_body, *args, pri) == outcome(E.encode_body_reference, *args, pri), args[:3]
-    # a table of no model; one the compiled path leaves to the reference (floats: its TypeError; a table of
-    # zeros or of 4096s would loop forever in both)
+    # a table of no model; one the compiled path leaves to the reference (floats: its TypeError)
     for bad in (E.PRIORS_V4[:-1], tuple(float(x) for x in E.PRIORS_V3)):
         assert outcome(F.encode_body, *cases[0], bad) == outcome(E.encode_body_reference, *cases[0], bad)
+
+
+@pytest.mark.parametrize("entry", [0, E.PROB_ONE, E.PROB_ONE + 7, -1, 2.5])
+def test_a_priors_table_outside_1_to_4095_is_refused_not_looped_on(entry):
+    """A probability of 0 makes the range 0 and the renormalisation loop forever; 4096 or more, negative.
+    Both coders, both directions, refuse such a table by name (an alarm turns a hang into a failure)."""
+    import signal
+
+    def hang(*_):
+        raise AssertionError("the coder hung on an invalid priors table")
+
+    body = E.encode_body(66667, 7, 46, [np.array([0, 3, 7])] * N_JOINTS, [np.array([40, 41, 39])] * N_JOINTS)
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(20)
+    try:
+        for name, pri in TABLES.items():
+            bad = list(pri)
+            bad[5] = entry  # context 5: the first joint's start-value bins, used by every record
+            bad = tuple(bad)
+            for enc in (F.encode_body, E.encode_body_reference):
+                with pytest.raises(ValueError, match="priors table entry 5"):
+                    enc(66667, 7, 46, [np.array([0, 3, 7])] * N_JOINTS, [np.array([40, 41, 39])] * N_JOINTS, bad)
+            for dec in (F.decode_body, E.decode_body_reference):
+                with pytest.raises(ValueError, match="every entry must be an integer in 1..4095"):
+                    dec(body, name, bad)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
 
 
 def test_long_bodies_outgrow_the_first_buffers():

@@ -264,7 +264,10 @@ def decode_tracks(blob: bytes, where: str = "action", reference: bool = False) -
             body, pri = bytes(blob[1:]), entropy.PRIORS_V4
         else:
             body, pri = bytes(blob[1:]), _RC_PRIORS[blob[0]]
-        period_us, last, quantum, frames, values = (entropy.decode_body_reference if reference else decode_body)(body, where, pri)
+        try:
+            period_us, last, quantum, frames, values = (entropy.decode_body_reference if reference else decode_body)(body, where, pri)
+        except OverflowError:  # values summing past int64: only a crafted or corrupt body gets there
+            raise InputError("action record is corrupt (a value far outside the motor range)", path=where) from None
         return _checked(Tracks(period_us, last, quantum, tuple(frames), tuple(values)), where)
     if len(blob) < 2:
         raise InputError("action record is truncated (no period byte)", path=where)

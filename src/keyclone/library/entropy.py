@@ -342,11 +342,29 @@ def decode_body(data: bytes, where: str = "action", priors=None):
     return entropy_fast.decode_body(data, where, priors)
 
 
+def _valid_priors(priors):
+    """``priors`` (None = V1) when every entry is an integer probability 1..PROB_ONE-1, else ValueError.
+
+    A 0 would make the coder's range 0 and its renormalisation loop forever; PROB_ONE or more, negative."""
+    pri = PRIORS_V1 if priors is None else priors
+    if _VALID_PRIORS.get(id(pri)) is pri:
+        return pri
+    for i, x in enumerate(pri):
+        if not isinstance(x, (int, np.integer)) or not 1 <= x < PROB_ONE:
+            raise ValueError(f"priors table entry {i} is {x!r}: every entry must be an integer in 1..{PROB_ONE - 1}")
+    if isinstance(pri, tuple) and len(_VALID_PRIORS) < 16:  # immutable: checked once
+        _VALID_PRIORS[id(pri)] = pri
+    return pri
+
+
+_VALID_PRIORS: dict = {}
+
+
 def encode_body_reference(period_us: int, last: int, quantum: int, frames, values, priors=None) -> bytes:
     """The plain Python :func:`encode_body` (the definition the compiled one is tested against)."""
     if not (1 <= period_us < 1 << 32 and 0 <= last <= MAX_LAST_FRAME and 1 <= quantum <= 255):
         raise ValueError(f"period {period_us} us, last frame {last} or quantum {quantum} out of range")
-    pri = PRIORS_V1 if priors is None else priors
+    pri = _valid_priors(priors)
     c = _Encoder(pri)
     _record(c, period_us, last, quantum, frames, values, model_of(pri))
     return c.finish()
@@ -354,7 +372,7 @@ def encode_body_reference(period_us: int, last: int, quantum: int, frames, value
 
 def decode_body_reference(data: bytes, where: str = "action", priors=None):
     """The plain Python :func:`decode_body` (the definition the compiled one is tested against)."""
-    pri = PRIORS_V1 if priors is None else priors
+    pri = _valid_priors(priors)
     c = _Decoder(data, pri, where)
     out = _record(c, model=model_of(pri))
     if encode_body_reference(*out, priors=priors) != bytes(data):
