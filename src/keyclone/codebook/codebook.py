@@ -4,6 +4,11 @@ Distance between two poses is the Chebyshev distance in degrees: the largest
 joint difference. "Within a tolerance of T deg" therefore means every joint is
 within T deg, which is what a person reading a pose expects.
 
+The assignment searches a spatial index (:mod:`.index`) of the groups within the
+tolerance, exactly the plain rule (the nearest group over all, then the tolerance test);
+``Codebook.search = "linear"`` switches back to the scan of every group (the baseline
+``keyclone bench codebook`` times it against).
+
 Never does I/O and never renumbers or moves an existing group.
 """
 
@@ -17,11 +22,14 @@ from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
+from .index import CentroidGrid, assign_indexed, tolerance_counts
 
 LINKAGES = ("complete", "average", "single", "ward")
 _MAGIC = b"KCCB"
 _VERSION = 1
 _HEADER = struct.Struct("<4sBfI")  # magic, version, tolerance_deg, n_groups
+MAX_GROUPS = 65535  # group IDs are stored as uint16
+SEARCHES = ("index", "linear")
 
 
 @njit(cache=True)
@@ -61,6 +69,14 @@ class CodebookConfig:
             raise ValueError(f"linkage must be one of {', '.join(LINKAGES)}, got {self.linkage!r}")
 
 
+def _clamped(poses_counts) -> np.ndarray:
+    """(k, 6) int64 poses rounded and clamped to Table 6: ``clamp_counts``, without its float round trip for integers."""
+    a = np.asarray(poses_counts)
+    if a.dtype.kind == "i" or (a.dtype.kind == "u" and a.dtype.itemsize < 8):  # exact: clipping an integer needs no rounding
+        return np.clip(a.reshape(-1, N_JOINTS).astype(np.int64), MIN_COUNTS, MAX_COUNTS)
+    return clamp_counts(np.asarray(a, dtype=np.float64).reshape(-1, N_JOINTS))[0]
+
+
 def chebyshev_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Largest joint difference in degrees between poses ``a`` (..., 6) and ``b`` (..., 6) (counts)."""
     return np.abs(np.asarray(a, dtype=np.int64) - np.asarray(b, dtype=np.int64)).max(axis=-1) * DEG_PER_COUNT
@@ -68,6 +84,8 @@ def chebyshev_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class Codebook:
     """Groups with IDs 0..n-1 and integer centroids in motor counts (inside Table 6)."""
+
+    search = "index"  # how assign/assign_many find the group: "index" (grid, exact) or "linear" (scan, the baseline)
 
     def __init__(self, centroids: np.ndarray | None = None, tolerance_deg: float = 12.0, centroid_step: int = 1):
         CodebookConfig(tolerance_deg=tolerance_deg, centroid_step=centroid_step)  # validates
@@ -80,10 +98,15 @@ class Codebook:
         self._n = len(self._c)
         self.opened: list[int] = []  # IDs of groups opened by assign() since construction
         self.version = 0  # bumped whenever the set of groups changes (open, truncate)
+        self._grid = CentroidGrid(tolerance_counts(self.tolerance_deg), max(16, self._n))  # kept by _open/truncate
+        self._grid.insert(self._c, 0, self._n)
 
     def snap(self, poses: np.ndarray) -> np.ndarray:
         """Poses (..., 6) -> centroid values: on the centroid grid and inside Table 6."""
-        p = clamp_counts(np.asarray(poses, dtype=np.float64))[0]  # NaN never passes
+        return self._on_grid(clamp_counts(np.asarray(poses, dtype=np.float64))[0])  # NaN never passes
+
+    def _on_grid(self, p: np.ndarray) -> np.ndarray:
+        """Clamped int64 poses -> the nearest points of the centroid grid inside Table 6."""
         if self.centroid_step == 1:
             return p
         st = self.centroid_step
@@ -141,18 +164,37 @@ class Codebook:
 
         A new group's centroid is the pose itself (rounded, clamped to Table 6).
         """
-        pose = clamp_counts(np.asarray(pose_counts, dtype=np.float64).reshape(N_JOINTS))[0]
-        i, d = self.nearest(pose)
-        if i >= 0 and d <= self.tolerance_deg + 1e-9:
-            return i
-        return self._open(self.snap(pose))
+        return int(self.assign_many(np.asarray(pose_counts).reshape(1, N_JOINTS))[0])
 
     def assign_many(self, poses_counts: np.ndarray) -> np.ndarray:
         """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones).
 
-        Exactly :meth:`assign_many_reference`, faster: the groups there before the call are
-        searched once for all poses (:meth:`nearest_many`), then each pose is compared only
-        with the groups this call opened (a later ID wins only when strictly nearer).
+        Exactly :meth:`assign_many_reference`, faster: each pose is compared only with the
+        groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
+        groups are opened inside the same compiled loop.
+        """
+        if self.search == "linear":
+            return self._assign_many_linear(poses_counts)
+        p = _clamped(poses_counts)
+        if len(p) == 0:
+            return np.zeros(0, dtype=np.int64)
+        snapped = self._on_grid(p)
+        self._reserve(min(self._n + len(p), MAX_GROUPS))
+        n0 = self._n
+        out, n1, done = assign_indexed(self._c, n0, p, snapped, self._grid, MAX_GROUPS)
+        self._n = n1
+        self.version += n1 - n0
+        self.opened.extend(range(n0, n1))
+        if done < len(p):
+            self._open(snapped[done])  # raises: the codebook is full
+        return out
+
+    def _assign_many_linear(self, poses_counts: np.ndarray) -> np.ndarray:
+        """:meth:`assign_many` by scanning every group (the code before the index; the benchmark's baseline).
+
+        The groups there before the call are searched once for all poses (:meth:`nearest_many`),
+        then each pose is compared only with the groups this call opened (a later ID wins only
+        when strictly nearer).
         """
         p = clamp_counts(np.asarray(poses_counts, dtype=np.float64).reshape(-1, N_JOINTS))[0]
         n0 = self._n
@@ -169,9 +211,15 @@ class Codebook:
         return out
 
     def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
-        """The plain definition of :meth:`assign_many`: :meth:`assign`, pose by pose."""
+        """The plain definition of :meth:`assign_many`, pose by pose: the nearest group over all
+        (:meth:`nearest`, ties to the lowest ID) when within the tolerance, else a new group."""
         p = np.asarray(poses_counts).reshape(-1, N_JOINTS)
-        return np.array([self.assign(x) for x in p], dtype=np.int64)
+        out = np.empty(len(p), dtype=np.int64)
+        for k, x in enumerate(p):
+            pose = clamp_counts(np.asarray(x, dtype=np.float64))[0]
+            i, d = self.nearest(pose)
+            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(pose))
+        return out
 
     def append(self, centroid_counts: np.ndarray) -> int:
         """Add a group with this centroid (snapped to the grid and Table 6) as the next ID; returns it.
@@ -181,14 +229,20 @@ class Codebook:
         """
         return self._open(self.snap(np.asarray(centroid_counts).reshape(N_JOINTS)))
 
-    def _open(self, pose: np.ndarray) -> int:
-        if self._n >= 65535:
-            raise InputError("codebook is full (65,535 groups); raise the tolerance or start a new library")
-        if self._n == len(self._c):
-            grown = np.zeros((max(16, 2 * len(self._c)), N_JOINTS), dtype=np.int64)
+    def _reserve(self, capacity: int) -> None:
+        """Room for ``capacity`` groups in the centroid array and the grid (grown by doubling)."""
+        if capacity > len(self._c):
+            grown = np.zeros((max(16, capacity, 2 * len(self._c)), N_JOINTS), dtype=np.int64)
             grown[: self._n] = self._c[: self._n]
             self._c = grown
+        self._grid.reserve(len(self._c))
+
+    def _open(self, pose: np.ndarray) -> int:
+        if self._n >= MAX_GROUPS:
+            raise InputError("codebook is full (65,535 groups); raise the tolerance or start a new library")
+        self._reserve(self._n + 1)
         self._c[self._n] = pose
+        self._grid.insert(self._c, self._n, self._n + 1)
         self._n += 1
         self.version += 1
         self.opened.append(self._n - 1)
@@ -198,6 +252,7 @@ class Codebook:
         """Forget groups >= n_groups (used to roll back a failed transaction only)."""
         if not 0 <= n_groups <= self._n:
             raise ValueError(f"cannot truncate {self._n} groups to {n_groups}")
+        self._grid.forget(self._n, n_groups)
         self._n = n_groups
         self.version += 1
         self.opened = [g for g in self.opened if g < n_groups]
