@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..kinematics.joints import N_JOINTS, clamp_counts
 from .codebook import Codebook
 
@@ -102,7 +103,11 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
             cb = fresh(search)
             if search == "index":
                 t_build.append(time.perf_counter() - t0)  # the copy: centroids and the grid built again
-            dt, out = _run(cb, poses, config.batch)
+            try:
+                dt, out = _run(cb, poses, config.batch)
+            except InputError as e:  # the codebook is full
+                raise InputError(f"{config.groups} groups plus those the {config.poses} poses open exceed the "
+                                 "codebook's 65,535; use fewer poses or groups") from e
             times[search].append(dt)
             if search in ids and not np.array_equal(ids[search], out):
                 raise AssertionError(f"the {search} search gave different IDs on the same input")  # never expected
