@@ -181,3 +181,26 @@ def test_irregular_csv_recording_is_interpolated_in_time(tmp_path, capsys):
     assert r["error_deg"] == pytest.approx(keypose_error_deg(c, t, r["keypose_frames"]), abs=1e-5)
     # interpolating by frame index instead of time would give another error
     assert abs(r["error_deg"] - keypose_error_deg(c, np.arange(len(t), dtype=float), r["keypose_frames"])) > 1e-4
+
+
+def test_keyposes_skip_bad_goes_on_and_says_what_it_skipped(tmp_path, capsys):
+    bad = tmp_path / "a01_s01_e01_skeleton3D.txt"
+    bad.write_text("0.1 0.2 2.0 1\n" * 30)  # not a whole number of frames
+    assert main(["keyposes", str(bad), "demo:I"]) == 2  # without it the first bad input ends the run
+    capsys.readouterr()
+    assert main(["keyposes", str(bad), "demo:I", "--json", "--skip-bad"]) == 0
+    cap = capsys.readouterr()
+    assert [json.loads(x)["input"] for x in cap.out.splitlines()] == ["demo:I"]
+    assert "skipped" in cap.err and str(bad) in cap.err
+    assert main(["keyposes", str(bad), "--skip-bad"]) == 2  # nothing readable at all is still an error
+    assert "none of the 1 inputs could be read" in capsys.readouterr().err
+
+
+def test_keyposes_with_frames_says_where_its_frames_count_from(capsys):
+    assert main(["keyposes", "demo:I", "--frames", "10:60", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["frames_selected"] == "10:60" and rec["frames"] == 51 and rec["keypose_frames"][0] == 0
+    assert main(["keyposes", "demo:I", "--frames", "10:60"]) == 0
+    assert "counted from the first frame of --frames 10:60" in capsys.readouterr().out
+    assert main(["keyposes", "demo:I", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["frames_selected"] is None

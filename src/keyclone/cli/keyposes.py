@@ -69,8 +69,10 @@ def _finite(text: str) -> float:
 
 
 def _add_source_args(p) -> None:
-    p.add_argument("--format", default="auto", help="auto | msr | utkinect | csv (default: auto, by name and content)")
-    p.add_argument("--frames", default=None, metavar="A:B", help="frame ids A..B of each input, inclusive")
+    p.add_argument("--format", default="auto",
+                   help="auto | msr | utkinect | csv | demo (default: auto, by name and content)")
+    p.add_argument("--frames", default=None, metavar="A:B",
+                   help="frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)")
 
 
 def _add_mode_args(p) -> None:
@@ -103,6 +105,7 @@ def register(subparsers, bench_subparsers) -> None:
                         "condition | uniform | optimal; variants NAME:param=value (docs/keypose.md)")
     _add_mode_args(p)
     p.add_argument("--json", action="store_true", help="one JSON object a line per input")
+    p.add_argument("--skip-bad", action="store_true", help="skip unreadable inputs with a warning instead of exit 2")
     p.set_defaults(func=cmd_keyposes)
 
     e = subparsers.add_parser("evaluate", help="Table 3 (equal budgets, ratio to optimal) or Table 4 (--sweep-threshold)")
@@ -209,18 +212,34 @@ def keyposes_record(inp: str, traj, skel, kp) -> dict:
 
 
 def cmd_keyposes(args) -> int:
+    from ..errors import InputError
+
+    done = skipped = 0
     for inp in expand_inputs(args.inputs):
-        traj, skel = load_counts(inp, args.format, args.frames)
+        try:
+            traj, skel = load_counts(inp, args.format, args.frames)
+        except InputError as e:
+            if not args.skip_bad:
+                raise
+            print(f"keyclone: warning: skipped {e.one_line()}", file=sys.stderr)
+            skipped += 1
+            continue
         kp = _run(traj, args.algorithm, args.budget, args.count, args.threshold)
+        done += 1
         if args.json:
-            print(json.dumps(keyposes_record(inp, traj, skel, kp)), flush=True)
+            rec = keyposes_record(inp, traj, skel, kp)
+            rec["frames_selected"] = args.frames  # keypose_frames count from the selection's first frame
+            print(json.dumps(rec), flush=True)
         else:
             n, k = traj.n_frames, len(kp.indices)
             mode = kp.params.get("mode", "")
             print(f"{inp}: {n} frames at {skel.rate_hz:g} Hz, {kp.algorithm} ({mode}): "
                   f"{k} key poses ({100.0 * k / n:.0f}%), error {kp.error_deg:.3f} deg, {traj.n_clamped} clamped values",
                   flush=True)
-            print("  key poses at frames: " + " ".join(str(int(i)) for i in kp.indices), flush=True)
+            where = f" (counted from the first frame of --frames {args.frames})" if args.frames else ""
+            print(f"  key poses at frames{where}: " + " ".join(str(int(i)) for i in kp.indices), flush=True)
+    if skipped and not done:
+        raise InputError(f"none of the {skipped} inputs could be read")
     return 0
 
 

@@ -278,7 +278,8 @@ def _check_runs(mask: np.ndarray, max_gap: int, lines: np.ndarray, path: str, wh
         if e - s > max_gap:
             raise InputError(
                 f"{e - s} consecutive {what} from here (at most {max_gap} are filled by interpolation; "
-                "cut the recording with --frames or raise the gap limit)",
+                "cut the recording around it with --frames A:B; in Python, load(..., max_gap_frames=N) "
+                "fills longer gaps)",
                 path=path,
                 line=int(lines[s]),
             )
