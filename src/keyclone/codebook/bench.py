@@ -91,8 +91,15 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
         cb.search = search
         return cb
 
-    _run(fresh("index"), poses[: min(len(poses), 2 * config.batch)], config.batch)  # compile / load the kernels
-    _run(fresh("linear"), poses[: min(len(poses), 2 * config.batch)], config.batch)
+    def run(cb: Codebook, p: np.ndarray) -> tuple[float, np.ndarray]:
+        try:
+            return _run(cb, p, config.batch)
+        except InputError as e:  # the codebook is full
+            raise InputError(f"{config.groups} groups plus those the {config.poses} poses open exceed the "
+                             "codebook's 65,535; use fewer poses or groups") from e
+
+    run(fresh("index"), poses[: min(len(poses), 2 * config.batch)])  # compile / load the kernels
+    run(fresh("linear"), poses[: min(len(poses), 2 * config.batch)])
     t_build = []
     times = {"index": [], "linear": []}
     ids = {}
@@ -103,11 +110,7 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
             cb = fresh(search)
             if search == "index":
                 t_build.append(time.perf_counter() - t0)  # the copy: centroids and the grid built again
-            try:
-                dt, out = _run(cb, poses, config.batch)
-            except InputError as e:  # the codebook is full
-                raise InputError(f"{config.groups} groups plus those the {config.poses} poses open exceed the "
-                                 "codebook's 65,535; use fewer poses or groups") from e
+            dt, out = run(cb, poses)
             times[search].append(dt)
             if search in ids and not np.array_equal(ids[search], out):
                 raise AssertionError(f"the {search} search gave different IDs on the same input")  # never expected

@@ -25,6 +25,8 @@ plain rule would decide differently.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -45,9 +47,9 @@ def tolerance_counts(tolerance_deg: float) -> int:
 
 def cell_width_counts(tol_counts: int, factor: float = CELL_FACTOR, max_cells: int = MAX_CELLS) -> int:
     """The grid's cell width: at least ``factor * T + 1`` counts, and wide enough for ``max_cells`` cells."""
-    span = (MAX_COUNTS - MIN_COUNTS).astype(np.int64)
+    span = [int(x) for x in MAX_COUNTS - MIN_COUNTS]
     w = max(1, int(np.ceil(factor * tol_counts)) + 1)
-    while int(np.prod(span // w + 1)) > max_cells:
+    while math.prod(s // w + 1 for s in span) > max_cells:  # Python ints: 2,048^6 overflows int64
         w += max(1, w // 16)
     return w
 
@@ -168,6 +170,8 @@ def _search(c, q, T, head, nxt, lo, w, ncell, strides, a, b, idx):
             if m < best or (m == best and g < bi):
                 best = m
                 bi = g
+            if nxt[g] >= g:  # lists run newest first; anything else is a broken index (never loop on it)
+                raise RuntimeError("codebook grid index is corrupt (a cell's list does not descend)")
             g = nxt[g]
         # next cell of the box (odometer, last joint fastest)
         j = nj - 1
