@@ -187,4 +187,4 @@ def test_replay_track_mode_from_the_cli(capsys):
     assert d["advance"] == "track" and d["standstills"] == 0 and d["tracking_rms_deg"] <= 3.0
     assert main(["replay", "--input", "demo:I", "--backend", "mock", "--advance", "track",
                  "--track-lead-ms", "0"]) == 2
-    assert "track_lead_s" in capsys.readouterr().err
+    assert "--track-lead-ms" in capsys.readouterr().err

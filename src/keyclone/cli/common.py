@@ -1,4 +1,7 @@
-"""Helpers shared by several command modules (no logic worth testing on its own)."""
+"""Helpers shared by several command modules: inputs given as folders, and option checks whose
+errors name the option, its unit and the value as the user typed them (not a config field).
+
+Nothing here does I/O beyond looking at paths, and nothing imports a heavy module."""
 
 from __future__ import annotations
 
@@ -23,3 +26,43 @@ def expand_inputs(inputs: list[str]) -> list[str]:
         else:
             out.append(str(inp))
     return out
+
+
+def check_option(value, option: str, *, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False, unit: str = "") -> None:
+    """InputError naming the option as the user typed it (``--track-lead-ms must be > 0 and <= 1000 ms,
+    got -1000``) unless ``value`` is finite and within ``lo``..``hi`` (``lo_open``: ``> lo``).
+    ``value`` None (option not given) passes. The configs check again; this only words it for the CLI."""
+    if value is None:
+        return
+    import math
+
+    v = float(value)
+    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+    if ok:
+        return
+    u = f" {unit}" if unit else ""
+    if lo is not None and hi is not None:
+        rng = f"> {lo:g} and <= {hi:g}{u}" if lo_open else f"within {lo:g}..{hi:g}{u}"
+    elif lo is not None:
+        rng = f"{'>' if lo_open else '>='} {lo:g}{u}"
+    else:
+        rng = f"<= {hi:g}{u}"
+    raise InputError(f"{option} must be {rng}, got {value:g}" if isinstance(value, (int, float)) else
+                     f"{option} must be {rng}, got {value!r}")
+
+
+def check_options(args, specs) -> None:
+    """``check_option`` for each ``(attr, option, lo, hi, lo_open, unit)`` whose attribute ``args`` has."""
+    for attr, option, lo, hi, lo_open, unit in specs:
+        check_option(getattr(args, attr, None), option, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
+
+
+def check_parent(path: str | None, option: str) -> None:
+    """InputError unless the folder a file is to be written in exists (``folder X does not exist: create it
+    first``). Commands that create their output folder themselves do not call this."""
+    if not path:
+        return
+    parent = Path(path).expanduser().parent
+    if not parent.is_dir():
+        raise InputError(f"{option} {path}: folder {parent} does not exist: create it first")

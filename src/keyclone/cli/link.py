@@ -9,8 +9,24 @@ import sys
 import threading
 
 from ..errors import InputError
+from .common import check_options
 
 DEMO_ACTIONS = ("I", "II", "III", "IV")
+EXIT_NOTHING_SENT = 3  # `keyclone stream`: every datagram failed to send (documented in its --help)
+
+# option checks worded as typed: (attribute, option, lo, hi, lo exclusive, unit)
+STREAM_CHECKS = (
+    ("fast_rate_hz", "--fast-rate-hz", 0.0, None, True, "Hz"),
+    ("rest_s", "--rest-s", 0.0, None, False, "s"),
+    ("end_repeats", "--end-repeats", 0, None, False, ""),
+)
+ROBOT_CHECKS = (
+    ("watchdog_ms", "--watchdog-ms", 0.0, None, True, "ms"),
+    ("max_step_counts", "--max-step-counts", 0, None, False, "counts"),
+    ("max_clock_skew_s", "--max-clock-skew-s", 0.0, None, False, "s"),
+    ("realtime_priority", "--realtime-priority", 0, 99, False, ""),
+    ("exit_after_idle", "--exit-after-idle", 0.0, None, True, "s"),
+)
 
 
 def register(sub, bench_sub) -> None:
@@ -19,7 +35,10 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing key file")
     p.set_defaults(func=cmd_keygen)
 
-    p = sub.add_parser("stream", help="PC side: send a recording, the demonstrator or a live source to the robot")
+    p = sub.add_parser("stream", help="PC side: send a recording, the demonstrator or a live source to the robot",
+                       epilog=f"exit status: 0 streamed; 2 bad input (an unresolvable --to host, a missing file, "
+                              f"...); {EXIT_NOTHING_SENT} no datagram could be sent at all (every send failed: "
+                              "no route, unreachable network, ...)")
     p.add_argument("inputs", nargs="*", metavar="INPUT", help="skeleton files; each one is one action")
     p.add_argument("--demo", metavar="NAME", help=f"a demonstrator action ({', '.join(DEMO_ACTIONS)}) or 'all'")
     p.add_argument("--source", metavar="SPEC", help="live source: camera:INDEX, video:PATH, realsense[:SERIAL]")
@@ -27,33 +46,45 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
     p.add_argument("--pace", choices=("realtime", "fast"), default="realtime",
                    help="realtime: at the source's own frame times; fast: --fast-rate-hz datagrams a second")
-    p.add_argument("--fast-rate-hz", type=float, default=1000.0)
+    p.add_argument("--fast-rate-hz", type=float, default=1000.0, metavar="HZ",
+                   help="--pace fast: datagrams a second, > 0 (default %(default)g; the robot's socket buffer "
+                        "is finite)")
     p.add_argument("--algorithm", metavar="NAME", default=None,
                    help="streaming key-pose detector (keyclone.keypose); 'fallback' = built-in stand-in")
-    p.add_argument("--filter", choices=("one-euro", "none"), default="one-euro", help="jitter filter")
+    p.add_argument("--filter", choices=("one-euro", "none"), default="one-euro",
+                   help="jitter filter (default %(default)s)")
     p.add_argument("--db", metavar="PATH", help="action library whose codebook gives group IDs")
-    p.add_argument("--rest-s", type=float, default=1.0, help="pause between actions (realtime)")
-    p.add_argument("--end-repeats", type=int, default=4, help="extra copies of each action's END packet")
+    p.add_argument("--rest-s", type=float, default=1.0, metavar="S",
+                   help="--pace realtime: seconds of pause between two actions, >= 0 (default %(default)g)")
+    p.add_argument("--end-repeats", type=int, default=4, metavar="N",
+                   help="extra copies of each action's END packet, >= 0 (default %(default)s)")
     p.set_defaults(func=cmd_stream)
 
     p = sub.add_parser("robot", help="robot side: emulate, memorize, hold on silence; only authentic packets move it")
     p.add_argument("--listen", default="127.0.0.1:9870", metavar="HOST:PORT", help="UDP address (port 0 = any)")
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
-    p.add_argument("--backend", default="mock", help="mock | sim | dynamixel")
+    p.add_argument("--backend", default="mock", help="mock | sim | dynamixel (default %(default)s)")
     p.add_argument("--backend-config", metavar="PATH", help="backend config file (dynamixel: bus and servos)")
     p.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE",
                    help="extra backend constructor option (repeatable; numbers and true/false parsed)")
     p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only)")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
-    p.add_argument("--log-time", choices=("relative", "monotonic"), default="relative")
+    p.add_argument("--log-time", choices=("relative", "monotonic"), default="relative",
+                   help="\"t\" in --log-commands: seconds since the robot started (relative) or the raw "
+                        "monotonic clock, to line up with other logs (default %(default)s)")
     p.add_argument("--events", metavar="FILE", help="JSON-lines events (default: stdout)")
-    p.add_argument("--on-stop", choices=("hold", "torque-off"), default="hold")
+    p.add_argument("--on-stop", choices=("hold", "torque-off"), default="hold",
+                   help="at Ctrl-C / SIGTERM / exit: hold the last position, or relax the motors "
+                        "(default %(default)s)")
     p.add_argument("--max-actions", type=int, metavar="N", help="exit after N actions")
     p.add_argument("--exit-after-idle", type=float, metavar="S", help="exit after S seconds without a valid packet")
-    p.add_argument("--watchdog-ms", type=float, default=500.0, help="hold after this long without a valid packet")
-    p.add_argument("--max-step-counts", type=int, default=400, help="largest goal change per command (0 = off)")
+    p.add_argument("--watchdog-ms", type=float, default=500.0,
+                   help="hold after this long without a valid packet, > 0 (default %(default)g)")
+    p.add_argument("--max-step-counts", type=int, default=400,
+                   help="largest goal change per command, >= 0 (0 = off; default %(default)s)")
     p.add_argument("--max-clock-skew-s", type=float, default=0.0,
-                   help="reject packets whose send time is this far from the robot's clock (0 = off)")
+                   help="reject packets whose send time is this far from the robot's clock (0 = off, the "
+                        "default)")
     p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                    help="run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)")
     p.set_defaults(func=cmd_robot)
@@ -185,13 +216,15 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
 
 
 def cmd_stream(args) -> int:
-    from ..link.sender import PacketSender, parse_hostport
+    from ..link.sender import PacketSender, parse_hostport, resolve_destination
     from ..link.stream import ActionPipeline, StreamConfig, make_detector, stream_actions
 
     chosen = [bool(args.inputs), args.demo is not None, args.source is not None]
     if sum(chosen) != 1:
         raise InputError("give exactly one of: INPUT files, --demo NAME, --source SPEC")
-    to = parse_hostport(args.to, what="--to")
+    check_options(args, STREAM_CHECKS)
+    host, port = parse_hostport(args.to, what="--to")
+    to = resolve_destination(host, port, what="--to")
     key = _read_key(args.key)
     try:
         cfg = StreamConfig(filter=args.filter, pace=args.pace, fast_rate_hz=args.fast_rate_hz, rest_s=args.rest_s,
@@ -215,7 +248,11 @@ def cmd_stream(args) -> int:
     old = signal.signal(signal.SIGINT, lambda n, f: stop.set())
     old_term = signal.signal(signal.SIGTERM, lambda n, f: stop.set())
     try:
-        with PacketSender(key, to) as sender:
+        def first_error(e: OSError) -> None:  # once, as soon as it happens: the stream goes on
+            print(f"keyclone: warning: cannot send to {args.to} ({e.strerror or e}); the robot gets nothing "
+                  "while this lasts", file=sys.stderr, flush=True)
+
+        with PacketSender(key, to, on_first_error=first_error) as sender:
             res = stream_actions(
                 actions, sender, lambda: ActionPipeline(make_detector(args.algorithm), cfg, group_of), cfg,
                 live=live, should_stop=(lambda: stop.is_set() and not live),
@@ -225,6 +262,14 @@ def cmd_stream(args) -> int:
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
     print(json.dumps({"event": "streamed", "to": args.to, **res_d}))
+    errors, sent = res_d["send_errors"], sender.stats.sent
+    if errors and not sent:
+        print(f"keyclone: error: none of the {errors} datagrams could be sent to {args.to} "
+              f"(exit {EXIT_NOTHING_SENT})", file=sys.stderr)
+        return EXIT_NOTHING_SENT
+    if errors:
+        print(f"keyclone: warning: {errors} of {errors + sent} datagrams could not be sent to {args.to}",
+              file=sys.stderr)
     return 0
 
 
@@ -249,6 +294,7 @@ def cmd_robot(args) -> int:
     from ..robot.safety import SafetyConfig
     from ..robot.server import RobotConfig, RobotServer
 
+    check_options(args, ROBOT_CHECKS)
     listen = parse_hostport(args.listen, what="--listen")
     key = _read_key(args.key)
     opts = dict(_parse_option(o) for o in args.backend_option)

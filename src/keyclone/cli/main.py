@@ -38,6 +38,18 @@ Start with:  keyclone demo --out demo-out/
 """
 
 
+class SubcommandParser(argparse.ArgumentParser):
+    """A command's parser: an unknown option is reported with *this* command's usage
+    (``keyclone library list: error: unrecognized arguments: --bogus``), not the top-level one.
+    Nested command groups (``add_subparsers`` on a command) inherit the class."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error("unrecognized arguments: " + " ".join(extras))
+        return ns, extras
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="keyclone", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -45,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"keyclone {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=SubcommandParser)
     bench = sub.add_parser("bench", help="measure speed and memory (results go in docs/benchmarks.md)")
     bench_sub = bench.add_subparsers(dest="bench_command", metavar="WHAT")
     bench.set_defaults(func=lambda a: (bench.print_help(), 2)[1])

@@ -1,5 +1,6 @@
 """``keyclone replay | render | servos scan`` and ``keyclone bench replay``: thin wrappers
-over ``robot.replay``, ``robot.sim``, ``robot.render`` and ``robot.dynamixel``.
+over ``robot.replay``, ``robot.sim``, ``robot.render`` and ``robot.dynamixel`` (the bench's
+body is in ``cli.replay_bench``).
 
 What replays: a stored action (``ACTION_ID --db PATH``, the key poses the library keeps)
 or a recording (``--input FILE``: skeleton -> IK -> key poses by ``keyclone.keypose``).
@@ -17,18 +18,35 @@ import json
 import signal
 import sys
 import threading
-from pathlib import Path
 
 from ..errors import InputError
+from .common import check_options, check_parent
 
 BACKENDS = ("sim", "mock", "dynamixel")
 PIPELINES = ("stream", "raw")
 ADVANCES = ("auto", "taken", "joint", "timed", "track")
+FPS_RANGE = (1.0, 120.0)  # render --fps (simulated-time frames a second)
+# option checks worded as typed: (attribute, option, lo, hi, lo exclusive, unit); ReplayConfig checks again
+REPLAY_CHECKS = (
+    ("speed", "--speed", 0.05, 20.0, False, ""),
+    ("push_counts", "--push-counts", 0, None, False, "counts"),
+    ("control_period_ms", "--control-period-ms", 1.0, 1000.0, False, "ms"),
+    ("track_lead_ms", "--track-lead-ms", 0.0, 1000.0, True, "ms"),
+    ("fps", "--fps", *FPS_RANGE, False, "frames/s"),
+)
+# ReplayConfig field -> the option that sets it (a config message that gets past REPLAY_CHECKS)
+CONFIG_OPTIONS = {"speed_factor": "--speed", "push_counts": "--push-counts",
+                  "control_period_s": "--control-period-ms (in s)", "track_lead_s": "--track-lead-ms (in s)"}
+DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by > 0.5 s and > 25 % of the longer
+# ... or when the key poses are this far (RMS, deg) from --input at their times: MSR s01-s03, an action's own
+# recording 4.3..11.0 deg, another recording 13.1 deg and up (median 29.7; /tmp scratch over 14 recordings)
+KEYPOSE_WARN_DEG = 12.0
 
 
 def _add_track_args(p) -> None:
     p.add_argument("--track-lead-ms", type=float, default=None, metavar="MS",
-                   help="--advance track: how far ahead of now the goal is taken (servo lag)")
+                   help="--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 "
+                        "(default 50)")
     p.add_argument("--track-speed", choices=("arrive", "max"), default=None,
                    help="--advance track: moving speed that reaches the goal on time, or the no-load speed")
     p.add_argument("--track-anticipate", action=argparse.BooleanOptionalAction, default=None,
@@ -55,22 +73,27 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
     p.add_argument("--keyposes", default=None, metavar="ALG",
                    help="key-pose detector for --input (keyclone.keypose; default its default)")
     if backend:
-        p.add_argument("--backend", choices=BACKENDS, default="sim")
+        p.add_argument("--backend", choices=BACKENDS, default="sim", help="default %(default)s")
         p.add_argument("--config", metavar="FILE", help="dynamixel: servo config (.json/.toml, docs/hardware.md)")
         p.add_argument("--port", help="dynamixel: serial port (overrides the config)")
         p.add_argument("--baud", type=int, help="dynamixel: baud rate (overrides the config)")
         p.add_argument("--protocol", type=int, choices=(1, 2), help="dynamixel: protocol (overrides the config)")
     p.add_argument("--no-continuous", action="store_true", help="replay without the continuous bit")
-    p.add_argument("--speed", type=float, default=1.0, metavar="F", help="speed factor (2 = twice as fast)")
-    p.add_argument("--push-counts", type=int, default=None, metavar="N", help="continuous-bit constant (counts)")
-    p.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction")
+    p.add_argument("--speed", type=float, default=1.0, metavar="F",
+                   help="speed factor, 0.05..20 (2 = twice as fast; default %(default)g)")
+    p.add_argument("--push-counts", type=int, default=None, metavar="N",
+                   help="continuous-bit constant: how far beyond a key pose the goal is pushed, counts >= 0 "
+                        "(default 120)")
+    p.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction",
+                   help="push only joints that keep their direction, or every moving joint (default %(default)s)")
     p.add_argument("--advance", choices=ADVANCES, default="auto",
                    help="joint: each joint goes on once it took its key pose; taken: the whole pose first; "
                         "timed: on the clock; track: time-aligned goals (the trajectory --track-lead-ms ahead, "
                         "every step, foresighted by default); auto (default): track with the continuous bit, "
                         "taken without (the paper's robot without it)")
     _add_track_args(p)
-    p.add_argument("--control-period-ms", type=float, default=20.0)
+    p.add_argument("--control-period-ms", type=float, default=20.0, metavar="MS",
+                   help="one control step (read the servos, decide, command), 1..1000 ms (default %(default)g)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--log-positions", metavar="FILE", help="JSON line per control step: t, measured counts")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
@@ -87,9 +110,13 @@ def register(sub, bench_sub) -> None:
     _add_replay_args(p, backend=False)
     p.add_argument("--out", metavar="FILE.mp4", help="the video file")
     p.add_argument("--frames", metavar="DIR", help="also write one PNG per frame here")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--size", default="640x480", metavar="WxH")
-    p.add_argument("--camera", default="oblique", choices=("oblique", "front"))
+    p.add_argument("--fps", type=float, default=30.0,
+                   help=f"frames per second of simulated time, {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
+                        "(default %(default)g; rendering time grows with it)")
+    p.add_argument("--size", default="640x480", metavar="WxH",
+                   help="frame size in pixels, 16x16 .. 1280x720 (default %(default)s)")
+    p.add_argument("--camera", default="oblique", choices=("oblique", "front"),
+                   help="viewpoint (default %(default)s)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("servos", help="Dynamixel servo tools")
@@ -199,12 +226,42 @@ def _what_to_replay(args):
             act = lib.get(args.action_id)
         finally:
             lib.close()
-        return (np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s), ref_c, ref_t,
-                f"action {act.id} ({act.name})")
+        label = f"action {act.id} ({act.name})"
+        if ref_t is not None:
+            _warn_mismatch(args.input, ref_c, np.asarray(ref_t), label, np.asarray(act.keyposes_counts),
+                           np.asarray(act.keyposes_t_s))
+        return np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s), ref_c, ref_t, label
     if ref_c is None:
         raise InputError("give ACTION_ID --db PATH, or --input FILE")
     idx, alg = choose_keyposes(ref_c, ref_t, args.keyposes)
     return ref_c[idx], ref_t[idx], ref_c, ref_t, f"{args.input} ({len(idx)} key poses, {alg})"
+
+
+def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> None:
+    """Warn (stderr) when the recording to compare against is probably not the one the stored action came
+    from: its duration differs a lot, or the key poses are far from it at their times. The tracking error
+    would then mean little. A heuristic: a different person doing the same action may pass."""
+    import numpy as np
+
+    from ..kinematics.joints import DEG_PER_COUNT
+    from ..robot.replay import interpolate_counts
+
+    d_in = float(ref_t[-1] - ref_t[0]) if len(ref_t) else 0.0
+    d_act = float(kp_t[-1] - kp_t[0]) if len(kp_t) else 0.0
+    diff = d_in - d_act
+    if abs(diff) > DURATION_WARN[0] and abs(diff) > DURATION_WARN[1] * max(d_in, d_act):
+        print(f"keyclone: warning: --input {input_name} lasts {d_in:.2f} s but {label} lasts {d_act:.2f} s "
+              f"({diff:+.2f} s, {abs(diff) / max(d_in, d_act):.0%} of the longer): is it the recording this action "
+              "came from? the tracking error compares the two", file=sys.stderr, flush=True)
+        return
+    if len(ref_t) < 2 or len(kp_t) < 1:
+        return
+    at = np.clip(kp_t - kp_t[0] + ref_t[0], ref_t[0], ref_t[-1])
+    far_deg = float(np.sqrt(np.mean((interpolate_counts(ref_t, ref_c, at) - kp_c) ** 2)) * DEG_PER_COUNT)
+    if far_deg > KEYPOSE_WARN_DEG:
+        print(f"keyclone: warning: the key poses of {label} are {far_deg:.1f} deg RMS away from --input "
+              f"{input_name} at their times (its own recording: within ~{KEYPOSE_WARN_DEG:g} deg): is it the "
+              "recording this action came from? the tracking error compares the two", file=sys.stderr, flush=True)
 
 
 def _plan_and_config(args, kp_c, kp_t):
@@ -216,7 +273,10 @@ def _plan_and_config(args, kp_c, kp_t):
         cfg = ReplayConfig(continuous=cont, speed_factor=args.speed, push_policy=args.push_policy,
                            advance=args.advance, control_period_s=args.control_period_ms / 1000.0, **extra)
     except ValueError as e:
-        raise InputError(str(e)) from e
+        msg = str(e)
+        for field, option in CONFIG_OPTIONS.items():
+            msg = msg.replace(field, option)
+        raise InputError(msg) from e
     return cfg.plan(kp_c, kp_t), cfg
 
 
@@ -260,6 +320,14 @@ def _hold_where_it_is(backend, safety) -> None:
         print(f"keyclone: warning: could not hold position on stop: {e}", file=sys.stderr)
 
 
+def _render_progress(duration_s: float):
+    """A progress line on stderr every few seconds of a render (frames so far, simulated time)."""
+    def report(n_frames: int, sim_s: float) -> None:
+        print(f"render: {n_frames} frames, {sim_s:.1f} s of about {duration_s:.1f} s simulated", file=sys.stderr,
+              flush=True)
+    return report
+
+
 def _run(args, backend, video=None, frames=None, fps=30.0, size=(640, 480), camera="oblique"):
     from ..robot.replay import run_replay
     from ..robot.safety import CommandLog, SafetyLayer
@@ -274,7 +342,7 @@ def _run(args, backend, video=None, frames=None, fps=30.0, size=(640, 480), came
             from ..robot.render import attach_recorder
 
             attach_recorder(backend, video=video, frames_dir=frames, fps=fps, width=size[0], height=size[1],
-                            camera=camera)
+                            camera=camera, progress=_render_progress(plan.duration_s))
         safety = SafetyLayer(backend, log=log)
         with _sigterm_as_interrupt():
             try:
@@ -314,12 +382,21 @@ def _print_report(rep, label, args, video=None) -> None:
         print(f"  video              {video}")
 
 
-def _check_video(path: str | None) -> None:
+def _check_video(path: str | None, option: str = "--video") -> None:
     if path and not path.lower().endswith(".mp4"):
         raise InputError("the video file must end in .mp4", path=path)
+    check_parent(path, option)
+
+
+def _check_outputs(args) -> None:
+    """Numbers worded as the options typed, and the folders of the files to write."""
+    check_options(args, REPLAY_CHECKS)
+    for attr, option in (("log_positions", "--log-positions"), ("log_commands", "--log-commands")):
+        check_parent(getattr(args, attr, None), option)
 
 
 def cmd_replay(args) -> int:
+    _check_outputs(args)
     _check_video(args.video)
     if args.video and args.backend != "sim":
         raise InputError("--video needs --backend sim (the real robot is filmed with a camera)")
@@ -333,7 +410,8 @@ def cmd_replay(args) -> int:
 def cmd_render(args) -> int:
     if not args.out and not args.frames:
         raise InputError("give --out FILE.mp4 and/or --frames DIR")
-    _check_video(args.out)
+    _check_outputs(args)
+    _check_video(args.out, "--out")
     try:
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError as e:
@@ -406,200 +484,5 @@ def cmd_servos_read(args) -> int:
     return 0
 
 
-# -- bench -----------------------------------------------------------------------------------
-def _bench_files(args) -> list[Path]:
-    if args.inputs:
-        return [Path(p) for p in args.inputs]
-    import os
-
-    default = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
-    d = Path(args.msr_dir or os.environ.get("KEYCLONE_MSR_DIR") or default)
-    if not d.is_dir():
-        raise InputError("MSR Action3D folder not found; pass --msr-dir DIR or recordings", path=str(d))
-    acts = set(args.actions.split(","))
-    subs = set(args.subjects.split(","))
-    exes = set(args.executions.split(","))
-    out = []
-    for p in sorted(d.glob("*_skeleton3D.txt")):
-        a, s, e = p.name.split("_")[:3]
-        if a in acts and s in subs and e in exes:
-            out.append(p)
-    return out
-
-
-def bench_one(path: Path, args, lib=None) -> list[dict]:
-    """Replay one recording both ways; one row per way."""
-    import numpy as np
-
-    from ..robot.backends import make_backend
-    from ..robot.replay import ReplayConfig, run_replay
-    from ..robot.safety import SafetyLayer
-
-    import io
-
-    from ..kinematics.joints import DEG_PER_COUNT
-    from ..robot.replay import interpolate_counts, tracking_rms_deg
-
-    raw, t = load_recording(str(path))
-    pipeline = getattr(args, "pipeline", "raw")
-    counts = stream_counts(raw, t) if pipeline == "stream" else raw
-    # (a) Kinect jitter the filter removes: raw IK vs its filtered version, on a 20 ms grid
-    t_grid = np.arange(0.0, float(t[-1] - t[0]) + 1e-9, 0.02) + float(t[0])
-    filt = stream_counts(raw, t) if pipeline == "raw" else counts
-    jitter_deg = float(np.sqrt(np.mean((interpolate_counts(t, raw, t_grid) - interpolate_counts(t, filt, t_grid)) ** 2))
-                       * DEG_PER_COUNT)
-    # ... of which the filter's delay: raw shifted by the best lag (kinematics.filters.lag_ms) vs filtered
-    from ..kinematics.filters import lag_ms
-
-    lag_s = lag_ms(raw, filt, t) / 1000.0
-    keep = t_grid >= t[0] + lag_s
-    jitter_nolag_deg = float(np.sqrt(np.mean((interpolate_counts(t, raw, t_grid[keep] - lag_s)
-                                              - interpolate_counts(t, filt, t_grid[keep])) ** 2)) * DEG_PER_COUNT)
-    if args.source == "library" and lib is not None:
-        res = lib.memorize(counts, t, name=path.stem, source=str(path), force=True)
-        if res.action_id is None:
-            raise InputError(f"library refused it: {res.reason}", path=str(path))
-        act = lib.get(res.action_id)
-        kp_c, kp_t = np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s)
-        how = "library"
-    else:
-        idx, how = choose_keyposes(counts, t)
-        kp_c, kp_t = counts[idx], t[idx]
-    rows = []
-    for cont in (True, False):
-        try:
-            cfg = ReplayConfig(continuous=cont, advance=args.advance, push_policy=args.push_policy,
-                               speed_factor=args.speed, **_config_extra(args))
-        except ValueError as e:
-            raise InputError(str(e)) from e
-        plan = cfg.plan(kp_c, kp_t)
-        b = make_backend(args.backend)
-        b.connect()
-        pos_log = io.StringIO()
-        rep = run_replay(b, SafetyLayer(b), plan, cfg, reference_counts=counts, reference_t_s=t,
-                         log_positions=pos_log)
-        b.disconnect()
-        steps = [json.loads(line) for line in pos_log.getvalue().splitlines()]
-        m_t = np.array([s_["t"] for s_ in steps])
-        m_c = np.array([s_["counts"] for s_ in steps], dtype=np.float64)
-        rows.append({"file": path.name, "subject": path.name.split("_")[1], "action": path.name.split("_")[0],
-                     "keyposes_from": how, "frames": int(len(counts)), "pipeline": pipeline,
-                     "jitter_rms_deg": round(jitter_deg, 4), "filter_lag_ms": round(lag_s * 1000.0, 1),
-                     "jitter_rms_lag_removed_deg": round(jitter_nolag_deg, 4),
-                     # the raw figure, never hidden: measured vs the unfiltered IK output
-                     "tracking_rms_vs_raw_deg": round(tracking_rms_deg(m_t, m_c, (t - t[0]) / args.speed, raw), 4),
-                     **rep.to_dict()})
-    return rows
-
-
-def markdown_table(rows: list[dict]) -> str:
-    """Per action, both ways: standstills, tracking RMS (and the floors)."""
-    on = {r["file"]: r for r in rows if r["continuous"]}
-    off = {r["file"]: r for r in rows if not r["continuous"]}
-    lines = ["| recording | frames | key poses | standstills CB on | CB off | strict on | strict off "
-             "| RMS deg CB on | CB off | floor: key poses | floor: ideal MX-28 | CB on vs raw IK | jitter (raw vs filtered) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for f in sorted(on):
-        a, b = on[f], off.get(f, {})
-        lines.append(f"| {f.replace('_skeleton3D.txt', '')} | {a['frames']} | {a['key_poses']} | {a['standstills']} "
-                     f"| {b.get('standstills', '')} | {a['standstills_strict']} | {b.get('standstills_strict', '')} "
-                     f"| {a['tracking_rms_deg']:.2f} | {b.get('tracking_rms_deg', float('nan')):.2f} "
-                     f"| {a['keypose_rms_deg']:.2f} | {a['ideal_rms_deg']:.2f} "
-                     f"| {a.get('tracking_rms_vs_raw_deg', float('nan')):.2f} | {a.get('jitter_rms_deg', float('nan')):.2f} |")
-    return "\n".join(lines) + "\n"
-
-
-def decomposition(rows: list[dict]) -> dict:
-    """Medians over replay rows (one way) of the parts of the tracking error, in degrees:
-    the tracking error against what the robot was sent and against the raw IK output,
-    (a) jitter (raw vs filtered IK), (b) key poses linear in time vs the reference,
-    (c) the reference through a 55 rpm rate limiter vs itself, the ideal MX-28 (b and c
-    together), and (d) what is left for the servo loop: tracking minus the ideal floor,
-    and the same in quadrature (sqrt(tracking^2 - ideal^2), 0 when negative)."""
-    import numpy as np
-
-    def med(key):
-        return float(np.median([r[key] for r in rows]))
-
-    tr = np.array([r["tracking_rms_deg"] for r in rows])
-    ideal = np.array([r["ideal_rms_deg"] for r in rows])
-    return {
-        "tracking": med("tracking_rms_deg"),
-        "tracking_vs_raw": med("tracking_rms_vs_raw_deg"),
-        "n_le3_vs_raw": int(sum(r["tracking_rms_vs_raw_deg"] <= 3 for r in rows)),
-        "jitter": med("jitter_rms_deg"),
-        "jitter_lag_removed": med("jitter_rms_lag_removed_deg"),
-        "filter_lag_ms": med("filter_lag_ms"),
-        "keyposes": med("keypose_rms_deg"),
-        "speed_limit": med("speed_limited_rms_deg"),
-        "ideal": med("ideal_rms_deg"),
-        "servo_diff": float(np.median(tr - ideal)),
-        "servo_quad": float(np.median(np.sqrt(np.maximum(tr**2 - ideal**2, 0.0)))),
-    }
-
-
-def cmd_bench_replay(args) -> int:
-    import os
-    import tempfile
-
-    import numpy as np
-
-    files = _bench_files(args)
-    if not files:
-        raise InputError("no recordings matched --actions/--subjects/--executions")
-    rows: list[dict] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        lib = None
-        if args.source == "library":
-            from ..library import Library
-
-            lib = Library.open(os.path.join(tmp, "bench.db"))
-        try:
-            for p in files:
-                try:
-                    r = bench_one(p, args, lib)
-                except InputError as e:
-                    print(f"skipped {p.name}: {e.one_line()}", file=sys.stderr)
-                    continue
-                rows.extend(r)
-                on, off = r
-                print(f"{p.name:28s} K={on['key_poses']:3d}  standstills on/off {on['standstills']:2d}/{off['standstills']:2d}  "
-                      f"RMS on/off {on['tracking_rms_deg']:5.2f}/{off['tracking_rms_deg']:5.2f} deg  "
-                      f"(floors: key poses {on['keypose_rms_deg']:4.2f}, 55 rpm {on['speed_limited_rms_deg']:5.2f}, "
-                      f"both {on['ideal_rms_deg']:5.2f})",
-                      flush=True)
-        finally:
-            if lib is not None:
-                lib.close()
-    if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
-    if args.markdown:
-        Path(args.markdown).write_text(markdown_table(rows))
-
-    def summary(sel, label):
-        on = [r for r in sel if r["continuous"]]
-        off = [r for r in sel if not r["continuous"]]
-        if not on:
-            return
-        print(f"{label}: {len(on)} actions; standstills total on {sum(r['standstills'] for r in on)}, "
-              f"off {sum(r['standstills'] for r in off)} (strict count: on "
-              f"{sum(r['standstills_strict'] for r in on)}, off {sum(r['standstills_strict'] for r in off)}); "
-              f"actions with >0 standstills on "
-              f"{sum(r['standstills'] > 0 for r in on)}, off {sum(r['standstills'] > 0 for r in off)}; "
-              f"tracking RMS median on {np.median([r['tracking_rms_deg'] for r in on]):.2f}, "
-              f"off {np.median([r['tracking_rms_deg'] for r in off]):.2f} deg; "
-              f"max on {max(r['tracking_rms_deg'] for r in on):.2f} deg; ideal-MX-28 floor median "
-              f"{np.median([r['ideal_rms_deg'] for r in on]):.2f} deg; "
-              f"on <= 3 deg in {sum(r['tracking_rms_deg'] <= 3 for r in on)}/{len(on)}; "
-              f"lower with CB in {sum(a['tracking_rms_deg'] < b['tracking_rms_deg'] for a, b in zip(on, off))}/{len(on)}")
-        d = decomposition(on)
-        print(f"  decomposition (CB on, medians, deg): tracking vs what the robot received {d['tracking']:.2f}, "
-              f"vs raw IK {d['tracking_vs_raw']:.2f} (<= 3 deg: {d['n_le3_vs_raw']}/{len(on)}); "
-              f"(a) Kinect jitter (raw vs filtered) {d['jitter']:.2f} (filter lag {d['filter_lag_ms']:.0f} ms; "
-              f"with the lag removed {d['jitter_lag_removed']:.2f}); (b) key poses vs reference {d['keyposes']:.2f}; "
-              f"(c) 55 rpm limit {d['speed_limit']:.2f}; (b+c) ideal MX-28 {d['ideal']:.2f}; "
-              f"(d) servo loop: tracking - ideal {d['servo_diff']:.2f}, in quadrature {d['servo_quad']:.2f}")
-
-    summary([r for r in rows if r["subject"] in ("s01", "s02", "s03")], "tuning subjects s01-s03")
-    summary([r for r in rows if r["subject"] not in ("s01", "s02", "s03")], "held-out subjects")
-    return 0
+# the bench lives in its own module (imported last: it uses the loaders above)
+from .replay_bench import bench_one, cmd_bench_replay, decomposition, markdown_table  # noqa: E402,F401

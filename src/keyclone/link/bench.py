@@ -50,7 +50,7 @@ def _server(key: bytes, **kw):
 
     mock = MockBackend(BASE, max_records=None)
     cfg = RobotConfig(listen=("127.0.0.1", 0), key=key, events_path=os.devnull, **kw)
-    srv = RobotServer(cfg, backend=mock)
+    srv = RobotServer(cfg, backend=mock, warn=lambda msg: None)  # forged packets are the point here
     th = srv.serve_in_thread()
     return srv, th, mock
 

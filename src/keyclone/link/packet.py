@@ -268,6 +268,10 @@ def intervals_to_next(times_ms: list[int]) -> list[int]:
 def write_key(path: str | Path, *, overwrite: bool = False) -> Path:
     """Write a new random key (hex, one line) readable by its owner only (mode 0600)."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"is a directory; give a file path for the key, e.g. {p / 'link.key'}", path=str(p))
+    if not p.parent.is_dir():
+        raise InputError(f"folder {p.parent} does not exist: create it first", path=str(p))
     if p.exists() and not overwrite:
         raise InputError("key file exists; pass --force to replace it (both sides need the new key)", path=str(p))
     flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC

@@ -11,6 +11,7 @@ import os
 import socket
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 from ..errors import InputError
 from .packet import NO_GROUP, Packet, PacketCodec
@@ -30,6 +31,22 @@ def parse_hostport(spec: str, *, what: str = "--to") -> tuple[str, int]:
     return host.strip("[]"), p
 
 
+def resolve_destination(host: str, port: int, *, what: str = "--to") -> tuple[str, int]:
+    """(host, port) -> (numeric address, port), resolved once before streaming; InputError naming the
+    host when it cannot be resolved (otherwise every sendto would fail and resolve again)."""
+    if port == 0:
+        raise InputError(f"{what}: port 0 is not a destination; give the port the robot listens on")
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as e:
+        msg = e.strerror if isinstance(e, socket.gaierror) and e.strerror else str(e)
+        raise InputError(f"{what}: cannot resolve host {host!r} ({msg}); check the name or give the robot's IP "
+                         "address") from None
+    ipv4 = [i for i in infos if i[0] == socket.AF_INET]
+    fam, *_, addr = (ipv4 or infos)[0]
+    return str(addr[0]), int(port)
+
+
 @dataclass
 class SenderStats:
     sent: int = 0
@@ -40,7 +57,10 @@ class PacketSender:
     """One session: ``send(...)`` builds, tags and sends the next datagram."""
 
     def __init__(self, key: bytes, to: tuple[str, int], *, session_id: int | None = None,
-                 sock: socket.socket | None = None, first_seq: int = 1) -> None:
+                 sock: socket.socket | None = None, first_seq: int = 1,
+                 on_first_error: Callable[[OSError], None] | None = None) -> None:
+        """``on_first_error``: called once, with the error, the first time a datagram cannot be sent
+        (the stream goes on; ``stats.send_errors`` counts them all)."""
         self.codec = PacketCodec(key)
         self.to = to
         self.session_id = int.from_bytes(os.urandom(4), "big") if session_id is None else session_id
@@ -48,6 +68,8 @@ class PacketSender:
         self._own_sock = sock is None
         self.sock = sock or socket.socket(socket.AF_INET6 if ":" in to[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self.stats = SenderStats()
+        self.first_error: OSError | None = None
+        self._on_first_error = on_first_error
 
     def build(self, counts, *, action: int, frame_time_ms: int, kp: bool = False, cb: bool = False,
               start: bool = False, end: bool = False, group_id: int = NO_GROUP, interval_ms: int = 0) -> Packet:
@@ -69,8 +91,12 @@ class PacketSender:
         try:
             self.sock.sendto(data, self.to)
             self.stats.sent += 1
-        except OSError:
+        except OSError as e:
             self.stats.send_errors += 1
+            if self.first_error is None:
+                self.first_error = e
+                if self._on_first_error is not None:
+                    self._on_first_error(e)
 
     def close(self) -> None:
         if self._own_sock:

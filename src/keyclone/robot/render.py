@@ -11,8 +11,11 @@ This module only looks at a model; it never moves a joint.
 
 from __future__ import annotations
 
+import math
 import os
+import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -46,10 +49,12 @@ class FrameRecorder:
     Sinks: an MP4 file (``open_video``) and/or a directory of PNGs (``open_frames``).
     """
 
+    PROGRESS_EVERY_S = 3.0  # default wall-clock seconds between two ``progress`` calls
+
     def __init__(self, model, data, width: int = 640, height: int = 480, camera: str = "oblique",
                  fps: float = 30.0) -> None:
-        if fps <= 0:
-            raise ValueError(f"fps must be > 0, got {fps}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be finite and > 0, got {fps}")
         self.model, self.data = model, data
         self.width, self.height, self.camera, self.fps = int(width), int(height), camera, float(fps)
         self._r = _renderer(model, self.width, self.height)
@@ -58,6 +63,10 @@ class FrameRecorder:
         self._next_t = 0.0
         self.n_frames = 0
         self.video_path: Path | None = None
+        self.progress: Callable[[int, float], None] | None = None  # (frames, simulated s so far), now and then
+        self.progress_every_s = self.PROGRESS_EVERY_S  # wall-clock seconds between two progress calls
+        self._t_start: float | None = None  # simulated time of the first capture
+        self._last_progress = time.monotonic()
 
     def open_video(self, path: str | Path) -> None:
         import imageio.v2 as imageio
@@ -66,7 +75,7 @@ class FrameRecorder:
         if p.suffix.lower() != ".mp4":
             raise InputError("the video file must end in .mp4", path=str(p))
         if not p.parent.exists():
-            raise InputError("the folder for the video does not exist", path=str(p))
+            raise InputError(f"folder {p.parent} does not exist: create it first", path=str(p))
         self._writer = imageio.get_writer(str(p), fps=self.fps, codec="libx264", quality=7,
                                           macro_block_size=16, ffmpeg_log_level="error")
         self.video_path = p
@@ -87,6 +96,11 @@ class FrameRecorder:
         while t_s + 1e-9 >= self._next_t:
             self.capture()
             self._next_t += 1.0 / self.fps
+        if self._t_start is None:
+            self._t_start = t_s
+        if self.progress is not None and time.monotonic() - self._last_progress >= self.progress_every_s:
+            self._last_progress = time.monotonic()
+            self.progress(self.n_frames, t_s - self._t_start)
 
     def capture(self) -> np.ndarray:
         img = self.render()
@@ -126,8 +140,10 @@ def save_png(backend, path: str | Path, *, width: int = 640, height: int = 480, 
 
 
 def attach_recorder(backend, *, video: str | Path | None = None, frames_dir: str | Path | None = None,
-                    fps: float = 30.0, width: int = 640, height: int = 480, camera: str = "oblique") -> FrameRecorder:
-    """Start recording a connected SimBackend (frames in simulated time); closed on disconnect."""
+                    fps: float = 30.0, width: int = 640, height: int = 480, camera: str = "oblique",
+                    progress: Callable[[int, float], None] | None = None) -> FrameRecorder:
+    """Start recording a connected SimBackend (frames in simulated time); closed on disconnect.
+    ``progress(frames, simulated_s)`` is called every few wall-clock seconds while it records."""
     if getattr(backend, "model", None) is None:
         raise HardwareError("rendering needs the sim backend, connected first (--backend sim)")
     rec = FrameRecorder(backend.model, backend.data, width=width, height=height, camera=camera, fps=fps)
@@ -136,5 +152,6 @@ def attach_recorder(backend, *, video: str | Path | None = None, frames_dir: str
     if frames_dir is not None:
         rec.open_frames(frames_dir)
     rec._next_t = backend.time_s
+    rec.progress = progress
     backend.recorder = rec
     return rec

@@ -77,6 +77,46 @@ class RobotConfig:
             raise ValueError(f"health_check_ms must be finite and >= 0, got {self.health_check_ms}")
 
 
+class AuthRejectWarner:
+    """Rate-limited "wrong key?" warning for packets whose tag does not verify (pure: no clock, no I/O).
+
+    ``check(n_tag, now_s)`` with the running count of tag rejections returns a line the first time
+    one is seen, then at most one line per ``interval_s`` while more keep arriving; else None.
+    """
+
+    HINT = "wrong key? the PC and robot must use the same key file"
+
+    def __init__(self, interval_s: float = 5.0) -> None:
+        if not interval_s > 0:
+            raise ValueError(f"interval_s must be > 0, got {interval_s}")
+        self.interval_s = float(interval_s)  # at most one warning this often
+        self._last_t: float | None = None  # when the last warning was given
+        self._last_n = 0  # the tag-rejection count it reported
+        self.warnings = 0
+
+    def check(self, n_tag: int, now_s: float) -> str | None:
+        if n_tag <= self._last_n:
+            return None
+        if self._last_t is not None and now_s - self._last_t < self.interval_s:
+            return None
+        if self._last_t is None:
+            msg = f"{n_tag} packet{'s' if n_tag != 1 else ''} rejected (authentication failed): {self.HINT}"
+        else:
+            new = n_tag - self._last_n
+            msg = (f"{new} more packet{'s' if new != 1 else ''} rejected (authentication failed) in the last "
+                   f"{now_s - self._last_t:.0f} s, {n_tag} in all: {self.HINT}")
+        self._last_t, self._last_n = now_s, n_tag
+        self.warnings += 1
+        return msg
+
+
+def _warn_stderr(msg: str) -> None:
+    try:
+        print(f"keyclone robot: warning: {msg}", file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass  # stderr closed: warnings are best effort
+
+
 def set_realtime_priority(priority: int) -> str:
     """Try SCHED_FIFO for this process; returns what happened (never raises)."""
     if priority <= 0:
@@ -347,10 +387,14 @@ class Memorizer:
 class RobotServer:
     """The robot side as an object: ``start()``, ``run()`` (blocks), ``stop()`` (any thread)."""
 
-    def __init__(self, config: RobotConfig, backend: MotorBackend | None = None, library_opener=None) -> None:
+    def __init__(self, config: RobotConfig, backend: MotorBackend | None = None, library_opener=None,
+                 warn=None) -> None:
         """``backend``: an unconnected backend object to use instead of ``config.backend``;
-        ``library_opener``: callable(db_path) -> library, instead of ``Library.open``."""
+        ``library_opener``: callable(db_path) -> library, instead of ``Library.open``;
+        ``warn``: callable(message) for operator warnings (default: a line on stderr)."""
         self.config = config
+        self._warn = warn or _warn_stderr
+        self.auth_warner = AuthRejectWarner()
         self._library_opener = library_opener
         self._backend_given = backend
         self.backend: MotorBackend | None = backend
@@ -471,6 +515,10 @@ class RobotServer:
                     for a in closed:
                         self.memorizer.submit(a)
                     closed_total += len(closed)
+                n_tag = rx.stats.rejected.get("tag", 0)
+                if n_tag and (msg := self.auth_warner.check(n_tag, time.monotonic())) is not None:
+                    self.events.emit("warning", reason="tag", rejected=n_tag)
+                    self._warn(msg)
             now = time.monotonic()
             if simulated:
                 self.backend.update(now - last_update)
