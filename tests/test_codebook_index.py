@@ -264,6 +264,13 @@ def test_open_truncate_append_copy_keep_the_index():
     _same_codebook(fast, ref)
 
 
+def test_unknown_search_is_refused():
+    cb = Codebook(None, 16.0)
+    cb.search = "kdtree"
+    with pytest.raises(ValueError, match="index, linear"):
+        cb.assign_many(np.array([[2000] * 6]))
+
+
 def test_empty_codebook_and_empty_input():
     cb = Codebook(None, 16.0)
     assert cb.assign_many(np.zeros((0, N_JOINTS))).shape == (0,)

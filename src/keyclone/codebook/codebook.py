@@ -173,7 +173,9 @@ class Codebook:
         groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
         groups are opened inside the same compiled loop.
         """
-        if self.search == "linear":
+        if self.search != "index":
+            if self.search not in SEARCHES:
+                raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
             return self._assign_many_linear(poses_counts)
         p = _clamped(poses_counts)
         if len(p) == 0:
