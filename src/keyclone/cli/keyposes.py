@@ -129,10 +129,11 @@ def register(subparsers, bench_subparsers) -> None:
     e.set_defaults(func=cmd_evaluate)
 
     pl = subparsers.add_parser("plot", help="Figures 9-11 for one recording: per joint, original vs key poses")
-    pl.add_argument("input", metavar="INPUT")
+    pl.add_argument("input", metavar="INPUT", help="one recording file or demo:NAME")
     _add_source_args(pl)
-    pl.add_argument("--out", required=True, metavar="FILE.png", help="PNG to write")
-    pl.add_argument("--algorithm", type=_algorithm_name, default="keyclone")
+    pl.add_argument("--out", required=True, metavar="FILE.png", help="PNG to write (its folder is created)")
+    pl.add_argument("--algorithm", type=_algorithm_name, default="keyclone",
+                    help="the detector whose key poses are drawn (default: keyclone; the names of `keyposes --help`)")
     _add_mode_args(pl)
     pl.set_defaults(func=cmd_plot)
 

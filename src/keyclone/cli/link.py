@@ -9,7 +9,7 @@ import sys
 import threading
 
 from ..errors import InputError
-from .common import check_options
+from .common import check_options, check_parent
 
 DEMO_ACTIONS = ("I", "II", "III", "IV")
 EXIT_NOTHING_SENT = 3  # `keyclone stream`: every datagram failed to send (documented in its --help)
@@ -26,6 +26,7 @@ ROBOT_CHECKS = (
     ("max_clock_skew_s", "--max-clock-skew-s", 0.0, None, False, "s"),
     ("realtime_priority", "--realtime-priority", 0, 99, False, ""),
     ("exit_after_idle", "--exit-after-idle", 0.0, None, True, "s"),
+    ("max_actions", "--max-actions", 1, None, False, ""),
 )
 
 
@@ -295,6 +296,7 @@ def cmd_robot(args) -> int:
     from ..robot.server import RobotConfig, RobotServer
 
     check_options(args, ROBOT_CHECKS)
+    check_parent(args.log_commands, "--log-commands")
     listen = parse_hostport(args.listen, what="--listen")
     key = _read_key(args.key)
     opts = dict(_parse_option(o) for o in args.backend_option)
