@@ -9,6 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+# keyclone.source.FORMATS (not imported here: the CLI imports numpy only in handlers; a test keeps them equal)
+SOURCE_FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
+# keyclone.library.evaluate.DEFAULT_DATA: the MSR folder beside the checkout (a test keeps them equal)
+DEFAULT_MSR_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
 
 
 def _parse_subjects(text: str) -> tuple[int, ...]:
@@ -28,55 +34,85 @@ def _parse_frames(text):
     return parse_frames(text)
 
 
+def _name(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("a name cannot be blank")
+    return text
+
+
 def register(subparsers, bench_subparsers) -> None:
-    p = subparsers.add_parser("library", help="the action library: add (with the duplicate check), list, show, export, stats, reindex")
-    p.add_argument("--db", required=True, help="library file (SQLite); created by the first add")
+    p = subparsers.add_parser("library", help="the action library: add (with the duplicate check), list, show, stats, "
+                                              "export, import, rename, delete, reindex")
+    p.add_argument("--db", required=True, help="library file (SQLite, WAL: its folder must be writable for the -wal / "
+                                               "-shm files); created by the first add or import, in a folder that exists")
     sub = p.add_subparsers(dest="library_command", metavar="ACTION")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     a = sub.add_parser("add", help="memorize recordings in the given order (each sees the ones before)")
-    a.add_argument("inputs", nargs="+", metavar="INPUT")
-    a.add_argument("--format", default="auto", help="input format (see keyclone.source; default: auto)")
-    a.add_argument("--frames", default=None, help="A:B, frame range of each input")
-    a.add_argument("--name", default=None, help="name of the stored action (default action-ID)")
+    a.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="skeleton recordings: MSR Action3D aNN_sNN_eNN_skeleton3D.txt, UTKinect joints_*.txt, a "
+                        "keyclone CSV (header time_s,...), or demo:I .. demo:IV (the built-in demonstrator)")
+    a.add_argument("--format", default="auto", choices=SOURCE_FORMATS,
+                   help="input format: auto (by name, then content; the default), msr, utkinect, csv or demo")
+    a.add_argument("--frames", default=None, help="A:B, frame range of each input (inclusive)")
+    a.add_argument("--name", default=None, type=_name,
+                   help="name of the stored action (default action-ID); with several inputs they are numbered by "
+                        "position: the first NAME, the second NAME-2, the third NAME-3, ...")
     a.add_argument("--tag", action="append", default=[], help="tag (repeatable)")
     a.add_argument("--force", action="store_true", help="store even when the library already knows the action")
     a.add_argument("--json", action="store_true", help="one JSON line per input: input, decision (stored | duplicate | "
                    "rejected), action_id, matched_id, similarity, keyposes, bytes, error_deg, inferred (fraction of "
                    "frames with an elbow or wrist the sensor only inferred), reason / warning when there is one")
     a.add_argument("--paper", action="store_true",
-                   help="a NEW library in the paper's form (detector key poses, group IDs, plain LCS)")
+                   help="create a NEW library in the paper's form (detector key poses, group IDs, plain LCS); an "
+                        "error when --db already holds a library of another form")
     a.set_defaults(func=cmd_add)
 
     s = sub.add_parser("stats", help="actions, groups, bytes per action and per frame, broken down")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--json", action="store_true",
+                   help="one JSON object: actions, groups, frames, bytes_per_action, bytes_per_frame and "
+                        "db_bytes_per_frame (null when no demonstration frames are known, e.g. only key poses or "
+                        "imports), db_bytes, breakdown (bytes by part), codebook_store, config, ...")
     s.set_defaults(func=cmd_stats)
 
     ls = sub.add_parser("list", help="the stored actions")
-    ls.add_argument("--json", action="store_true")
+    ls.add_argument("--json", action="store_true",
+                    help="one JSON line per action: id, name, tags, created (unix time), source, frames, bytes, keyposes")
     ls.set_defaults(func=cmd_list)
 
     sh = sub.add_parser("show", help="one action's key poses")
     sh.add_argument("id", type=int)
     sh.set_defaults(func=cmd_show)
 
-    e = sub.add_parser("export", help="one action as JSON (--json) or CSV (--csv)")
+    e = sub.add_parser("export", help="one action as JSON (the default) or CSV (--csv)",
+                       description="One action as JSON (the default: what `import` reads back exactly) or CSV (--csv).")
     e.add_argument("id", type=int)
     g = e.add_mutually_exclusive_group()
-    g.add_argument("--json", action="store_true", default=True)
-    g.add_argument("--csv", action="store_true")
+    g.add_argument("--json", action="store_true", default=True,
+                   help="(the default) one JSON object: id, name, tags, created, source, frames, keyposes (a list of "
+                        "{t_s: seconds from the start, exact to 1 us; counts: the six counts a replay commands; group}) "
+                        "and, for a track record, record (its bytes, base64): `import` stores exactly these bytes")
+    g.add_argument("--csv", action="store_true",
+                   help="a table to read: t_s, interval_ms, group, the six joints' counts (cannot be imported)")
     e.add_argument("--out", default=None, help="file to write (default: stdout)")
     e.set_defaults(func=cmd_export)
 
-    im = sub.add_parser("import", help="add exported actions (JSON files) with the duplicate check")
-    im.add_argument("inputs", nargs="+")
-    im.add_argument("--force", action="store_true")
-    im.add_argument("--json", action="store_true")
+    im = sub.add_parser("import", help="add exported actions (JSON files) with the duplicate check",
+                        description="Add actions written by `export --json`, in the given order, with the duplicate "
+                                    "check. A file's record is stored as it is when it gives exactly its key poses "
+                                    "(the same bytes); else the key poses are stored exactly. Refused, naming the file "
+                                    "and the key pose: no key poses, counts outside Table 6 or not integers (nothing "
+                                    "is clamped), NaN times, times that do not increase, an action longer than 600 s "
+                                    "or key poses more than 60 s apart (t_s is in seconds), CSV exports.")
+    im.add_argument("inputs", nargs="+", metavar="FILE", help="JSON files from `export --json` (one action each)")
+    im.add_argument("--force", action="store_true", help="store even when the library already knows the action")
+    im.add_argument("--json", action="store_true", help="one JSON line per file: input, decision, action_id, "
+                                                        "matched_id, similarity, keyposes, bytes, reason / warning")
     im.set_defaults(func=cmd_import)
 
     r = sub.add_parser("rename", help="rename an action")
     r.add_argument("id", type=int)
-    r.add_argument("name")
+    r.add_argument("name", type=_name, help="the new name (not blank)")
     r.set_defaults(func=cmd_rename)
 
     d = sub.add_parser("delete", help="delete an action")
@@ -149,7 +185,7 @@ thresholds are re-tuned on; every other subject is held out. With another datase
 pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
         epilog="""\
 examples:
-  keyclone bench dedupe --what dedupe --json          # MSR in ../shared (about 30 s)
+  keyclone bench dedupe --what dedupe --json          # MSR in the default --data (about 30 s)
   keyclone bench dedupe --data ~/MSRAction3D --what storage
   keyclone bench dedupe --manifest utk.csv --train-subjects none
 
@@ -157,8 +193,9 @@ manifest (CSV, header first; paths relative to the manifest):
   path,subject,action,execution,frames,format
   joints_s01_e01.txt,1,walk,1,252:390,utkinect
   execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""")
-    dd.add_argument("--data", default=None, help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files "
-                                                 "(default ../shared/data/msr-action3d)")
+    dd.add_argument("--data", default=None, help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files (default: "
+                                                 f"{DEFAULT_MSR_DATA}, found from where keyclone is installed, not "
+                                                 "from the working directory)")
     dd.add_argument("--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)")
     dd.add_argument("--train-subjects", default="1,2,3", type=_parse_subjects,
                     help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)")
@@ -168,40 +205,81 @@ manifest (CSV, header first; paths relative to the manifest):
     dd.set_defaults(func=cmd_bench_dedupe)
 
 
-def _open(args, create=False):
+def _open(args, create=False, write=""):
+    from ..errors import InputError
     from ..library import Library, LibraryConfig
 
-    cfg = LibraryConfig.paper() if getattr(args, "paper", False) else None
-    return Library.open(args.db, cfg, create=create)
+    paper = getattr(args, "paper", False)
+    lib = Library.open(args.db, LibraryConfig.paper() if paper else None, create=create)
+    try:
+        if paper and lib.config != LibraryConfig.paper():
+            cfg = lib.config
+            what = (f"a {cfg.representation!r} library" if cfg.representation != "groups"
+                    else "a 'groups' library of another configuration")
+            raise InputError(f"--paper applies when creating a library; it already exists as {what} "
+                             f"({len(lib)} actions): drop --paper, or give a new --db", path=args.db)
+        if write:
+            lib.check_writable(write)
+    except BaseException:
+        lib.close()
+        raise
+    return lib
+
+
+def _names(name, n):
+    """The name of each of ``n`` inputs: NAME, NAME-2, NAME-3, ... (None: the library's action-ID)."""
+    return [None if name is None else (name if k == 0 else f"{name}-{k + 1}") for k in range(n)]
+
+
+def _text(inp, res) -> str:
+    if res.action_id:  # stored (forced: it matched one, which is said too)
+        what = f"id {res.action_id}, {res.keyposes} key poses, {res.bytes} bytes"
+        if res.matched_id:
+            what += f" (forced; matches {res.matched_id}, similarity {res.similarity:.2f})"
+    elif res.decision == "duplicate":
+        what = f"of action {res.matched_id} (similarity {res.similarity:.2f}); not stored, --force stores it"
+    else:
+        what = res.reason
+    return f"{inp}: {res.decision} {what}" + (f"; warning: {res.warning}" if res.warning else "")
+
+
+def _row(inp, res) -> dict:
+    row = dict(input=str(inp), decision=res.decision, action_id=res.action_id, matched_id=res.matched_id,
+               similarity=round(res.similarity, 4), keyposes=res.keyposes, bytes=res.bytes)
+    if res.reason:
+        row["reason"] = res.reason
+    if res.warning:
+        row["warning"] = res.warning
+    return row
 
 
 def cmd_add(args) -> int:
     from ..errors import InputError
     from ..kinematics import solve
+    from ..library.store import LibraryAccessError
     from ..source import load
     from ..source.skeleton import inferred_warning
 
     frames = _parse_frames(args.frames)
-    lib = _open(args, create=True)
+    lib = _open(args, create=True, write="add actions")
     rc = 0
     try:
-        for inp in args.inputs:
+        for inp, name in zip(args.inputs, _names(args.name, len(args.inputs))):
             try:
                 skel = None
                 skel = load(inp, fmt=args.format, frames=frames)
                 traj = solve(skel)
-                res = lib.memorize(traj.counts, traj.times_s, name=args.name, source=str(inp), tags=tuple(args.tag),
+                res = lib.memorize(traj.counts, traj.times_s, name=name, source=str(inp), tags=tuple(args.tag),
                                    force=args.force)
             except InputError as e:
+                if isinstance(e, LibraryAccessError):  # the library, not this input: stop the batch
+                    raise
                 from ..library import AddResult
 
                 res = AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
             if res.decision == "rejected":
                 rc = 2
-            row = dict(input=str(inp), decision=res.decision, action_id=res.action_id, matched_id=res.matched_id,
-                       similarity=round(res.similarity, 4), keyposes=res.keyposes, bytes=res.bytes)
-            if res.reason:
-                row["reason"] = res.reason
+            row = _row(inp, res)
             if res.error_deg == res.error_deg:
                 row["error_deg"] = round(res.error_deg, 3)
             inferred = skel.inferred_fraction() if skel is not None else None
@@ -214,15 +292,7 @@ def cmd_add(args) -> int:
             if args.json:
                 print(json.dumps(row), flush=True)
             else:
-                if res.action_id:  # stored (forced: it matched one, which is said too)
-                    what = f"id {res.action_id}, {res.keyposes} key poses, {res.bytes} bytes"
-                    if res.matched_id:
-                        what += f" (forced; matches {res.matched_id}, similarity {res.similarity:.2f})"
-                elif res.decision == "duplicate":
-                    what = f"of action {res.matched_id} (similarity {res.similarity:.2f}); not stored, --force stores it"
-                else:
-                    what = res.reason
-                print(f"{inp}: {res.decision} {what}{warn}", flush=True)
+                print(_text(inp, res) + warn, flush=True)
     finally:
         lib.close()
     return rc
@@ -240,7 +310,11 @@ def cmd_stats(args) -> int:
     b = st["breakdown"]
     print(f"actions {st['actions']}  groups {st['groups']}  frames {st['frames']}  db {st['db_bytes']} bytes")
     print(f"per action: {st['bytes_per_action']:.1f} bytes (record + codebook share); whole file {st['db_bytes_per_action']:.0f} bytes")
-    print(f"per demonstration frame: {st['bytes_per_frame']:.3f} bytes (raw counts: 12); whole file {st['db_bytes_per_frame']:.1f}")
+    if st["bytes_per_frame"] is None:
+        print("per demonstration frame: n/a (no demonstration frames known: key poses or imports only; raw counts: 12)")
+    else:
+        print(f"per demonstration frame: {st['bytes_per_frame']:.3f} bytes (raw counts: 12); "
+              f"whole file {st['db_bytes_per_frame']:.1f}")
     print("breakdown: " + ", ".join(f"{k} {v}" for k, v in b.items()))
     if st["codebook_store"] == "replay":
         print(f"codebook: replayed from the records ({b['codebook_reference_bytes']} bytes of references kept as a "
@@ -300,32 +374,50 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _read_export(inp: str):
+    """An export file's JSON document; InputError naming the file (a CSV export says so)."""
+    from ..errors import InputError
+    from ..library.exchange import looks_like_csv_export
+
+    try:
+        with open(inp, encoding="utf-8") as f:
+            text = f.read()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read an exported action ({getattr(e, 'strerror', None) or e})", path=inp) from e
+    try:
+        return json.loads(text)
+    except ValueError as e:
+        if looks_like_csv_export(text):
+            raise InputError("CSV exports cannot be imported; export with --json "
+                             "(`keyclone library --db DB export ID --json --out FILE`)", path=inp) from None
+        raise InputError(f"not a JSON export ({e}); `keyclone library --db DB export ID --json` writes one",
+                         path=inp) from None
+
+
 def cmd_import(args) -> int:
     from ..errors import InputError
+    from ..library import AddResult
+    from ..library.store import LibraryAccessError
 
-    lib = _open(args, create=True)
+    lib = _open(args, create=True, write="import actions")
     rc = 0
     try:
         for inp in args.inputs:
             try:
-                with open(inp) as f:
-                    doc = json.load(f)
-            except (OSError, ValueError) as e:
-                raise InputError(f"cannot read an exported action ({e})", path=inp) from e
-            res = lib.import_json(doc, force=args.force, where=str(inp))
+                res = lib.import_json(_read_export(inp), force=args.force, where=str(inp))
+            except InputError as e:
+                if isinstance(e, LibraryAccessError):
+                    raise
+                res = AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
             rc = 2 if res.decision == "rejected" else rc
-            row = dict(input=str(inp), decision=res.decision, action_id=res.action_id, matched_id=res.matched_id,
-                       similarity=round(res.similarity, 4), keyposes=res.keyposes, bytes=res.bytes)
-            if res.reason:
-                row["reason"] = res.reason
-            print(json.dumps(row) if args.json else f"{inp}: {res.decision} {res.reason}")
+            print(json.dumps(_row(inp, res)) if args.json else _text(inp, res), flush=True)
     finally:
         lib.close()
     return rc
 
 
 def cmd_rename(args) -> int:
-    lib = _open(args)
+    lib = _open(args, write="rename an action")
     try:
         lib.rename(args.id, args.name)
     finally:
@@ -334,7 +426,7 @@ def cmd_rename(args) -> int:
 
 
 def cmd_delete(args) -> int:
-    lib = _open(args)
+    lib = _open(args, write="delete an action")
     try:
         lib.delete(args.id)
     finally:

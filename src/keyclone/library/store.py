@@ -20,6 +20,7 @@ Never decides similarity itself (``dedupe``/``similarity``) and never moves a ro
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import sqlite3
@@ -32,8 +33,10 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig
 from ..errors import InputError
 from ..kinematics.joints import N_JOINTS, clamp_counts
-from . import derived
+from . import dbfile, derived
 from . import encoding as enc
+from . import exchange
+from .dbfile import LibraryAccessError, db_error
 from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg, tracks_from_keyposes
@@ -86,6 +89,7 @@ class AddResult:
     keyposes: int  # key poses of the new action (as it would be replayed)
     bytes: int  # bytes of its encoded record (0 unless stored)
     reason: str = ""  # why it was rejected or what it matched
+    warning: str = ""  # stored, but something the user should know (e.g. an import's record was not used)
     error_deg: float = float("nan")  # eq.-4 error of the stored motion against the input (memorize only)
     groups_opened: int = 0  # codebook groups this action opened
 
@@ -108,25 +112,7 @@ class StoredAction:
         return np.rint(np.diff(self.keyposes_t_s) * 1000).astype(np.int64)
 
 
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL);
-CREATE TABLE IF NOT EXISTS actions (
-    id INTEGER PRIMARY KEY AUTOINCREMENT,
-    name TEXT NOT NULL,
-    tags TEXT NOT NULL DEFAULT '[]',
-    created REAL NOT NULL,
-    source TEXT NOT NULL DEFAULT '',
-    frames INTEGER NOT NULL DEFAULT 0,
-    data BLOB NOT NULL,
-    groups BLOB NOT NULL,
-    match BLOB NOT NULL,
-    crc INTEGER NOT NULL,
-    opened BLOB NOT NULL DEFAULT x''
-);
-CREATE TABLE IF NOT EXISTS literal_groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL);
-"""
-
+_SCHEMA = dbfile.SCHEMA
 # MIGRATIONS[v](conn, config, path, snap) upgrades a schema-v database to v+1, inside one transaction
 MIGRATIONS = derived.MIGRATIONS
 _centroid_blob = derived.centroid_blob
@@ -152,23 +138,30 @@ class Library:
         self._max_id = 0
         self._deletions = -1
         self._index_crc = 0  # CRC-32 of the centroid blobs loaded so far (the index digest's)
+        self.read_only = False  # opened with read_only=True (SQLite mode=ro): every write is a LibraryAccessError
         try:
             self.codebook_store = derived.codebook_store(conn, self.path)  # "replay" or "references"
         except sqlite3.DatabaseError as e:
-            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
+            raise db_error(e, self.path) from e
         self._refresh()
 
     # -- opening -------------------------------------------------------------------------
     @classmethod
     def open(cls, path, config: LibraryConfig | None = None, *, create: bool = True,
-             initial_codebook: Codebook | None = None) -> "Library":
-        """Open (or create) a library. ``config`` applies to a new library only."""
-        conn, cfg = cls._connect(path, config, create, initial_codebook)
+             initial_codebook: Codebook | None = None, read_only: bool = False) -> "Library":
+        """Open (or create) a library. ``config`` applies to a new library only.
+
+        ``read_only``: open an existing library without writing (SQLite ``mode=ro``; never
+        creates or upgrades it); a write raises :class:`LibraryAccessError` "read-only library".
+        """
+        conn, cfg = cls._connect(path, config, create and not read_only, initial_codebook, read_only)
         try:
-            return cls(str(path), conn, cfg)
+            lib = cls(str(path), conn, cfg)
         except BaseException:
             conn.close()
             raise
+        lib.read_only = read_only
+        return lib
 
     @classmethod
     def reindex(cls, path, *, write: bool = True) -> dict:
@@ -180,65 +173,29 @@ class Library:
         """
         conn, cfg = cls._connect(path, None, False, None)
         try:
-            conn.execute("BEGIN IMMEDIATE")
             try:
+                conn.execute("BEGIN IMMEDIATE")
                 rep = derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
+                conn.execute("COMMIT")
             except BaseException as e:
-                conn.execute("ROLLBACK")  # nothing of a failed rebuild is kept
-                if isinstance(e, sqlite3.DatabaseError):
-                    raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt",
-                                     path=str(path)) from e
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")  # nothing of a failed rebuild is kept
+                if isinstance(e, sqlite3.Error):
+                    raise db_error(e, str(path), "rebuild the index" if write else "check the index") from e
                 raise
-            conn.execute("COMMIT")
             return rep
         finally:
             conn.close()
 
     @staticmethod
-    def _connect(path, config, create, initial_codebook):
+    def _connect(path, config, create, initial_codebook, read_only=False):
         path = str(path)
-        if os.path.isdir(path):
-            raise InputError("is a directory; give the library's file, e.g. DIR/actions.sqlite", path=path)
-        exists = os.path.exists(path) and os.path.getsize(path) > 0
-        if not exists and not create:
-            raise InputError("no library here; create one with `keyclone library --db PATH add ...`", path=path)
-        if exists:
-            with open(path, "rb") as f:
-                head = f.read(16)
-            if head != b"SQLite format 3\x00":
-                raise InputError("not a keyclone library (not an SQLite file, or its header is damaged)", path=path)
-        try:
-            conn = sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=NORMAL")
-            conn.execute("PRAGMA foreign_keys=ON")
-            have = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        except sqlite3.DatabaseError as e:
-            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=path) from e
+        conn, have = dbfile.connect(path, create, read_only)
         try:
             if "meta" not in have:
                 if have:
                     raise InputError("an SQLite file but not a keyclone library (no meta table)", path=path)
-                cfg = config or LibraryConfig()
-                conn.execute("BEGIN IMMEDIATE")
-                for stmt in _SCHEMA.split(";"):
-                    if stmt.strip():
-                        conn.execute(stmt)
-                conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
-                conn.execute("INSERT INTO meta VALUES ('config', ?)", (cfg.to_json(),))
-                conn.execute("INSERT INTO meta VALUES ('deletions', '0')")
-                conn.execute("INSERT INTO meta VALUES ('created', ?)", (str(time.time()),))
-                conn.execute("INSERT INTO meta VALUES (?, ?)",  # tracks: the codebook is a function of the records
-                             (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"))
-                cents = initial_codebook.centroids if initial_codebook is not None else np.zeros((0, N_JOINTS))
-                blobs = [(i, _centroid_blob(c)) for i, c in enumerate(cents)]
-                conn.executemany("INSERT INTO groups VALUES (?, ?)", blobs)
-                conn.executemany("INSERT INTO literal_groups VALUES (?, ?)", blobs)  # no record gives them back
-                crc = 0
-                for _, b in blobs:
-                    crc = zlib.crc32(b, crc)
-                conn.execute("INSERT INTO meta VALUES (?, ?)", (derived.INDEX_KEY, derived.index_digest(len(blobs), crc)))
-                conn.execute("COMMIT")
+                Library._create(conn, config or LibraryConfig(), initial_codebook, path)
             meta = dict(conn.execute("SELECT key, value FROM meta"))
             ver = int(meta.get("schema_version", "0"))
             if ver > SCHEMA_VERSION:
@@ -246,8 +203,11 @@ class Library:
                                  "upgrade keyclone to open it", path=path)
             cfg = LibraryConfig.from_json(meta["config"])
             if ver < SCHEMA_VERSION:
-                conn.execute("BEGIN IMMEDIATE")
+                if read_only:
+                    raise LibraryAccessError(f"library schema {ver} needs an upgrade to {SCHEMA_VERSION}; open it "
+                                             "once writable (without read_only) to upgrade it", path=path)
                 try:
+                    conn.execute("BEGIN IMMEDIATE")
                     ver = int(conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0])
                     for v in range(ver, SCHEMA_VERSION):  # (another process may have upgraded meanwhile)
                         if v not in MIGRATIONS:
@@ -255,16 +215,36 @@ class Library:
                         MIGRATIONS[v](conn, cfg, path, _snapper(cfg))
                     conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
                     conn.execute("COMMIT")
-                except BaseException:
-                    conn.execute("ROLLBACK")
+                except BaseException as e:
+                    if conn.in_transaction:
+                        conn.execute("ROLLBACK")
+                    if isinstance(e, sqlite3.Error):
+                        raise db_error(e, path, f"upgrade the library from schema {ver}") from e
                     raise
         except InputError:
             conn.close()
             raise
-        except (sqlite3.DatabaseError, KeyError, ValueError, TypeError) as e:
+        except sqlite3.Error as e:
             conn.close()
-            raise InputError(f"cannot read the library ({type(e).__name__}: {e}); the file is truncated or corrupt", path=path) from e
+            raise db_error(e, path) from e
+        except (KeyError, ValueError, TypeError) as e:
+            conn.close()
+            raise InputError(f"cannot read the library's meta table ({type(e).__name__}: {e}); the file is corrupt: "
+                             "restore a backup", path=path) from e
         return conn, cfg
+
+    @staticmethod
+    def _create(conn, cfg: LibraryConfig, initial_codebook, path: str) -> None:
+        cents = initial_codebook.centroids if initial_codebook is not None else np.zeros((0, N_JOINTS))
+        blobs = [(i, _centroid_blob(c)) for i, c in enumerate(cents)]
+        crc = 0
+        for _, b in blobs:
+            crc = zlib.crc32(b, crc)
+        meta = [("schema_version", str(SCHEMA_VERSION)), ("config", cfg.to_json()), ("deletions", "0"),
+                ("created", str(time.time())),
+                (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"),  # tracks: the
+                (derived.INDEX_KEY, derived.index_digest(len(blobs), crc))]  # codebook is a function of the records
+        dbfile.create_tables(conn, path, meta, blobs)
 
     def close(self) -> None:
         if self._conn is not None:
@@ -309,7 +289,7 @@ class Library:
                 self._index_crc = crc
             rows = c.execute("SELECT id, match FROM actions WHERE id > ? ORDER BY id", (self._max_id,)).fetchall()
         except sqlite3.DatabaseError as e:
-            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
+            raise db_error(e, self.path) from e
         finally:
             if own and c.in_transaction:
                 c.execute("COMMIT")
@@ -374,7 +354,11 @@ class Library:
             if self.config.representation == "tracks":
                 tr = tracks_from_keyposes(clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt,
                                           self.config.keypose_quantum, where)
-                data = enc.encode_tracks(tr)
+                try:
+                    data = enc.encode_tracks(tr)
+                except ValueError as e:  # e.g. a span past the record format's 10,000,000 ms
+                    raise InputError(f"key poses cannot be stored ({e}); times are seconds from the action's start",
+                                     path=where) from e
                 kp, kt2 = tr.keyposes()
             else:
                 tr = tracks_from_keyposes(kc, kt, 1, where)
@@ -391,12 +375,19 @@ class Library:
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
         return self._add(kp, kt2, group_ids, data, name=name, source=source, tags=tags, force=force, frames=0)
 
-    def _add(self, kp, kt, group_ids, data, *, name, source, tags, force, frames, error_deg=float("nan"),
-             original=None) -> AddResult:
+    def _add(self, *args, **kw) -> AddResult:
+        self._refuse_if_read_only("add an action")
+        try:
+            return self._add_tx(*args, **kw)
+        except sqlite3.Error as e:
+            raise db_error(e, self.path, "add an action") from e
+
+    def _add_tx(self, kp, kt, group_ids, data, *, name, source, tags, force, frames, error_deg=float("nan"),
+                original=None, warning="") -> AddResult:
         conn = self._conn
-        conn.execute("BEGIN IMMEDIATE")
         n_groups0 = None
         try:
+            conn.execute("BEGIN IMMEDIATE")
             self._refresh()
             n_groups0 = len(self.codebook)
             replayed = self.codebook_store == "replay"  # group IDs are the library's own, never given
@@ -465,7 +456,8 @@ class Library:
         self.index.add(aid, series)
         self._max_id = aid
         return AddResult("stored", aid, res.action_id, res.similarity, len(kp), len(data),
-                         reason="forced" if res.action_id is not None else "", error_deg=error_deg, groups_opened=opened)
+                         reason="forced" if res.action_id is not None else "", error_deg=error_deg, groups_opened=opened,
+                         warning=warning)
 
     def _references(self, data: bytes, group_ids, series, new: list[int]):
         """(referenced group IDs, point indices) of the groups ``new`` this record opened.
@@ -490,7 +482,7 @@ class Library:
         try:
             row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
         except sqlite3.DatabaseError as e:
-            raise InputError(f"cannot read action {action_id} ({e}); the file is corrupt", path=self.path) from e
+            raise db_error(e, self.path, f"read action {action_id}") from e
         if row is None:
             raise InputError(f"no action {action_id}; `keyclone library --db {self.path} list` shows the ids", path=self.path)
         return self._decode_row(row)
@@ -523,23 +515,48 @@ class Library:
 
     def list(self) -> list[dict]:
         self._refresh()
-        rows = self._conn.execute("SELECT id, name, tags, created, source, frames, length(data), length(groups)/2 "
-                                  "FROM actions ORDER BY id").fetchall()
-        return [dict(id=r[0], name=r[1], tags=json.loads(r[2]) if r[2] else [], created=r[3], source=r[4], frames=r[5],
-                     bytes=r[6], keyposes=r[7]) for r in rows]
+        try:
+            rows = self._conn.execute("SELECT id, name, tags, created, source, frames, length(data), length(groups)/2 "
+                                      "FROM actions ORDER BY id").fetchall()
+        except sqlite3.DatabaseError as e:
+            raise db_error(e, self.path, "list the actions") from e
+        out = []
+        for r in rows:
+            try:
+                tags = json.loads(r[2]) if r[2] else []
+            except ValueError as e:
+                raise InputError("record's tags are not JSON: corrupt", path=f"{self.path} action {r[0]}") from e
+            out.append(dict(id=r[0], name=r[1], tags=tags, created=r[3], source=r[4], frames=r[5], bytes=r[6],
+                            keyposes=r[7]))
+        return out
 
     def __len__(self) -> int:
-        return int(self._conn.execute("SELECT count(*) FROM actions").fetchone()[0])
+        try:
+            return int(self._conn.execute("SELECT count(*) FROM actions").fetchone()[0])
+        except sqlite3.DatabaseError as e:
+            raise db_error(e, self.path) from e
+
+    def check_writable(self, doing: str = "write to it") -> None:
+        """Raise :class:`LibraryAccessError` ("read-only library", ...) unless this process can write the library."""
+        self._refuse_if_read_only(doing)
+        dbfile.check_writable(self._conn, self.path, doing)
+
+    def _refuse_if_read_only(self, doing: str) -> None:
+        if self.read_only:
+            raise LibraryAccessError(f"read-only library: cannot {doing} (opened with read_only=True)", path=self.path)
 
     def rename(self, action_id: int, name: str) -> None:
-        with self._tx():
+        """Rename an action; a blank name (empty or only spaces) is an :class:`InputError`."""
+        if not isinstance(name, str) or not name.strip():
+            raise InputError(f"the new name of action {action_id} is blank; give a name", path=self.path)
+        with self._tx("rename an action"):
             cur = self._conn.execute("UPDATE actions SET name=? WHERE id=?", (name, int(action_id)))
             if cur.rowcount == 0:
                 raise InputError(f"no action {action_id}", path=self.path)
 
     def delete(self, action_id: int) -> None:
         """Delete an action; the codebook groups it was the reference of become literal centroids."""
-        with self._tx():
+        with self._tx("delete an action"):
             self._refresh()  # the centroid index, verified, as of this transaction
             row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
             if row is None:
@@ -552,18 +569,9 @@ class Library:
             self._conn.execute("UPDATE meta SET value = CAST(value AS INTEGER) + 1 WHERE key='deletions'")
         self._refresh()
 
-    def _tx(self):
-        lib = self
-
-        class _T:
-            def __enter__(self):
-                lib._conn.execute("BEGIN IMMEDIATE")
-
-            def __exit__(self, et, ev, tb):
-                lib._conn.execute("COMMIT" if et is None else "ROLLBACK")
-                return False
-
-        return _T()
+    def _tx(self, doing: str = "write to the library"):
+        self._refuse_if_read_only(doing)
+        return dbfile.write_tx(self._conn, self.path, doing)
 
     def _stored_motion(self, action_id: int) -> np.ndarray:
         """A stored action's decoded motion for the duplicate decision's stage 2 (no refresh: inside _add)."""
@@ -593,7 +601,7 @@ class Library:
         try:
             return self._stats()
         except sqlite3.DatabaseError as e:
-            raise InputError(f"cannot read the library ({e}); the file is truncated or corrupt", path=self.path) from e
+            raise db_error(e, self.path, "read the library's figures") from e
 
     def _stats(self) -> dict:
         self._refresh()
@@ -608,13 +616,16 @@ class Library:
         # the codebook as stored: literal centroids, plus the references unless they are derived ("replay":
         # the records give them back, like the series and the centroid index)
         cb_b = int(lit_b) + (0 if self.codebook_store == "replay" else ref_b)
-        self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data (best effort)
+        try:
+            self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data (best effort)
+        except sqlite3.OperationalError:
+            pass  # read-only or busy: db_bytes below counts the WAL file as it is
         db_b = os.path.getsize(self.path) + (os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0)
         kinds = dict(self._conn.execute("SELECT substr(data,1,1), count(*) FROM actions GROUP BY 1").fetchall())
         out = dict(
             actions=n, groups=len(self.codebook), frames=frames,
             bytes_per_action=(data_b + cb_b) / n if n else 0.0,
-            bytes_per_frame=(data_framed + cb_b) / frames if frames else 0.0,
+            bytes_per_frame=(data_framed + cb_b) / frames if frames else None,  # None: no demonstration frames known
             db_bytes=db_b,
             breakdown=dict(record_bytes=data_b, keypose_group_series_bytes=groups_b, match_series_bytes=match_b,
                            metadata_bytes=meta_b, codebook_bytes=cb_b, codebook_reference_bytes=ref_b,
@@ -624,7 +635,7 @@ class Library:
             codebook_store=self.codebook_store,
             groups_referenced=len(self.codebook) - int(lit_n), groups_literal=int(lit_n),
             db_bytes_per_action=db_b / n if n else 0.0,
-            db_bytes_per_frame=db_b / frames if frames else 0.0,
+            db_bytes_per_frame=db_b / frames if frames else None,
             raw_bytes_per_frame=12.0,
             paper_table2_bytes_per_action=dict(group_id=3000, motor_counts=100000),
             representations=enc.representation_counts(kinds),
@@ -634,19 +645,45 @@ class Library:
 
     # -- exchange --------------------------------------------------------------------------------
     def export_json(self, action_id: int) -> dict:
+        """An action as an export document: its key poses (``t_s`` exact to the microsecond), and, for a
+        track record, the record itself (``record``, base64) so that an import stores exactly these bytes."""
         a = self.get(action_id)
-        return dict(id=a.id, name=a.name, tags=list(a.tags), created=a.created, source=a.source, frames=a.frames,
-                    keyposes=[dict(t_s=round(float(t), 6), counts=[int(x) for x in c], group=int(g))
-                              for t, c, g in zip(a.keyposes_t_s, a.keyposes_counts, a.group_ids)])
+        doc = dict(id=a.id, name=a.name, tags=list(a.tags), created=a.created, source=a.source, frames=a.frames,
+                   keyposes=[dict(t_s=round(float(t), 6), counts=[int(x) for x in c], group=int(g))
+                             for t, c, g in zip(a.keyposes_t_s, a.keyposes_counts, a.group_ids)])
+        data = self._conn.execute("SELECT data FROM actions WHERE id=?", (a.id,)).fetchone()[0]
+        if enc.blob_kind(data, self.path) in enc.TRACK_KINDS:  # (a group record names this library's codebook)
+            doc["record"] = base64.b64encode(data).decode("ascii")
+        return doc
 
     def import_json(self, doc: dict, *, force: bool = False, where: str = "import") -> AddResult:
-        """Add an exported action (its key poses; group IDs are re-assigned in this codebook)."""
+        """Add an exported action (group IDs are re-assigned in this codebook), with the duplicate check.
+
+        Everything wrong with the document is a "rejected" result naming ``where`` (the import
+        file) and the key pose (``exchange.parse_export``). A tracks library stores the export's
+        ``record`` as it is when it decodes to exactly the document's key poses (the same bytes,
+        and its ``frames``); otherwise it stores the key poses themselves, exactly (their times on
+        the microsecond grid they sit on), with ``frames`` 0 and a warning when a record was not used.
+        """
         try:
-            kps = doc["keyposes"]
-            kc = np.array([k["counts"] for k in kps], dtype=np.float64)
-            kt = np.array([k["t_s"] for k in kps], dtype=np.float64)
-        except (KeyError, TypeError, ValueError) as e:
-            return AddResult("rejected", None, None, 0.0, 0, 0,
-                             reason=InputError(f"not an exported action ({type(e).__name__}: {e})", path=where).one_line())
-        return self.add_keyposes(kc, kt, name=doc.get("name") or None, source=doc.get("source", where),
-                                 tags=tuple(doc.get("tags", ())), force=force)
+            ex = exchange.parse_export(doc, where)
+            warning = ""
+            if ex.record is not None and self.config.representation == "tracks":
+                ok, why = exchange.record_matches(ex.record, ex.counts, ex.t_us, where)
+                if ok:
+                    return self._add(ex.counts, ex.times_s, None, ex.record, name=ex.name, source=ex.source,
+                                     tags=ex.tags, force=force, frames=ex.frames)
+                warning = f"{why}: stored from the key poses"
+            if self.config.representation == "tracks" and self.config.keypose_quantum == 1:
+                tr, w = exchange.exact_tracks(ex.counts, ex.t_us, where)
+                data = enc.encode_tracks(tr)
+                kp, kt = tr.keyposes()
+                warning = "; ".join(x for x in (warning, w) if x)
+                return self._add(kp, kt, None, data, name=ex.name, source=ex.source, tags=ex.tags, force=force,
+                                 frames=0, warning=warning)
+        except InputError as e:
+            if isinstance(e, LibraryAccessError):
+                raise
+            return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
+        res = self.add_keyposes(ex.counts, ex.times_s, name=ex.name, source=ex.source, tags=ex.tags, force=force)
+        return res if not warning or res.decision != "stored" else AddResult(**{**asdict(res), "warning": warning})

@@ -1,0 +1,206 @@
+"""Checking an exported action before it is imported, and giving its key poses back exactly.
+
+For: ``Library.import_json`` (store.py). :func:`parse_export` turns an export document
+(``keyclone library export ID --json``) into key poses, microsecond times and the
+optional exact record, or raises :class:`InputError` naming the import file and the key
+pose; :func:`exact_tracks` builds tracks whose decoded key poses and times are exactly
+the given ones (on the coarsest microsecond grid the times sit on, each joint keeping
+only the breakpoints it needs).
+
+What an import refuses (and why):
+- no key poses; a count that is not an integer or lies outside Table 6 (an export only
+  ever holds counts a replay commands, inside Table 6: anything else was edited or made
+  by another tool, and clamping it silently would replay a different motion);
+- a NaN / inf time, times that do not increase (by at least 1 us);
+- an implausible duration or interval (``MAX_DURATION_S``, ``MAX_INTERVAL_S``): ``t_s``
+  is in seconds, and times given in milliseconds would otherwise be stored as an
+  hour-long action.
+
+Must never: touch the database, guess units, or return key poses other than the ones given.
+Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
+from . import encoding as enc
+from .entropy import MAX_LAST_FRAME
+
+MAX_DURATION_S = 600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s gives hours)
+MAX_INTERVAL_S = 60.0  # longest gap between two key poses an import accepts
+CSV_HEADER = "t_s,interval_ms,group,"  # how `export --csv` starts (cannot be imported)
+
+
+@dataclass(frozen=True)
+class ParsedExport:
+    counts: np.ndarray  # (K, 6) int64 counts inside Table 6
+    t_us: np.ndarray  # (K,) int64 microseconds from the first key pose
+    record: bytes | None  # the exporting library's exact record (None when absent)
+    name: str | None  # name to store (None: the library names it action-ID)
+    tags: tuple[str, ...]  # tags to store
+    source: str  # provenance to store (the export's source, else the import file)
+    frames: int  # demonstration frames of the record (0 when unknown)
+
+    @property
+    def times_s(self) -> np.ndarray:
+        return self.t_us * 1e-6
+
+
+def looks_like_csv_export(text: str) -> bool:
+    """True when ``text`` starts like an ``export --csv`` file."""
+    return text.lstrip("\ufeff \t\r\n").startswith(CSV_HEADER)
+
+
+def _number(x, what: str, where: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise InputError(f"{what} must be a number, got {x!r}", path=where)
+    v = float(x)
+    if not math.isfinite(v):
+        raise InputError(f"{what} is {x!r} (NaN or inf); give a finite number", path=where)
+    return v
+
+
+def parse_export(doc, where: str) -> ParsedExport:
+    """An export document's key poses, checked; :class:`InputError` (path ``where``) naming the key pose otherwise."""
+    if not isinstance(doc, dict):
+        raise InputError(f"not an exported action (a JSON object with 'keyposes'), got a {type(doc).__name__}", path=where)
+    kps = doc.get("keyposes")
+    if not isinstance(kps, list):
+        raise InputError("not an exported action: no 'keyposes' list; `keyclone library export ID --json` writes one",
+                         path=where)
+    if not kps:
+        raise InputError("the action has no key poses ('keyposes' is empty): nothing to store", path=where)
+    counts = np.zeros((len(kps), N_JOINTS), dtype=np.int64)
+    t_s = np.zeros(len(kps))
+    for k, kp in enumerate(kps):
+        if not isinstance(kp, dict) or "counts" not in kp or "t_s" not in kp:
+            raise InputError(f"key pose {k}: expected {{\"t_s\": seconds, \"counts\": [6 ints]}}, got {kp!r:.80}", path=where)
+        c = kp["counts"]
+        if not isinstance(c, list) or len(c) != N_JOINTS:
+            raise InputError(f"key pose {k}: 'counts' must be a list of {N_JOINTS} integers, got {c!r:.80}", path=where)
+        for j, x in enumerate(c):
+            v = _number(x, f"key pose {k}: count of {JOINT_NAMES[j]}", where)
+            if v != int(v):
+                raise InputError(f"key pose {k}: count of {JOINT_NAMES[j]} is {x!r}; counts are integers", path=where)
+            if not MIN_COUNTS[j] <= v <= MAX_COUNTS[j]:
+                raise InputError(f"key pose {k}: count {int(v)} of {JOINT_NAMES[j]} is outside Table 6 "
+                                 f"({MIN_COUNTS[j]}..{MAX_COUNTS[j]}); an export holds only counts a replay commands: "
+                                 "fix the file (nothing is clamped on import)", path=where)
+            counts[k, j] = int(v)
+        t_s[k] = _number(kp["t_s"], f"key pose {k}: t_s", where)
+    span = np.abs(t_s - t_s[0])
+    if np.any(span > 1e12):  # (far past any limit below; keeps the microseconds inside int64)
+        raise InputError(f"key-pose times span {span.max():.3g} s: t_s is in seconds from the action's start",
+                         path=where)
+    t_us = np.rint((t_s - t_s[0]) * 1e6).astype(np.int64)
+    steps = np.diff(t_us)
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise InputError(f"key pose {k}: t_s {float(t_s[k])!r} is not after key pose {k - 1}'s ({float(t_s[k - 1])!r}); "
+                         "times must increase (by at least 1 us)", path=where)
+    dur = t_us[-1] * 1e-6
+    if dur > MAX_DURATION_S or (len(steps) and steps.max() * 1e-6 > MAX_INTERVAL_S):
+        k = int(np.argmax(steps)) + 1 if len(steps) else 0
+        raise InputError(f"implausible times: the action would last {dur:.6g} s and key pose {k} comes "
+                         f"{steps[k - 1] * 1e-6:.6g} s after key pose {k - 1} (limits {MAX_DURATION_S:g} s and "
+                         f"{MAX_INTERVAL_S:g} s): t_s is in seconds -- if these are milliseconds, divide them by 1000",
+                         path=where)
+    record = None
+    if doc.get("record") is not None:
+        r = doc["record"]
+        try:
+            record = base64.b64decode(r, validate=True) if isinstance(r, str) else None
+        except (binascii.Error, ValueError):
+            record = None
+        if not record:
+            raise InputError("'record' is not the base64 of a record; remove it to import from the key poses",
+                             path=where)
+    name = doc.get("name")
+    if name is not None and (not isinstance(name, str) or not name.strip()):
+        raise InputError(f"'name' must be a non-blank string, got {name!r}", path=where)
+    tags = doc.get("tags", [])
+    if not isinstance(tags, list) or not all(isinstance(x, str) for x in tags):
+        raise InputError(f"'tags' must be a list of strings, got {tags!r:.80}", path=where)
+    source = doc.get("source") or where
+    if not isinstance(source, str):
+        raise InputError(f"'source' must be a string, got {source!r:.80}", path=where)
+    frames = doc.get("frames", 0) or 0
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise InputError(f"'frames' must be a non-negative integer, got {frames!r}", path=where)
+    return ParsedExport(counts, t_us, record, name, tuple(tags), source, int(frames))
+
+
+def record_matches(record: bytes, counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[bool, str]:
+    """(True, "") when ``record`` is a track record decoding to exactly these key poses and times, else (False, why)."""
+    try:
+        if enc.blob_kind(record, where) not in enc.TRACK_KINDS:
+            return False, "its record is not a track record"
+        kp, kt = enc.decode_tracks(record, where).keyposes()
+    except InputError as e:
+        return False, f"its record does not decode ({e.message})"
+    if kp.shape != counts.shape or not np.array_equal(kp, counts) or not np.array_equal(np.rint(kt * 1e6), t_us):
+        return False, "its record does not give these key poses (edited?)"
+    return True, ""
+
+
+def _joint_breakpoints(frames: np.ndarray, v: np.ndarray, lo: int, hi: int, must: np.ndarray) -> np.ndarray:
+    """Indices (into ``frames``) a joint needs so that its linear interpolation, rounded and clamped, is ``v`` exactly."""
+    keep = [0]
+    a = 0
+    i = 1
+    n = len(frames)
+    while i < n:
+        if must[i] or i == n - 1:
+            ok = False
+        else:
+            seg = slice(a + 1, i + 1)  # would a line a -> i+1 give back every point strictly between?
+            y = np.interp(frames[seg], [frames[a], frames[i + 1]], [float(v[a]), float(v[i + 1])])
+            ok = bool(np.array_equal(np.clip(np.rint(y), lo, hi), v[seg]))
+        if not ok:
+            keep.append(i)
+            a = i
+        i += 1
+    return np.asarray(keep, dtype=np.int64)
+
+
+def exact_tracks(counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[enc.Tracks, str]:
+    """Tracks (quantum 1) whose ``keyposes()`` are exactly ``counts`` at ``t_us``; and a warning ("" when exact).
+
+    The grid is the largest period every time is a multiple of (an MSR export: its 33,333 us);
+    when that grid would be finer than the record format allows, 1 ms (times rounded: warned).
+    """
+    c = np.asarray(counts, dtype=np.int64)
+    t = np.asarray(t_us, dtype=np.int64) - int(t_us[0])
+    warning = ""
+    period = int(np.gcd.reduce(t[1:])) if len(t) > 1 else 1000
+    if period <= 0 or int(t[-1]) // period > MAX_LAST_FRAME:
+        period = 1000
+        if np.any(t % 1000):
+            warning = "key-pose times rounded to 1 ms (their microsecond grid is too fine for the record format)"
+        if np.any(np.diff(np.rint(t / 1000.0)) <= 0):
+            raise InputError("key-pose times must be at least 1 ms apart on this long an action", path=where)
+    fr = np.rint(t / period).astype(np.int64)
+    full = enc.Tracks(period, int(fr[-1]), 1, tuple(fr.copy() for _ in range(N_JOINTS)),
+                      tuple(c[:, j].copy() for j in range(N_JOINTS)))
+    if len(fr) <= 2:
+        return full, warning
+    covered = np.zeros(len(fr), dtype=bool)
+    keeps = []
+    for j in range(N_JOINTS):  # the last joint keeps every time no other joint kept (the union stays the same)
+        must = ~covered if j == N_JOINTS - 1 else np.zeros(len(fr), dtype=bool)
+        kj = _joint_breakpoints(fr, c[:, j], int(MIN_COUNTS[j]), int(MAX_COUNTS[j]), must)
+        covered[kj] = True
+        keeps.append(kj)
+    lean = enc.Tracks(period, int(fr[-1]), 1, tuple(fr[k] for k in keeps), tuple(c[k, j] for j, k in enumerate(keeps)))
+    kp, kt = lean.keyposes()
+    if kp.shape == c.shape and np.array_equal(kp, clamp_counts(c)[0]) and np.array_equal(np.rint(kt * 1e6), fr * period):
+        return lean, warning
+    return full, warning  # (every breakpoint on every joint is exact by construction)
