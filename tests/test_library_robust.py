@@ -423,3 +423,14 @@ def test_help_says_what_each_command_takes_and_gives(capsys):
     assert "one JSON line per action" in _help(["library", "--db", "x", "list"], capsys)
     dd = _help(["bench", "dedupe"], capsys)
     assert f"default: {DEFAULT_DATA}" in dd and "not from the working directory" in dd
+
+
+def test_imports_into_a_paper_library_and_overlong_key_poses(built, tmp_path):
+    with Library.open(tmp_path / "paper.db", LibraryConfig.paper()) as lib:
+        for aid in range(1, 5):
+            res = lib.import_json(_doc(built, aid), where=f"{aid}.json")
+            assert res.decision in ("stored", "duplicate"), res.reason
+    c, t = motion(1)
+    with Library.open(tmp_path / "tracks.db") as lib:  # 10^5 s: past the record format (was a ValueError)
+        res = lib.add_keyposes(c[::5], t[::5] * 1e5, source="packets")
+        assert res.decision == "rejected" and res.reason.startswith("packets: key poses cannot be stored")

@@ -138,17 +138,18 @@ def parse_export(doc, where: str) -> ParsedExport:
     return ParsedExport(counts, t_us, record, name, tuple(tags), source, int(frames))
 
 
-def record_matches(record: bytes, counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[bool, str]:
-    """(True, "") when ``record`` is a track record decoding to exactly these key poses and times, else (False, why)."""
+def record_keyposes(record: bytes, counts: np.ndarray, t_us: np.ndarray, where: str):
+    """``((K, 6) counts, (K,) seconds)`` as ``record`` decodes them when it is a track record giving exactly
+    these key poses and times, else ``(None, why)``."""
     try:
         if enc.blob_kind(record, where) not in enc.TRACK_KINDS:
-            return False, "its record is not a track record"
+            return None, "its record is not a track record"
         kp, kt = enc.decode_tracks(record, where).keyposes()
     except InputError as e:
-        return False, f"its record does not decode ({e.message})"
+        return None, f"its record does not decode ({e.message})"
     if kp.shape != counts.shape or not np.array_equal(kp, counts) or not np.array_equal(np.rint(kt * 1e6), t_us):
-        return False, "its record does not give these key poses (edited?)"
-    return True, ""
+        return None, "its record does not give these key poses (edited?)"
+    return (kp, kt), ""
 
 
 def _joint_breakpoints(frames: np.ndarray, v: np.ndarray, lo: int, hi: int, must: np.ndarray) -> np.ndarray:

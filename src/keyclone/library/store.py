@@ -12,8 +12,11 @@ series and reference -- so only literal centroids count as the codebook stored.
 
 Guarantees: a crash at any point leaves whole actions only (SQLite's atomic commit);
 readers work while a writer adds (WAL; every call first picks up rows committed by
-others); a database from a newer schema, a corrupt row or a truncated file raises
-:class:`InputError` naming the file and what to do -- never a wrong action.
+others); processes creating one library together all succeed (``dbfile.create_tables``);
+a database from a newer schema, a corrupt row or a truncated file raises
+:class:`InputError` naming the file and what to do -- never a wrong action; a read-only
+file, an unwritable or missing folder, a lock: :class:`LibraryAccessError` saying so.
+Import/export: ``exchange.py`` (checks; exact round trip).
 
 Never decides similarity itself (``dedupe``/``similarity``) and never moves a robot.
 """
@@ -669,9 +672,9 @@ class Library:
             ex = exchange.parse_export(doc, where)
             warning = ""
             if ex.record is not None and self.config.representation == "tracks":
-                ok, why = exchange.record_matches(ex.record, ex.counts, ex.t_us, where)
-                if ok:
-                    return self._add(ex.counts, ex.times_s, None, ex.record, name=ex.name, source=ex.source,
+                decoded, why = exchange.record_keyposes(ex.record, ex.counts, ex.t_us, where)
+                if decoded is not None:  # (the key poses as the stored record will replay them, to the bit)
+                    return self._add(*decoded, None, ex.record, name=ex.name, source=ex.source,
                                      tags=ex.tags, force=force, frames=ex.frames)
                 warning = f"{why}: stored from the key poses"
             if self.config.representation == "tracks" and self.config.keypose_quantum == 1:
