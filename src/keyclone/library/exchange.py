@@ -34,7 +34,7 @@ from ..kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS, c
 from . import encoding as enc
 from .entropy import MAX_LAST_FRAME
 
-MAX_DURATION_S = 600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s gives hours)
+MAX_DURATION_S = 3600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s: 1,000-5,000 "s")
 MAX_INTERVAL_S = 60.0  # longest gap between two key poses an import accepts
 CSV_HEADER = "t_s,interval_ms,group,"  # how `export --csv` starts (cannot be imported)
 
