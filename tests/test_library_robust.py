@@ -434,3 +434,14 @@ def test_imports_into_a_paper_library_and_overlong_key_poses(built, tmp_path):
     with Library.open(tmp_path / "tracks.db") as lib:  # 10^5 s: past the record format (was a ValueError)
         res = lib.add_keyposes(c[::5], t[::5] * 1e5, source="packets")
         assert res.decision == "rejected" and res.reason.startswith("packets: key poses cannot be stored")
+
+
+def test_export_to_a_missing_folder_names_the_folder(tmp_path, capsys):
+    from keyclone.cli.main import main
+
+    db = tmp_path / "e.db"
+    assert main(["library", "--db", str(db), "add", "demo:I"]) == 0
+    capsys.readouterr()
+    assert main(["library", "--db", str(db), "export", "1", "--out", str(tmp_path / "nope" / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert f"folder {tmp_path / 'nope'} does not exist: create it first" in err and len(err.strip().splitlines()) == 1

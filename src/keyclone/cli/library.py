@@ -81,12 +81,12 @@ def register(subparsers, bench_subparsers) -> None:
     ls.set_defaults(func=cmd_list)
 
     sh = sub.add_parser("show", help="one action's key poses")
-    sh.add_argument("id", type=int)
+    sh.add_argument("id", type=int, metavar="ID", help="the action's id (`list` shows them)")
     sh.set_defaults(func=cmd_show)
 
     e = sub.add_parser("export", help="one action as JSON (the default) or CSV (--csv)",
                        description="One action as JSON (the default: what `import` reads back exactly) or CSV (--csv).")
-    e.add_argument("id", type=int)
+    e.add_argument("id", type=int, metavar="ID", help="the action's id (`list` shows them)")
     g = e.add_mutually_exclusive_group()
     g.add_argument("--json", action="store_true", default=True,
                    help="(the default) one JSON object: id, name, tags, created, source, frames, keyposes (a list of "
@@ -111,12 +111,12 @@ def register(subparsers, bench_subparsers) -> None:
     im.set_defaults(func=cmd_import)
 
     r = sub.add_parser("rename", help="rename an action")
-    r.add_argument("id", type=int)
+    r.add_argument("id", type=int, metavar="ID", help="the action's id (`list` shows them)")
     r.add_argument("name", type=_name, help="the new name (not blank)")
     r.set_defaults(func=cmd_rename)
 
     d = sub.add_parser("delete", help="delete an action")
-    d.add_argument("id", type=int)
+    d.add_argument("id", type=int, metavar="ID", help="the action's id (`list` shows them)")
     d.set_defaults(func=cmd_delete)
 
     ri = sub.add_parser("reindex", help="rebuild the derived tables (centroid index) from the records and check them",
@@ -350,7 +350,9 @@ def cmd_show(args) -> int:
 
 def cmd_export(args) -> int:
     from ..kinematics.joints import JOINT_NAMES
+    from .common import check_parent
 
+    check_parent(args.out, "--out")
     lib = _open(args)
     try:
         doc = lib.export_json(args.id)
