@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"keyclone: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        print("keyclone: interrupted", file=sys.stderr)  # a library keeps every action finished before it
         return 130
     except BrokenPipeError:  # e.g. `keyclone keyposes --json ... | head`
         import os
