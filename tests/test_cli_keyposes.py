@@ -193,7 +193,7 @@ def test_keyposes_skip_bad_goes_on_and_says_what_it_skipped(tmp_path, capsys):
     assert [json.loads(x)["input"] for x in cap.out.splitlines()] == ["demo:I"]
     assert "skipped" in cap.err and str(bad) in cap.err
     assert main(["keyposes", str(bad), "--skip-bad"]) == 2  # nothing readable at all is still an error
-    assert "none of the 1 inputs could be read" in capsys.readouterr().err
+    assert "no readable recordings among the inputs" in capsys.readouterr().err
 
 
 def test_keyposes_with_frames_says_where_its_frames_count_from(capsys):

@@ -213,20 +213,8 @@ def keyposes_record(inp: str, traj, skel, kp) -> dict:
 
 
 def cmd_keyposes(args) -> int:
-    from ..errors import InputError
-
-    done = skipped = 0
-    for inp in expand_inputs(args.inputs):
-        try:
-            traj, skel = load_counts(inp, args.format, args.frames)
-        except InputError as e:
-            if not args.skip_bad:
-                raise
-            print(f"keyclone: warning: skipped {e.one_line()}", file=sys.stderr)
-            skipped += 1
-            continue
+    for inp, traj, skel in _each_readable(args, expand_inputs(args.inputs)):
         kp = _run(traj, args.algorithm, args.budget, args.count, args.threshold)
-        done += 1
         if args.json:
             rec = keyposes_record(inp, traj, skel, kp)
             rec["frames_selected"] = args.frames  # keypose_frames count from the selection's first frame
@@ -239,8 +227,6 @@ def cmd_keyposes(args) -> int:
                   flush=True)
             where = f" (counted from the first frame of --frames {args.frames})" if args.frames else ""
             print(f"  key poses at frames{where}: " + " ".join(str(int(i)) for i in kp.indices), flush=True)
-    if skipped and not done:
-        raise InputError(f"none of the {skipped} inputs could be read")
     return 0
 
 
@@ -253,22 +239,28 @@ def _progress():
                     TimeRemainingColumn(), console=Console(stderr=True), transient=True)
 
 
-def _load_all(args, files):
+def _each_readable(args, files):
+    """``(input, traj, skel)`` for each input that loads, in order. An unreadable input ends the run
+    (InputError, exit 2) unless ``--skip-bad``: then it is named on stderr and skipped; none readable is an error."""
     from ..errors import InputError
 
-    loaded = []
+    n = 0
     for f in files:
         try:
-            traj, _ = load_counts(f, args.format, args.frames)
+            traj, skel = load_counts(f, args.format, args.frames)
         except InputError as e:
             if not args.skip_bad:
                 raise
             print(f"keyclone: warning: skipped {e.one_line()}", file=sys.stderr)
             continue
-        loaded.append((f, traj))
-    if not loaded:
+        n += 1
+        yield f, traj, skel
+    if not n:
         raise InputError("no readable recordings among the inputs")
-    return loaded
+
+
+def _load_all(args, files):
+    return [(f, traj) for f, traj, _ in _each_readable(args, files)]
 
 
 def evaluate_budgets(loaded, algorithms, budgets, progress=None):
