@@ -485,3 +485,27 @@ def test_rate_chooser_on_people_the_priors_never_saw(msr_dir):
         before = choose_tracks(it.counts, it.times_s, TrackConfig(1.9, 4.0, chooser="count"))[0]
         old += len(enc.encode_tracks(before, enc.KIND_TRACKS_RC2))
     assert new < 0.95 * old
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from([1, 7, 23, 46, 57, 100, 255]), st.data())
+def test_value_range_check_is_its_reference_at_the_edges(quantum, data):
+    """The vectorised check accepts and refuses exactly what the plain one does: values at, one inside and one
+    past the range edges, first values at the grid's ends, and corrupt values near +-2**62 (no int64 wrap)."""
+    lo = -(-(int(MIN_COUNTS.min()) - 2 * quantum) // quantum)
+    hi = (int(MAX_COUNTS.max()) + 2 * quantum) // quantum
+    top = 1 << enc._grid_bits(quantum)
+    edge = st.sampled_from([lo - 1, lo, lo + 1, hi - 1, hi, hi + 1, 0, -1, top - 1, top, 2**62, -(2**62),
+                            2**62 // quantum + 1])
+    vals = tuple(np.array(data.draw(st.lists(st.one_of(edge, st.integers(lo, hi)), min_size=1, max_size=5)),
+                          dtype=np.int64) for _ in range(N_JOINTS))
+    tr = enc.Tracks(66667, 10, quantum, tuple(np.zeros(len(v), np.int64) for v in vals), vals)
+
+    def outcome(f):
+        try:
+            f(tr, "x")
+            return "ok"
+        except InputError as e:
+            return str(e)
+
+    assert outcome(enc._checked) == outcome(enc._checked_reference)

@@ -319,13 +319,28 @@ def decode_tracks(blob: bytes, where: str = "action", reference: bool = False) -
 
 
 def _checked(tr: Tracks, where: str) -> Tracks:
-    """``tr`` unless a value lies far outside the motor range or a first value is off the grid."""
-    q = tr.quantum
-    lo, hi = MIN_COUNTS.min() - 2 * q, MAX_COUNTS.max() + 2 * q
-    gb = _grid_bits(q)
+    """``tr`` unless a value lies far outside the motor range or a first value is off the grid.
+
+    A value v (grid index) is far outside when v * quantum < min(MIN_COUNTS) - 2 quantum or >
+    max(MAX_COUNTS) + 2 quantum; compared as grid indices (the same test for integers, and no
+    int64 overflow for a corrupt value near 2**63), all joints at once."""
+    q = int(tr.quantum)
+    lo = -(-(int(MIN_COUNTS.min()) - 2 * q) // q)  # ceil: v * q >= lo_counts  <=>  v >= lo
+    hi = (int(MAX_COUNTS.max()) + 2 * q) // q  # floor: v * q <= hi_counts  <=>  v <= hi
+    top = 1 << _grid_bits(q)
+    vals = tr.values
+    allv = np.concatenate(vals) if len(vals) else np.zeros(0, np.int64)
+    if (len(allv) and (allv.min() < lo or allv.max() > hi)) or any(not 0 <= v[0] < top for v in vals):
+        raise InputError("action record is corrupt (a value far outside the motor range)", path=where)
+    return tr
+
+
+def _checked_reference(tr: Tracks, where: str) -> Tracks:
+    """The plain definition of :func:`_checked`, joint by joint in counts (Python ints: no overflow)."""
+    q = int(tr.quantum)
+    lo, hi = int(MIN_COUNTS.min()) - 2 * q, int(MAX_COUNTS.max()) + 2 * q
     for v in tr.values:
-        x = np.asarray(v) * q
-        if np.any((x < lo) | (x > hi)) or not 0 <= v[0] < (1 << gb):
+        if any(not lo <= int(x) * q <= hi for x in v) or not 0 <= v[0] < (1 << _grid_bits(q)):
             raise InputError("action record is corrupt (a value far outside the motor range)", path=where)
     return tr
 
