@@ -213,7 +213,10 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
     action) when the stored truth itself is inconsistent: a row failing its CRC, corrupt
     references, a reference past its record's points or naming another group than the
     row's series, a series naming a group that does not exist or (time-aware series) a
-    sample farther than the tolerance from its group. Then nothing is written.
+    sample farther than the tolerance from its group. Then nothing is written. In a replay
+    library (``codebook_store`` "replay") each record is decoded once, by :func:`replay`,
+    whose exact comparison with the stored series and references implies the per-record
+    checks a references library runs.
     """
     lit = conn.execute("SELECT id, centroid FROM literal_groups ORDER BY id").fetchall()
     rows = conn.execute("SELECT id, data, groups, match, opened, crc FROM actions ORDER BY id").fetchall()
@@ -233,9 +236,11 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
     cents = np.zeros((n, N_JOINTS), dtype=np.int64)
     for g, blob in lit:
         cents[g] = centroid_from_blob(blob, path, "literal group table")
+    store = codebook_store(conn, path)
+    replayed = store == "replay"  # the records alone must give back every group, series and reference
     for aid, data, *_ in rows:
         r = refs[aid]
-        if not len(r):
+        if replayed or not len(r):  # a replay library: the replay below checks the references exactly
             continue
         where = f"{path} action {aid}"
         pts = record_points(data, cfg.match, where)
@@ -252,22 +257,23 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
         gids, ser = series[aid]
         if (len(gids) and gids.max() >= n) or (len(ser) and ser.max() >= n):
             raise InputError("record refers to a group the codebook does not have: corrupt", path=where)
-        if cfg.match.series == "resampled" and cfg.match.sample_s > 0:
+        # (a replay library: the replay gives back the series exactly, which implies this check)
+        if not replayed and cfg.match.series == "resampled" and cfg.match.sample_s > 0:
             kp, kt = _decode_kp(data, gids, cents, where)
             if len(kp) != len(gids):
                 raise InputError(f"record has {len(kp)} key poses but {len(gids)} group IDs: corrupt", path=where)
             smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
             if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
                 raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
-    store = codebook_store(conn, path)
-    if store == "replay":  # the records alone must give back every group, series and reference
+    if replayed:  # each record decoded once, here: the codebook, both series and the references it gives back
         c2, lab = replay([(aid, data) for aid, data, *_ in rows], {int(g): cents[int(g)] for g in lit_ids}, cfg, path)
         bad = [aid for aid in refs if not (np.array_equal(lab[aid][0], series[aid][0]) and
                                            np.array_equal(lab[aid][1], series[aid][1]) and
                                            np.array_equal(lab[aid][2], refs[aid]))]
-        if bad or not np.array_equal(c2, cents):
+        if bad or len(c2) != n or not np.array_equal(c2[lit_ids], cents[lit_ids]):
             raise InputError("the codebook replayed from the records disagrees with the stored series or references "
                              f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
+        cents = c2
     old = conn.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall()
     blobs = [centroid_blob(c) for c in cents]
     crc = 0
