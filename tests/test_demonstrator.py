@@ -135,3 +135,18 @@ def test_action_iv_shares_only_is_later_part(rate_hz):
     path4 = np.abs(np.diff(a4, axis=0)).sum()
     assert path4 > 1.33 * path1
     assert np.abs(np.diff(own, axis=0)).sum() > 2.0 * np.abs(np.diff(a1[:k1], axis=0)).sum()
+
+
+@pytest.mark.parametrize("argv", [["library", "--db", "DB", "add", "demo:I:-1"], ["keyposes", "demo:I:-1"]])
+def test_a_negative_demo_seed_is_one_clear_line(tmp_path, capsys, argv):
+    from keyclone.cli.main import main
+
+    assert main([str(tmp_path / "x.db") if a == "DB" else a for a in argv]) == 2
+    cap = capsys.readouterr()  # (library add reports a rejected input on stdout, keyposes' error on stderr)
+    out = cap.out + cap.err
+    assert "demo seed must be >= 0, got -1" in out and "Traceback" not in out
+
+
+def test_load_demo_refuses_a_negative_seed():
+    with pytest.raises(InputError, match="demo seed must be >= 0"):
+        load("demo:II:-3")

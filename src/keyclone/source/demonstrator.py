@@ -286,6 +286,8 @@ def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
             seed = int(parts[2])
         except ValueError:
             raise InputError(f"demo seed {parts[2]!r} is not an integer", path=path) from None
+        if seed < 0:
+            raise InputError(f"demo seed must be >= 0, got {seed}", path=path)
     try:
         sk = demo_action(parts[1], seed=seed)
     except InputError as e:
