@@ -119,9 +119,10 @@ def _tables(summary: dict) -> str:
                      _fmt(a["bytes"] / a["raw_bytes"] * 100, 1) + " %" if a.get("bytes") and a.get("raw_bytes") else "–"])
     out.append("<h2>Storage per action (Table 2)</h2>")
     out.append(_table(["action", "bytes stored", "raw counts (12 bytes a frame)", "stored / raw"], rows))
-    out.append(_table(["", "group IDs", "motor counts"], [
-        ["paper, Table 2 (an action)", "about 3 KB", "about 100 KB"],
-        ["this run (mean over stored actions)", _fmt(st.get("bytes_per_action_mean"), 0) + " B",
+    out.append(_table(["", "compact form", "motor counts"], [
+        ["paper, Table 2 (an action)", "about 3 KB (group IDs)", "about 100 KB"],
+        ["this run (mean over stored actions)", _fmt(st.get("bytes_per_action_mean"), 0)
+         + " B (per-joint key-pose tracks: the record a replay decodes)",
          _fmt(st.get("raw_counts_bytes_per_action_mean"), 0) + " B (uint16, every frame)"],
     ]))
     extra = []
@@ -144,8 +145,11 @@ def _tables(summary: dict) -> str:
         out.append("<p class='explain'>A <i>standstill</i> is an instant in the middle of the action where every "
                    "motor stopped although the demonstration kept moving: the jerky replay of the paper's Figure 4. "
                    "The <i>continuous bit</i> pushes each goal a little beyond the key pose while the motion goes "
-                   "on, so the motors do not halt at every key pose (Figure 7). Tracking RMS compares the "
-                   "simulated robot's measured joint angles with the demonstration.</p>")
+                   "on, so the motors do not halt at every key pose (Figure 7). keyclone's replay with the bit "
+                   "(<code>--advance track</code>, the default) also sends goals on the recorded clock, several a "
+                   "key-pose interval, hence its many more motor commands; the paper's key-pose-by-key-pose version "
+                   "is <code>--advance joint</code> (docs/benchmarks/replay.md compares them). Tracking RMS compares "
+                   "the simulated robot's measured joint angles with the demonstration.</p>")
         if rp.get("command"):
             out.append(f"<p class='explain'>The same replay by hand (it starts from the robot's rest pose, so "
                        f"the figures differ a little): <code>{_esc(rp['command'])}</code></p>")
@@ -211,8 +215,9 @@ dl dt{font-weight:600;margin-top:.4em}.meta{color:#667;font-size:.9em}
 _GLOSSARY = [
     ("key pose", "a frame the motion cannot be redrawn without: between key poses the robot moves in a "
                  "straight line (in joint space) over the recorded time."),
-    ("group", "key poses closer than a tolerance share a group (a cluster with a centroid); an action is "
-              "stored as its series of group IDs plus the time between key poses."),
+    ("group", "key poses closer than a tolerance share a group (a cluster with a centroid). The paper stores "
+              "an action as its series of group IDs plus the time between key poses; keyclone stores per-joint "
+              "key-pose tracks and uses the group-ID series to search for duplicates."),
     ("action", "one demonstration, from the moment the person starts moving until they stop."),
     ("similarity", "how much of two actions' group-ID series they have in common (longest common "
                    "subsequence, divided by the longer length, equation 3)."),
