@@ -167,3 +167,18 @@ def test_cli_json_on_two_actions(tmp_path, capsys):
     assert summary["actions"][1]["matched"] == "I"
     assert summary["outcome_as_paper"] is None  # not all four of the paper's actions
     assert not (tmp_path / "replay.mp4").exists() and (tmp_path / "report.html").is_file()
+
+
+def test_cli_takes_demo_inputs_and_fails_when_nothing_is_stored(tmp_path, capsys):
+    """--input demo:NAME is accepted beside files; a run in which the robot stored no action (a one-frame
+    recording is rejected) ends with exit 2 and says why, instead of a report with nothing in it."""
+    from keyclone.source import load, write_csv
+
+    one = tmp_path / "one.csv"
+    write_csv(load("demo:I", frames=(0, 0)), one)
+    rc = main(["demo", "--out", str(tmp_path / "o"), "--input", str(one), "--no-video", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 2 and "the robot stored no action" in cap.err
+    assert [a["decision"] for a in json.loads(cap.out)["actions"]] == ["skipped"] and "only 1 frame" in cap.err
+    rc = main(["demo", "--out", str(tmp_path / "p"), "--input", "demo:III", "--no-video", "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["actions"][0]["decision"] == "stored"

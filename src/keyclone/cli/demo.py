@@ -87,6 +87,7 @@ def summary_table(summary: dict):
 
 def run(args) -> int:
     import json
+    import sys
     from pathlib import Path
 
     from rich.console import Console
@@ -112,9 +113,15 @@ def run(args) -> int:
 
     with console.status("starting ...") as status:
         summary = run_demo(cfg, RichProgress(status))
+    acts = summary.get("actions") or []
+    nothing = not any(a.get("decision") == "stored" for a in acts)
+    if nothing:  # e.g. every input rejected (too short, all-zero): the report has nothing to replay
+        why = "; ".join(f"{a.get('name')}: {a.get('decision')} {a.get('reason', '')}".strip() for a in acts)
+        print(f"keyclone: error: the robot stored no action ({why or 'no action reached it'}); "
+              f"see {Path(args.out) / 'summary.json'}", file=sys.stderr)
     if args.json:
         print(json.dumps(summary, indent=2))
-        return 0
+        return 2 if nothing else 0
     for t in summary_table(summary):
         console.print(t)
     if summary.get("outcome_as_paper") is False:
@@ -127,4 +134,4 @@ def run(args) -> int:
     out = Path(args.out)
     console.print(f"done in {summary.get('elapsed_s')} s: {out / 'summary.json'}, {out / 'report.html'}"
                   + (f", {out / 'replay.mp4'}" if (out / "replay.mp4").is_file() else ""))
-    return 0
+    return 2 if nothing else 0

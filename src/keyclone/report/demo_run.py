@@ -58,9 +58,9 @@ class DemoConfig:
         if self.pace not in PACES:
             raise InputError(f"--pace must be one of {', '.join(PACES)}, got {self.pace!r}")
         for p in self.inputs:
-            if not p.is_file():
-                raise InputError("recording not found; give an existing file (e.g. an MSR *_skeleton3D.txt)",
-                                 path=str(p))
+            if not (str(p).startswith("demo:") or p.is_file()):
+                raise InputError("recording not found; give an existing file (e.g. an MSR *_skeleton3D.txt) "
+                                 "or demo:NAME", path=str(p))
         if not self.inputs:
             bad = [n for n in self.names if n not in PAPER_NAMES]
             if bad or not self.names:
