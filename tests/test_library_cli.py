@@ -67,8 +67,10 @@ def test_not_a_library_is_a_clear_error(tmp_path, capsys):
 
 def test_bench_library_small(capsys):
     assert main(["bench", "library", "--actions", "3000", "--queries", "20", "--check", "10", "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
+    cap = capsys.readouterr()
+    r = json.loads(cap.out)  # stdout is exactly the JSON; the stages are reported on stderr
     assert r["actions"] == 3000 and r["exactness_mismatches"] == 0
+    assert "bench library: building a synthetic library of 3,000 actions" in cap.err and "20 queries" in cap.err
     assert r["record_decode_checked"] == 300 and r["record_decode_mismatches"] == 0  # compiled coder == reference
     assert set(r) >= {"actions", "build_s", "open_s", "query_ms_median", "query_ms_p95", "rss_mb", "db_bytes"}
 

@@ -469,7 +469,8 @@ def _at_least(low: int):
 def cmd_bench_library(args) -> int:
     from ..library.bench import bench_library
 
-    res = bench_library(actions=args.actions, queries=args.queries, db=args.db, seed=args.seed, check=args.check)
+    res = bench_library(actions=args.actions, queries=args.queries, db=args.db, seed=args.seed, check=args.check,
+                        progress=lambda text: print(f"bench library: {text}", file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps(res))
     else:

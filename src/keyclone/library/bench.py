@@ -121,9 +121,12 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
 
 
 def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = None, seed: int = 0,
-                  check: int = 20) -> dict:
+                  check: int = 20, progress=None) -> dict:
+    """The figures of ``keyclone bench library``; ``progress(text)`` (optional) hears each stage as it starts."""
     from .similarity import SearchIndex, search_reference
     from .store import Library
+
+    say = progress or (lambda text: None)
 
     tmpdir = None
     if db is None:
@@ -132,9 +135,11 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
     for suffix in ("", "-wal", "-shm"):
         if os.path.exists(db + suffix):
             os.remove(db + suffix)
+    say(f"building a synthetic library of {actions:,} actions (a child process; about 20 s at 450,000)")
     out = subprocess.run([sys.executable, "-m", "keyclone.library.bench", db, str(actions), str(seed)],
                          check=True, capture_output=True, text=True)
     built = json.loads(out.stdout.strip().splitlines()[-1])
+    say(f"built in {built['build_s']} s; opening it")
     t0 = time.perf_counter()
     lib = Library.open(db)
     open_s = time.perf_counter() - t0
@@ -153,6 +158,7 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
         else:
             _, s = synthetic_series(rng, 1, cents, neigh)
         qs.append(s)
+    say(f"opened in {open_s:.2f} s; {queries} queries")
     lib.search(qs[0])  # compile / warm up
     times, found, cands, computed = [], 0, [], []
     for s in qs:
@@ -164,6 +170,7 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
         computed.append(r.computed)
     mismatches = 0
     if check:
+        say(f"exactness: {min(check, queries)} queries against the plain programme on 2,000 actions")
         # exactness: the same queries against a 2,000-action slice, fast vs reference
         sub_ids = [i for i, _ in lib.index.items()][:2000]
         sub = SearchIndex()
@@ -177,6 +184,7 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
             b = sub.search(s, match=rel, n_symbols=len(lib.codebook), threshold=lib.config.match.threshold,
                            normaliser=lib.config.match.normaliser)
             mismatches += a != (b.action_id, b.similarity)
+    say("timing record decodes (compiled vs reference)")
     decode = _decode_timing(lib)
     st = os.path.getsize(db) + (os.path.getsize(db + "-wal") if os.path.exists(db + "-wal") else 0)
     lib.close()
