@@ -65,7 +65,9 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--listen", default="127.0.0.1:9870", metavar="HOST:PORT", help="UDP address (port 0 = any)")
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
     p.add_argument("--backend", default="mock", help="mock | sim | dynamixel (default %(default)s)")
-    p.add_argument("--backend-config", metavar="PATH", help="backend config file (dynamixel: bus and servos)")
+    p.add_argument("--backend-config", "--config", dest="backend_config", metavar="PATH",
+                   help="--backend dynamixel: servo config file (.json/.toml: bus and servos, docs/hardware.md); "
+                        "--config is the same option, as in replay and servos read")
     p.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE",
                    help="extra backend constructor option (repeatable; numbers and true/false parsed)")
     p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only)")
@@ -301,6 +303,9 @@ def cmd_robot(args) -> int:
     key = _read_key(args.key)
     opts = dict(_parse_option(o) for o in args.backend_option)
     if args.backend_config:
+        if args.backend != "dynamixel":
+            raise InputError(f"--backend-config/--config applies to --backend dynamixel (the servo config), "
+                             f"not --backend {args.backend}", path=args.backend_config)
         opts["config_path"] = args.backend_config
     try:
         cfg = RobotConfig(
@@ -313,7 +318,14 @@ def cmd_robot(args) -> int:
         )
     except ValueError as e:
         raise InputError(str(e)) from None
-    RobotServer(cfg).run()
+    server = RobotServer(cfg)
+    try:
+        server.run()
+    finally:
+        if server.backend is not None:
+            from .replay import backend_stats
+
+            backend_stats(server.backend)  # warns on stderr when the servos' raw range cut a goal
     return 0
 
 

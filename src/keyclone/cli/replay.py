@@ -41,6 +41,10 @@ DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by
 # ... or when the key poses are this far (RMS, deg) from --input at their times: MSR s01-s03, an action's own
 # recording 4.3..11.0 deg, another recording 13.1 deg and up (median 29.7; /tmp scratch over 14 recordings)
 KEYPOSE_WARN_DEG = 12.0
+# servos scan: the rates robot.dynamixel accepts (a copy, so --help needs no SDK import; a test keeps them equal)
+SCAN_BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
+SCAN_LATENCY_MS = (0.0, 100.0)  # --latency-ms: > 0 and <= 100, as the servo config's latency_timer_ms
+SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --latency-ms 16)
 
 
 def _add_track_args(p) -> None:
@@ -122,13 +126,19 @@ def register(sub, bench_sub) -> None:
     p = sub.add_parser("servos", help="Dynamixel servo tools")
     ss = p.add_subparsers(dest="servos_command", metavar="WHAT")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-    s = ss.add_parser("scan", help="ping IDs on a bus and list what answers (model, firmware)")
+    s = ss.add_parser("scan", help="ping IDs on a bus and list what answers (model, firmware)",
+                      epilog="progress goes to stderr while scanning (the default 253 IDs take ~9 s at "
+                             "--latency-ms 16: each silent ID waits out its status timeout)")
     s.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=1000000)
-    s.add_argument("--protocol", type=int, choices=(1, 2), default=1)
-    s.add_argument("--ids", default="0-252", help="IDs to ping: 1-20 or 1,2,3")
-    s.add_argument("--latency-ms", type=float, default=16.0, help="USB latency timer used for timeouts")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--baud", type=int, default=1000000,
+                   help=f"bus speed in bps, one of {', '.join(map(str, SCAN_BAUD_RATES))} (default %(default)s)")
+    s.add_argument("--protocol", type=int, choices=(1, 2), default=1,
+                   help="1 = MX-28 firmware (Protocol 1.0), 2 = MX-28 (2.0) firmware (default %(default)s)")
+    s.add_argument("--ids", default="0-252",
+                   help="IDs to ping, within 0..252: a range 1-20, a list 1,2,3 or both 1-6,10 (default %(default)s)")
+    s.add_argument("--latency-ms", type=float, default=16.0,
+                   help="USB latency timer used for status timeouts, > 0 and <= 100 ms (default %(default)g)")
+    s.add_argument("--json", action="store_true", help="print what answered as JSON")
     s.set_defaults(func=cmd_servos_scan)
     r = ss.add_parser("read", help="read each joint's present position (torque untouched): for calibration")
     r.add_argument("--config", metavar="FILE", help="servo config (.json/.toml); default: OP2 IDs")
@@ -364,11 +374,26 @@ def _run(args, backend, video=None, frames=None, fps=30.0, size=(640, 480), came
     return rep, label
 
 
-def _print_report(rep, label, args, video=None) -> None:
+def backend_stats(backend) -> dict:
+    """What a backend counted that the report must show: ``raw_clipped_values`` (goals a servo config's
+    direction/offset put outside the servo's 0..4095, sent as the nearest end) when non-zero, with a
+    warning on stderr. A config that loads cannot do that (robot.dynamixel.config refuses it): this is
+    the last line of defence reporting itself."""
+    n = int(getattr(backend, "raw_clipped_values", 0) or 0)
+    if not n:
+        return {}
+    print(f"keyclone: warning: {n} goal value(s) fell outside the servo's 0..4095 after the servo config's "
+          "direction/offset_counts and were sent as the nearest end (the arm did not reach them); check "
+          "offset_counts in the servo config (docs/hardware.md, section 3)", file=sys.stderr, flush=True)
+    return {"raw_clipped_values": n}
+
+
+def _print_report(rep, label, args, video=None, extra: dict | None = None) -> None:
     d = rep.to_dict()
     d["action"] = label
     if video:
         d["video"] = str(video)
+    d.update(extra or {})
     if args.json:
         print(json.dumps(d, indent=2))
         return
@@ -378,6 +403,8 @@ def _print_report(rep, label, args, video=None) -> None:
     print(f"  tracking RMS       {rep.tracking_rms_deg:.2f} deg (max {rep.tracking_max_deg:.2f}) vs {rep.tracking_reference}")
     print(f"  duration           {rep.duration_s:.2f} s (scheduled {rep.scheduled_s:.2f} s)")
     print(f"  commands           {rep.commands}; key poses {rep.key_poses}; late {rep.late_key_poses}")
+    if d.get("raw_clipped_values"):
+        print(f"  raw clipped        {d['raw_clipped_values']} goal values (outside the servo's 0..4095)")
     if video:
         print(f"  video              {video}")
 
@@ -402,8 +429,12 @@ def cmd_replay(args) -> int:
         raise InputError("--video needs --backend sim (the real robot is filmed with a camera)")
     if args.backend != "dynamixel" and (args.config or args.port):
         raise InputError("--config/--port are for --backend dynamixel")
-    rep, label = _run(args, _make_backend(args), video=args.video)
-    _print_report(rep, label, args, video=args.video)
+    backend = _make_backend(args)
+    try:
+        rep, label = _run(args, backend, video=args.video)
+    finally:
+        stats = backend_stats(backend)
+    _print_report(rep, label, args, video=args.video, extra=stats)
     return 0
 
 
@@ -428,26 +459,57 @@ def cmd_render(args) -> int:
 
 
 def _parse_ids(text: str) -> list[int]:
+    """``--ids`` (``1-20``, ``1,2,3``, ``1-6,10``) -> the IDs in the order given, each once; an InputError
+    says what is wrong (empty, not a number, a reversed range, an ID outside 0..252)."""
+    if not text.strip():
+        raise InputError("--ids is empty: give IDs within 0..252 such as 1-20, 1,2,3 or 1-6,10")
     ids: list[int] = []
-    try:
-        for part in text.split(","):
-            if "-" in part:
-                a, b = part.split("-", 1)
-                ids.extend(range(int(a), int(b) + 1))
-            elif part.strip():
-                ids.append(int(part))
-    except ValueError as e:
-        raise InputError(f"--ids must look like 1-20 or 1,2,3, got {text!r}") from e
-    if not ids or min(ids) < 0 or max(ids) > 252:
-        raise InputError("--ids must be within 0..252")
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            raise InputError(f"--ids {text!r}: an empty item between commas; write e.g. 1,2,3")
+        a, dash, b = part.partition("-")
+        try:
+            lo, hi = (int(a), int(b)) if dash else (int(part), int(part))
+        except ValueError:
+            raise InputError(f"--ids {text!r}: {part!r} is not an ID or a range; write e.g. 1-20 or 1,2,3") from None
+        if dash and lo > hi:
+            raise InputError(f"--ids {text!r}: the range {part} is reversed; write {hi}-{lo}")
+        for v in (lo, hi):
+            if not 0 <= v <= 252:
+                raise InputError(f"--ids {text!r}: ID {v} is outside 0..252 (Dynamixel IDs; 253 and up are "
+                                 "reserved, 254 is broadcast)")
+        ids.extend(i for i in range(lo, hi + 1) if i not in ids)
     return ids
 
 
+def _scan_progress(port: str):
+    """Progress on stderr during a scan: each servo that answers, and every SCAN_PROGRESS_EVERY IDs."""
+    shown = [0]  # how many of ``found`` were announced
+
+    def report(done: int, total: int, found) -> None:
+        for r in found[shown[0]:]:
+            print(f"servos scan: ID {r.servo_id} answered ({r.model_name})", file=sys.stderr, flush=True)
+        shown[0] = len(found)
+        if done % SCAN_PROGRESS_EVERY == 0 or done == total:
+            print(f"servos scan: {port}: {done} of {total} IDs pinged, {len(found)} answered", file=sys.stderr,
+                  flush=True)
+    return report
+
+
 def cmd_servos_scan(args) -> int:
+    from .common import check_option
+
+    if args.baud not in SCAN_BAUD_RATES:
+        raise InputError(f"--baud {args.baud} is not a rate the MX-28 runs at; use one of "
+                         f"{', '.join(map(str, SCAN_BAUD_RATES))}")
+    check_option(args.latency_ms, "--latency-ms", lo=SCAN_LATENCY_MS[0], hi=SCAN_LATENCY_MS[1], lo_open=True,
+                 unit="ms")
+    ids = _parse_ids(args.ids)
     from ..robot.dynamixel import scan
 
-    ids = _parse_ids(args.ids)
-    found = scan(args.port, args.baud, args.protocol, ids=ids, latency_timer_ms=args.latency_ms)
+    found = scan(args.port, args.baud, args.protocol, ids=ids, latency_timer_ms=args.latency_ms,
+                 progress=_scan_progress(args.port))
     if args.json:
         print(json.dumps([r.__dict__ for r in found], indent=2))
         return 0

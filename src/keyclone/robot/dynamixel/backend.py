@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import HardwareError
+from ...errors import HardwareError, InputError
 from ...kinematics.joints import MAX_COUNT, N_JOINTS
 from ..backend import MotorBackend
-from .config import DynamixelConfig, JointServo, load_config
+from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
 from .tables import (
     MODEL_NAMES,
     P2_POSITION_MODE,
@@ -93,8 +93,6 @@ class DynamixelBackend(MotorBackend):
             try:
                 cfg = dataclasses.replace(cfg, **over)
             except ValueError as e:
-                from ...errors import InputError
-
                 raise InputError(str(e)) from e
         self.config = cfg
         self.table: ControlTable = TABLES[cfg.protocol]
@@ -326,25 +324,35 @@ class ScanResult:
 
 
 def scan(port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253),
-         latency_timer_ms: float = 16.0) -> list[ScanResult]:
-    """Ping every ID in ``ids``; list what answers with its model and firmware."""
-    if protocol not in (1, 2):
-        from ...errors import InputError
+         latency_timer_ms: float = 16.0, progress=None) -> list[ScanResult]:
+    """Ping every ID in ``ids``; list what answers with its model and firmware.
 
+    ``progress(done, total, found)``, when given, is called after each ping (``found``: the
+    results so far; the last one is new when its ID is the one just pinged). Bad arguments
+    are an ``InputError`` before the port is opened."""
+    ids = [int(i) for i in ids]
+    if protocol not in (1, 2) or isinstance(protocol, bool):
         raise InputError(f"protocol must be 1 or 2, got {protocol}")
+    if baud not in BAUD_RATES or isinstance(baud, bool):
+        raise InputError(f"baud rate {baud} is not one the MX-28 runs at; use one of {', '.join(map(str, BAUD_RATES))}")
+    if not (0 < float(latency_timer_ms) <= 100):
+        raise InputError(f"latency timer must be > 0 and <= 100 ms, got {latency_timer_ms:g}")
+    if not ids or min(ids) < 0 or max(ids) > 252:
+        raise InputError("servo IDs to scan must be within 0..252")
     sdk = _sdk()
     p = open_port(port, baud, latency_timer_ms)
     ph = sdk.PacketHandler(float(protocol))
     t = TABLES[protocol]
-    found = []
+    found: list[ScanResult] = []
     try:
-        for i in ids:
-            model, result, error = ph.ping(p, int(i))
-            if result != COMM_SUCCESS:
-                continue
-            fw, res, _ = ph.read1ByteTxRx(p, int(i), t.firmware_addr[0])
-            found.append(ScanResult(int(i), int(model), MODEL_NAMES.get(int(model), "unknown"),
-                                    int(fw) if res == COMM_SUCCESS else None, int(error)))
+        for n, i in enumerate(ids, 1):
+            model, result, error = ph.ping(p, i)
+            if result == COMM_SUCCESS:
+                fw, res, _ = ph.read1ByteTxRx(p, i, t.firmware_addr[0])
+                found.append(ScanResult(i, int(model), MODEL_NAMES.get(int(model), "unknown"),
+                                        int(fw) if res == COMM_SUCCESS else None, int(error)))
+            if progress is not None:
+                progress(n, len(ids), found)
     finally:
         p.closePort()
     return found

@@ -6,7 +6,11 @@ shoulder roll, 5/6 right/left elbow), 1 Mbps, Protocol 1.0, direction +1, offset
 
 Mapping for one joint: ``raw = 2048 + direction * (counts - 2048) + offset_counts``,
 where ``counts`` is keyclone's (joint table) value and ``raw`` the servo's register.
-This module only reads a file; it never opens a port.
+A file is refused at load (``InputError`` naming the file and the key) when a value has
+the wrong type (``check_model = "no"``, ``id = true``) or when a joint's direction and
+offset would map any goal inside its Table 6 range outside the servo's 0..4095
+(``allowed_offsets`` gives the range that is allowed); the backend's raw clip stays as
+the last line of defence. This module only reads a file; it never opens a port.
 """
 
 from __future__ import annotations
@@ -17,10 +21,92 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ...errors import InputError
-from ...kinematics.joints import CENTER_COUNT, JOINTS, JOINT_NAMES
+from ...kinematics.joints import CENTER_COUNT, JOINTS, JOINT_NAMES, MAX_COUNT, joint_index
 
 BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
 SAFE_STATES = ("hold", "torque_off")
+OFFSET_LIMIT_COUNTS = 1024  # |offset_counts| never beyond a quarter turn, whatever the joint
+SERVO_RAW_RANGE = (0, MAX_COUNT)  # what an MX-28 goal position register takes
+
+# the type each setting of a file must have (key -> kind) and how a message words each kind
+_TYPES = {"int": "an integer", "number": "a number", "bool": "true or false (a boolean)", "str": "a string"}
+TOP_KINDS = {"port": "str", "baud": "int", "protocol": "int", "latency_timer_ms": "number", "check_model": "bool",
+             "safe_state": "str", "retries": "int", "read_mode": "str"}
+JOINT_KINDS = {"id": "int", "direction": "int", "offset_counts": "int"}
+
+
+def _is_kind(value, kind: str) -> bool:
+    if kind == "bool":
+        return isinstance(value, bool)
+    if isinstance(value, bool):  # True is an int to Python, never to a config file
+        return False
+    if kind == "int":
+        return isinstance(value, int)
+    if kind == "number":
+        return isinstance(value, (int, float))
+    return isinstance(value, str)
+
+
+def _type_name(value) -> str:
+    for t, name in ((bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"),
+                    (list, "an array"), (dict, "a table/object")):
+        if isinstance(value, t):
+            return name
+    return type(value).__name__
+
+
+def _shown(value) -> str:
+    try:
+        return json.dumps(value, default=str)
+    except (TypeError, ValueError):  # pragma: no cover - json.dumps(default=str) takes anything parsed
+        return repr(value)
+
+
+def check_kind(value, kind: str, key: str, source: str) -> None:
+    """InputError unless ``value`` (of setting ``key`` in file ``source``) is of ``kind`` (see ``_TYPES``)."""
+    if _is_kind(value, kind):
+        return
+    hint = ""
+    if isinstance(value, str) and kind in ("int", "number", "bool"):
+        text = value.strip().lower()
+        if (kind == "bool" and text in ("true", "false")) or (kind != "bool" and _parses(text, kind)):
+            hint = f"; write {text} without quotes"
+    raise InputError(f"{key} must be {_TYPES[kind]}, got {_shown(value)} ({_type_name(value)}){hint}", path=source)
+
+
+def _parses(text: str, kind: str) -> bool:
+    try:
+        (int if kind == "int" else float)(text)
+    except ValueError:
+        return False
+    return True
+
+
+def allowed_offsets(name: str, direction: int) -> tuple[int, int]:
+    """``(lo, hi)``: the offset_counts (inclusive) with which every goal of joint ``name``'s Table 6
+    range maps inside the servo's 0..4095 under ``direction``, and within +-OFFSET_LIMIT_COUNTS."""
+    j = JOINTS[joint_index(name)]
+    ends = (direction * (j.min_count - CENTER_COUNT), direction * (j.max_count - CENTER_COUNT))
+    lo = SERVO_RAW_RANGE[0] - CENTER_COUNT - min(ends)
+    hi = SERVO_RAW_RANGE[1] - CENTER_COUNT - max(ends)
+    return max(lo, -OFFSET_LIMIT_COUNTS), min(hi, OFFSET_LIMIT_COUNTS)
+
+
+def offset_problem(name: str, direction: int, offset_counts: int) -> str | None:
+    """Why ``offset_counts`` does not fit joint ``name`` with ``direction`` (None when it does): the
+    message names the joint, where its Table 6 range would land and the offsets allowed for it."""
+    lo, hi = allowed_offsets(name, direction)
+    if lo <= offset_counts <= hi:
+        return None
+    j = JOINTS[joint_index(name)]
+    r = sorted(CENTER_COUNT + direction * (c - CENTER_COUNT) + offset_counts for c in (j.min_count, j.max_count))
+    where = (f"would send its Table 6 range {j.min_count}..{j.max_count} to servo positions {r[0]}..{r[1]}, "
+             f"outside the servo's {SERVO_RAW_RANGE[0]}..{SERVO_RAW_RANGE[1]}"
+             if r[0] < SERVO_RAW_RANGE[0] or r[1] > SERVO_RAW_RANGE[1] else
+             f"is beyond +-{OFFSET_LIMIT_COUNTS} (a quarter turn: is the horn on the right spline?)")
+    return (f"joints.{name}: offset_counts = {offset_counts} with direction = {direction} {where}; "
+            f"with direction = {direction}, offset_counts for {name} must be within {lo}..{hi} "
+            "(docs/hardware.md, section 3)")
 
 
 @dataclass(frozen=True)
@@ -33,11 +119,11 @@ class JointServo:
     def __post_init__(self) -> None:
         if self.name not in JOINT_NAMES:
             raise ValueError(f"unknown joint {self.name!r}; expected one of {', '.join(JOINT_NAMES)}")
-        if not (isinstance(self.servo_id, int) and 0 <= self.servo_id <= 252):
+        if not (_is_kind(self.servo_id, "int") and 0 <= self.servo_id <= 252):
             raise ValueError(f"{self.name}: servo ID must be an integer 0..252, got {self.servo_id!r}")
-        if self.direction not in (1, -1):
+        if not (_is_kind(self.direction, "int") and self.direction in (1, -1)):
             raise ValueError(f"{self.name}: direction must be 1 or -1, got {self.direction!r}")
-        if not (isinstance(self.offset_counts, int) and abs(self.offset_counts) <= 1024):
+        if not (_is_kind(self.offset_counts, "int") and abs(self.offset_counts) <= OFFSET_LIMIT_COUNTS):
             raise ValueError(f"{self.name}: offset_counts must be an integer within +-1024, got {self.offset_counts!r}")
 
     def to_raw(self, counts: int) -> int:
@@ -45,6 +131,10 @@ class JointServo:
 
     def from_raw(self, raw: int) -> int:
         return CENTER_COUNT + self.direction * (int(raw) - self.offset_counts - CENTER_COUNT)
+
+    def range_problem(self) -> str | None:
+        """Why this joint's Table 6 range does not fit the servo's 0..4095 (None when it does)."""
+        return offset_problem(self.name, self.direction, self.offset_counts)
 
 
 def _default_joints() -> tuple[JointServo, ...]:
@@ -66,28 +156,36 @@ class DynamixelConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.port, str) or not self.port:
             raise ValueError("port must be a device path such as /dev/ttyUSB0")
-        if self.baud not in BAUD_RATES:
+        if not (_is_kind(self.baud, "int") and self.baud in BAUD_RATES):
             raise ValueError(f"baud must be one of {', '.join(map(str, BAUD_RATES))}, got {self.baud!r}")
-        if self.protocol not in (1, 2):
+        if not (_is_kind(self.protocol, "int") and self.protocol in (1, 2)):
             raise ValueError(f"protocol must be 1 or 2, got {self.protocol!r}")
         names = tuple(j.name for j in self.joints)
         if names != JOINT_NAMES:
             raise ValueError(f"joints must be exactly {', '.join(JOINT_NAMES)} in that order, got {', '.join(names)}")
         ids = [j.servo_id for j in self.joints]
         if len(set(ids)) != len(ids):
-            raise ValueError(f"servo IDs must be distinct, got {ids}")
-        if not (0 < self.latency_timer_ms <= 100):
-            raise ValueError(f"latency_timer_ms must be in (0, 100], got {self.latency_timer_ms}")
+            dup = next(i for i in ids if ids.count(i) > 1)
+            who = " and ".join(j.name for j in self.joints if j.servo_id == dup)
+            raise ValueError(f"servo IDs must be distinct: {who} both have ID {dup} (IDs {ids})")
+        if not (_is_kind(self.latency_timer_ms, "number") and 0 < self.latency_timer_ms <= 100):
+            raise ValueError(f"latency_timer_ms must be a number in (0, 100], got {self.latency_timer_ms!r}")
+        if not isinstance(self.check_model, bool):
+            raise ValueError(f"check_model must be True or False, got {self.check_model!r}")
         if self.safe_state not in SAFE_STATES:
             raise ValueError(f"safe_state must be one of {SAFE_STATES}, got {self.safe_state!r}")
         if self.read_mode not in ("bulk", "single"):
             raise ValueError(f"read_mode must be 'bulk' or 'single', got {self.read_mode!r}")
-        if not (isinstance(self.retries, int) and 0 <= self.retries <= 10):
+        if not (_is_kind(self.retries, "int") and 0 <= self.retries <= 10):
             raise ValueError(f"retries must be an integer 0..10, got {self.retries!r}")
 
     @property
     def ids(self) -> tuple[int, ...]:
         return tuple(j.servo_id for j in self.joints)
+
+    def range_problems(self) -> list[str]:
+        """One message per joint whose direction/offset maps part of its Table 6 range outside 0..4095."""
+        return [p for p in (js.range_problem() for js in self.joints) if p is not None]
 
 
 def config_from_dict(d: dict, *, source: str = "<dict>") -> DynamixelConfig:
@@ -107,13 +205,23 @@ def config_from_dict(d: dict, *, source: str = "<dict>") -> DynamixelConfig:
     bad = set(joints_in) - set(JOINT_NAMES)
     if bad:
         raise InputError(f"unknown joint(s) {', '.join(sorted(bad))}; expected {', '.join(JOINT_NAMES)}", path=source)
+    for k, kind in TOP_KINDS.items():
+        if k in d:
+            check_kind(d[k], kind, k, source)
     joints = []
     try:
         for j in JOINTS:
             e = joints_in.get(j.name, {}) or {}
-            if not isinstance(e, dict) or set(e) - {"id", "direction", "offset_counts"}:
-                raise ValueError(f"{j.name}: expected keys id, direction, offset_counts, got {e!r}")
-            joints.append(JointServo(j.name, e.get("id", j.servo_id), e.get("direction", 1), e.get("offset_counts", 0)))
+            if not isinstance(e, dict) or set(e) - set(JOINT_KINDS):
+                raise ValueError(f"joints.{j.name}: expected keys id, direction, offset_counts, got {e!r}")
+            for k, kind in JOINT_KINDS.items():
+                if k in e:
+                    check_kind(e[k], kind, f"joints.{j.name}.{k}", source)
+            js = JointServo(j.name, e.get("id", j.servo_id), e.get("direction", 1))  # checks id and direction
+            offset = e.get("offset_counts", 0)
+            if (problem := offset_problem(j.name, js.direction, offset)) is not None:
+                raise ValueError(problem)
+            joints.append(JointServo(j.name, js.servo_id, js.direction, offset))
         kw = {k: d[k] for k in known - {"joints"} if k in d}
         return DynamixelConfig(joints=tuple(joints), **kw)
     except (ValueError, TypeError) as e:
