@@ -30,6 +30,27 @@ _VERSION = 1
 _HEADER = struct.Struct("<4sBfI")  # magic, version, tolerance_deg, n_groups
 MAX_GROUPS = 65535  # group IDs are stored as uint16
 SEARCHES = ("index", "linear")
+MAX_ABS_COUNT = 1e6  # |value| beyond this is not a motor count (Table 6 spans 0..4095): refused, never clamped
+
+
+def _pose_array(x, what: str, *, single: bool, finite: bool) -> np.ndarray:
+    """``x`` as a (6,) (``single``) or (k, 6) array of numbers; anything else is a ValueError saying what was
+    expected. ``finite``: NaN, inf and values beyond +-``MAX_ABS_COUNT`` are refused too (the single-pose API);
+    the batch paths clamp those like ``clamp_counts`` (their documented, tested behaviour)."""
+    a = np.asarray(x)
+    if a.dtype.kind not in "biuf":
+        raise ValueError(f"{what}: expected motor counts (numbers), got an array of dtype {a.dtype}")
+    want = f"({N_JOINTS},)" if single else f"(k, {N_JOINTS})"
+    if (a.shape != (N_JOINTS,)) if single else (a.ndim != 2 or a.shape[1] != N_JOINTS):
+        raise ValueError(f"{what}: expected shape {want} (one count per joint), got {a.shape}")
+    if finite and a.size:
+        m = np.abs(a.astype(np.float64)).max()
+        if not m <= MAX_ABS_COUNT:  # (NaN fails too)
+            bad = ~(np.abs(a.astype(np.float64)) <= MAX_ABS_COUNT)
+            k = tuple(int(v) for v in np.argwhere(bad)[0])
+            raise ValueError(f"{what}: expected finite motor counts within +-{MAX_ABS_COUNT:.0e} (values past "
+                             f"Table 6 are clamped), got {float(a[k])!r} at index {k if len(k) > 1 else k[0]}")
+    return a
 
 
 @njit(cache=True)
@@ -130,15 +151,17 @@ class Codebook:
 
     def nearest(self, pose_counts: np.ndarray) -> tuple[int, float]:
         """(group id, Chebyshev distance in degrees) of the nearest group; (-1, inf) when empty."""
+        p = _pose_array(pose_counts, "Codebook.nearest", single=True, finite=True)
         if self._n == 0:
             return -1, float("inf")
-        d = np.abs(self._c[: self._n] - np.asarray(pose_counts, dtype=np.int64)).max(axis=1)
+        d = np.abs(self._c[: self._n] - p.astype(np.int64)).max(axis=1)
         i = int(np.argmin(d))  # ties -> lowest ID
         return i, float(d[i] * DEG_PER_COUNT)
 
     def nearest_many(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`nearest` over (k, 6) poses (no group is opened); compiled, exactly :meth:`nearest_many_reference`."""
-        p = np.ascontiguousarray(np.asarray(poses_counts, dtype=np.int64).reshape(-1, N_JOINTS))
+        p = _pose_array(poses_counts, "Codebook.nearest_many", single=False, finite=True)
+        p = np.ascontiguousarray(p.astype(np.int64))
         if self._n == 0:
             return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
         i, d = _nearest_chebyshev(self._c, self._n, p)
@@ -146,7 +169,7 @@ class Codebook:
 
     def nearest_many_reference(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`nearest` over (k, 6) poses in numpy (the definition the compiled one is tested against)."""
-        p = np.asarray(poses_counts, dtype=np.int64).reshape(-1, N_JOINTS)
+        p = _pose_array(poses_counts, "Codebook.nearest_many_reference", single=False, finite=True).astype(np.int64)
         if self._n == 0:
             return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
         out_i = np.empty(len(p), dtype=np.int64)
@@ -162,17 +185,21 @@ class Codebook:
     def assign(self, pose_counts: np.ndarray) -> int:
         """Group ID of a pose: the nearest group within the tolerance, else a new group.
 
-        A new group's centroid is the pose itself (rounded, clamped to Table 6).
+        A new group's centroid is the pose itself (rounded, clamped to Table 6). ``pose_counts``
+        must be (6,) finite numbers within +-``MAX_ABS_COUNT`` (else ValueError).
         """
-        return int(self.assign_many(np.asarray(pose_counts).reshape(1, N_JOINTS))[0])
+        p = _pose_array(pose_counts, "Codebook.assign", single=True, finite=True)
+        return int(self.assign_many(p.reshape(1, N_JOINTS))[0])
 
     def assign_many(self, poses_counts: np.ndarray) -> np.ndarray:
         """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones).
 
         Exactly :meth:`assign_many_reference`, faster: each pose is compared only with the
         groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
-        groups are opened inside the same compiled loop.
+        groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) numbers
+        (else ValueError); NaN, inf and values past Table 6 are clamped as :func:`clamp_counts` does.
         """
+        poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=False)
         if self.search != "index":
             if self.search not in SEARCHES:
                 raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
@@ -215,7 +242,7 @@ class Codebook:
     def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
         """The plain definition of :meth:`assign_many`, pose by pose: the nearest group over all
         (:meth:`nearest`, ties to the lowest ID) when within the tolerance, else a new group."""
-        p = np.asarray(poses_counts).reshape(-1, N_JOINTS)
+        p = _pose_array(poses_counts, "Codebook.assign_many_reference", single=False, finite=False)
         out = np.empty(len(p), dtype=np.int64)
         for k, x in enumerate(p):
             pose = clamp_counts(np.asarray(x, dtype=np.float64))[0]
@@ -227,9 +254,10 @@ class Codebook:
         """Add a group with this centroid (snapped to the grid and Table 6) as the next ID; returns it.
 
         For rebuilding a codebook whose groups are known (a library's literal groups), never
-        for assigning poses (that is :meth:`assign`).
+        for assigning poses (that is :meth:`assign`). ``centroid_counts``: (6,) finite numbers within
+        +-``MAX_ABS_COUNT`` (else ValueError).
         """
-        return self._open(self.snap(np.asarray(centroid_counts).reshape(N_JOINTS)))
+        return self._open(self.snap(_pose_array(centroid_counts, "Codebook.append", single=True, finite=True)))
 
     def _reserve(self, capacity: int) -> None:
         """Room for ``capacity`` groups in the centroid array and the grid (grown by doubling)."""
@@ -350,11 +378,13 @@ def build_codebook(poses_counts: np.ndarray, config: CodebookConfig = CodebookCo
     """
     from scipy.cluster.hierarchy import fcluster, linkage
 
-    p = np.asarray(poses_counts, dtype=np.float64).reshape(-1, N_JOINTS)
+    p = _pose_array(poses_counts, "build_codebook", single=False, finite=False).astype(np.float64)
     if len(p) == 0:
         return Codebook(None, config.tolerance_deg, config.centroid_step)
     if not np.all(np.isfinite(p)):
         raise InputError("poses for the codebook contain NaN or inf")
+    if np.abs(p).max() > MAX_ABS_COUNT:
+        raise InputError(f"poses for the codebook contain a value beyond +-{MAX_ABS_COUNT:.0e}: not motor counts")
     if len(p) == 1:
         return Codebook(p, config.tolerance_deg, config.centroid_step)
     deg = p * DEG_PER_COUNT

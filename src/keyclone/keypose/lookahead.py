@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from ..kinematics.joints import DEG_PER_COUNT
+from .types import check_frame
 from .optimal import segment_cost_nb
 
 
@@ -211,10 +212,11 @@ class LookaheadStream:
         if self._done:
             raise RuntimeError("push() after finish(): start a new detector for a new action")
         b = self._n
+        t = check_frame(counts, t_s, b, float(self._t[b - 1]) if b else 0.0, self._m)
         if b == self._c.shape[0]:
             self._alloc(2 * b)
         self._c[b] = counts
-        self._t[b] = t_s
+        self._t[b] = t
         self._n = b + 1
         k = _step_nb(self._c, self._t, self._F, self._B, self._alive, self._keep, self._st, b,
                      self._lam, self.cfg.delay_frames, self.cfg.max_segment_frames, self._out)

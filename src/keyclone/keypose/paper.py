@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics.joints import DEG_PER_COUNT
+from .types import check_frame
 
 _EPS = 1e-12
 
@@ -175,6 +176,7 @@ class Algorithm1Stream:
         self._hold: list[float] = []
         self._state = False
         self._done = False
+        self._t = 0.0  # time of the last frame (check_frame)
 
     def _rho(self, a: list[float], i: int) -> float:
         m = len(a)
@@ -201,6 +203,7 @@ class Algorithm1Stream:
     def push(self, counts: np.ndarray, t_s: float) -> list[int]:
         if self._done:
             raise RuntimeError("push() after finish(): start a new detector for a new action")
+        self._t = check_frame(counts, t_s, self._n, self._t)
         a = [float(v) * DEG_PER_COUNT for v in counts]
         b = self._n
         self._n += 1
@@ -289,12 +292,13 @@ class ConditionStream:
     def push(self, counts: np.ndarray, t_s: float) -> list[int]:
         if self._done:
             raise RuntimeError("push() after finish(): start a new detector for a new action")
+        t = check_frame(counts, t_s, self._n, self._t)
         a = [float(v) * DEG_PER_COUNT for v in counts]
         b = self._n
         self._n += 1
         out: list[int] = []
         if b >= 1:
-            dt = float(t_s) - self._t
+            dt = t - self._t
             v = [(x - p) / dt for x, p in zip(a, self._prev)]
             if self._v is not None:
                 th = self.cfg.threshold
@@ -306,7 +310,7 @@ class ConditionStream:
             self._v = v
         else:
             out.append(0)
-        self._prev, self._t = a, float(t_s)
+        self._prev, self._t = a, t
         return out
 
     def finish(self) -> list[int]:
@@ -339,8 +343,10 @@ class UniformStream:
         self.step = int(step)
         self._n = 0
         self._last_kept = -1
+        self._t = 0.0  # time of the last frame (check_frame)
 
     def push(self, counts: np.ndarray, t_s: float) -> list[int]:
+        self._t = check_frame(counts, t_s, self._n, self._t)
         b = self._n
         self._n += 1
         if b % self.step == 0:

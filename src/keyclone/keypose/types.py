@@ -32,3 +32,25 @@ class StreamingDetector(Protocol):
     def finish(self) -> list[int]:
         """End of the action: decide the frames still pending (the last is always a key pose)."""
         ...
+
+
+def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) -> float:
+    """The checks every stream's ``push`` makes on frame ``n`` (a couple of comparisons: it runs per frame).
+
+    ``counts`` must hold ``n_joints`` values in one axis and ``t_s`` be finite and after ``last_t_s`` (the
+    previous frame's time; unused for frame 0); else a ValueError saying what was expected. Returns
+    ``float(t_s)``.
+    """
+    try:
+        ok = len(counts) == n_joints and getattr(counts, "ndim", 1) == 1
+    except TypeError:
+        ok = False
+    if not ok:
+        raise ValueError(f"frame {n}: expected {n_joints} counts (one per joint), got "
+                         f"{getattr(counts, 'shape', None) or type(counts).__name__}")
+    t = float(t_s)
+    if t - t != 0:  # NaN or inf
+        raise ValueError(f"frame {n}: t_s must be a finite number of seconds, got {t!r}")
+    if n and not t > last_t_s:
+        raise ValueError(f"times must increase: frame {n} at t={t!r} s after frame {n - 1} at t={last_t_s!r} s")
+    return t

@@ -366,12 +366,15 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
     a = np.asarray(angles_deg, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != N_JOINTS:
         raise ValueError(f"angles_deg must be (frames, {N_JOINTS}), got {a.shape}")
+    t = np.asarray(times_s, dtype=np.float64)
+    if t.shape != (len(a),):
+        raise ValueError(f"times_s must be ({len(a)},) -- one time per frame of angles_deg {a.shape} -- got {t.shape}")
     held, bad = hold_invalid(a)
     counts, clamped = clamp_counts(angles_to_counts_float(held))
     return JointTrajectory(
         angles_deg=held,
         counts=counts,
-        times_s=np.asarray(times_s, dtype=np.float64).copy(),
+        times_s=t.copy(),
         clamped=clamped | bad,
         joint_names=JOINT_NAMES,
     )

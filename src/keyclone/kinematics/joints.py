@@ -60,14 +60,24 @@ def joint_index(name: str) -> int:
     raise KeyError(f"unknown joint {name!r}; expected one of {', '.join(JOINT_NAMES)}")
 
 
+def _check_joint_axis(a: np.ndarray, what: str) -> np.ndarray:
+    """``a`` itself when its last axis holds the six joints; else a ValueError saying what was expected."""
+    if a.shape[-1:] != (N_JOINTS,):
+        raise ValueError(f"{what}: expected shape (..., {N_JOINTS}) (one value per joint, {', '.join(JOINT_NAMES)}), "
+                         f"got {a.shape}")
+    return a
+
+
 def angles_to_counts_float(angles_deg: np.ndarray) -> np.ndarray:
     """Angles (..., 6) in degrees -> unclamped, unrounded motor counts."""
-    return CENTER_COUNT + SIGNS * np.asarray(angles_deg, dtype=np.float64) / DEG_PER_COUNT
+    a = _check_joint_axis(np.asarray(angles_deg, dtype=np.float64), "angles_to_counts_float")
+    return CENTER_COUNT + SIGNS * a / DEG_PER_COUNT
 
 
 def counts_to_angles(counts: np.ndarray) -> np.ndarray:
     """Motor counts (..., 6) -> joint angles in degrees (keyclone convention)."""
-    return (np.asarray(counts, dtype=np.float64) - CENTER_COUNT) * SIGNS * DEG_PER_COUNT
+    c = _check_joint_axis(np.asarray(counts, dtype=np.float64), "counts_to_angles")
+    return (c - CENTER_COUNT) * SIGNS * DEG_PER_COUNT
 
 
 def clamp_counts(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -75,8 +85,9 @@ def clamp_counts(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     NaN or inf never passes: a non-finite value is replaced by the joint's centre
     clamped into its range and reported as clamped. Returns ``(int64 counts, clamped mask)``.
+    Any other shape than (..., 6) is a ValueError (it would broadcast against the limits).
     """
-    c = np.asarray(counts, dtype=np.float64)
+    c = _check_joint_axis(np.asarray(counts, dtype=np.float64), "clamp_counts")
     bad = ~np.isfinite(c)
     safe_center = np.clip(CENTER_COUNT, MIN_COUNTS, MAX_COUNTS).astype(np.float64)
     c = np.where(bad, np.broadcast_to(safe_center, c.shape), c)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import base64
 import json
+import operator
 import os
 import sqlite3
 import time
@@ -124,6 +125,36 @@ _crc = derived.row_crc  # (data, groups, match, opened=b"")
 _ROW = "id, name, tags, created, source, frames, data, groups, match, crc, opened"
 
 
+def _check_seconds(t: np.ndarray, where: str) -> None:
+    """Frame times (finite, >= 2) must increase and be plausible seconds: the limits of an import
+    (``exchange.MAX_DURATION_S``, ``MAX_INTERVAL_S``), so milliseconds taken for seconds are refused."""
+    step = np.diff(t)
+    if not np.all(step > 0):
+        k = int(np.flatnonzero(~(step > 0))[0]) + 1
+        raise InputError(f"frame {k} at t={float(t[k])!r} s is not after frame {k - 1} at t={float(t[k - 1])!r} s: "
+                         "frame times must increase strictly", path=where)
+    dur = float(t[-1] - t[0])
+    k = int(np.argmax(step)) + 1
+    if dur > exchange.MAX_DURATION_S or step[k - 1] > exchange.MAX_INTERVAL_S:
+        raise InputError(f"implausible times: the demonstration would last {dur:.6g} s and frame {k} comes "
+                         f"{float(step[k - 1]):.6g} s after frame {k - 1} (limits {exchange.MAX_DURATION_S:g} s and "
+                         f"{exchange.MAX_INTERVAL_S:g} s): times are seconds -- if these are milliseconds, divide "
+                         "them by 1000", path=where)
+
+
+def _action_id(action_id) -> int:
+    """An action id as a Python int; anything that is not an integer (None, 2.5, "3") is a ValueError."""
+    if isinstance(action_id, bool):
+        raise ValueError(f"action id must be an integer, got {action_id!r}")
+    try:
+        return operator.index(action_id)
+    except TypeError:
+        raise ValueError(f"action id must be an integer, got {action_id!r}") from None
+
+
+_MAX_ROWID = 2**63 - 1  # SQLite's largest id: a larger one is no action (not an OverflowError)
+
+
 def _snapper(cfg: LibraryConfig):
     """The centroid a point opens a group with, under this library's codebook settings."""
     return Codebook(None, cfg.codebook.tolerance_deg, cfg.codebook.centroid_step).snap
@@ -134,7 +165,7 @@ class Library:
 
     def __init__(self, path: str, conn: sqlite3.Connection, config: LibraryConfig):
         self.path = str(path)
-        self._conn = conn
+        self._db: sqlite3.Connection | None = conn  # None once closed (``_conn`` then raises)
         self.config = config
         self.codebook = Codebook(None, config.codebook.tolerance_deg, config.codebook.centroid_step)
         self.index = SearchIndex()
@@ -249,10 +280,17 @@ class Library:
                 (derived.INDEX_KEY, derived.index_digest(len(blobs), crc))]  # codebook is a function of the records
         dbfile.create_tables(conn, path, meta, blobs)
 
+    @property
+    def _conn(self) -> sqlite3.Connection:
+        """The open connection; a :class:`LibraryAccessError` "the library is closed" after :meth:`close`."""
+        if self._db is None:
+            raise LibraryAccessError("the library is closed; open it again with Library.open(path)", path=self.path)
+        return self._db
+
     def close(self) -> None:
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+        if self._db is not None:
+            self._db.close()
+            self._db = None
 
     def __enter__(self):
         return self
@@ -321,10 +359,13 @@ class Library:
         try:
             c = np.asarray(counts, dtype=np.float64)
             t = np.asarray(times_s, dtype=np.float64)
-            if c.ndim != 2 or c.shape[1] != N_JOINTS or len(t) != len(c) or len(c) < 2:
+            if c.ndim != 2 or c.shape[1] != N_JOINTS or t.shape != (len(c),):
                 raise InputError(f"expected counts (frames >= 2, 6) and times (frames,), got {c.shape} and {t.shape}", path=where)
+            if len(c) < 2:
+                raise InputError(f"only {len(c)} frame{'' if len(c) == 1 else 's'}; an action needs at least 2", path=where)
             if not (np.all(np.isfinite(c)) and np.all(np.isfinite(t))):
                 raise InputError("counts or times contain NaN or inf", path=where)
+            _check_seconds(t, where)
             c = clamp_counts(c)[0].astype(np.float64)
             if self.config.representation == "tracks":
                 tr, _ = choose_tracks(c, t, self.config.tracks, where)
@@ -354,6 +395,9 @@ class Library:
         try:
             kc = np.asarray(kp_counts, dtype=np.float64)
             kt = np.asarray(kp_times_s, dtype=np.float64)
+            if kc.ndim != 2 or kc.shape[1] != N_JOINTS or kt.shape != (len(kc),) or len(kc) == 0:
+                raise InputError(f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {kc.shape} and {kt.shape}",
+                                 path=where)
             if self.config.representation == "tracks":
                 tr = tracks_from_keyposes(clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt,
                                           self.config.keypose_quantum, where)
@@ -481,9 +525,13 @@ class Library:
         return g, t
 
     def get(self, action_id: int) -> StoredAction:
+        """The stored action ``action_id`` (an integer: else ValueError); no such action: :class:`InputError`."""
+        action_id = _action_id(action_id)
         self._refresh()
+        if not 0 <= action_id <= _MAX_ROWID:
+            raise InputError(f"no action {action_id}; `keyclone library --db {self.path} list` shows the ids", path=self.path)
         try:
-            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
+            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (action_id,)).fetchone()
         except sqlite3.DatabaseError as e:
             raise db_error(e, self.path, f"read action {action_id}") from e
         if row is None:
@@ -550,15 +598,21 @@ class Library:
 
     def rename(self, action_id: int, name: str) -> None:
         """Rename an action; a blank name (empty or only spaces) is an :class:`InputError`."""
+        action_id = _action_id(action_id)
         if not isinstance(name, str) or not name.strip():
             raise InputError(f"the new name of action {action_id} is blank; give a name", path=self.path)
+        if not 0 <= action_id <= _MAX_ROWID:
+            raise InputError(f"no action {action_id}", path=self.path)
         with self._tx("rename an action"):
-            cur = self._conn.execute("UPDATE actions SET name=? WHERE id=?", (name, int(action_id)))
+            cur = self._conn.execute("UPDATE actions SET name=? WHERE id=?", (name, action_id))
             if cur.rowcount == 0:
                 raise InputError(f"no action {action_id}", path=self.path)
 
     def delete(self, action_id: int) -> None:
         """Delete an action; the codebook groups it was the reference of become literal centroids."""
+        action_id = _action_id(action_id)
+        if not 0 <= action_id <= _MAX_ROWID:
+            raise InputError(f"no action {action_id}", path=self.path)
         with self._tx("delete an action"):
             self._refresh()  # the centroid index, verified, as of this transaction
             row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
@@ -583,10 +637,21 @@ class Library:
         return decision_motion(a.keyposes_counts, a.keyposes_t_s, self.config.match)
 
     def search(self, series) -> "object":
-        """Stage 1 of the duplicate decision (the exact indexed search) for a match series (read-only)."""
+        """Stage 1 of the duplicate decision (the exact indexed search) for a match series (read-only).
+
+        ``series``: a 1-D sequence of this library's codebook group IDs (integers 0..groups-1); anything
+        else is a ValueError saying so.
+        """
+        s = np.asarray(series)
+        if s.ndim != 1 or (s.size and s.dtype.kind not in "iu"):
+            raise ValueError(f"search: expected a 1-D series of codebook group IDs (integers), got an array of "
+                             f"shape {s.shape} and dtype {s.dtype}")
         self._refresh()
-        return find_duplicate(np.asarray(series), self.index, self.codebook, self.config.match,
-                              self._relation())
+        if s.size and (s.min() < 0 or s.max() >= len(self.codebook)):
+            bad = int(s.min()) if s.min() < 0 else int(s.max())
+            raise ValueError(f"search: group ID {bad} is not in this library's codebook "
+                             f"(IDs 0..{len(self.codebook) - 1})")
+        return find_duplicate(s, self.index, self.codebook, self.config.match, self._relation())
 
     def _relation(self):
         """The similarity table, cached while the codebook keeps its size (it only ever grows)."""

@@ -149,7 +149,13 @@ def read_csv(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
 
 
 def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
-    """Write ``skel`` as a generic CSV: ``time_s``, ``frame_id`` (when known), then every joint's x, y, z, c."""
+    """Write ``skel`` as a generic CSV: ``time_s``, ``frame_id`` (when known), then every joint's x, y, z, c.
+
+    A skeleton without frames is an :class:`InputError` (nothing is written): ``load`` refuses such a file.
+    """
+    if skel.n_frames == 0:
+        raise InputError("the skeleton has no frames: a CSV without frames cannot be loaded back; nothing written",
+                         path=str(path))
     has_ids = skel.frame_ids is not None
     head = ["time_s"] + (["frame_id"] if has_ids else [])  # time_s first, as the format's header reads
     for j in skel.joint_names:

@@ -57,6 +57,8 @@ def detect_format(path: str | os.PathLike) -> str:
     if name.endswith(".csv"):
         return "csv"
     p = Path(s)
+    if p.is_dir():
+        raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
     if not p.is_file():
         raise InputError("no such file (expected a skeleton recording or demo:NAME)", path=s)
     try:

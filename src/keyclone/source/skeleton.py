@@ -95,6 +95,11 @@ class Skeleton:
             raise ValueError(f"{p.shape[1]} joints in positions_m but {len(self.joint_names)} names")
         if self.times_s.shape != (p.shape[0],):
             raise ValueError(f"times_s must be ({p.shape[0]},), got {self.times_s.shape}")
+        step = np.diff(self.times_s)
+        if step.size and not np.all(step > 0):  # (NaN fails too)
+            k = int(np.flatnonzero(~(step > 0))[0]) + 1
+            raise ValueError(f"times_s must increase: frame {k} at t={float(self.times_s[k])!r} s is not after "
+                             f"frame {k - 1} at t={float(self.times_s[k - 1])!r} s")
         if self.confidence.shape != p.shape[:2]:
             raise ValueError(f"confidence must be {p.shape[:2]}, got {self.confidence.shape}")
 
