@@ -273,3 +273,37 @@ def test_unknown_option_is_reported_by_its_subcommand(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert f"usage: {prog} " in err and f"{prog}: error: unrecognized arguments: --bogus" in err
     assert not (tmp_path / "x.db").exists()
+
+
+def test_a_live_source_whose_clock_repeats_or_steps_back_drops_those_frames(monkeypatch, capsys):
+    """Streaming detectors need increasing times; a camera clock can repeat a stamp (or give NaN): the live path
+    drops such frames, says so once on stderr, and passes every other frame through in order."""
+    import threading
+
+    import keyclone.source.live as live
+    from keyclone.cli import link as L
+    from keyclone.source import load
+    from keyclone.source.live import LiveFrame
+
+    sk = load("demo:I")
+    times = [0.0, 0.1, 0.1, 0.05, float("nan"), 0.2, 0.3]
+
+    class Fake:
+        joint_names = sk.joint_names
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def frames(self):
+            for k, t in enumerate(times):
+                yield LiveFrame(t, sk.positions_m[k].copy(), sk.confidence[k].copy())
+
+    monkeypatch.setattr(live, "open_live_source", lambda spec, **opts: Fake())
+    out = list(L._live_action("camera:0", threading.Event()))
+    assert [t for _, t in out] == [0.0, 0.1, 0.2, 0.3]
+    assert all(c.shape == (6,) for c, _ in out)
+    err = capsys.readouterr().err
+    assert err.count("such frames are dropped") == 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
@@ -207,15 +208,24 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
     opts = {"realtime": False} if fast and parse_spec(spec).kind in ("file", "demo") else {}
     src = open_live_source(spec, **opts)
     solver = FrameSolver()
+    last_t, dropped = None, 0
     with src:
         monitor = InferredMonitor(src.joint_names)
         for fr in src.frames():
             if stop.is_set():
                 break
+            t = float(fr.t_s)
+            if not math.isfinite(t) or (last_t is not None and not t > last_t):  # a clock that repeats, steps back
+                dropped += 1
+                if dropped == 1:
+                    print(f"{spec}: warning: a frame's time {t:g} s is not after the previous one ({last_t:g} s); "
+                          "such frames are dropped", file=sys.stderr, flush=True)
+                continue
+            last_t = t
             if (msg := monitor.update(fr.t_s, fr.confidence)) is not None:
                 print(f"{spec}: warning (last {monitor.window_s:g} s): {msg}", file=sys.stderr, flush=True)
             counts, _ = clamp_counts(angles_to_counts_float(solver.step(fr.positions_m, src.joint_names)))
-            yield counts, float(fr.t_s)
+            yield counts, t
 
 
 def cmd_stream(args) -> int:
