@@ -307,3 +307,32 @@ def test_write_csv_refuses_an_empty_skeleton(tmp_path):
     with pytest.raises(InputError, match="no frames"):
         write_csv(_skeleton([]), out)
     assert not out.exists()
+
+
+def test_library_add_of_a_one_frame_recording_says_an_action_needs_two(tmp_path, capsys):
+    import json
+
+    from keyclone.cli.main import main
+
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    s = load("demo:I")
+    write_csv(s.slice(0, 1), one)
+    write_csv(s.slice(0, 12), two)
+    rc = main(["library", "--db", str(tmp_path / "l.db"), "add", str(one), str(two), "--json"])
+    out = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert rc == 2 and [o["decision"] for o in out] == ["rejected", "stored"]
+    assert "only 1 frame; an action needs at least 2" in out[0]["reason"] and "one.csv" in out[0]["reason"]
+
+
+def test_a_reader_giving_times_that_do_not_increase_is_an_input_error_naming_the_line():
+    from keyclone.source.loader import finish
+    from keyclone.source.skeleton import KINECT_JOINTS
+
+    n, j = 4, len(KINECT_JOINTS)
+    pos = np.random.default_rng(0).uniform(-0.5, 0.5, (n, j, 3))
+    kw = dict(path="rec.txt", positions_m=pos, joint_names=KINECT_JOINTS, confidence=np.ones((n, j)),
+              missing=np.zeros((n, j), bool), frame_ids=np.arange(n), lines=np.array([1, 21, 41, 61]), rate_hz=15.0,
+              frames=None, max_gap_frames=3)
+    with pytest.raises(InputError, match=r"rec.txt:41: frame time 0.1 s is not after"):
+        finish(times_s=np.array([0.0, 0.1, 0.1, 0.2]), **kw)
+    assert finish(times_s=np.array([0.0, 0.1, 0.2, 0.3]), **kw).n_frames == n

@@ -192,6 +192,7 @@ class LookaheadStream:
         self._n = 0
         self._st = np.zeros(1, dtype=np.int64)
         self._done = False
+        self._last_t = 0.0  # time of the last frame pushed (check_frame)
 
     def _alloc(self, cap: int) -> None:
         old = getattr(self, "_c", None)
@@ -212,7 +213,7 @@ class LookaheadStream:
         if self._done:
             raise RuntimeError("push() after finish(): start a new detector for a new action")
         b = self._n
-        t = check_frame(counts, t_s, b, float(self._t[b - 1]) if b else 0.0, self._m)
+        t = self._last_t = check_frame(counts, t_s, b, self._last_t, self._m)
         if b == self._c.shape[0]:
             self._alloc(2 * b)
         self._c[b] = counts

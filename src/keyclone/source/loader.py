@@ -232,6 +232,10 @@ def finish(
     lost = lost[a:b]
     _check_runs(lost, max_gap_frames, ln, path, "frames lost (all zeros)")
     dt = np.diff(t)
+    if dt.size and not np.all(dt > 0):  # (a Skeleton's times increase: say where, not a ValueError)
+        k = int(np.argmax(~(dt > 0)))
+        raise InputError(f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); "
+                         "times must increase", path=path, line=int(ln[k + 1]))
     if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
         k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
         raise InputError(
