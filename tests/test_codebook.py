@@ -95,11 +95,11 @@ def test_assign_many_is_assign_pose_by_pose(seed, n_initial, n_poses, tol_deg, s
     rng = np.random.default_rng(seed)
     base = np.array([2048, 2048, 2048, 2048, 2048, 2048], dtype=np.float64)
     init = base + rng.integers(-4, 5, (n_initial, 6)) * round(tol_deg / DEG_PER_COUNT / 2) if n_initial else None
-    # clustered poses (ties and near-ties at the tolerance), some beyond Table 6, a few NaN
+    # clustered poses (ties and near-ties at the tolerance), some beyond Table 6 (clamped)
     lattice = round(tol_deg / DEG_PER_COUNT / 2)  # poses on a lattice of half the tolerance: exact ties are common
     poses = base + rng.integers(-4, 5, (n_poses, 6)) * lattice + (rng.random((n_poses, 6)) < 0.1) * rng.normal(0, 40, (n_poses, 6))
     poses[rng.random(n_poses) < 0.3] = poses[0]
-    poses[rng.random(poses.shape) < 0.02] = np.nan
+    poses[rng.random(poses.shape) < 0.02] = -3000
     poses[rng.random(poses.shape) < 0.02] = 5000
     a = Codebook(None if init is None else init, tol_deg, step)
     b = a.copy()

@@ -174,14 +174,21 @@ def test_groups_exactly_at_the_tolerance_across_a_cell_boundary(kind):
                     assert len(cb) == 2
 
 
-def test_poses_outside_table6_and_nan_are_clamped_first():
+def test_poses_outside_table6_are_clamped_first_and_non_counts_refused():
     cb = Codebook(None, 16.0)
     ref = Codebook(None, 16.0)
-    p = np.array([[99999, -5, 0, 4095, 0, 4095], [np.nan, 1e9, -1e9, np.inf, 2000.4, 2000.6],
+    p = np.array([[99999, -5, 0, 4095, 0, 4095], [3.5e5, 1e6, -1e6, 7000, 2000.4, 2000.6],
                   [1840, 512, 2070, 1024, 1536, 0]], dtype=np.float64)
     assert np.array_equal(cb.assign_many(p), ref.assign_many_reference(p))
     _same_codebook(cb, ref)
     assert np.all(cb.centroids >= MIN_COUNTS) and np.all(cb.centroids <= MAX_COUNTS)
+    for bad in (np.nan, np.inf, -np.inf, 1e9):
+        q = p.copy()
+        q[1, 2] = bad
+        for f in (cb.assign_many, ref.assign_many_reference):
+            with pytest.raises(ValueError, match="expected finite motor counts"):
+                f(q)
+    _same_codebook(cb, ref)  # a refused batch opened nothing
 
 
 @pytest.mark.parametrize("dtype", [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,

@@ -35,8 +35,8 @@ MAX_ABS_COUNT = 1e6  # |value| beyond this is not a motor count (Table 6 spans 0
 
 def _pose_array(x, what: str, *, single: bool, finite: bool) -> np.ndarray:
     """``x`` as a (6,) (``single``) or (k, 6) array of numbers; anything else is a ValueError saying what was
-    expected. ``finite``: NaN, inf and values beyond +-``MAX_ABS_COUNT`` are refused too (the single-pose API);
-    the batch paths clamp those like ``clamp_counts`` (their documented, tested behaviour)."""
+    expected. ``finite``: NaN, inf and values beyond +-``MAX_ABS_COUNT`` are refused too (every assignment
+    and search path; finite values past Table 6 are still clamped like ``clamp_counts``)."""
     a = np.asarray(x)
     if a.dtype.kind not in "biuf":
         raise ValueError(f"{what}: expected motor counts (numbers), got an array of dtype {a.dtype}")
@@ -199,7 +199,7 @@ class Codebook:
         groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) numbers
         (else ValueError); NaN, inf and values past Table 6 are clamped as :func:`clamp_counts` does.
         """
-        poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=False)
+        poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=True)
         if self.search != "index":
             if self.search not in SEARCHES:
                 raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
@@ -242,7 +242,7 @@ class Codebook:
     def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
         """The plain definition of :meth:`assign_many`, pose by pose: the nearest group over all
         (:meth:`nearest`, ties to the lowest ID) when within the tolerance, else a new group."""
-        p = _pose_array(poses_counts, "Codebook.assign_many_reference", single=False, finite=False)
+        p = _pose_array(poses_counts, "Codebook.assign_many_reference", single=False, finite=True)
         out = np.empty(len(p), dtype=np.int64)
         for k, x in enumerate(p):
             pose = clamp_counts(np.asarray(x, dtype=np.float64))[0]
