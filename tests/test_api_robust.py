@@ -336,3 +336,15 @@ def test_a_reader_giving_times_that_do_not_increase_is_an_input_error_naming_the
     with pytest.raises(InputError, match=r"rec.txt:41: frame time 0.1 s is not after"):
         finish(times_s=np.array([0.0, 0.1, 0.1, 0.2]), **kw)
     assert finish(times_s=np.array([0.0, 0.1, 0.2, 0.3]), **kw).n_frames == n
+
+
+def test_memorize_refuses_a_short_30hz_recording_given_in_milliseconds(lib):
+    """2 s at 30 Hz in ms lasts 2,000 "s" with 33 "s" steps: under both import limits (3,600 s, 60 s), caught by
+    the frame rate (median step over 1 s); the same recording in seconds is stored, and so is a slow 2 Hz one."""
+    c, _ = motion(60)
+    t = np.arange(60) / 30.0
+    res = lib.memorize(c, t * 1000.0)
+    assert res.decision == "rejected" and "frames come 33.3333 s apart (median)" in res.reason
+    assert "divide them by 1000" in res.reason
+    assert lib.memorize(c, t).decision == "stored"
+    assert lib.memorize(c + 300, np.arange(60) / 2.0, force=True).decision == "stored"

@@ -140,6 +140,14 @@ def _check_seconds(t: np.ndarray, where: str) -> None:
                          f"{float(step[k - 1]):.6g} s after frame {k - 1} (limits {exchange.MAX_DURATION_S:g} s and "
                          f"{exchange.MAX_INTERVAL_S:g} s): times are seconds -- if these are milliseconds, divide "
                          "them by 1000", path=where)
+    med = float(np.median(step))
+    if med > MAX_MEDIAN_FRAME_S:  # a skeleton stream runs at 5-60 Hz; 33 "s" a frame is 30 Hz in milliseconds
+        raise InputError(f"implausible times: frames come {med:.6g} s apart (median), slower than one frame every "
+                         f"{MAX_MEDIAN_FRAME_S:g} s: times are seconds -- if these are milliseconds, divide them "
+                         "by 1000", path=where)
+
+
+MAX_MEDIAN_FRAME_S = 1.0  # slowest plausible frame rate a demonstration is memorized at (1 Hz; sensors give 5-60)
 
 
 def _action_id(action_id) -> int:
