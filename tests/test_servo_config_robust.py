@@ -300,3 +300,10 @@ def test_robot_with_config_drives_the_fake_bus_as_the_readme_says(tmp_path, caps
         assert rc == 0, err
         assert all(any(a == 24 and b[:1] == b"\x01" for a, b in s.writes) for s in servos)  # torque went on
         assert all(s.torque(1) == 0 for s in servos)  # and off at the end (--on-stop torque-off)
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "101"])
+def test_servos_read_checks_latency_as_the_option_before_the_port_opens(tmp_path, capsys, value):
+    assert main(["servos", "read", "--port", str(tmp_path / "ttyNOPE"), "--latency-ms", value]) == 2
+    err = capsys.readouterr().err
+    assert f"--latency-ms must be > 0 and <= 100 ms, got {value}" in err and "latency_timer_ms" not in err

@@ -145,7 +145,8 @@ def register(sub, bench_sub) -> None:
     r.add_argument("--port", help="serial port (overrides the config)")
     r.add_argument("--baud", type=int)
     r.add_argument("--protocol", type=int, choices=(1, 2))
-    r.add_argument("--latency-ms", type=float, help="USB latency timer used for timeouts (overrides the config)")
+    r.add_argument("--latency-ms", type=float,
+                   help="USB latency timer used for timeouts, > 0 and <= 100 ms (overrides the config)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_servos_read)
 
@@ -524,9 +525,12 @@ def cmd_servos_scan(args) -> int:
 def cmd_servos_read(args) -> int:
     import dataclasses
 
+    from .common import check_option
     from ..robot.dynamixel import DynamixelConfig, load_config
     from ..robot.dynamixel.backend import read_present
 
+    check_option(args.latency_ms, "--latency-ms", lo=SCAN_LATENCY_MS[0], hi=SCAN_LATENCY_MS[1], lo_open=True,
+                 unit="ms")
     cfg = load_config(args.config) if args.config else DynamixelConfig()
     over = {k: getattr(args, k) for k in ("port", "baud", "protocol") if getattr(args, k) is not None}
     if args.latency_ms is not None:
