@@ -140,8 +140,12 @@ def test_robot_warns_when_its_backend_clipped(tmp_path, capsys, monkeypatch):
     assert main(["keygen", str(key)]) == 0
     monkeypatch.setattr(MockBackend, "raw_clipped_values", 7, raising=False)
     capsys.readouterr()
-    assert main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--exit-after-idle", "0.2"]) == 0
+    events = tmp_path / "events.jsonl"
+    assert main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--exit-after-idle", "0.2",
+                 "--events", str(events)]) == 0
     assert "7 goal value(s) fell outside the servo's 0..4095" in capsys.readouterr().err
+    stats = [json.loads(x) for x in events.read_text().splitlines() if '"stats"' in x][-1]
+    assert stats["backend"] == {"raw_clipped_values": 7}  # and in the final stats event
 
 
 def test_no_clip_no_warning_and_no_field(tmp_path, capsys):
