@@ -315,8 +315,10 @@ def test_nearest_keeps_its_unbounded_meaning():
 def test_bench_codebook_cli_reports_zero_mismatches(capsys):
     rc = main(["bench", "codebook", "--groups", "300", "--poses", "400", "--runs", "2", "--batch", "37",
                "--tolerance-deg", "9.5", "--json"])
-    out = json.loads(capsys.readouterr().out)
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)  # stdout is exactly the JSON; the runs are reported on stderr
     assert rc == 0
+    assert "bench codebook: run 2 of 2: 400 poses through the linear search" in cap.err
     assert out["mismatches"] == 0 and out["reference_mismatches"] == 0 and out["reference_checked"] == 400
     assert out["groups"] == 300 and out["groups_opened"] > 0
     assert out["index_ms_per_1000_poses"] > 0 and out["linear_ms_per_1000_poses"] > 0

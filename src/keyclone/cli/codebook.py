@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def _int_in(low: int, high: int | None = None):
@@ -86,7 +87,7 @@ def cmd_bench_codebook(args) -> int:
 
     cfg = CodebookBenchConfig(groups=args.groups, poses=args.poses, tolerance_deg=args.tolerance_deg, runs=args.runs,
                               batch=args.batch, check=args.check, centroid_step=args.centroid_step, seed=args.seed)
-    res = bench_codebook(cfg)
+    res = bench_codebook(cfg, progress=lambda text: print(f"bench codebook: {text}", file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps(res))
     else:

@@ -80,8 +80,10 @@ def _run(cb: Codebook, poses: np.ndarray, batch: int) -> tuple[float, np.ndarray
     return time.perf_counter() - t0, out
 
 
-def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
-    """Time and check the two searches; see the module docstring for the fields."""
+def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig(), progress=None) -> dict:
+    """Time and check the two searches; see the module docstring for the fields. ``progress(text)``
+    (optional) hears each run as it starts."""
+    say = progress or (lambda text: None)
     rng = np.random.default_rng(config.seed)
     base = Codebook(synthetic_centroids(rng, config.groups), config.tolerance_deg, config.centroid_step)
     poses = synthetic_poses(rng, base.centroids, config.poses, config.tolerance_deg)
@@ -104,8 +106,9 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
     times = {"index": [], "linear": []}
     ids = {}
     groups_after = {}
-    for _ in range(config.runs):
+    for r in range(config.runs):
         for search in ("index", "linear"):
+            say(f"run {r + 1} of {config.runs}: {config.poses:,} poses through the {search} search")
             t0 = time.perf_counter()
             cb = fresh(search)
             if search == "index":
@@ -117,6 +120,7 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig()) -> dict:
             ids[search], groups_after[search] = out, len(cb)
     ref_mismatches = 0
     if config.check:
+        say(f"checking {min(config.check, len(poses))} poses against the plain rule")
         ref = base.copy()
         m = min(config.check, len(poses))
         ref_mismatches = int(np.count_nonzero(ref.assign_many_reference(poses[:m]) != ids["index"][:m]))
