@@ -348,3 +348,12 @@ def test_memorize_refuses_a_short_30hz_recording_given_in_milliseconds(lib):
     assert "divide them by 1000" in res.reason
     assert lib.memorize(c, t).decision == "stored"
     assert lib.memorize(c + 300, np.arange(60) / 2.0, force=True).decision == "stored"
+
+
+@pytest.mark.parametrize("blank", [None, "", "   ", "\t"])
+def test_memorize_gives_a_blank_name_the_default(lib, blank):
+    c, t = motion()
+    res = lib.memorize(c, t, name=blank)
+    assert res.decision == "stored" and lib.get(res.action_id).name == f"action-{res.action_id}"
+    assert lib.memorize(c + 200, t, name="  wave ", force=True).decision == "stored"
+    assert lib.list()[-1]["name"] == "  wave "  # a real name is kept as given

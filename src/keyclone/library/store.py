@@ -495,10 +495,10 @@ class Library:
             cur = conn.execute(
                 "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
                 "VALUES (?,?,?,?,?,?,?,?,?,?)",
-                (name or "", tags_json, time.time(), source, frames, data, gblob, mblob,
+                (name if name and name.strip() else "", tags_json, time.time(), source, frames, data, gblob, mblob,
                  _crc(data, gblob, mblob, oblob), oblob))
             aid = int(cur.lastrowid)
-            if not name:
+            if not (name and name.strip()):  # no name, or a blank one: the default "action-ID"
                 conn.execute("UPDATE actions SET name=? WHERE id=?", (f"action-{aid}", aid))
             conn.execute("COMMIT")
             self._index_crc = index_crc
