@@ -404,7 +404,8 @@ def _help(args, capsys) -> str:
 
 
 def test_help_says_what_each_command_takes_and_gives(capsys):
-    from keyclone.cli.library import DEFAULT_MSR_DATA, SOURCE_FORMATS
+    from keyclone.cli.common import DEFAULT_MSR_DATA
+    from keyclone.cli.library import SOURCE_FORMATS
     from keyclone.library.evaluate import DEFAULT_DATA
     from keyclone.source import FORMATS
 

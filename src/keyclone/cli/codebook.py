@@ -9,19 +9,7 @@ import argparse
 import json
 import sys
 
-
-def _int_in(low: int, high: int | None = None):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < low or (high is not None and v > high):
-            rng = f"at least {low}" if high is None else f"{low}..{high}"
-            raise argparse.ArgumentTypeError(f"must be {rng}, got {v}")
-        return v
-
-    return parse
+from .common import int_in
 
 
 def _positive_float(text: str) -> float:
@@ -66,14 +54,14 @@ examples:
 
 The poses of a run may open groups; groups plus those opened must stay within the
 codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""")
-    b.add_argument("--groups", type=_int_in(1, 65535), default=10_000,
+    b.add_argument("--groups", type=int_in(1, 65535), default=10_000,
                    help="groups in the synthetic codebook (default 10000, at most 65535)")
-    b.add_argument("--poses", type=_int_in(1), default=20_000, help="poses assigned in each timed run (default 20000)")
+    b.add_argument("--poses", type=int_in(1), default=20_000, help="poses assigned in each timed run (default 20000)")
     b.add_argument("--tolerance-deg", type=_positive_float, default=16.0,
                    help="the codebook's tolerance in degrees (default 16, the library's)")
-    b.add_argument("--runs", type=_int_in(1), default=5, help="timed runs of each search (default 5)")
-    b.add_argument("--batch", type=_int_in(1), default=50, help="poses per assign_many call (default 50)")
-    b.add_argument("--check", type=_int_in(0), default=500,
+    b.add_argument("--runs", type=int_in(1), default=5, help="timed runs of each search (default 5)")
+    b.add_argument("--batch", type=int_in(1), default=50, help="poses per assign_many call (default 50)")
+    b.add_argument("--check", type=int_in(0), default=500,
                    help="poses also assigned by the plain rule to check exactness (default 500; 0 = none)")
     b.add_argument("--centroid-step", type=int, choices=(1, 16), default=1,
                    help="centroid grid in counts (default 1; 16 = one byte a joint)")

@@ -11,6 +11,26 @@ from ..errors import InputError
 
 # What a directory given as INPUT expands to.
 RECORDING_PATTERNS = ("*_skeleton3D.txt", "joints_*.txt", "*.csv")
+# keyclone.library.evaluate.DEFAULT_DATA: the MSR folder beside the checkout (not imported here: the CLI imports
+# numpy only in handlers; a test keeps them equal)
+DEFAULT_MSR_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
+
+
+def int_in(low: int, high: int | None = None):
+    """An argparse ``type``: an integer of at least ``low`` (and at most ``high``), else a usage error."""
+    import argparse
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < low or (high is not None and v > high):
+            rng = f"at least {low}" if high is None else f"{low}..{high}"
+            raise argparse.ArgumentTypeError(f"must be {rng}, got {v}")
+        return v
+
+    return parse
 
 
 def expand_inputs(inputs: list[str]) -> list[str]:

@@ -9,12 +9,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
+
+from .common import DEFAULT_MSR_DATA, int_in
 
 # keyclone.source.FORMATS (not imported here: the CLI imports numpy only in handlers; a test keeps them equal)
 SOURCE_FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
-# keyclone.library.evaluate.DEFAULT_DATA: the MSR folder beside the checkout (a test keeps them equal)
-DEFAULT_MSR_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
 
 
 def _parse_subjects(text: str) -> tuple[int, ...]:
@@ -102,7 +101,7 @@ def register(subparsers, bench_subparsers) -> None:
                                     "check. A file's record is stored as it is when it gives exactly its key poses "
                                     "(the same bytes); else the key poses are stored exactly. Refused, naming the file "
                                     "and the key pose: no key poses, counts outside Table 6 or not integers (nothing "
-                                    "is clamped), NaN times, times that do not increase, an action longer than 600 s "
+                                    "is clamped), NaN times, times that do not increase, an action longer than 3,600 s "
                                     "or key poses more than 60 s apart (t_s is in seconds), CSV exports.")
     im.add_argument("inputs", nargs="+", metavar="FILE", help="JSON files from `export --json` (one action each)")
     im.add_argument("--force", action="store_true", help="store even when the library already knows the action")
@@ -152,11 +151,11 @@ record_decode_mismatches must be 0).""",
 examples:
   keyclone bench library --actions 450000 --json     # the issue's figure: about 25 s, 2 cores
   keyclone bench library --actions 3000 --queries 20  # a quick look""")
-    b.add_argument("--actions", type=_at_least(1), default=450_000, help="actions in the synthetic library (default 450000)")
-    b.add_argument("--queries", type=_at_least(1), default=200, help="timed queries (default 200)")
+    b.add_argument("--actions", type=int_in(1), default=450_000, help="actions in the synthetic library (default 450000)")
+    b.add_argument("--queries", type=int_in(1), default=200, help="timed queries (default 200)")
     b.add_argument("--db", default=None, help="keep the synthetic library here (default: a temporary file)")
     b.add_argument("--seed", type=int, default=0, help="seed of the synthetic library and queries (default 0)")
-    b.add_argument("--check", type=_at_least(0), default=20,
+    b.add_argument("--check", type=int_in(0), default=20,
                    help="queries also run through the reference search to check exactness (default 20; 0 = none)")
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(func=cmd_bench_library)
@@ -451,19 +450,6 @@ def cmd_reindex(args) -> int:
         print(f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} given back by records, "
               f"{rep['literal']} literal; codebook {how}): every record and series checks out; the centroid index {state}")
     return 0 if rep["index_was_valid"] or rep["written"] else 1
-
-
-def _at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < low:
-            raise argparse.ArgumentTypeError(f"must be at least {low}, got {v}")
-        return v
-
-    return parse
 
 
 def cmd_bench_library(args) -> int:

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .common import check_options
+from .common import DEFAULT_MSR_DATA, check_options
 from .replay import REPLAY_CHECKS, _config_extra, choose_keyposes, load_recording, stream_counts
 
 
@@ -21,8 +21,7 @@ def _bench_files(args) -> list[Path]:
         return [Path(p) for p in args.inputs]
     import os
 
-    default = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
-    d = Path(args.msr_dir or os.environ.get("KEYCLONE_MSR_DIR") or default)
+    d = Path(args.msr_dir or os.environ.get("KEYCLONE_MSR_DIR") or DEFAULT_MSR_DATA)
     if not d.is_dir():
         raise InputError("MSR Action3D folder not found; pass --msr-dir DIR or recordings", path=str(d))
     acts = set(args.actions.split(","))
