@@ -307,3 +307,6 @@ def test_a_live_source_whose_clock_repeats_or_steps_back_drops_those_frames(monk
     assert all(c.shape == (6,) for c, _ in out)
     err = capsys.readouterr().err
     assert err.count("such frames are dropped") == 1
+    times[:] = [float("nan"), 0.1, 0.2]  # the very first frame without a time: nothing before it to name
+    assert [t for _, t in L._live_action("camera:0", threading.Event())] == [0.1, 0.2]
+    assert "nan s is not a finite time; such frames are dropped" in capsys.readouterr().err

@@ -218,8 +218,9 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
             if not math.isfinite(t) or (last_t is not None and not t > last_t):  # a clock that repeats, steps back
                 dropped += 1
                 if dropped == 1:
-                    print(f"{spec}: warning: a frame's time {t:g} s is not after the previous one ({last_t:g} s); "
-                          "such frames are dropped", file=sys.stderr, flush=True)
+                    why = "not a finite time" if not math.isfinite(t) else f"not after the previous one ({last_t:g} s)"
+                    print(f"{spec}: warning: a frame's time {t:g} s is {why}; such frames are dropped",
+                          file=sys.stderr, flush=True)
                 continue
             last_t = t
             if (msg := monitor.update(fr.t_s, fr.confidence)) is not None:
