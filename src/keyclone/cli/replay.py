@@ -44,6 +44,7 @@ KEYPOSE_WARN_DEG = 12.0
 # servos scan: the rates robot.dynamixel accepts (a copy, so --help needs no SDK import; a test keeps them equal)
 SCAN_BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
 SCAN_LATENCY_MS = (0.0, 100.0)  # --latency-ms: > 0 and <= 100, as the servo config's latency_timer_ms
+SERVO_CHECKS = (("latency_ms", "--latency-ms", *SCAN_LATENCY_MS, True, "ms"),)  # servos scan and servos read
 SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --latency-ms 16)
 
 
@@ -499,13 +500,10 @@ def _scan_progress(port: str):
 
 
 def cmd_servos_scan(args) -> int:
-    from .common import check_option
-
     if args.baud not in SCAN_BAUD_RATES:
         raise InputError(f"--baud {args.baud} is not a rate the MX-28 runs at; use one of "
                          f"{', '.join(map(str, SCAN_BAUD_RATES))}")
-    check_option(args.latency_ms, "--latency-ms", lo=SCAN_LATENCY_MS[0], hi=SCAN_LATENCY_MS[1], lo_open=True,
-                 unit="ms")
+    check_options(args, SERVO_CHECKS)
     ids = _parse_ids(args.ids)
     from ..robot.dynamixel import scan
 
@@ -525,12 +523,10 @@ def cmd_servos_scan(args) -> int:
 def cmd_servos_read(args) -> int:
     import dataclasses
 
-    from .common import check_option
     from ..robot.dynamixel import DynamixelConfig, load_config
     from ..robot.dynamixel.backend import read_present
 
-    check_option(args.latency_ms, "--latency-ms", lo=SCAN_LATENCY_MS[0], hi=SCAN_LATENCY_MS[1], lo_open=True,
-                 unit="ms")
+    check_options(args, SERVO_CHECKS)
     cfg = load_config(args.config) if args.config else DynamixelConfig()
     over = {k: getattr(args, k) for k in ("port", "baud", "protocol") if getattr(args, k) is not None}
     if args.latency_ms is not None:
