@@ -144,11 +144,9 @@ def create_tables(conn: sqlite3.Connection, path: str, meta: list[tuple[str, str
 
     Race-safe: under the write lock (BEGIN IMMEDIATE) the tables are looked at again, and when
     another process created the library meanwhile nothing is written (returns False)."""
-    try:
-        conn.execute("BEGIN IMMEDIATE")
+    with write_tx(conn, path, "create the library"):
         have = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "meta" in have:  # another process created it between our first look and the lock: use theirs
-            conn.execute("COMMIT")
             return False
         if have:
             raise InputError("an SQLite file but not a keyclone library (no meta table)", path=path)
@@ -158,14 +156,7 @@ def create_tables(conn: sqlite3.Connection, path: str, meta: list[tuple[str, str
         conn.executemany("INSERT INTO meta VALUES (?, ?)", meta)
         conn.executemany("INSERT INTO groups VALUES (?, ?)", groups)
         conn.executemany("INSERT INTO literal_groups VALUES (?, ?)", groups)  # no record gives them back
-        conn.execute("COMMIT")
-        return True
-    except BaseException as e:
-        if conn.in_transaction:
-            conn.execute("ROLLBACK")
-        if isinstance(e, sqlite3.Error):
-            raise db_error(e, path, "create the library") from e
-        raise
+    return True
 
 
 @contextlib.contextmanager

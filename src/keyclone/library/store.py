@@ -214,18 +214,9 @@ class Library:
         ``derived.rebuild``'s report (groups, referenced, literal, index_was_valid, ...).
         """
         conn, cfg = cls._connect(path, None, False, None)
-        try:
-            try:
-                conn.execute("BEGIN IMMEDIATE")
-                rep = derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
-                conn.execute("COMMIT")
-            except BaseException as e:
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")  # nothing of a failed rebuild is kept
-                if isinstance(e, sqlite3.Error):
-                    raise db_error(e, str(path), "rebuild the index" if write else "check the index") from e
-                raise
-            return rep
+        try:  # one transaction: nothing of a failed rebuild is kept
+            with dbfile.write_tx(conn, str(path), "rebuild the index" if write else "check the index"):
+                return derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
         finally:
             conn.close()
 
@@ -248,21 +239,13 @@ class Library:
                 if read_only:
                     raise LibraryAccessError(f"library schema {ver} needs an upgrade to {SCHEMA_VERSION}; open it "
                                              "once writable (without read_only) to upgrade it", path=path)
-                try:
-                    conn.execute("BEGIN IMMEDIATE")
+                with dbfile.write_tx(conn, path, f"upgrade the library from schema {ver}"):
                     ver = int(conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0])
                     for v in range(ver, SCHEMA_VERSION):  # (another process may have upgraded meanwhile)
                         if v not in MIGRATIONS:
                             raise InputError(f"no migration from schema {v}; the library is corrupt", path=path)
                         MIGRATIONS[v](conn, cfg, path, _snapper(cfg))
                     conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
-                    conn.execute("COMMIT")
-                except BaseException as e:
-                    if conn.in_transaction:
-                        conn.execute("ROLLBACK")
-                    if isinstance(e, sqlite3.Error):
-                        raise db_error(e, path, f"upgrade the library from schema {ver}") from e
-                    raise
         except InputError:
             conn.close()
             raise
