@@ -54,6 +54,20 @@ class ParsedExport:
         return self.t_us * 1e-6
 
 
+def check_plausible_seconds(t_s: np.ndarray, *, action: str, item: str, unit_hint: str, where: str) -> None:
+    """InputError unless increasing times ``t_s`` look like seconds: at most ``MAX_DURATION_S`` in all and
+    ``MAX_INTERVAL_S`` between two ``item``s (milliseconds taken for seconds give hours). The one rule for
+    imports (``item`` "key pose") and ``Library.memorize`` ("frame"); the message names the largest step."""
+    steps = np.diff(t_s)
+    dur = float(t_s[-1] - t_s[0])
+    if dur > MAX_DURATION_S or (len(steps) and steps.max() > MAX_INTERVAL_S):
+        k = int(np.argmax(steps)) + 1 if len(steps) else 0
+        raise InputError(f"implausible times: the {action} would last {dur:.6g} s and {item} {k} comes "
+                         f"{float(steps[k - 1]):.6g} s after {item} {k - 1} (limits {MAX_DURATION_S:g} s and "
+                         f"{MAX_INTERVAL_S:g} s): {unit_hint} -- if these are milliseconds, divide them by 1000",
+                         path=where)
+
+
 def looks_like_csv_export(text: str) -> bool:
     """True when ``text`` starts like an ``export --csv`` file."""
     return text.lstrip("\ufeff \t\r\n").startswith(CSV_HEADER)
@@ -106,13 +120,7 @@ def parse_export(doc, where: str) -> ParsedExport:
         k = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise InputError(f"key pose {k}: t_s {float(t_s[k])!r} is not after key pose {k - 1}'s ({float(t_s[k - 1])!r}); "
                          "times must increase (by at least 1 us)", path=where)
-    dur = t_us[-1] * 1e-6
-    if dur > MAX_DURATION_S or (len(steps) and steps.max() * 1e-6 > MAX_INTERVAL_S):
-        k = int(np.argmax(steps)) + 1 if len(steps) else 0
-        raise InputError(f"implausible times: the action would last {dur:.6g} s and key pose {k} comes "
-                         f"{steps[k - 1] * 1e-6:.6g} s after key pose {k - 1} (limits {MAX_DURATION_S:g} s and "
-                         f"{MAX_INTERVAL_S:g} s): t_s is in seconds -- if these are milliseconds, divide them by 1000",
-                         path=where)
+    check_plausible_seconds(t_us * 1e-6, action="action", item="key pose", unit_hint="t_s is in seconds", where=where)
     record = None
     if doc.get("record") is not None:
         r = doc["record"]

@@ -124,6 +124,8 @@ _centroid_from_blob = derived.centroid_from_blob
 _crc = derived.row_crc  # (data, groups, match, opened=b"")
 _ROW = "id, name, tags, created, source, frames, data, groups, match, crc, opened"
 
+MAX_MEDIAN_FRAME_S = 1.0  # slowest plausible frame rate a demonstration is memorized at (1 Hz; sensors give 5-60)
+
 
 def _check_seconds(t: np.ndarray, where: str) -> None:
     """Frame times (finite, >= 2) must increase and be plausible seconds: the limits of an import
@@ -133,21 +135,13 @@ def _check_seconds(t: np.ndarray, where: str) -> None:
         k = int(np.flatnonzero(~(step > 0))[0]) + 1
         raise InputError(f"frame {k} at t={float(t[k])!r} s is not after frame {k - 1} at t={float(t[k - 1])!r} s: "
                          "frame times must increase strictly", path=where)
-    dur = float(t[-1] - t[0])
-    k = int(np.argmax(step)) + 1
-    if dur > exchange.MAX_DURATION_S or step[k - 1] > exchange.MAX_INTERVAL_S:
-        raise InputError(f"implausible times: the demonstration would last {dur:.6g} s and frame {k} comes "
-                         f"{float(step[k - 1]):.6g} s after frame {k - 1} (limits {exchange.MAX_DURATION_S:g} s and "
-                         f"{exchange.MAX_INTERVAL_S:g} s): times are seconds -- if these are milliseconds, divide "
-                         "them by 1000", path=where)
+    exchange.check_plausible_seconds(t, action="demonstration", item="frame", unit_hint="times are seconds",
+                                     where=where)
     med = float(np.median(step))
     if med > MAX_MEDIAN_FRAME_S:  # a skeleton stream runs at 5-60 Hz; 33 "s" a frame is 30 Hz in milliseconds
         raise InputError(f"implausible times: frames come {med:.6g} s apart (median), slower than one frame every "
                          f"{MAX_MEDIAN_FRAME_S:g} s: times are seconds -- if these are milliseconds, divide them "
                          "by 1000", path=where)
-
-
-MAX_MEDIAN_FRAME_S = 1.0  # slowest plausible frame rate a demonstration is memorized at (1 Hz; sensors give 5-60)
 
 
 def _action_id(action_id) -> int:
