@@ -196,8 +196,9 @@ class Codebook:
 
         Exactly :meth:`assign_many_reference`, faster: each pose is compared only with the
         groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
-        groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) numbers
-        (else ValueError); NaN, inf and values past Table 6 are clamped as :func:`clamp_counts` does.
+        groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) finite numbers
+        within +-``MAX_ABS_COUNT`` (else ValueError, before any group opens); values past Table 6 are
+        clamped as :func:`clamp_counts` does.
         """
         poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=True)
         if self.search != "index":

@@ -203,10 +203,7 @@ def _assign_kernel(c, n, p, snapped, T, head, nxt, cell_of, lo, w, ncell, stride
             return out, n, k
         for j in range(nj):
             c[n, j] = snapped[k, j]
-        key = _cell_key(c[n], lo, w, ncell, strides)
-        nxt[n] = head[key]
-        head[key] = n
-        cell_of[n] = key
+        _insert_range(c, n, n + 1, head, nxt, cell_of, lo, w, ncell, strides)  # list it: later poses see it
         out[k] = n
         n += 1
     return out, n, p.shape[0]
