@@ -469,13 +469,14 @@ class Library:
             gblob = enc.pack_series(group_ids)
             mblob = enc.pack_series(series)
             tags_json = json.dumps([str(x) for x in tags])
+            named = bool(name and name.strip())  # no name, or a blank one: the default "action-ID" below
             cur = conn.execute(
                 "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
                 "VALUES (?,?,?,?,?,?,?,?,?,?)",
-                (name if name and name.strip() else "", tags_json, time.time(), source, frames, data, gblob, mblob,
+                (name if named else "", tags_json, time.time(), source, frames, data, gblob, mblob,
                  _crc(data, gblob, mblob, oblob), oblob))
             aid = int(cur.lastrowid)
-            if not (name and name.strip()):  # no name, or a blank one: the default "action-ID"
+            if not named:
                 conn.execute("UPDATE actions SET name=? WHERE id=?", (f"action-{aid}", aid))
             conn.execute("COMMIT")
             self._index_crc = index_crc
