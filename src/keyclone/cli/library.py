@@ -172,7 +172,9 @@ Figures of the action library on real people (issue #3; docs/benchmarks/library.
             keyclone's decision, two variants and the paper's LCS: at the threshold tuned
             on the training subjects (best F1 at precision >= 0.90), at the threshold each
             method ships with (at_shipped_threshold: what a user gets, untuned), and
-            leave-one-subject-out.
+            leave-one-subject-out. Last, a reference the library cannot use: the
+            person's 3D elbows and wrists (which the robot's six joints do not hold),
+            with stored_bytes_per_frame, what keeping them would cost.
   storage   every action stored (forced); bytes per demonstration frame and the eq.-4
             error of the decoded replay against the raw IK, for the storage options
             (the default: count chooser, 1.97 deg); split training / held out; and

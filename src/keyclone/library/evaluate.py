@@ -28,13 +28,14 @@ from __future__ import annotations
 import os
 import re
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
+from . import arm_positions
 from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
@@ -51,6 +52,7 @@ class Item:
     path: str
     counts: np.ndarray  # (frames, 6) int64
     times_s: np.ndarray  # (frames,) from 0
+    skeleton: object = field(default=None, repr=False, compare=False)  # the source's Skeleton (arm-position reference)
 
 
 def load_msr(data_dir=None, log=print) -> list[Item]:
@@ -66,11 +68,12 @@ def load_msr(data_dir=None, log=print) -> list[Item]:
     for p in files:
         m = re.search(r"a(\d+)_s(\d+)_e(\d+)", p.name)
         try:
-            tr = solve(load(p))
+            skel = load(p)
+            tr = solve(skel)
         except InputError as e:
             log(f"  skipped {p.name}: {e.message[:90]}")
             continue
-        items.append(Item(int(m[1]), int(m[2]), int(m[3]), str(p), tr.counts, tr.times_s - tr.times_s[0]))
+        items.append(Item(int(m[1]), int(m[2]), int(m[3]), str(p), tr.counts, tr.times_s - tr.times_s[0], skel))
     return items
 
 
@@ -142,12 +145,13 @@ def load_manifest(manifest, log=print) -> list[Item]:
         if not src.startswith("demo:") and not Path(src).is_absolute():
             src = str(mp.parent / src)
         try:
-            tr = solve(load(src, fmt=f.get("format") or "auto", frames=frames))
+            skel = load(src, fmt=f.get("format") or "auto", frames=frames)
+            tr = solve(skel)
         except InputError as e:
             log(f"  skipped line {lineno} ({Path(src).name}): {e.message[:90]}")
             continue
         items.append(Item(action, subject, execution, f"{src}#{f.get('frames') or ''}", tr.counts,
-                          tr.times_s - tr.times_s[0]))
+                          tr.times_s - tr.times_s[0], skel))
     if not items:
         raise InputError("no recording of the manifest could be read", path=str(mp))
     return items
@@ -155,6 +159,8 @@ def load_manifest(manifest, log=print) -> list[Item]:
 
 def shipped_threshold(method: "Method") -> float:
     """The decision threshold the method ships with (stage 2's when it verifies)."""
+    if method.positions is not None:
+        return float(method.positions.threshold)
     m = method.match
     return float(m.verify_threshold if m.verifies else m.threshold)
 
@@ -175,6 +181,7 @@ class Method:
     codebook_tolerance_deg: float = 16.0  # tolerance of new groups (the library default)
     initial_codebook: str = "empty"  # "empty" or "train": built by agglomerative clustering on s01-s03
     centroid_step: int = 1  # centroid grid in counts, as the library stores it (16 = one byte a joint)
+    positions: arm_positions.PositionMatch | None = None  # set: the arm-position reference decides instead
 
 
 KEYCLONE = Method("keyclone, default (two stages: fuzzy LCS prefilter, LCSS on the decoded motion per arm: "
@@ -185,6 +192,9 @@ PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scr
 PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH,
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
                centroid_step=1)
+ARM_POSITIONS = Method("reference: the person's 3D arm positions, which the robot's joints do not hold (elbows "
+                       "and wrists, LCSS per arm against every stored action; not stored by the library)",
+                       MatchConfig(), positions=arm_positions.PositionMatch())
 
 
 def storage_keyposes(item: Item, method: Method, cache: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -211,8 +221,46 @@ def train_codebook(items: list[Item], method: Method, cache: dict, train=TRAIN) 
                                                 centroid_step=method.centroid_step))
 
 
+def item_arm_points(item: Item, config: arm_positions.PositionMatch, cache: dict) -> np.ndarray:
+    """The item's quantised arm points (``arm_positions.arm_points`` of its skeleton), cached."""
+    key = ("arm", item.path, config.quantum_torso, config.sample_s)
+    if key not in cache:
+        sk = item.skeleton
+        if sk is None:
+            from ..errors import InputError
+
+            raise InputError("no skeleton kept for this recording: the arm-position reference needs one", path=item.path)
+        cache[key] = arm_positions.arm_points(sk.positions_m, sk.joint_names, sk.times_s, config, item.path)
+    return cache[key]
+
+
+def simulate_positions(order: list[Item], config: arm_positions.PositionMatch, cache: dict):
+    """The arm-position reference: an action is a duplicate when its best similarity to a stored one reaches
+    ``config.threshold`` (compared with every stored action; ties to the earliest)."""
+    pts = [item_arm_points(it, config, cache) for it in order]
+    sim_cfg = replace(config, threshold=0.0)  # the similarity does not depend on the threshold: cache it once
+    stored: list[int] = []
+    out = []
+    for i, it in enumerate(order):
+        best, best_j = -1.0, None
+        for j in stored:
+            key = ("armsim", order[j].path, it.path, sim_cfg)
+            if key not in cache:
+                cache[key] = arm_positions.similarity(pts[i], pts[j], sim_cfg)
+            if cache[key] > best:
+                best, best_j = cache[key], j
+        if best_j is not None and best >= config.threshold - 1e-12:
+            out.append((it, True, order[best_j]))
+        else:
+            stored.append(i)
+            out.append((it, False, None))
+    return out
+
+
 def simulate(order: list[Item], method: Method, threshold: float, cache: dict, codebook0: Codebook | None = None):
     """Feed ``order`` into an empty library; returns [(item, skipped, matched item or None)]."""
+    if method.positions is not None:
+        return simulate_positions(order, replace(method.positions, threshold=threshold), cache)
     # the swept threshold is the decision's: stage 2's when the method verifies, else stage 1's
     if method.match.verifies:
         cfg = replace(method.match, verify_threshold=threshold)
@@ -294,6 +342,11 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
     shipped = shipped_threshold(method)
     res = dict(method=method.name, match=method.match.to_dict(), train_subjects=train_here,
                codebook_groups_initial=len(cb0) if cb0 is not None else 0)
+    if method.positions is not None:
+        res["positions"] = asdict(method.positions)
+        pts = [item_arm_points(it, method.positions, cache) for it in items]
+        frames = sum(len(it.counts) for it in items)
+        res["stored_bytes_per_frame"] = round(sum(arm_positions.stored_bytes(p) for p in pts) / frames, 3)
     res["at_shipped_threshold"] = dict(threshold=shipped, all=run(subjects, shipped),
                                        **({"held_out": run(held, shipped)} if held else {}),
                                        **{f"s{s:02d}": run([s], shipped) for s in subjects})
@@ -464,6 +517,8 @@ def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print
 
 def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN) -> dict:
     """Every figure of ``keyclone bench dedupe``: MSR from ``data_dir``, or the recordings a ``manifest`` names."""
+    from ..errors import InputError
+
     items = load_manifest(manifest, log=log) if manifest else load_msr(data_dir, log=log)
     train = tuple(train)
     subjects = sorted({it.subject for it in items})
@@ -473,6 +528,10 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
     if what in ("all", "dedupe"):
         log("duplicates:")
         out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER)]
+        try:
+            out["dedupe"].append(dedupe_figures(items, ARM_POSITIONS, cache, log, train))
+        except InputError as e:  # a dataset without elbows and wrists: the reference cannot run
+            log(f"  {ARM_POSITIONS.name}: not measured ({e.one_line()})")
     if what in ("all", "storage"):
         log("storage:")
         out["storage"] = storage_figures(items, log=log, train=train)

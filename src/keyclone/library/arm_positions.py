@@ -1,0 +1,207 @@
+"""The person's 3D arm positions as a duplicate reference: what the robot's six joints do not hold.
+
+keyclone stores an action as the robot's six joint angles (``keyclone.library`` records)
+and decides duplicates on them (``dedupe``). Measured on MSR Action3D, the six angles lose
+what tells one person's repetitions from their other actions: the upper-arm twist (the
+robot has none), the body's turn towards the camera and the Table 6 clamps. This module
+is the *reference* decision on what the sensor saw instead: each arm's elbow and wrist,
+relative to the shoulder centre, in torso lengths, sampled at a fixed rate, compared by
+LCSS per arm (the arm moving more held tight, the other loose). ``keyclone bench dedupe``
+reports it beside the library's decisions, with what storing it would cost
+(:func:`stored_bytes`); the library does not store it (the robot is sent joint counts
+only, Figure 2) -- docs/benchmarks/library.md section 3 has the figures.
+
+Pure: no I/O. A plain reference (:func:`similarity_reference`) sits beside the numba
+kernel (:func:`similarity`); tests hold them equal.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .similarity import in_band
+
+# per arm, the points compared (Kinect v1 names; a skeleton without them has no reference)
+ARM_POINTS = (("elbow_left", "wrist_left"), ("elbow_right", "wrist_right"))
+WRIST = 1  # index of the wrist within an arm's points: how much an arm moves is its wrist's path
+
+
+@dataclass(frozen=True)
+class PositionMatch:
+    tolerance_torso: float = 0.30  # the arm moving more: each point within this distance (torso lengths)
+    other_arm_torso: float = 1.20  # the other arm: each point within this distance (torso lengths)
+    window: float = 0.2  # matched samples at most this fraction of the duration apart in phase
+    quantum_torso: float = 0.05  # points are compared on this grid (what a stored copy would keep)
+    sample_s: float = 1 / 15  # the points are resampled at this period (MSR's frame period)
+    threshold: float = 0.56  # LCSS / longer length: a duplicate at or above it (best F1 at P >= 0.90 on s01-s03)
+
+    def __post_init__(self):
+        for name in ("tolerance_torso", "other_arm_torso", "quantum_torso", "sample_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        if not 0 <= self.window <= 1:
+            raise ValueError(f"window must be 0..1 (a fraction of the duration), got {self.window!r}")
+        if not 0 <= self.threshold <= 1:
+            raise ValueError(f"threshold must be 0..1, got {self.threshold!r}")
+
+
+def _origin_and_pelvis(names: tuple[str, ...], p: np.ndarray, where: str):
+    def mean_of(*js):
+        return np.mean([p[:, names.index(j)] for j in js], axis=0)
+
+    if "shoulder_center" in names:
+        origin = mean_of("shoulder_center")
+    elif "shoulder_left" in names and "shoulder_right" in names:
+        origin = mean_of("shoulder_left", "shoulder_right")
+    else:
+        raise InputError("the skeleton has no shoulder_center nor shoulder_left + shoulder_right", path=where)
+    for js in (("hip_center",), ("hip_left", "hip_right"), ("spine",)):
+        if all(j in names for j in js):
+            return origin, mean_of(*js)
+    raise InputError("the skeleton has no hip_center, hip_left + hip_right nor spine for its torso length", path=where)
+
+
+def arm_points(positions_m, joint_names, times_s, config: PositionMatch = PositionMatch(), where: str = "skeleton"):
+    """Quantised arm points (samples, 4, 3) int64: elbow and wrist of the left, then the right arm.
+
+    Relative to the shoulder centre (camera axes: the body's turn is kept, it tells actions
+    apart), divided by the recording's median torso length (shoulder centre to pelvis), on
+    the ``quantum_torso`` grid, linearly resampled every ``sample_s`` from the first frame.
+    Frames where a point is not finite are interpolated from their neighbours; an
+    ``InputError`` when a point is never finite or the torso length cannot be measured.
+    """
+    names = tuple(joint_names)
+    p = np.asarray(positions_m, dtype=np.float64)
+    t = np.asarray(times_s, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1:] != (len(names), 3) or t.shape != (len(p),) or len(p) < 1:
+        raise InputError(f"expected positions (frames, {len(names)}, 3) and times (frames,), got {p.shape} and {t.shape}",
+                         path=where)
+    missing = [j for arm in ARM_POINTS for j in arm if j not in names]
+    if missing:
+        raise InputError(f"the skeleton has no {', '.join(missing)}: no arm-position reference", path=where)
+    origin, pelvis = _origin_and_pelvis(names, p, where)
+    with np.errstate(invalid="ignore"):
+        torso = np.linalg.norm(origin - pelvis, axis=1)
+    torso = torso[np.isfinite(torso) & (torso > 1e-6)]
+    if not len(torso):
+        raise InputError("the torso length (shoulder centre to pelvis) is never measurable", path=where)
+    rel = (np.stack([p[:, names.index(j)] for arm in ARM_POINTS for j in arm], axis=1) - origin[:, None]) / np.median(torso)
+    n = max(1, int(np.floor((t[-1] - t[0]) / config.sample_s + 1e-9)) + 1)
+    ts = t[0] + config.sample_s * np.arange(n)
+    out = np.empty((n, rel.shape[1], 3))
+    for k in range(rel.shape[1]):
+        for c in range(3):
+            v = rel[:, k, c]
+            ok = np.isfinite(v)
+            if not ok.any():
+                raise InputError(f"{[j for arm in ARM_POINTS for j in arm][k]} is never tracked", path=where)
+            out[:, k, c] = np.interp(ts, t[ok], v[ok])
+    return np.rint(out / config.quantum_torso).astype(np.int64)
+
+
+def stored_bytes(points: np.ndarray) -> int:
+    """What storing these quantised points would cost: zlib (level 9) of their frame-to-frame deltas.
+
+    Measured, not a format keyclone writes: deltas as int8 when they fit (else int16), one
+    byte of header for the width.
+    """
+    q = np.asarray(points, dtype=np.int64).reshape(len(points), -1)
+    d = np.diff(np.vstack([np.zeros((1, q.shape[1]), np.int64), q]), axis=0)
+    raw = d.astype(np.int8).tobytes() if np.abs(d).max(initial=0) < 128 else d.astype("<i2").tobytes()
+    return 1 + len(zlib.compress(raw, 9))
+
+
+def _moving_more(a: np.ndarray, b: np.ndarray) -> int:
+    """0 when the left arm's wrist travels at least as far as the right's over both motions, else 1."""
+    def path(z, arm):
+        w = z[:, 2 * arm + WRIST].astype(np.float64)
+        return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+    return 0 if path(a, 0) + path(b, 0) >= path(a, 1) + path(b, 1) else 1
+
+
+def _tolerances_sq(a, b, config: PositionMatch) -> np.ndarray:
+    """Squared per-arm tolerances in quanta: (left, right)."""
+    tight = (config.tolerance_torso / config.quantum_torso) ** 2
+    loose = (config.other_arm_torso / config.quantum_torso) ** 2
+    return np.array([tight, loose] if _moving_more(a, b) == 0 else [loose, tight])
+
+
+def _check(a, b):
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    b = np.ascontiguousarray(b, dtype=np.int64)
+    for x in (a, b):
+        if x.ndim != 3 or x.shape[1:] != (4, 3):
+            raise ValueError(f"arm points must be (samples, 4, 3) from arm_points(), got {x.shape}")
+    return a, b
+
+
+def similarity_reference(a, b, config: PositionMatch = PositionMatch()) -> float:
+    """Per arm, LCSS of the arm's points (every point within its arm's tolerance, in phase);
+    the smaller of the two arms' LCSS, divided by the longer length. Plain DP."""
+    a, b = _check(a, b)
+    n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        return 0.0
+    tol = _tolerances_sq(a, b, config)
+    out = []
+    for arm in (0, 1):
+        prev = [0] * (m + 1)
+        for i in range(n):
+            cur = [0] * (m + 1)
+            for j in range(m):
+                hit = in_band(i, n, j, m, config.window) and all(
+                    sum((int(a[i, 2 * arm + k, c]) - int(b[j, 2 * arm + k, c])) ** 2 for c in range(3)) <= tol[arm]
+                    for k in range(2))
+                cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
+            prev = cur
+        out.append(prev[-1])
+    return min(out) / max(n, m)
+
+
+_KERNEL = None
+
+
+def similarity(a, b, config: PositionMatch = PositionMatch()) -> float:
+    """Same as :func:`similarity_reference` (numba)."""
+    global _KERNEL
+    if _KERNEL is None:
+        import numba
+
+        @numba.njit(cache=True)
+        def _arm_lcss(a, b, arm, tol_sq, window):
+            n, m = a.shape[0], b.shape[0]
+            prev = np.zeros(m + 1, dtype=np.int64)
+            cur = np.zeros(m + 1, dtype=np.int64)
+            lim = 2 * window * n * m + 1e-9
+            for i in range(n):
+                cur[0] = 0
+                for j in range(m):
+                    hit = abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim
+                    if hit:
+                        for k in range(2):
+                            d = 0
+                            for c in range(3):
+                                e = a[i, 2 * arm + k, c] - b[j, 2 * arm + k, c]
+                                d += e * e
+                            if d > tol_sq:
+                                hit = False
+                                break
+                    if hit:
+                        cur[j + 1] = prev[j] + 1
+                    else:
+                        cur[j + 1] = prev[j + 1] if prev[j + 1] > cur[j] else cur[j]
+                for j in range(m + 1):
+                    prev[j] = cur[j]
+            return prev[m]
+
+        _KERNEL = _arm_lcss
+    a, b = _check(a, b)
+    if len(a) == 0 or len(b) == 0:
+        return 0.0
+    tol = _tolerances_sq(a, b, config)
+    return min(_KERNEL(a, b, arm, float(tol[arm]), float(config.window)) for arm in (0, 1)) / max(len(a), len(b))
