@@ -38,8 +38,10 @@ REPLAY_CHECKS = (
 CONFIG_OPTIONS = {"speed_factor": "--speed", "push_counts": "--push-counts",
                   "control_period_s": "--control-period-ms (in s)", "track_lead_s": "--track-lead-ms (in s)"}
 DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by > 0.5 s and > 25 % of the longer
-# ... or when the key poses are this far (RMS, deg) from --input at their times: MSR s01-s03, an action's own
-# recording 4.3..11.0 deg, another recording 13.1 deg and up (median 29.7; /tmp scratch over 14 recordings)
+# ... or when the key poses are this far (RMS, deg) from --input at their times. Measured over MSR
+# (scripts/measure_replay_warning.py, docs/benchmarks/replay.md): an action's own recording at most 4.4 deg
+# (default storage, s01-s05) and 10.0 deg (the paper's group IDs, held-out s04-s05); 97 % of the other
+# held-out recordings that pass the duration check are over it
 KEYPOSE_WARN_DEG = 12.0
 # servos scan: the rates robot.dynamixel accepts (a copy, so --help needs no SDK import; a test keeps them equal)
 SCAN_BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
@@ -249,27 +251,40 @@ def _what_to_replay(args):
     return ref_c[idx], ref_t[idx], ref_c, ref_t, f"{args.input} ({len(idx)} key poses, {alg})"
 
 
-def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> None:
-    """Warn (stderr) when the recording to compare against is probably not the one the stored action came
-    from: its duration differs a lot, or the key poses are far from it at their times. The tracking error
-    would then mean little. A heuristic: a different person doing the same action may pass."""
+def duration_mismatch(d_input_s: float, d_action_s: float) -> bool:
+    """The durations differ by more than DURATION_WARN (seconds and fraction of the longer)."""
+    diff = d_input_s - d_action_s
+    return abs(diff) > DURATION_WARN[0] and abs(diff) > DURATION_WARN[1] * max(d_input_s, d_action_s)
+
+
+def keypose_distance_deg(ref_c, ref_t, kp_c, kp_t) -> float:
+    """RMS (deg) of the key poses against the recording at their times (from each one's start)."""
     import numpy as np
 
     from ..kinematics.joints import DEG_PER_COUNT
     from ..robot.replay import interpolate_counts
 
+    ref_t, kp_t = np.asarray(ref_t, dtype=np.float64), np.asarray(kp_t, dtype=np.float64)
+    at = np.clip(kp_t - kp_t[0] + ref_t[0], ref_t[0], ref_t[-1])
+    return float(np.sqrt(np.mean((interpolate_counts(ref_t, np.asarray(ref_c, dtype=np.float64), at)
+                                  - np.asarray(kp_c)) ** 2)) * DEG_PER_COUNT)
+
+
+def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> None:
+    """Warn (stderr) when the recording to compare against is probably not the one the stored action came
+    from: its duration differs a lot, or the key poses are far from it at their times. The tracking error
+    would then mean little. A heuristic: a different person doing the same action may pass."""
     d_in = float(ref_t[-1] - ref_t[0]) if len(ref_t) else 0.0
     d_act = float(kp_t[-1] - kp_t[0]) if len(kp_t) else 0.0
     diff = d_in - d_act
-    if abs(diff) > DURATION_WARN[0] and abs(diff) > DURATION_WARN[1] * max(d_in, d_act):
+    if duration_mismatch(d_in, d_act):
         print(f"keyclone: warning: --input {input_name} lasts {d_in:.2f} s but {label} lasts {d_act:.2f} s "
               f"({diff:+.2f} s, {abs(diff) / max(d_in, d_act):.0%} of the longer): is it the recording this action "
               "came from? the tracking error compares the two", file=sys.stderr, flush=True)
         return
     if len(ref_t) < 2 or len(kp_t) < 1:
         return
-    at = np.clip(kp_t - kp_t[0] + ref_t[0], ref_t[0], ref_t[-1])
-    far_deg = float(np.sqrt(np.mean((interpolate_counts(ref_t, ref_c, at) - kp_c) ** 2)) * DEG_PER_COUNT)
+    far_deg = keypose_distance_deg(ref_c, ref_t, kp_c, kp_t)
     if far_deg > KEYPOSE_WARN_DEG:
         print(f"keyclone: warning: the key poses of {label} are {far_deg:.1f} deg RMS away from --input "
               f"{input_name} at their times (its own recording: within ~{KEYPOSE_WARN_DEG:g} deg): is it the "
