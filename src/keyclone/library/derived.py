@@ -145,22 +145,18 @@ def assign_ids(n_groups: int, literal_ids, counts: list[tuple[int, int]], where:
     return out
 
 
-def replay(records, literals: dict, cfg, where: str):
-    """The codebook, series and references recomputed from the track records alone.
+def replay_stream(records, literals: dict, cfg, where: str, on_record) -> np.ndarray:
+    """:func:`replay` record by record: ``on_record(record, gids, series, idx)`` for each record.
 
-    ``records``: ``(action id, data)`` in ascending id order; ``literals``: {group ID:
-    centroid} (groups no record gives back: an initial codebook, deleted openers). Each
-    record's key poses, then its match samples, are assigned by the library's rule
-    (:func:`dedupe.label_action`, the same call a new action goes through), literal groups
-    entering when the codebook reaches their ID. Returns ``(centroids (groups, 6), {id:
-    (key-pose group IDs, match series, reference point indices)})``. Raises
-    :class:`InputError` when the records and literals cannot be the library they claim
-    (a group-ID record, a literal group inside an action's run or past the end).
+    ``records``: any iterable (a cursor) of tuples ``(action id, data, *anything)`` in
+    ascending id order; ``on_record`` gets the tuple as given (so the caller can compare
+    its stored columns) with the record's key-pose group IDs, match series and reference
+    point indices, then the record is dropped. Returns the centroids (groups, 6). Same
+    rule, same checks and errors as :func:`replay`, which is this with a dict as callback.
     """
     cb = Codebook(None, cfg.codebook.tolerance_deg, cfg.codebook.centroid_step)
     lit = sorted((int(g), np.asarray(c, dtype=np.int64)) for g, c in literals.items())
     k = 0
-    out = {}
 
     def enter_literals():
         nonlocal k
@@ -168,7 +164,8 @@ def replay(records, literals: dict, cfg, where: str):
             cb.append(lit[k][1])
             k += 1
 
-    for aid, data in records:
+    for rec in records:
+        aid, data = rec[0], rec[1]
         w = f"{where} action {aid}"
         enter_literals()
         if k < len(lit) and lit[k][0] < len(cb):
@@ -185,14 +182,55 @@ def replay(records, literals: dict, cfg, where: str):
         ids, idx = derive_references(pts, labels_of(gids, series, cfg.match), range(n0, len(cb)), cb.centroids, cb.snap)
         if ids != list(range(n0, len(cb))):
             raise InputError("a group opened by the record is not given back by its points: corrupt", path=w)
-        out[aid] = (gids, series, np.asarray(idx, dtype=np.int64))
+        on_record(rec, gids, series, np.asarray(idx, dtype=np.int64))
     enter_literals()
     if k < len(lit):
         raise InputError(f"literal group {lit[k][0]} is past the codebook's {len(cb)} groups: corrupt", path=where)
-    return cb.centroids.copy(), out
+    return cb.centroids.copy()
+
+
+def replay(records, literals: dict, cfg, where: str):
+    """The codebook, series and references recomputed from the track records alone.
+
+    ``records``: ``(action id, data)`` in ascending id order; ``literals``: {group ID:
+    centroid} (groups no record gives back: an initial codebook, deleted openers). Each
+    record's key poses, then its match samples, are assigned by the library's rule
+    (:func:`dedupe.label_action`, the same call a new action goes through), literal groups
+    entering when the codebook reaches their ID. Returns ``(centroids (groups, 6), {id:
+    (key-pose group IDs, match series, reference point indices)})``. Raises
+    :class:`InputError` when the records and literals cannot be the library they claim
+    (a group-ID record, a literal group inside an action's run or past the end).
+    Holds every record's result: :func:`replay_stream` is the bounded-memory form.
+    """
+    out = {}
+
+    def keep(rec, gids, series, idx):
+        out[rec[0]] = (gids, series, idx)
+
+    return replay_stream(records, literals, cfg, where, keep), out
 
 
 # -- SQL: rebuild, verify, migrate ------------------------------------------------------------
+FETCH_ROWS = 512  # action rows a query of the streaming rebuild reads (keyset pages by id; tests patch it)
+
+
+def _pages(conn, cols: str, cond: str = ""):
+    """``SELECT id, <cols> FROM actions [WHERE cond]`` in ascending id order, :data:`FETCH_ROWS` rows a query.
+
+    Each page is its own query from the last id seen (keyset paging), so only one page is
+    ever held; inside the caller's transaction every pass sees the same rows.
+    """
+    batch = int(FETCH_ROWS)
+    extra = f" AND ({cond})" if cond else ""
+    page = conn.execute(f"SELECT id, {cols} FROM actions WHERE 1{extra} ORDER BY id LIMIT ?", (batch,)).fetchall()
+    while page:
+        yield from page
+        if len(page) < batch:
+            return
+        page = conn.execute(f"SELECT id, {cols} FROM actions WHERE id > ?{extra} ORDER BY id LIMIT ?",
+                            (page[-1][0], batch)).fetchall()
+
+
 def _decode_kp(data, gids, cents, where):
     """Key poses and times of a record (group-ID records through ``cents``)."""
     kind = enc.blob_kind(data, where)
@@ -214,9 +252,115 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
     references, a reference past its record's points or naming another group than the
     row's series, a series naming a group that does not exist or (time-aware series) a
     sample farther than the tolerance from its group. Then nothing is written. In a replay
-    library (``codebook_store`` "replay") each record is decoded once, by :func:`replay`,
+    library (``codebook_store`` "replay") each record is decoded once, by :func:`replay_stream`,
     whose exact comparison with the stored series and references implies the per-record
     checks a references library runs.
+
+    Streams the rows (:func:`_pages`, a pass re-reads what it needs instead of holding it):
+    its memory is the codebook and a few values a group, not a row's. Same checks, errors
+    (the first in the same order) and report as :func:`_rebuild_reference`, which holds them all.
+    """
+    lit = conn.execute("SELECT id, centroid FROM literal_groups ORDER BY id").fetchall()
+    n_rows = n_refs = 0
+    highs, top = [], -1  # (action id, largest group ID its series name) where above every earlier action's
+    for aid, data, gb, mb, ob, crc in _pages(conn, "data, groups, match, opened, crc"):
+        where = f"{path} action {aid}"
+        if not all(isinstance(b, bytes) for b in (data, gb, mb, ob)) or row_crc(data, gb, mb, ob) != crc:
+            raise InputError("record fails its CRC check: the row is corrupt; delete it "
+                             f"(`keyclone library --db {path} delete {aid}`) or restore a backup", path=where)
+        n_refs += len(enc.unpack_references(ob, where))
+        gids, ser = enc.unpack_series(gb, where), enc.unpack_series(mb, where)
+        m = max(int(gids.max()) if len(gids) else -1, int(ser.max()) if len(ser) else -1)
+        if m > top:
+            highs.append((aid, m))
+            top = m
+        n_rows += 1
+    n = len(lit) + n_refs
+    lit_ids = [int(r[0]) for r in lit]
+    if any(not 0 <= g < n for g in lit_ids):
+        raise InputError(f"literal group table is corrupt (an ID outside 0..{n - 1})", path=path)
+    free = assign_ids(n, lit_ids, [(0, n_refs)], path)[0]  # every run in id order: action by action below
+    cents = np.zeros((n, N_JOINTS), dtype=np.int64)
+    for g, blob in lit:
+        cents[g] = centroid_from_blob(blob, path, "literal group table")
+    store = codebook_store(conn, path)
+    replayed = store == "replay"  # the records alone must give back every group, series and reference
+    if not replayed:  # (a replay library: the replay below checks the references exactly)
+        pos = 0
+        for aid, data, gb, mb, ob in _pages(conn, "data, groups, match, opened", "length(opened) > 0"):
+            where = f"{path} action {aid}"
+            r = enc.unpack_references(ob, where)
+            own, pos = free[pos : pos + len(r)], pos + len(r)
+            pts = record_points(data, cfg.match, where)
+            if pts is None:
+                raise InputError("codebook references on a group-ID record: corrupt", path=where)
+            lab = labels_of(enc.unpack_series(gb, where), enc.unpack_series(mb, where), cfg.match)
+            if r[-1] >= len(pts) or len(lab) != len(pts) or not np.array_equal(lab[r], own) or \
+                    any(np.any(lab[:i] == g) for i, g in zip(r, own)):  # a group is opened at its first point
+                raise InputError("codebook references disagree with the record's points or series: corrupt", path=where)
+            cents[own] = snap(pts[r])
+    tol = cfg.codebook.tolerance_deg / DEG_PER_COUNT + 1e-6
+    beyond = "record refers to a group the codebook does not have: corrupt"
+    if not replayed and cfg.match.series == "resampled" and cfg.match.sample_s > 0:
+        for aid, data, gb, mb in _pages(conn, "data, groups, match"):
+            where = f"{path} action {aid}"
+            gids, ser = enc.unpack_series(gb, where), enc.unpack_series(mb, where)
+            if (len(gids) and gids.max() >= n) or (len(ser) and ser.max() >= n):
+                raise InputError(beyond, path=where)
+            kp, kt = _decode_kp(data, gids, cents, where)
+            if len(kp) != len(gids):
+                raise InputError(f"record has {len(kp)} key poses but {len(gids)} group IDs: corrupt", path=where)
+            smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
+            if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
+                raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
+    else:  # only the range check: the first action past n is one of the running maxima
+        # (a replay library: the replay gives back the series exactly, which implies the sample check)
+        over = next((aid for aid, m in highs if m >= n), None)
+        if over is not None:
+            raise InputError(beyond, path=f"{path} action {over}")
+    if replayed:  # each record decoded once, here: the codebook, both series and the references it gives back
+        bad = []
+
+        def compare(rec, gids, ser, idx):
+            aid, _, gb, mb, ob = rec
+            if not bad and not (np.array_equal(gids, enc.unpack_series(gb)) and
+                                np.array_equal(ser, enc.unpack_series(mb)) and
+                                np.array_equal(idx, enc.unpack_references(ob))):
+                bad.append(aid)
+
+        c2 = replay_stream(_pages(conn, "data, groups, match, opened"), {g: cents[g] for g in lit_ids}, cfg, path,
+                           compare)
+        if bad or len(c2) != n or not np.array_equal(c2[lit_ids], cents[lit_ids]):
+            raise InputError("the codebook replayed from the records disagrees with the stored series or references "
+                             f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
+        cents = c2
+    return _write_index(conn, cents, n, len(lit), n_rows, store, write)
+
+
+def _write_index(conn, cents, n: int, n_lit: int, n_rows: int, store: str, write: bool) -> dict:
+    """Compare the rebuilt centroids with the stored index; rewrite it (``write``) when it differs. The report."""
+    old = conn.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall()
+    blobs = [centroid_blob(c) for c in cents]
+    crc = 0
+    for b in blobs:
+        crc = zlib.crc32(b, crc)
+    meta = conn.execute("SELECT value FROM meta WHERE key=?", (INDEX_KEY,)).fetchone()
+    old_map = {int(i): b for i, b in old}
+    differ = sum(old_map.get(g) != b for g, b in enumerate(blobs)) + sum(1 for i in old_map if not 0 <= i < n)
+    valid = differ == 0 and meta is not None and meta[0] == index_digest(n, crc)
+    if write and not valid:
+        conn.execute("DELETE FROM groups")
+        conn.executemany("INSERT INTO groups VALUES (?, ?)", list(enumerate(blobs)))
+        conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (INDEX_KEY, index_digest(n, crc)))
+    return dict(groups=n, referenced=n - n_lit, literal=n_lit, actions=n_rows,
+                index_was_valid=bool(valid), index_rows_differing=differ,
+                written=bool(write and not valid), codebook_store=store, replay_checked=store == "replay")
+
+
+def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
+    """The plain reference of :func:`rebuild`: the same checks and report, holding every row at once.
+
+    Kept beside the streaming rebuild (tests compare them); never called by the library.
     """
     lit = conn.execute("SELECT id, centroid FROM literal_groups ORDER BY id").fetchall()
     rows = conn.execute("SELECT id, data, groups, match, opened, crc FROM actions ORDER BY id").fetchall()
@@ -274,22 +418,7 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
             raise InputError("the codebook replayed from the records disagrees with the stored series or references "
                              f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
         cents = c2
-    old = conn.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall()
-    blobs = [centroid_blob(c) for c in cents]
-    crc = 0
-    for b in blobs:
-        crc = zlib.crc32(b, crc)
-    meta = conn.execute("SELECT value FROM meta WHERE key=?", (INDEX_KEY,)).fetchone()
-    old_map = {int(i): b for i, b in old}
-    differ = sum(old_map.get(g) != b for g, b in enumerate(blobs)) + sum(1 for i in old_map if not 0 <= i < n)
-    valid = differ == 0 and meta is not None and meta[0] == index_digest(n, crc)
-    if write and not valid:
-        conn.execute("DELETE FROM groups")
-        conn.executemany("INSERT INTO groups VALUES (?, ?)", list(enumerate(blobs)))
-        conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (INDEX_KEY, index_digest(n, crc)))
-    return dict(groups=n, referenced=n - len(lit), literal=len(lit), actions=len(rows),
-                index_was_valid=bool(valid), index_rows_differing=differ,
-                written=bool(write and not valid), codebook_store=store, replay_checked=store == "replay")
+    return _write_index(conn, cents, n, len(lit), len(rows), store, write)
 
 
 def codebook_store(conn, path: str = "library") -> str:
