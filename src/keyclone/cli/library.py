@@ -187,6 +187,7 @@ pass --train-subjects none: nothing is tuned, the shipped thresholds are measure
         epilog="""\
 examples:
   keyclone bench dedupe --what dedupe --json          # MSR in the default --data (about 30 s)
+  keyclone bench dedupe --what dedupe --plot pr.png   # and the precision-recall curves
   keyclone bench dedupe --data ~/MSRAction3D --what storage
   keyclone bench dedupe --manifest utk.csv --train-subjects none
 
@@ -203,6 +204,8 @@ manifest (CSV, header first; paths relative to the manifest):
     dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage", "codebook"],
                     help="which figures (default all; dedupe alone takes about 30 s on 2 cores)")
     dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
+    dd.add_argument("--plot", default=None, metavar="PNG",
+                    help="also write the methods' precision-recall curves (training and held-out people) to PNG")
     dd.set_defaults(func=cmd_bench_dedupe)
 
 
@@ -470,11 +473,20 @@ def cmd_bench_library(args) -> int:
 def cmd_bench_dedupe(args) -> int:
     from ..errors import InputError
     from ..library.evaluate import run_figures
+    from .common import check_parent
 
     log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else (lambda *a: print(*a, flush=True))
     if args.data and args.manifest:
         raise InputError("give --data or --manifest, not both")
+    if args.plot and args.what not in ("all", "dedupe"):
+        raise InputError(f"--plot draws the duplicate figures; --what {args.what} computes none (use --what dedupe)")
+    if args.plot:
+        check_parent(args.plot, "--plot")
     res = run_figures(args.data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
+    if args.plot:
+        from ..report.dedupe_plots import plot_dedupe_curves
+
+        log(f"wrote {plot_dedupe_curves(res['dedupe'], args.plot)}")
     if args.json:
         print(json.dumps(res))
     return 0

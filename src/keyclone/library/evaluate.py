@@ -364,6 +364,10 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
             t = tune(items, method, [x for x in subjects if x != s], cache, cb0)
             loso.append(_run(items, method, s, t, cache, cb0))
         res["leave_one_subject_out"] = score(loso)
+    # every threshold of the sweep (runs the tuning made already), for precision-recall plots
+    res["pr_curve"] = [dict(threshold=float(t), all=run(subjects, t), **({"train": run(train_here, t)} if train_here else {}),
+                            **({"held_out": run(held, t)} if held else {}))
+                       for t in THRESHOLDS]
     # the whole threshold curve, so the sensitivity of the tuned point is visible
     res["curve"] = [dict(threshold=float(t), **({"train": run(train_here, t)} if train_here else {}),
                          **({"held_out": run(held, t)} if held else {}))
