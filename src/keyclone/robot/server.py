@@ -77,37 +77,68 @@ class RobotConfig:
             raise ValueError(f"health_check_ms must be finite and >= 0, got {self.health_check_ms}")
 
 
-class AuthRejectWarner:
-    """Rate-limited "wrong key?" warning for packets whose tag does not verify (pure: no clock, no I/O).
+# what an operator should do about each kind of rejected packet (link.packet.REJECT_REASONS)
+REJECT_HINTS = {
+    "tag": ("authentication failed", "wrong key? the PC and robot must use the same key file"),
+    "clock": ("sent at a time too far from this robot's clock",
+              "synchronise the PC's and the robot's clocks (NTP, chrony) or raise --max-clock-skew-s"),
+    "version": ("of another packet version", "run the same keyclone version on the PC and the robot"),
+    "length": ("not keyclone packets (wrong size)", "is another program sending to this port? pick another --listen port"),
+    "magic": ("not keyclone packets (no KC magic)", "is another program sending to this port? pick another --listen port"),
+    "replay": ("already received (the same session and sequence number)",
+               "two senders share a session, or packets are being replayed: restart the sender"),
+    "stale": ("too old for the replay window of their session",
+              "packets arrive far out of order, or an old session resumed: restart the sender"),
+    "flags": ("authentic but malformed (reserved flags)", "the sender is faulty: report it with its version"),
+    "counts": ("authentic but with counts outside 0..4095", "the sender is faulty: report it with its version"),
+}
 
-    ``check(n_tag, now_s)`` with the running count of tag rejections returns a line the first time
-    one is seen, then at most one line per ``interval_s`` while more keep arriving; else None.
+
+class RejectWarner:
+    """Rate-limited operator warning for one kind of rejected packet (pure: no clock, no I/O).
+
+    ``check(n, now_s)`` with the running count of that kind's rejections returns a line the
+    first time one is seen, then at most one line per ``interval_s`` while more keep
+    arriving; else None. ``reason`` is one of :data:`REJECT_HINTS`.
     """
 
-    HINT = "wrong key? the PC and robot must use the same key file"
-
-    def __init__(self, interval_s: float = 5.0) -> None:
+    def __init__(self, reason: str = "tag", interval_s: float = 5.0) -> None:
+        if reason not in REJECT_HINTS:
+            raise ValueError(f"reason must be one of {', '.join(REJECT_HINTS)}, got {reason!r}")
         if not interval_s > 0:
             raise ValueError(f"interval_s must be > 0, got {interval_s}")
+        self.reason = reason
+        self.what, self.hint = REJECT_HINTS[reason]
         self.interval_s = float(interval_s)  # at most one warning this often
         self._last_t: float | None = None  # when the last warning was given
-        self._last_n = 0  # the tag-rejection count it reported
+        self._last_n = 0  # the rejection count it reported
         self.warnings = 0
 
-    def check(self, n_tag: int, now_s: float) -> str | None:
-        if n_tag <= self._last_n:
+    @property
+    def HINT(self) -> str:  # (the name the authentication warner had)
+        return self.hint
+
+    def check(self, n: int, now_s: float) -> str | None:
+        if n <= self._last_n:
             return None
         if self._last_t is not None and now_s - self._last_t < self.interval_s:
             return None
         if self._last_t is None:
-            msg = f"{n_tag} packet{'s' if n_tag != 1 else ''} rejected (authentication failed): {self.HINT}"
+            msg = f"{n} packet{'s' if n != 1 else ''} rejected ({self.what}): {self.hint}"
         else:
-            new = n_tag - self._last_n
-            msg = (f"{new} more packet{'s' if new != 1 else ''} rejected (authentication failed) in the last "
-                   f"{now_s - self._last_t:.0f} s, {n_tag} in all: {self.HINT}")
-        self._last_t, self._last_n = now_s, n_tag
+            new = n - self._last_n
+            msg = (f"{new} more packet{'s' if new != 1 else ''} rejected ({self.what}) in the last "
+                   f"{now_s - self._last_t:.0f} s, {n} in all: {self.hint}")
+        self._last_t, self._last_n = now_s, n
         self.warnings += 1
         return msg
+
+
+class AuthRejectWarner(RejectWarner):
+    """The warner for packets whose tag does not verify (``RejectWarner("tag")``)."""
+
+    def __init__(self, interval_s: float = 5.0) -> None:
+        super().__init__("tag", interval_s)
 
 
 def _warn_stderr(msg: str) -> None:
@@ -394,7 +425,8 @@ class RobotServer:
         ``warn``: callable(message) for operator warnings (default: a line on stderr)."""
         self.config = config
         self._warn = warn or _warn_stderr
-        self.auth_warner = AuthRejectWarner()
+        self.reject_warners = {r: RejectWarner(r) for r in REJECT_HINTS}  # one rate limit per kind
+        self.auth_warner = self.reject_warners["tag"]
         self._library_opener = library_opener
         self._backend_given = backend
         self.backend: MotorBackend | None = backend
@@ -515,10 +547,7 @@ class RobotServer:
                     for a in closed:
                         self.memorizer.submit(a)
                     closed_total += len(closed)
-                n_tag = rx.stats.rejected.get("tag", 0)
-                if n_tag and (msg := self.auth_warner.check(n_tag, time.monotonic())) is not None:
-                    self.events.emit("warning", reason="tag", rejected=n_tag)
-                    self._warn(msg)
+                self._warn_rejections(rx.stats.rejected)
             now = time.monotonic()
             if simulated:
                 self.backend.update(now - last_update)
@@ -585,6 +614,15 @@ class RobotServer:
     def work_s(self) -> np.ndarray:
         """Per accepted packet: seconds from datagram in hand to motor command logged."""
         return self._work
+
+    def _warn_rejections(self, rejected) -> None:
+        """One rate-limited warning (and event) per kind of rejection that grew; "socket" errors are only counted."""
+        now = time.monotonic()
+        for reason, warner in self.reject_warners.items():
+            n = rejected.get(reason, 0)
+            if n and (msg := warner.check(n, now)) is not None:
+                self.events.emit("warning", reason=reason, rejected=n)
+                self._warn(msg)
 
     def serve_in_thread(self) -> threading.Thread:
         """Start and run on a daemon thread (tests, in-process demo); returns once listening."""
