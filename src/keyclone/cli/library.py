@@ -81,6 +81,13 @@ def register(subparsers, bench_subparsers) -> None:
 
     sh = sub.add_parser("show", help="one action's key poses")
     sh.add_argument("id", type=int, metavar="ID", help="the action's id (`list` shows them)")
+    sh.add_argument("--plot", default=None, metavar="PNG",
+                    help="also draw the six joints as a replay commands them (key poses, linear in time) to PNG")
+    sh.add_argument("--input", default=None, metavar="FILE",
+                    help="with --plot: the recording the action came from, drawn beneath it, with the eq.-4 error "
+                         "(mean deg) in the title; --format and --frames as for add")
+    sh.add_argument("--format", default="auto", choices=SOURCE_FORMATS, help="--input's format (default auto)")
+    sh.add_argument("--frames", default=None, help="A:B, --input's frame range (inclusive), as given to add")
     sh.set_defaults(func=cmd_show)
 
     e = sub.add_parser("export", help="one action as JSON (the default) or CSV (--csv)",
@@ -341,6 +348,19 @@ def cmd_list(args) -> int:
 
 
 def cmd_show(args) -> int:
+    from ..errors import InputError
+    from .common import check_parent
+
+    if (args.input or args.frames) and not args.plot:
+        raise InputError("--input and --frames go with --plot PNG (they draw the recording beneath the action)")
+    check_parent(args.plot, "--plot")
+    ref = None
+    if args.input:
+        from ..kinematics import solve
+        from ..source import load
+
+        traj = solve(load(args.input, fmt=args.format, frames=_parse_frames(args.frames)))
+        ref = (traj.times_s, traj.counts)
     lib = _open(args)
     try:
         a = lib.get(args.id)
@@ -349,6 +369,16 @@ def cmd_show(args) -> int:
     print(f"action {a.id} {a.name!r} tags {list(a.tags)} source {a.source!r} frames {a.frames} record {a.record_bytes} bytes")
     for t, c, g in zip(a.keyposes_t_s, a.keyposes_counts, a.group_ids):
         print(f"  t {t:8.3f} s  group {int(g):>5}  counts {' '.join(f'{int(x):4d}' for x in c)}")
+    if args.plot:
+        from ..library.tracks import replay_error_deg
+        from ..report.figures import plot_stored_action
+
+        title = f"action {a.id} {a.name!r}: {len(a.keyposes_t_s)} key poses, {a.record_bytes} bytes"
+        if ref is not None:
+            err = replay_error_deg(a.keyposes_counts, a.keyposes_t_s, ref[1], ref[0])
+            title += f"; {err:.2f} deg from {args.input}"
+            print(f"eq.-4 error against {args.input}: {err:.3f} deg (mean over its frames and joints)")
+        print(f"wrote {plot_stored_action(a.keyposes_t_s, a.keyposes_counts, args.plot, reference=ref, title=title)}")
     return 0
 
 

@@ -252,3 +252,29 @@ def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: st
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     return _save(fig, out_png)
+
+
+def plot_stored_action(kp_t_s, kp_counts, out_png, *, reference: tuple[np.ndarray, np.ndarray] | None = None,
+                       title: str = "") -> Path:
+    """A stored action as a replay commands it: per joint, its key poses linear in time (dots at the
+    key poses), over ``reference`` ``(times_s, counts)`` (the recording it came from) when given."""
+    from ..kinematics.joints import counts_to_angles
+
+    kt = np.asarray(kp_t_s, dtype=np.float64)
+    ka = counts_to_angles(np.asarray(kp_counts))
+    plt = _plt()
+    fig, axes = _joint_axes(plt, title)
+    for j, ax in enumerate(axes):
+        if reference is not None:
+            rt, rc = np.asarray(reference[0], dtype=np.float64), counts_to_angles(np.asarray(reference[1]))
+            ax.plot(rt - rt[0], rc[:, j], color="0.6", lw=1.0, label="recording")
+        ax.plot(kt, ka[:, j], "-", color="tab:blue", lw=1.2, label="stored (what a replay commands)")
+        ax.plot(kt, ka[:, j], "o", color="tab:blue", ms=3, label="key poses")
+        ax.set_title(JOINTS[j].name, fontsize=9)
+        ax.grid(alpha=0.3)
+        if j >= 3:
+            ax.set_xlabel("time from the action's start (s)", fontsize=8)
+        if j % 3 == 0:
+            ax.set_ylabel("angle (deg)", fontsize=8)
+    axes[0].legend(fontsize=7, loc="best")
+    return _save(fig, out_png)
