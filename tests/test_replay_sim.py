@@ -102,3 +102,19 @@ def test_default_replay_keeps_moving_where_foresight_arrives_early(name):
     assert rep.advance == "track"
     assert rep.standstills == 0  # 1 each without the guard (measured when it was added)
     assert rep.tracking_rms_deg < 1.5
+
+
+@pytest.mark.shared_data
+def test_bench_replay_json_alone_goes_to_stdout_and_the_progress_to_stderr(msr_dir, tmp_path, capsys):
+    import json
+
+    from keyclone.cli.main import main
+
+    assert main(["bench", "replay", "--msr-dir", str(msr_dir), "--actions", "a07", "--subjects", "s04",
+                 "--executions", "e01", "--json"]) == 0
+    cap = capsys.readouterr()
+    rows = json.loads(cap.out)  # nothing else on stdout
+    assert len(rows) == 2 and {r["continuous"] for r in rows} == {True, False}
+    assert "a07_s04_e01" in cap.err and "held-out subjects" in cap.err
+    assert main(["bench", "replay", "--msr-dir", str(msr_dir), "--json", str(tmp_path / "no" / "r.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err

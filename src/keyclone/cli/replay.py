@@ -172,7 +172,9 @@ def register(sub, bench_sub) -> None:
                    help="stream (default, what the real system does): IK -> the jitter filter `keyclone stream` "
                         "applies by default -> Library.memorize -> replay, tracked against the filtered counts "
                         "the robot received (the raw IK figure is reported beside it); raw: IK counts unfiltered")
-    b.add_argument("--json", metavar="FILE", help="also write every row as JSON")
+    b.add_argument("--json", nargs="?", const="-", metavar="FILE",
+                   help="every row as JSON: on stdout with --json alone (the progress and summary lines then go to "
+                        "stderr, as the other benches do), or also written to FILE")
     b.add_argument("--markdown", metavar="FILE", help="also write the per-action table (Markdown)")
     b.set_defaults(func=cmd_bench_replay)
 

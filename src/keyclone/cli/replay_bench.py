@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .common import DEFAULT_MSR_DATA, check_options
+from .common import DEFAULT_MSR_DATA, check_options, check_parent
 from .replay import REPLAY_CHECKS, _config_extra, choose_keyposes, load_recording, stream_counts
 
 
@@ -153,6 +153,11 @@ def cmd_bench_replay(args) -> int:
     import numpy as np
 
     check_options(args, REPLAY_CHECKS)
+    to_stdout = args.json == "-"
+    if args.json and not to_stdout:
+        check_parent(args.json, "--json")
+    check_parent(args.markdown, "--markdown")
+    say = sys.stderr if to_stdout else sys.stdout  # progress and summary: stderr when the JSON is on stdout
     files = _bench_files(args)
     if not files:
         raise InputError("no recordings matched --actions/--subjects/--executions")
@@ -176,11 +181,11 @@ def cmd_bench_replay(args) -> int:
                       f"RMS on/off {on['tracking_rms_deg']:5.2f}/{off['tracking_rms_deg']:5.2f} deg  "
                       f"(floors: key poses {on['keypose_rms_deg']:4.2f}, 55 rpm {on['speed_limited_rms_deg']:5.2f}, "
                       f"both {on['ideal_rms_deg']:5.2f})",
-                      flush=True)
+                      file=say, flush=True)
         finally:
             if lib is not None:
                 lib.close()
-    if args.json:
+    if args.json and not to_stdout:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     if args.markdown:
         Path(args.markdown).write_text(markdown_table(rows))
@@ -200,15 +205,18 @@ def cmd_bench_replay(args) -> int:
               f"max on {max(r['tracking_rms_deg'] for r in on):.2f} deg; ideal-MX-28 floor median "
               f"{np.median([r['ideal_rms_deg'] for r in on]):.2f} deg; "
               f"on <= 3 deg in {sum(r['tracking_rms_deg'] <= 3 for r in on)}/{len(on)}; "
-              f"lower with CB in {sum(a['tracking_rms_deg'] < b['tracking_rms_deg'] for a, b in zip(on, off))}/{len(on)}")
+              f"lower with CB in {sum(a['tracking_rms_deg'] < b['tracking_rms_deg'] for a, b in zip(on, off))}/{len(on)}",
+              file=say)
         d = decomposition(on)
         print(f"  decomposition (CB on, medians, deg): tracking vs what the robot received {d['tracking']:.2f}, "
               f"vs raw IK {d['tracking_vs_raw']:.2f} (<= 3 deg: {d['n_le3_vs_raw']}/{len(on)}); "
               f"(a) Kinect jitter (raw vs filtered) {d['jitter']:.2f} (filter lag {d['filter_lag_ms']:.0f} ms; "
               f"with the lag removed {d['jitter_lag_removed']:.2f}); (b) key poses vs reference {d['keyposes']:.2f}; "
               f"(c) 55 rpm limit {d['speed_limit']:.2f}; (b+c) ideal MX-28 {d['ideal']:.2f}; "
-              f"(d) servo loop: tracking - ideal {d['servo_diff']:.2f}, in quadrature {d['servo_quad']:.2f}")
+              f"(d) servo loop: tracking - ideal {d['servo_diff']:.2f}, in quadrature {d['servo_quad']:.2f}", file=say)
 
     summary([r for r in rows if r["subject"] in ("s01", "s02", "s03")], "tuning subjects s01-s03")
     summary([r for r in rows if r["subject"] not in ("s01", "s02", "s03")], "held-out subjects")
+    if to_stdout:
+        print(json.dumps(rows), flush=True)
     return 0
