@@ -7,6 +7,7 @@ happen inside the handlers.
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import sys
 
@@ -202,7 +203,8 @@ manifest (CSV, header first; paths relative to the manifest):
   path,subject,action,execution,frames,format
   joints_s01_e01.txt,1,walk,1,252:390,utkinect
   execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""")
-    dd.add_argument("--data", default=None, help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files (default: "
+    dd.add_argument("--data", "--msr", "--msr-dir", dest="data", metavar="DIR", default=None,
+                    help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files (default: $KEYCLONE_MSR_DIR or "
                                                  f"{DEFAULT_MSR_DATA}, found from where keyclone is installed, not "
                                                  "from the working directory)")
     dd.add_argument("--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)")
@@ -512,7 +514,8 @@ def cmd_bench_dedupe(args) -> int:
         raise InputError(f"--plot draws the duplicate figures; --what {args.what} computes none (use --what dedupe)")
     if args.plot:
         check_parent(args.plot, "--plot")
-    res = run_figures(args.data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
+    data = args.data or (None if args.manifest else os.environ.get("KEYCLONE_MSR_DIR"))
+    res = run_figures(data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
     if args.plot:
         from ..report.dedupe_plots import plot_dedupe_curves
 

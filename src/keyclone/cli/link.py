@@ -118,7 +118,7 @@ examples:
     p.add_argument("--loss-frames", type=int, default=600, help="frames streamed through the lossy link (default 600, at least 10)")
     p.add_argument("--out", metavar="FILE", help="write the results as JSON")
     p.add_argument("--seed", type=int, default=4, help="seed of the fuzz and the loss pattern (default 4)")
-    p.add_argument("--msr", metavar="DIR", help="MSR Action3D folder for the filter figures "
+    p.add_argument("--msr", "--msr-dir", "--data", dest="msr", metavar="DIR", help="MSR Action3D folder for the filter figures "
                    "(default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)")
     p.add_argument("--no-filter", action="store_true", help="skip the filter figures")
     p.add_argument("--filter-grid", action="store_true", help="also try the One Euro parameter grid on s01-s03")

@@ -155,7 +155,8 @@ def register(sub, bench_sub) -> None:
 
     b = bench_sub.add_parser("replay", help="standstills and tracking error with / without the continuous bit")
     b.add_argument("inputs", nargs="*", metavar="FILE", help="recordings (default: MSR Action3D in ../shared)")
-    b.add_argument("--msr-dir", metavar="DIR", help="folder of *_skeleton3D.txt files")
+    b.add_argument("--msr-dir", "--msr", "--data", dest="msr_dir", metavar="DIR",
+                   help="folder of *_skeleton3D.txt files (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)")
     b.add_argument("--actions", default="a01,a02,a03,a05,a06,a07,a08,a09,a10,a11,a12,a17,a18",
                    help="MSR action classes (upper-body actions by default)")
     b.add_argument("--subjects", default="s01,s02,s03,s04,s05")
