@@ -423,7 +423,7 @@ def test_help_says_what_each_command_takes_and_gives(capsys):
     assert "null when no demonstration frames" in _help(["library", "--db", "x", "stats"], capsys)
     assert "one JSON line per action" in _help(["library", "--db", "x", "list"], capsys)
     dd = _help(["bench", "dedupe"], capsys)
-    assert f"default: {DEFAULT_DATA}" in dd and "not from the working directory" in dd
+    assert f"default: $KEYCLONE_MSR_DIR or {DEFAULT_DATA}" in dd and "not from the working directory" in dd
 
 
 def test_imports_into_a_paper_library_and_overlong_key_poses(built, tmp_path):
