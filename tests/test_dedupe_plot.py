@@ -63,3 +63,15 @@ def test_cli_plot_writes_the_png_and_refuses_what_has_no_duplicate_figures(tmp_p
     assert "--what dedupe" in capsys.readouterr().err
     assert main(["bench", "dedupe", "--manifest", str(m), "--what", "dedupe", "--plot", str(tmp_path / "no" / "x.png")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_text_mode_ends_with_a_table_of_every_method(tmp_path, capsys):
+    m = _manifest(tmp_path)
+    assert main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "1", "--what", "dedupe"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    k = next(i for i, x in enumerate(out) if x.startswith("duplicate skips, precision / recall / F1"))
+    head, rows = out[k + 1], out[k + 3:]
+    assert head.split()[:3] == ["method", "tuned", "at"] and "leave-one-out" in head
+    assert [r.split("  ")[0].strip() for r in rows][0] == "keyclone, default" and len(rows) == 5
+    assert rows[-1].startswith("reference: the person's 3D arm positions")
+    assert all(r.count(" / ") == 2 * 4 for r in rows)  # training, held out, leave-one-out, everyone

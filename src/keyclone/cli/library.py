@@ -522,4 +522,22 @@ def cmd_bench_dedupe(args) -> int:
         log(f"wrote {plot_dedupe_curves(res['dedupe'], args.plot)}")
     if args.json:
         print(json.dumps(res))
+    elif res.get("dedupe"):
+        print(dedupe_table(res["dedupe"]))
     return 0
+
+
+def dedupe_table(methods: list[dict]) -> str:
+    """The duplicate figures as a plain table (P / R / F1 of the skips), one row a method."""
+    def prf(d):
+        return f"{d['precision']:.2f} / {d['recall']:.2f} / {d['f1']:.2f}" if d else "-"
+
+    head = ("method", "tuned at", "training", "held out", "leave-one-out", "shipped at", "everyone, shipped")
+    rows = [(m["method"].split(" (")[0].split(", which")[0][:44],
+             f"{m['threshold_tuned_on_s01_s03']:.2f}" if "threshold_tuned_on_s01_s03" in m else "-",
+             prf(m.get("train_s01_s03")), prf(m.get("held_out_all")), prf(m.get("leave_one_subject_out")),
+             f"{m['at_shipped_threshold']['threshold']:.2f}", prf(m["at_shipped_threshold"]["all"])) for m in methods]
+    w = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
+    line = lambda r: "  ".join(x.ljust(w[k]) for k, x in enumerate(r)).rstrip()  # noqa: E731
+    return "\n".join(["duplicate skips, precision / recall / F1 (goal: F1 >= 0.85 at precision >= 0.90):",
+                      line(head), line(tuple("-" * n for n in w)), *map(line, rows)])
