@@ -7,8 +7,8 @@ happen inside the handlers.
 from __future__ import annotations
 
 import argparse
-import os
 import json
+import os
 import sys
 
 from .common import DEFAULT_MSR_DATA, int_in
