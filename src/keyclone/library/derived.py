@@ -244,6 +244,16 @@ def _decode_kp(data, gids, cents, where):
     return (cents[g] if len(g) else np.zeros((0, N_JOINTS), np.int64)), kt
 
 
+def _check_samples(data, gids, ser, cents, cfg, tol: float, where: str) -> None:
+    """A time-aware match series is the record's key poses resampled, each sample within ``tol`` of its group."""
+    kp, kt = _decode_kp(data, gids, cents, where)
+    if len(kp) != len(gids):
+        raise InputError(f"record has {len(kp)} key poses but {len(gids)} group IDs: corrupt", path=where)
+    smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
+    if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
+        raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
+
+
 def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
     """Rebuild the centroid index from records, references and literal groups; check every series.
 
@@ -307,12 +317,7 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
             gids, ser = enc.unpack_series(gb, where), enc.unpack_series(mb, where)
             if (len(gids) and gids.max() >= n) or (len(ser) and ser.max() >= n):
                 raise InputError(beyond, path=where)
-            kp, kt = _decode_kp(data, gids, cents, where)
-            if len(kp) != len(gids):
-                raise InputError(f"record has {len(kp)} key poses but {len(gids)} group IDs: corrupt", path=where)
-            smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
-            if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
-                raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
+            _check_samples(data, gids, ser, cents, cfg, tol, where)
     else:  # only the range check: the first action past n is one of the running maxima
         # (a replay library: the replay gives back the series exactly, which implies the sample check)
         over = next((aid for aid, m in highs if m >= n), None)
@@ -403,12 +408,7 @@ def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dic
             raise InputError("record refers to a group the codebook does not have: corrupt", path=where)
         # (a replay library: the replay gives back the series exactly, which implies this check)
         if not replayed and cfg.match.series == "resampled" and cfg.match.sample_s > 0:
-            kp, kt = _decode_kp(data, gids, cents, where)
-            if len(kp) != len(gids):
-                raise InputError(f"record has {len(kp)} key poses but {len(gids)} group IDs: corrupt", path=where)
-            smp = resample_keyposes(kp, kt, cfg.match.sample_s) if len(kp) else np.zeros((0, N_JOINTS), np.int64)
-            if len(smp) != len(ser) or (len(ser) and np.abs(smp - cents[ser]).max() > tol):
-                raise InputError("match series disagrees with the record and the codebook: corrupt", path=where)
+            _check_samples(data, gids, ser, cents, cfg, tol, where)
     if replayed:  # each record decoded once, here: the codebook, both series and the references it gives back
         c2, lab = replay([(aid, data) for aid, data, *_ in rows], {int(g): cents[int(g)] for g in lit_ids}, cfg, path)
         bad = [aid for aid in refs if not (np.array_equal(lab[aid][0], series[aid][0]) and
