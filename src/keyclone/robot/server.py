@@ -114,10 +114,6 @@ class RejectWarner:
         self._last_n = 0  # the rejection count it reported
         self.warnings = 0
 
-    @property
-    def HINT(self) -> str:  # (the name the authentication warner had)
-        return self.hint
-
     def check(self, n: int, now_s: float) -> str | None:
         if n <= self._last_n:
             return None
@@ -426,7 +422,6 @@ class RobotServer:
         self.config = config
         self._warn = warn or _warn_stderr
         self.reject_warners = {r: RejectWarner(r) for r in REJECT_HINTS}  # one rate limit per kind
-        self.auth_warner = self.reject_warners["tag"]
         self._library_opener = library_opener
         self._backend_given = backend
         self.backend: MotorBackend | None = backend
