@@ -533,7 +533,9 @@ def dedupe_table(methods: list[dict]) -> str:
         return f"{d['precision']:.2f} / {d['recall']:.2f} / {d['f1']:.2f}" if d else "-"
 
     head = ("method", "tuned at", "training", "held out", "leave-one-out", "shipped at", "everyone, shipped")
-    rows = [(m["method"].split(" (")[0].split(", which")[0][:44],
+    from ..library.evaluate import short_name
+
+    rows = [(short_name(m["method"])[:44],
              f"{m['threshold_tuned_on_s01_s03']:.2f}" if "threshold_tuned_on_s01_s03" in m else "-",
              prf(m.get("train_s01_s03")), prf(m.get("held_out_all")), prf(m.get("leave_one_subject_out")),
              f"{m['at_shipped_threshold']['threshold']:.2f}", prf(m["at_shipped_threshold"]["all"])) for m in methods]

@@ -157,6 +157,11 @@ def load_manifest(manifest, log=print) -> list[Item]:
     return items
 
 
+def short_name(method_name: str) -> str:
+    """A method's name without its parenthesised details (for tables and plot legends)."""
+    return method_name.split(" (")[0].split(", which")[0]
+
+
 def shipped_threshold(method: "Method") -> float:
     """The decision threshold the method ships with (stage 2's when it verifies)."""
     if method.positions is not None:

@@ -14,13 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..library.evaluate import short_name
 from .figures import _plt, _save
 
 GOAL_PRECISION, GOAL_F1 = 0.90, 0.85
-
-
-def _short(name: str) -> str:
-    return name.split(" (")[0].split(", which")[0][:50]
 
 
 def _goal_region(ax) -> None:
@@ -52,7 +49,7 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
                 continue
             th, rec, prec = map(np.asarray, zip(*pts))
             col = colours[k % len(colours)]
-            ax.plot(rec, prec, "-", color=col, lw=1.4, label=_short(m["method"]))
+            ax.plot(rec, prec, "-", color=col, lw=1.4, label=short_name(m["method"])[:50])
             for t, marker, what in ((m.get("threshold_tuned_on_s01_s03"), "o", "tuned"),
                                     (m["at_shipped_threshold"]["threshold"], "s", "shipped")):
                 if t is None:
