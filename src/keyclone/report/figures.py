@@ -262,11 +262,12 @@ def plot_stored_action(kp_t_s, kp_counts, out_png, *, reference: tuple[np.ndarra
 
     kt = np.asarray(kp_t_s, dtype=np.float64)
     ka = counts_to_angles(np.asarray(kp_counts))
+    if reference is not None:
+        rt, rc = np.asarray(reference[0], dtype=np.float64), counts_to_angles(np.asarray(reference[1]))
     plt = _plt()
     fig, axes = _joint_axes(plt, title)
     for j, ax in enumerate(axes):
         if reference is not None:
-            rt, rc = np.asarray(reference[0], dtype=np.float64), counts_to_angles(np.asarray(reference[1]))
             ax.plot(rt - rt[0], rc[:, j], color="0.6", lw=1.0, label="recording")
         ax.plot(kt, ka[:, j], "-", color="tab:blue", lw=1.2, label="stored (what a replay commands)")
         ax.plot(kt, ka[:, j], "o", color="tab:blue", ms=3, label="key poses")
