@@ -7,6 +7,7 @@ skip is right when that subject's same action is stored), thresholds tuned on s0
 precision >= 0.90), held out s04+s05 and leave-one-subject-out. Without stage 1's prefilter: the
 per-arm default gives the same figures with it or without it (docs/benchmarks/library.md section 3),
 and the first two rows printed reproduce `keyclone bench dedupe --what dedupe` to the digit.
+Then each score's ceiling on these people (every person's own best threshold, answers in view).
 Prints the rows docs/benchmarks/library.md section 3 quotes ("Nor does combining the two"); ~20 s.
 Usage: .venv/bin/python scripts/measure_dedupe_fusion.py [MSR_DIR]
 """
@@ -86,6 +87,14 @@ def report(m, name, family, grid):
           f"held out {prf(*run(m, HELD, family(*g)))}  LOSO {prf(*loso)}", flush=True)
 
 
+def oracle(m, name, family):
+    """The ceiling of a score: each person's own best threshold, chosen with their answers in view."""
+    tuned = [tune(m, [s], family, [(t,) for t in GRID]) for s in sorted(m)]
+    total = np.sum([run(m, [s], family(*g)) for s, g in zip(sorted(m), tuned)], axis=0)
+    print(f"{'oracle: ' + name:58s} thresholds {[float(g[0]) for g in tuned]}  all {prf(*(int(x) for x in total))}",
+          flush=True)
+
+
 def best(key, combine=None):
     """A decision on the best stored action by one score, or by ``combine(V, other)``."""
     def family(*args):
@@ -115,6 +124,10 @@ def main(argv):
     report(m, "smaller of the two", best("P", np.minimum), one)
     report(m, "positions, mean over 18 settings", best("PE"), one)
     report(m, "geometric mean with that average", best("PE", lambda v, p: np.sqrt(v * p)), one)
+    oracle(m, "angles", best("V"))
+    oracle(m, "positions", best("P"))
+    oracle(m, "weighted mean, 0.25 of the angles", lambda t: best("P", lambda v, p, w: w * v + (1 - w) * p)(0.25, t))
+    oracle(m, "geometric mean", best("P", lambda v, p: np.sqrt(v * p)))
 
 
 if __name__ == "__main__":
