@@ -82,7 +82,8 @@ def tune(m, subjects, family, grid):
 def report(m, name, family, grid):
     subjects = sorted(m)
     g = tune(m, TRAIN, family, grid)
-    loso = (int(x) for x in np.sum([run(m, [s], family(*tune(m, [x for x in subjects if x != s], family, grid))) for s in subjects], axis=0))
+    folds = [run(m, [s], family(*tune(m, [o for o in subjects if o != s], family, grid))) for s in subjects]
+    loso = (int(c) for c in np.sum(folds, axis=0))  # each subject at the threshold tuned on the other four
     print(f"{name:58s} tuned {tuple(float(x) for x in g)}  train {prf(*run(m, TRAIN, family(*g)))}  "
           f"held out {prf(*run(m, HELD, family(*g)))}  LOSO {prf(*loso)}", flush=True)
 
