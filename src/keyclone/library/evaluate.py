@@ -36,7 +36,7 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
 from . import arm_positions
-from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, ROBOT_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -187,6 +187,8 @@ class Method:
     initial_codebook: str = "empty"  # "empty" or "train": built by agglomerative clustering on s01-s03
     centroid_step: int = 1  # centroid grid in counts, as the library stores it (16 = one byte a joint)
     positions: arm_positions.PositionMatch | None = None  # set: the arm-position reference decides instead
+    counts: str = "ik"  # what is memorized: "ik" (the IK counts, `library add FILE`) or "stream" (what the robot
+    # memorizes: the counts `keyclone stream` sends, One Euro-filtered, rounded, within Table 6; `stream_items`)
 
 
 KEYCLONE = Method("keyclone, default (two stages: fuzzy LCS prefilter, LCSS on the decoded motion per arm: "
@@ -197,9 +199,28 @@ PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scr
 PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH,
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
                centroid_step=1)
+ROBOT = Method("keyclone on the robot's input (the default decision on the stream's jitter-filtered counts, "
+               "which the robot memorizes; threshold tuned on them)", ROBOT_MATCH, counts="stream")
 ARM_POSITIONS = Method("reference: the person's 3D arm positions, which the robot's joints do not hold (elbows "
                        "and wrists, LCSS per arm against every stored action; not stored by the library)",
                        MatchConfig(), positions=arm_positions.PositionMatch())
+
+
+def stream_items(items: list[Item], cache: dict) -> list[Item]:
+    """The items as the robot memorizes them: each one's counts through the stream's default jitter filter
+    (``link.stream.StreamConfig()``: One Euro, then rounded and clipped to Table 6, frame by frame; a test
+    holds it equal to ``keyclone stream``'s pipeline), cached by path."""
+    from ..kinematics.filters import OneEuroConfig, filter_counts
+    from ..kinematics.joints import MAX_COUNTS, MIN_COUNTS
+
+    out = []
+    for it in items:
+        key = ("stream", it.path)
+        if key not in cache:
+            f = filter_counts(it.counts, it.times_s, "one-euro", OneEuroConfig())
+            cache[key] = np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
+        out.append(replace(it, counts=cache[key]))
+    return out
 
 
 def storage_keyposes(item: Item, method: Method, cache: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -339,6 +360,11 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
     on these people, untuned (the figure to compare on new people); without training
     subjects here only it and leave-one-subject-out are reported.
     """
+    if method.counts == "stream":  # the robot's input: other counts, so their own cache (keys are by path)
+        items = stream_items(items, cache)
+        cache = cache.setdefault(("counts", "stream"), {})
+    elif method.counts != "ik":
+        raise ValueError(f"Method.counts must be 'ik' or 'stream', got {method.counts!r}")
     subjects = sorted({it.subject for it in items})
     train_here = [s for s in subjects if s in train]
     held = [s for s in subjects if s not in train]
@@ -536,7 +562,7 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
     out: dict = dict(recordings=len(items), subjects=subjects, train_subjects=[s for s in subjects if s in train])
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER)]
+        out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER, ROBOT)]
         try:
             out["dedupe"].append(dedupe_figures(items, ARM_POSITIONS, cache, log, train))
         except InputError as e:  # a dataset without elbows and wrists: the reference cannot run
