@@ -169,3 +169,23 @@ def test_lcss_band_and_tolerance():
     # a slower execution (every pose twice) still matches fully in phase
     slow = np.repeat(ramp, 2, axis=0)
     assert lcss(ramp, slow, 0, 0.1) == 10
+
+
+def test_lcss_of_hits_is_the_plain_dp_over_any_match_matrix_and_band():
+    from keyclone.library.similarity import in_band, lcss_of_hits
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n, m = int(rng.integers(1, 25)), int(rng.integers(1, 25))
+        hits = rng.random((n, m)) < rng.random()
+        window = float(rng.choice([0.05, 0.2, 0.5, 1.0]))
+        prev = [0] * (m + 1)
+        for i in range(n):
+            cur = [0] * (m + 1)
+            for j in range(m):
+                cur[j + 1] = prev[j] + 1 if hits[i, j] and in_band(i, n, j, m, window) else max(prev[j + 1], cur[j])
+            prev = cur
+        assert lcss_of_hits(hits, window) == prev[-1]
+    assert lcss_of_hits(np.zeros((0, 3), bool), 0.2) == 0
+    with pytest.raises(ValueError, match="2-D"):
+        lcss_of_hits(np.ones(4, bool), 0.2)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from .similarity import in_band
+from .similarity import in_band, lcss_of_hits
 
 # per arm, the points compared (Kinect v1 names; a skeleton without them has no reference)
 ARM_POINTS = (("elbow_left", "wrist_left"), ("elbow_right", "wrist_right"))
@@ -163,45 +163,35 @@ def similarity_reference(a, b, config: PositionMatch = PositionMatch()) -> float
     return min(out) / max(n, m)
 
 
-_KERNEL = None
+_ARM_HITS = None
 
 
 def similarity(a, b, config: PositionMatch = PositionMatch()) -> float:
-    """Same as :func:`similarity_reference` (numba)."""
-    global _KERNEL
-    if _KERNEL is None:
+    """Same as :func:`similarity_reference` (numba: which samples each arm matches, then
+    ``similarity.lcss_of_hits``)."""
+    global _ARM_HITS
+    if _ARM_HITS is None:
         import numba
 
         @numba.njit(cache=True)
-        def _arm_lcss(a, b, arm, tol_sq, window):
-            n, m = a.shape[0], b.shape[0]
-            prev = np.zeros(m + 1, dtype=np.int64)
-            cur = np.zeros(m + 1, dtype=np.int64)
-            lim = 2 * window * n * m + 1e-9
-            for i in range(n):
-                cur[0] = 0
-                for j in range(m):
-                    hit = abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim
-                    if hit:
-                        for k in range(2):
-                            d = 0
-                            for c in range(3):
-                                e = a[i, 2 * arm + k, c] - b[j, 2 * arm + k, c]
-                                d += e * e
-                            if d > tol_sq:
-                                hit = False
-                                break
-                    if hit:
-                        cur[j + 1] = prev[j] + 1
-                    else:
-                        cur[j + 1] = prev[j + 1] if prev[j + 1] > cur[j] else cur[j]
-                for j in range(m + 1):
-                    prev[j] = cur[j]
-            return prev[m]
+        def _kernel(a, b, arm, tol_sq):
+            hits = np.ones((a.shape[0], b.shape[0]), dtype=np.bool_)
+            for i in range(a.shape[0]):
+                for j in range(b.shape[0]):
+                    for k in range(2 * arm, 2 * arm + 2):  # the arm's elbow, then its wrist
+                        d = 0
+                        for c in range(3):
+                            e = a[i, k, c] - b[j, k, c]
+                            d += e * e
+                        if d > tol_sq:
+                            hits[i, j] = False
+                            break
+            return hits
 
-        _KERNEL = _arm_lcss
+        _ARM_HITS = _kernel
     a, b = _check(a, b)
     if len(a) == 0 or len(b) == 0:
         return 0.0
     tol = _tolerances_sq(a, b, config)
-    return min(_KERNEL(a, b, arm, float(tol[arm]), float(config.window)) for arm in (0, 1)) / max(len(a), len(b))
+    return min(lcss_of_hits(_ARM_HITS(a, b, arm, float(tol[arm])), config.window)
+               for arm in (0, 1)) / max(len(a), len(b))

@@ -149,31 +149,27 @@ def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float
     return prev[-1]
 
 
-_LCSS = None
+_LCSS_DP = None
 
 
-def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
-    """Same as :func:`lcss_reference` (numba); ``tolerance_counts`` one number or one per joint."""
-    global _LCSS
-    if _LCSS is None:
+def lcss_of_hits(hits: np.ndarray, window: float) -> int:
+    """LCSS length from a bool match matrix: sample i of ``a`` matches sample j of ``b`` where ``hits[i, j]``
+    and the two are :func:`in_band`. The numba DP both LCSS of keyclone share (this module's on joint counts,
+    ``arm_positions``' on arm points); each builds its own ``hits``."""
+    global _LCSS_DP
+    if _LCSS_DP is None:
         import numba
 
         @numba.njit(cache=True)
-        def _lcss_kernel(a, b, tol, window):
-            n, m = a.shape[0], b.shape[0]
+        def _kernel(hits, window):
+            n, m = hits.shape
             prev = np.zeros(m + 1, dtype=np.int64)
             cur = np.zeros(m + 1, dtype=np.int64)
             lim = 2 * window * n * m + 1e-9
             for i in range(n):
                 cur[0] = 0
                 for j in range(m):
-                    hit = abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim
-                    if hit:
-                        for k in range(a.shape[1]):
-                            if abs(a[i, k] - b[j, k]) > tol[k]:
-                                hit = False
-                                break
-                    if hit:
+                    if hits[i, j] and abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim:
                         cur[j + 1] = prev[j] + 1
                     else:
                         cur[j + 1] = prev[j + 1] if prev[j + 1] > cur[j] else cur[j]
@@ -181,12 +177,42 @@ def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
                     prev[j] = cur[j]
             return prev[m]
 
-        _LCSS = _lcss_kernel
+        _LCSS_DP = _kernel
+    h = np.ascontiguousarray(hits, dtype=np.bool_)
+    if h.ndim != 2:
+        raise ValueError(f"hits must be a 2-D match matrix, got shape {h.shape}")
+    if h.shape[0] == 0 or h.shape[1] == 0:
+        return 0
+    return int(_LCSS_DP(h, float(window)))
+
+
+_POSE_HITS = None
+
+
+def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
+    """Same as :func:`lcss_reference` (numba: which samples are within tolerance, then :func:`lcss_of_hits`);
+    ``tolerance_counts`` one number or one per joint."""
+    global _POSE_HITS
+    if _POSE_HITS is None:
+        import numba
+
+        @numba.njit(cache=True)
+        def _kernel(a, b, tol):
+            hits = np.ones((a.shape[0], b.shape[0]), dtype=np.bool_)
+            for i in range(a.shape[0]):
+                for j in range(b.shape[0]):
+                    for k in range(a.shape[1]):
+                        if abs(a[i, k] - b[j, k]) > tol[k]:
+                            hits[i, j] = False
+                            break
+            return hits
+
+        _POSE_HITS = _kernel
     a = np.ascontiguousarray(a, dtype=np.int64)
     b = np.ascontiguousarray(b, dtype=np.int64)
     if len(a) == 0 or len(b) == 0:
         return 0
-    return int(_LCSS(a, b, joint_tolerances(tolerance_counts, a.shape[1]), float(window)))
+    return lcss_of_hits(_POSE_HITS(a, b, joint_tolerances(tolerance_counts, a.shape[1])), window)
 
 
 # --------------------------------------------------------------------------------------
