@@ -1,13 +1,18 @@
-"""What the robot memorizes: the bench's stand-in for the stream, the robot's duplicate threshold, its libraries."""
+"""What the robot memorizes: the bench's robot entry is the stream's counts and a robot's own decisions."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
 from keyclone.cli.replay import stream_counts
 from keyclone.kinematics import solve
-from keyclone.library import ROBOT_MATCH, Library, LibraryConfig, MatchConfig
+from keyclone.library import MatchConfig
 from keyclone.library import evaluate as ev
-from keyclone.robot.server import _open_library
 from keyclone.source import demo_action
 
 
@@ -26,7 +31,11 @@ def test_stream_items_are_the_counts_keyclone_stream_sends():
         want = stream_counts(it.counts, it.times_s)
         assert np.array_equal(s.counts, want)
         assert not np.array_equal(s.counts, it.counts)  # the filter did change them
-        assert s.path == it.path and np.array_equal(s.times_s, it.times_s)
+        assert s.path == it.path
+        # the times as the packets carry them: whole ms since the first frame (Figure 2's frame time)
+        assert np.array_equal(s.times_s, np.round((it.times_s - it.times_s[0]) * 1000) / 1000)
+        assert np.allclose(s.times_s * 1000, np.round(s.times_s * 1000), atol=1e-9)
+        assert np.max(np.abs(s.times_s - (it.times_s - it.times_s[0]))) <= 0.0005
     assert ev.stream_items(items, cache)[0].counts is got[0].counts  # cached by path
 
 
@@ -35,7 +44,7 @@ def test_the_robot_method_runs_on_the_streamed_counts_in_its_own_cache():
     cache = {}
     ev.dedupe_figures(items, ev.KEYCLONE, cache, log=lambda *a: None, train=())
     r = ev.dedupe_figures(items, ev.ROBOT, cache, log=lambda *a: None, train=())
-    assert r["at_shipped_threshold"]["threshold"] == ROBOT_MATCH.verify_threshold == 0.70
+    assert r["at_shipped_threshold"]["threshold"] == MatchConfig().verify_threshold  # the library's own decision
     sub = cache[("counts", "stream")]
     kp_raw = ev.storage_keyposes(items[0], ev.KEYCLONE, cache)[0]
     kp_stream = sub[(items[0].path, "tracks")][0]
@@ -47,36 +56,39 @@ def test_method_counts_is_checked():
         ev.dedupe_figures([_demo_item("I")], ev.Method("m", MatchConfig(), counts="filtered"), {}, log=lambda *a: None)
 
 
-def test_a_library_the_robot_creates_gets_the_robot_threshold_and_an_existing_one_keeps_its_own(tmp_path):
-    assert LibraryConfig.robot().match == ROBOT_MATCH
-    assert LibraryConfig.from_json(LibraryConfig.robot().to_json()) == LibraryConfig.robot()
-    assert ROBOT_MATCH.verify_threshold > MatchConfig().verify_threshold  # stricter: the stream's counts
-    lib, why = _open_library(str(tmp_path / "new.sqlite"))
-    assert why is None and lib.config.match == ROBOT_MATCH
-    lib.close()
-    Library.open(tmp_path / "pc.sqlite").close()  # made by `library add`: the default decision
-    lib, why = _open_library(str(tmp_path / "pc.sqlite"))
-    assert why is None and lib.config.match == MatchConfig()
-    lib.close()
-    lib = Library.open(tmp_path / "new.sqlite")  # reopened: the stored decision, not the caller's default
-    assert lib.config.match == ROBOT_MATCH
-    lib.close()
-
-
 @pytest.mark.skipif(not ev.DEFAULT_DATA.is_dir(), reason=f"MSR Action3D not found at {ev.DEFAULT_DATA}")
-def test_on_the_streamed_counts_the_robot_threshold_skips_fewer_actions_wrongly():
-    items = ev.stream_items(ev.load_msr(log=lambda *a: None), {})
-    cache = {}
-    runs = lambda th: [ev.simulate(ev.subject_order(items, s), ev.ROBOT, th, cache) for s in (1, 2, 3, 4, 5)]  # noqa: E731
-    default, robot = ev.score(runs(MatchConfig().verify_threshold)), ev.score(runs(ROBOT_MATCH.verify_threshold))
-    assert robot["fp"] < default["fp"] and robot["precision"] > default["precision"]
-
-
-def test_robot_help_states_both_thresholds(capsys):
-    from keyclone.cli.main import main
-
-    with pytest.raises(SystemExit):
-        main(["robot", "--help"])
-    text = " ".join(capsys.readouterr().out.split())
-    assert f"threshold {ROBOT_MATCH.verify_threshold:.2f}" in text
-    assert f"libraries: {MatchConfig().verify_threshold:.2f}" in text
+def test_a_robot_over_udp_decides_as_the_bench_says(tmp_path):
+    """`keyclone robot` + `keyclone stream` on real UDP: the robot's decisions are the bench's robot entry's."""
+    order = ev.subject_order(ev.load_msr(log=lambda *a: None), 4)[:16]
+    kc = [sys.executable, "-m", "keyclone"]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # a free UDP port on 127.0.0.1
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    key = tmp_path / "k.key"
+    subprocess.run([*kc, "keygen", str(key)], check=True, capture_output=True)
+    robot = subprocess.Popen([*kc, "robot", "--listen", f"127.0.0.1:{port}", "--key", str(key), "--backend", "mock",
+                              "--db", str(tmp_path / "lib.sqlite"), "--events", str(tmp_path / "ev.jsonl"),
+                              "--exit-after-idle", "4"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "ev.jsonl").exists() or '"ready"' not in (tmp_path / "ev.jsonl").read_text():
+            assert robot.poll() is None and time.monotonic() < deadline, "the robot did not start"
+            time.sleep(0.2)
+        r = subprocess.run([*kc, "stream", *[it.path for it in order], "--to", f"127.0.0.1:{port}", "--key", str(key),
+                            "--pace", "fast", "--fast-rate-hz", "300"], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        robot.wait(120)
+    finally:
+        robot.kill()
+    events = [json.loads(line) for line in (tmp_path / "ev.jsonl").read_text().splitlines()]
+    acts = [e for e in events if e["event"] == "action"]
+    assert [a["frames"] for a in acts] == [len(it.counts) for it in order]  # nothing lost on 127.0.0.1
+    sim = ev.simulate(ev.stream_items(order, {}), ev.ROBOT, MatchConfig().verify_threshold, {})
+    assert [a["decision"] == "duplicate" for a in acts] == [skipped for _, skipped, _ in sim]
+    ids = {}  # the robot's action ids, in the order it stored them
+    for a, (it, skipped, matched) in zip(acts, sim):
+        if skipped:
+            assert a["matched_id"] == ids[matched.path]
+        else:
+            ids[it.path] = a["action_id"]
+    assert any(skipped for _, skipped, _ in sim) and not all(skipped for _, skipped, _ in sim)

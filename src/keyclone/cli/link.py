@@ -71,9 +71,7 @@ def register(sub, bench_sub) -> None:
                         "--config is the same option, as in replay and servos read")
     p.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE",
                    help="extra backend constructor option (repeatable; numbers and true/false parsed)")
-    p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only); a new one is "
-                   "created with the robot's duplicate threshold 0.70, tuned on the streamed counts it memorizes "
-                   "(`library add` libraries: 0.64); an existing one keeps its own")
+    p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only)")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
     p.add_argument("--log-time", choices=("relative", "monotonic"), default="relative",
                    help="\"t\" in --log-commands: seconds since the robot started (relative) or the raw "

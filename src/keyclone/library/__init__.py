@@ -8,9 +8,9 @@ replay commands, always inside the Table 6 limits.
 Never moves a robot and never opens a socket.
 """
 
-from .dedupe import PAPER_MATCH, ROBOT_MATCH, MatchConfig
+from .dedupe import PAPER_MATCH, MatchConfig
 from .store import SCHEMA_VERSION, AddResult, Library, LibraryConfig, StoredAction
 from .tracks import TrackConfig
 
-__all__ = ["AddResult", "Library", "LibraryConfig", "MatchConfig", "PAPER_MATCH", "ROBOT_MATCH", "SCHEMA_VERSION",
+__all__ = ["AddResult", "Library", "LibraryConfig", "MatchConfig", "PAPER_MATCH", "SCHEMA_VERSION",
            "StoredAction", "TrackConfig"]

@@ -30,7 +30,7 @@ Pure: no I/O; the library hands in the codebook and the index.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -99,11 +99,6 @@ ONE_STAGE_MATCH = MatchConfig(threshold=0.82, verify_tolerance_deg=0.0)
 # two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
 # s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
 PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
-# the default decision for what the robot memorizes: the counts `keyclone stream` sends (One Euro-filtered), on
-# which different actions come closer (more false skips at 0.64); the threshold tuned by the same protocol on
-# s01-s03's streamed counts. A library the robot creates uses it (LibraryConfig.robot(); docs/benchmarks/library.md
-# section 3, "What the robot memorizes")
-ROBOT_MATCH = replace(PER_ARM_MATCH, verify_threshold=0.70)
 # two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
 ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
 

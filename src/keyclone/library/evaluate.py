@@ -36,7 +36,7 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
 from . import arm_positions
-from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, ROBOT_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -199,17 +199,18 @@ PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scr
 PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH,
                keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
                centroid_step=1)
-ROBOT = Method("keyclone on the robot's input (the default decision on the stream's jitter-filtered counts, "
-               "which the robot memorizes; threshold tuned on them)", ROBOT_MATCH, counts="stream")
+ROBOT = Method("keyclone on the robot's input (the default decision on what the robot memorizes: the stream's "
+               "jitter-filtered counts, times in whole ms)", MatchConfig(), counts="stream")
 ARM_POSITIONS = Method("reference: the person's 3D arm positions, which the robot's joints do not hold (elbows "
                        "and wrists, LCSS per arm against every stored action; not stored by the library)",
                        MatchConfig(), positions=arm_positions.PositionMatch())
 
 
 def stream_items(items: list[Item], cache: dict) -> list[Item]:
-    """The items as the robot memorizes them: each one's counts through the stream's default jitter filter
-    (``link.stream.StreamConfig()``: One Euro, then rounded and clipped to Table 6, frame by frame; a test
-    holds it equal to ``keyclone stream``'s pipeline), cached by path."""
+    """The items as the robot memorizes them, cached by path: each one's counts through the stream's default
+    jitter filter (``link.stream.StreamConfig()``: One Euro, then rounded and clipped to Table 6, frame by
+    frame), its times as the packets carry them (whole ms since the action's first frame, Figure 2). Tests hold
+    it equal to ``keyclone stream``'s pipeline and to a robot's decisions over UDP."""
     from ..kinematics.filters import OneEuroConfig, filter_counts
     from ..kinematics.joints import MAX_COUNTS, MIN_COUNTS
 
@@ -218,8 +219,10 @@ def stream_items(items: list[Item], cache: dict) -> list[Item]:
         key = ("stream", it.path)
         if key not in cache:
             f = filter_counts(it.counts, it.times_s, "one-euro", OneEuroConfig())
-            cache[key] = np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
-        out.append(replace(it, counts=cache[key]))
+            cache[key] = (np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64),
+                          np.round((it.times_s - it.times_s[0]) * 1000.0) / 1000.0)
+        counts, times_s = cache[key]
+        out.append(replace(it, counts=counts, times_s=times_s))
     return out
 
 

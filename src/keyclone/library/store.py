@@ -41,7 +41,7 @@ from . import dbfile, derived
 from . import encoding as enc
 from . import exchange
 from .dbfile import LibraryAccessError, db_error
-from .dedupe import PAPER_MATCH, ROBOT_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg, tracks_from_keyposes
 
@@ -76,12 +76,6 @@ class LibraryConfig:
         return cls(representation=d["representation"], codebook=CodebookConfig(**d["codebook"]),
                    tracks=TrackConfig(**d["tracks"]), match=MatchConfig(**d["match"]),
                    keypose_quantum=int(d.get("keypose_quantum", 1)), keypose_algorithm=d.get("keypose_algorithm", ""))
-
-    @classmethod
-    def robot(cls) -> "LibraryConfig":
-        """The library a robot creates (``keyclone robot --db``): the default, with the duplicate threshold
-        tuned on what the robot memorizes, the stream's jitter-filtered counts (``dedupe.ROBOT_MATCH``)."""
-        return cls(match=ROBOT_MATCH)
 
     @classmethod
     def paper(cls) -> "LibraryConfig":

@@ -223,11 +223,11 @@ def _open_library(db_path: str | None, opener=None):
         except Exception as e:  # noqa: BLE001
             return None, f"cannot open library {db_path}: {type(e).__name__}: {e}"
     try:
-        from ..library import Library, LibraryConfig  # engineer C
+        from ..library import Library  # engineer C
     except ImportError:
         return None, "keyclone.library.Library is not available in this build"
-    try:  # a new library gets the robot's duplicate threshold (tuned on streamed counts); an existing one keeps its own
-        return Library.open(db_path, LibraryConfig.robot()), None
+    try:
+        return Library.open(db_path), None
     except InputError as e:
         return None, e.one_line()
     except Exception as e:  # noqa: BLE001 - a broken library must not stop the robot
