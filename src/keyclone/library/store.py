@@ -514,10 +514,10 @@ class Library:
         """The stored action ``action_id`` (an integer: else ValueError); no such action: :class:`InputError`."""
         action_id = _action_id(action_id)
         self._refresh()
-        if not 0 <= action_id <= _MAX_ROWID:
-            raise InputError(f"no action {action_id}; `keyclone library --db {self.path} list` shows the ids", path=self.path)
+        row = None  # an id beyond SQLite's range is no row (and would not bind)
         try:
-            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (action_id,)).fetchone()
+            if 0 <= action_id <= _MAX_ROWID:
+                row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (action_id,)).fetchone()
         except sqlite3.DatabaseError as e:
             raise db_error(e, self.path, f"read action {action_id}") from e
         if row is None:
