@@ -402,10 +402,9 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
     res["pr_curve"] = [dict(threshold=float(t), all=run(subjects, t), **({"train": run(train_here, t)} if train_here else {}),
                             **({"held_out": run(held, t)} if held else {}))
                        for t in THRESHOLDS]
-    # the whole threshold curve, so the sensitivity of the tuned point is visible
-    res["curve"] = [dict(threshold=float(t), **({"train": run(train_here, t)} if train_here else {}),
-                         **({"held_out": run(held, t)} if held else {}))
-                    for t in THRESHOLDS if 0.4 <= t <= 0.9 and round(t * 50) % 2 == 0]
+    # the threshold curve the docs tabulate (every 0.04 from 0.40 to 0.90): the same rows without "all"
+    res["curve"] = [{k: v for k, v in row.items() if k != "all"} for row in res["pr_curve"]
+                    if 0.4 <= row["threshold"] <= 0.9 and round(row["threshold"] * 50) % 2 == 0]
     if train_here:
         log(f"  {method.name}: threshold {res['threshold_tuned_on_s01_s03']}; train {res['train_s01_s03']}; "
             f"held out {res.get('held_out_all')}; LOSO {res.get('leave_one_subject_out')}")
