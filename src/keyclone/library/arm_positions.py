@@ -28,6 +28,7 @@ from .similarity import in_band, lcss_of_hits
 # per arm, the points compared (Kinect v1 names; a skeleton without them has no reference)
 ARM_POINTS = (("elbow_left", "wrist_left"), ("elbow_right", "wrist_right"))
 WRIST = 1  # index of the wrist within an arm's points: how much an arm moves is its wrist's path
+POINT_NAMES = tuple(j for arm in ARM_POINTS for j in arm)  # the order of arm_points' second axis
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def arm_points(positions_m, joint_names, times_s, config: PositionMatch = Positi
     if p.ndim != 3 or p.shape[1:] != (len(names), 3) or t.shape != (len(p),) or len(p) < 1:
         raise InputError(f"expected positions (frames, {len(names)}, 3) and times (frames,), got {p.shape} and {t.shape}",
                          path=where)
-    missing = [j for arm in ARM_POINTS for j in arm if j not in names]
+    missing = [j for j in POINT_NAMES if j not in names]
     if missing:
         raise InputError(f"the skeleton has no {', '.join(missing)}: no arm-position reference", path=where)
     origin, pelvis = _origin_and_pelvis(names, p, where)
@@ -90,7 +91,7 @@ def arm_points(positions_m, joint_names, times_s, config: PositionMatch = Positi
     torso = torso[np.isfinite(torso) & (torso > 1e-6)]
     if not len(torso):
         raise InputError("the torso length (shoulder centre to pelvis) is never measurable", path=where)
-    rel = (np.stack([p[:, names.index(j)] for arm in ARM_POINTS for j in arm], axis=1) - origin[:, None]) / np.median(torso)
+    rel = (np.stack([p[:, names.index(j)] for j in POINT_NAMES], axis=1) - origin[:, None]) / np.median(torso)
     n = max(1, int(np.floor((t[-1] - t[0]) / config.sample_s + 1e-9)) + 1)
     ts = t[0] + config.sample_s * np.arange(n)
     out = np.empty((n, rel.shape[1], 3))
@@ -99,7 +100,7 @@ def arm_points(positions_m, joint_names, times_s, config: PositionMatch = Positi
             v = rel[:, k, c]
             ok = np.isfinite(v)
             if not ok.any():
-                raise InputError(f"{[j for arm in ARM_POINTS for j in arm][k]} is never tracked", path=where)
+                raise InputError(f"{POINT_NAMES[k]} is never tracked", path=where)
             out[:, k, c] = np.interp(ts, t[ok], v[ok])
     return np.rint(out / config.quantum_torso).astype(np.int64)
 
