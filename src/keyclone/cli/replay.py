@@ -399,7 +399,7 @@ def backend_stats(backend) -> dict:
     direction/offset put outside the servo's 0..4095, sent as the nearest end) when non-zero, with a
     warning on stderr. A config that loads cannot do that (robot.dynamixel.config refuses it): this is
     the last line of defence reporting itself."""
-    n = int(getattr(backend, "raw_clipped_values", 0) or 0)
+    n = int(backend.raw_clipped_values)  # MotorBackend: 0 unless the backend maps to a device range
     if not n:
         return {}
     print(f"keyclone: warning: {n} goal value(s) fell outside the servo's 0..4095 after the servo config's "

@@ -25,6 +25,9 @@ class MotorBackend(ABC):
     #: True when ``update`` advances simulated time (mock, sim) and a caller may run
     #: faster than real time; False for hardware, which moves by itself in wall-clock time.
     simulated: bool = True
+    #: goal values the backend had to cut to its device's own range after its calibration (the Dynamixel
+    #: backend's raw 0..4095 after a servo config's direction/offset); 0 where there is no such mapping
+    raw_clipped_values: int = 0
 
     def __init__(self) -> None:
         self._connected = False

@@ -597,7 +597,7 @@ class RobotServer:
             },
             "memorized": self.memorizer.done,
         }
-        clipped = int(getattr(self.backend, "raw_clipped_values", 0) or 0)
+        clipped = int(self.backend.raw_clipped_values) if self.backend is not None else 0
         if clipped:  # goals the servo config's direction/offset put past 0..4095 (a config that loads cannot)
             self.summary["backend"] = {"raw_clipped_values": clipped}
         self.events.emit("stats", **self.summary)
