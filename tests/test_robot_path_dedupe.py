@@ -1,10 +1,8 @@
 """What the robot memorizes: the bench's robot entry is the stream's counts and a robot's own decisions."""
 
 import json
-import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -61,26 +59,21 @@ def test_a_robot_over_udp_decides_as_the_bench_says(tmp_path):
     """`keyclone robot` + `keyclone stream` on real UDP: the robot's decisions are the bench's robot entry's."""
     order = ev.subject_order(ev.load_msr(log=lambda *a: None), 4)[:16]
     kc = [sys.executable, "-m", "keyclone"]
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # a free UDP port on 127.0.0.1
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
     key = tmp_path / "k.key"
     subprocess.run([*kc, "keygen", str(key)], check=True, capture_output=True)
-    robot = subprocess.Popen([*kc, "robot", "--listen", f"127.0.0.1:{port}", "--key", str(key), "--backend", "mock",
-                              "--db", str(tmp_path / "lib.sqlite"), "--events", str(tmp_path / "ev.jsonl"),
-                              "--exit-after-idle", "4"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    robot = subprocess.Popen([*kc, "robot", "--listen", "127.0.0.1:0", "--key", str(key), "--backend", "mock",
+                              "--db", str(tmp_path / "lib.sqlite"), "--exit-after-idle", "4"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # events on stdout
     try:
-        deadline = time.monotonic() + 60
-        while not (tmp_path / "ev.jsonl").exists() or '"ready"' not in (tmp_path / "ev.jsonl").read_text():
-            assert robot.poll() is None and time.monotonic() < deadline, "the robot did not start"
-            time.sleep(0.2)
-        r = subprocess.run([*kc, "stream", *[it.path for it in order], "--to", f"127.0.0.1:{port}", "--key", str(key),
+        ready = json.loads(robot.stdout.readline() or "{}")  # the first event names the port it got
+        assert ready.get("event") == "ready", robot.stderr.read()
+        r = subprocess.run([*kc, "stream", *[it.path for it in order], "--to", ready["listen"], "--key", str(key),
                             "--pace", "fast", "--fast-rate-hz", "300"], capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
-        robot.wait(120)
+        rest, _ = robot.communicate(timeout=120)
     finally:
         robot.kill()
-    events = [json.loads(line) for line in (tmp_path / "ev.jsonl").read_text().splitlines()]
+    events = [json.loads(line) for line in rest.splitlines()]
     acts = [e for e in events if e["event"] == "action"]
     assert [a["frames"] for a in acts] == [len(it.counts) for it in order]  # nothing lost on 127.0.0.1
     sim = ev.simulate(ev.stream_items(order, {}), ev.ROBOT, MatchConfig().verify_threshold, {})
