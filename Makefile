@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test bench camera test-camera clean
+.PHONY: demo test lint bench camera test-camera clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,8 +16,13 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/keyclone demo --out demo-out/
 
-# The full suite; the camera tests also run in .venv-camera when `make camera` made it.
-test: $(STAMP)
+# Lint (ruff: the rules in pyproject.toml, and the formatter's check) and the import contracts.
+lint: $(STAMP)
+	$(BIN)/ruff check src tests scripts
+	$(BIN)/ruff format --check src tests scripts
+
+# The full suite, lint first; the camera tests also run in .venv-camera when `make camera` made it.
+test: lint
 	$(BIN)/python -m pytest -q
 	@if [ -f $(CAMERA_STAMP) ]; then $(MAKE) --no-print-directory test-camera; \
 	 else echo "camera tests ran in .venv only (skipped there); run 'make camera' to run them with MediaPipe"; fi

@@ -73,9 +73,11 @@ def prf(tp, fp, fn) -> tuple[float, float, float]:
 
 def tune(m, subjects, family, grid):
     """The grid point with the best F1 among those at precision >= 0.90 (else the best precision)."""
+
     def key(g):
         p, _, f = prf(*run(m, subjects, family(*g)))
         return (p >= 0.90, f if p >= 0.90 else p)
+
     return max(grid, key=key)  # max keeps the first of equal keys: the lowest thresholds
 
 
@@ -84,26 +86,35 @@ def report(m, name, family, grid):
     g = tune(m, TRAIN, family, grid)
     folds = [run(m, [s], family(*tune(m, [o for o in subjects if o != s], family, grid))) for s in subjects]
     loso = (int(c) for c in np.sum(folds, axis=0))  # each subject at the threshold tuned on the other four
-    print(f"{name:58s} tuned {tuple(float(x) for x in g)}  train {prf(*run(m, TRAIN, family(*g)))}  "
-          f"held out {prf(*run(m, HELD, family(*g)))}  LOSO {prf(*loso)}", flush=True)
+    print(
+        f"{name:58s} tuned {tuple(float(x) for x in g)}  train {prf(*run(m, TRAIN, family(*g)))}  "
+        f"held out {prf(*run(m, HELD, family(*g)))}  LOSO {prf(*loso)}",
+        flush=True,
+    )
 
 
 def oracle(m, name, family):
     """The ceiling of a score: each person's own best threshold, chosen with their answers in view."""
     tuned = [tune(m, [s], family, [(t,) for t in GRID]) for s in sorted(m)]
     total = np.sum([run(m, [s], family(*g)) for s, g in zip(sorted(m), tuned)], axis=0)
-    print(f"{'oracle: ' + name:58s} thresholds {[float(g[0]) for g in tuned]}  all {prf(*(int(x) for x in total))}",
-          flush=True)
+    print(
+        f"{'oracle: ' + name:58s} thresholds {[float(g[0]) for g in tuned]}  all {prf(*(int(x) for x in total))}",
+        flush=True,
+    )
 
 
 def best(key, combine=None):
     """A decision on the best stored action by one score, or by ``combine(V, other)``."""
+
     def family(*args):
         *w, t = args
+
         def decide(d, i, st):
             s = d[key][i, st] if combine is None else combine(d["V"][i, st], d[key][i, st], *w)
             return s.max() >= t - 1e-12
+
         return decide
+
     return family
 
 
@@ -113,14 +124,24 @@ def main(argv):
     one = [(t,) for t in GRID]
     report(m, "angles (the default's stage 2)", best("V"), one)
     report(m, "positions (the reference)", best("P"), one)
-    report(m, "both on one stored action (angles >= a, positions >= b)",
-           lambda a, b: lambda d, i, st: bool(np.any((d["V"][i, st] >= a - 1e-12) & (d["P"][i, st] >= b - 1e-12))),
-           list(itertools.product(COARSE, COARSE)))
-    report(m, "either (angles >= a or positions >= b)",
-           lambda a, b: lambda d, i, st: d["V"][i, st].max() >= a - 1e-12 or d["P"][i, st].max() >= b - 1e-12,
-           list(itertools.product(COARSE, COARSE)))
-    report(m, "weighted mean (weight of the angles, threshold)", best("P", lambda v, p, w: w * v + (1 - w) * p),
-           list(itertools.product((0.25, 0.4, 0.5, 0.6, 0.75), GRID)))
+    report(
+        m,
+        "both on one stored action (angles >= a, positions >= b)",
+        lambda a, b: lambda d, i, st: bool(np.any((d["V"][i, st] >= a - 1e-12) & (d["P"][i, st] >= b - 1e-12))),
+        list(itertools.product(COARSE, COARSE)),
+    )
+    report(
+        m,
+        "either (angles >= a or positions >= b)",
+        lambda a, b: lambda d, i, st: d["V"][i, st].max() >= a - 1e-12 or d["P"][i, st].max() >= b - 1e-12,
+        list(itertools.product(COARSE, COARSE)),
+    )
+    report(
+        m,
+        "weighted mean (weight of the angles, threshold)",
+        best("P", lambda v, p, w: w * v + (1 - w) * p),
+        list(itertools.product((0.25, 0.4, 0.5, 0.6, 0.75), GRID)),
+    )
     report(m, "geometric mean", best("P", lambda v, p: np.sqrt(v * p)), one)
     report(m, "smaller of the two", best("P", np.minimum), one)
     report(m, "positions, mean over 18 settings", best("PE"), one)

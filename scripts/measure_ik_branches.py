@@ -37,8 +37,14 @@ def measure(skeletons, hysteresis_deg: float) -> dict:
             ok = np.all(np.isfinite(d), axis=1)
             errs.append(np.degrees(np.arccos(np.clip(np.sum(u[ok] * d[ok], axis=1), -1, 1))))
     e = np.concatenate(errs)
-    return dict(hysteresis_deg=hysteresis_deg, jumps=jumps, recordings=recordings, median_deg=float(np.median(e)),
-                mean_deg=float(e.mean()), p95_deg=float(np.percentile(e, 95)))
+    return dict(
+        hysteresis_deg=hysteresis_deg,
+        jumps=jumps,
+        recordings=recordings,
+        median_deg=float(np.median(e)),
+        mean_deg=float(e.mean()),
+        p95_deg=float(np.percentile(e, 95)),
+    )
 
 
 def main(data=None):
@@ -51,9 +57,12 @@ def main(data=None):
     print(f"{len(skeletons)} recordings")
     for h in (0.0, 10.0, 25.0, 45.0, 90.0, float("inf")):
         r = measure(skeletons, h)
-        print(f"hysteresis {h:>4g} deg: {r['jumps']:4d} shoulder jumps > 120 deg in {r['recordings']:3d} recordings; "
-              f"upper-arm direction off the person's: median {r['median_deg']:.2f}, mean {r['mean_deg']:.2f}, "
-              f"p95 {r['p95_deg']:.1f} deg", flush=True)
+        print(
+            f"hysteresis {h:>4g} deg: {r['jumps']:4d} shoulder jumps > 120 deg in {r['recordings']:3d} recordings; "
+            f"upper-arm direction off the person's: median {r['median_deg']:.2f}, mean {r['mean_deg']:.2f}, "
+            f"p95 {r['p95_deg']:.1f} deg",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

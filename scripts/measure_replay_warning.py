@@ -38,9 +38,11 @@ def main(data=None):
     for form, method, cb in (("default storage", ev.KEYCLONE, None), ("paper's group IDs", ev.PAPER, cb0)):
         for grp, subs in (("s01-s03", (1, 2, 3)), ("s04-s05", (4, 5))):
             own, other = own_and_other([it for it in items if it.subject in subs], cache, method, cb)
-            print(f"{form}, {grp}: own recording median {np.median(own):.1f} max {own.max():.1f} deg, "
-                  f"{(own > KEYPOSE_WARN_DEG).sum()} of {len(own)} warned; other recordings median "
-                  f"{np.median(other):.1f} deg, {100 * (other > KEYPOSE_WARN_DEG).mean():.1f} % of {len(other)} warned")
+            print(
+                f"{form}, {grp}: own recording median {np.median(own):.1f} max {own.max():.1f} deg, "
+                f"{(own > KEYPOSE_WARN_DEG).sum()} of {len(own)} warned; other recordings median "
+                f"{np.median(other):.1f} deg, {100 * (other > KEYPOSE_WARN_DEG).mean():.1f} % of {len(other)} warned"
+            )
 
 
 if __name__ == "__main__":

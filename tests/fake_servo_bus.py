@@ -55,7 +55,7 @@ def stuff(payload: bytes) -> bytes:
     out = bytearray()
     for i, b in enumerate(payload):
         out.append(b)
-        if b == 0xFD and i >= 2 and payload[i - 2:i] == b"\xff\xff":
+        if b == 0xFD and i >= 2 and payload[i - 2 : i] == b"\xff\xff":
             out.append(0xFD)
     return bytes(out)
 
@@ -89,7 +89,7 @@ class FakeServo:
 
     def init_memory(self, protocol: int) -> None:
         a = P1_ADDR if protocol == 1 else P2_ADDR
-        self.memory[a["model"]:a["model"] + 2] = self.model_number.to_bytes(2, "little")
+        self.memory[a["model"] : a["model"] + 2] = self.model_number.to_bytes(2, "little")
         if protocol == 1:  # joint mode: CW limit 0, CCW limit 4095 (factory setting)
             self.memory[6:8] = (0).to_bytes(2, "little")
             self.memory[8:10] = (4095 if self.joint_mode else 0).to_bytes(2, "little")
@@ -108,12 +108,12 @@ class FakeServo:
 
     def write(self, protocol: int, addr: int, data: bytes) -> None:
         self.writes.append((addr, bytes(data)))
-        self.memory[addr:addr + len(data)] = data
+        self.memory[addr : addr + len(data)] = data
         a = P1_ADDR if protocol == 1 else P2_ADDR
         size = 2 if protocol == 1 else 4
         g = a["goal"]
         if self.follow and addr <= g and addr + len(data) >= g + size:
-            self.position = int.from_bytes(self.memory[g:g + size], "little")
+            self.position = int.from_bytes(self.memory[g : g + size], "little")
             self._sync_present(protocol)
 
     def torque(self, protocol: int) -> int:
@@ -121,11 +121,11 @@ class FakeServo:
 
     def goal(self, protocol: int) -> int:
         a = (P1_ADDR if protocol == 1 else P2_ADDR)["goal"]
-        return int.from_bytes(self.memory[a:a + (2 if protocol == 1 else 4)], "little")
+        return int.from_bytes(self.memory[a : a + (2 if protocol == 1 else 4)], "little")
 
     def speed(self, protocol: int) -> int:
         a = (P1_ADDR if protocol == 1 else P2_ADDR)["speed"]
-        return int.from_bytes(self.memory[a:a + (2 if protocol == 1 else 4)], "little")
+        return int.from_bytes(self.memory[a : a + (2 if protocol == 1 else 4)], "little")
 
 
 class FakeServoBus:
@@ -147,7 +147,7 @@ class FakeServoBus:
         self._buf = bytearray()
         self._thread = threading.Thread(target=self._run, name="fake-servo-bus", daemon=True)
 
-    def __enter__(self) -> "FakeServoBus":
+    def __enter__(self) -> FakeServoBus:
         self._thread.start()
         return self
 
@@ -187,7 +187,7 @@ class FakeServoBus:
         b = self._buf
         i = b.find(b"\xff\xff")
         if i < 0:
-            del b[:max(0, len(b) - 1)]
+            del b[: max(0, len(b) - 1)]
             return False
         del b[:i]
         if len(b) < 4:
@@ -209,7 +209,7 @@ class FakeServoBus:
         b = self._buf
         i = b.find(b"\xff\xff\xfd\x00")
         if i < 0:
-            del b[:max(0, len(b) - 3)]
+            del b[: max(0, len(b) - 3)]
             return False
         del b[:i]
         if len(b) < 7:
@@ -242,20 +242,22 @@ class FakeServoBus:
             for k in range(0, len(rest) - step + 1, step):
                 s = self.servos.get(rest[k])
                 if s is not None and not self._silent(s):
-                    s.write(p, addr, rest[k + 1:k + step])
+                    s.write(p, addr, rest[k + 1 : k + step])
             return
         if instr == BULK_READ:
             if p == 1:
                 items = [(params[k + 1], params[k + 2], params[k]) for k in range(1, len(params) - 2, 3)]
             else:
-                items = [(params[k], params[k + 1] | (params[k + 2] << 8), params[k + 3] | (params[k + 4] << 8))
-                         for k in range(0, len(params) - 4, 5)]
+                items = [
+                    (params[k], params[k + 1] | (params[k + 2] << 8), params[k + 3] | (params[k + 4] << 8))
+                    for k in range(0, len(params) - 4, 5)
+                ]
             for bid, addr, n in items:
                 s = self.servos.get(bid)
                 if s is not None and not self._silent(s):
                     if p == 2:
                         s.memory[P2_ADDR["hw_error"]] = s.hw_error
-                    self._status(s, bytes(s.memory[addr:addr + n]))
+                    self._status(s, bytes(s.memory[addr : addr + n]))
             return
         s = self.servos.get(sid)
         if s is None or sid == BROADCAST or self._silent(s):
@@ -270,7 +272,7 @@ class FakeServoBus:
                 addr, n = params[0] | (params[1] << 8), params[2] | (params[3] << 8)
             if p == 2:
                 s.memory[P2_ADDR["hw_error"]] = s.hw_error
-            self._status(s, bytes(s.memory[addr:addr + n]))
+            self._status(s, bytes(s.memory[addr : addr + n]))
         elif instr == WRITE:
             addr = params[0] if p == 1 else params[0] | (params[1] << 8)
             s.write(p, addr, params[1:] if p == 1 else params[2:])

@@ -195,9 +195,19 @@ def test_a_closed_library_says_it_is_closed(tmp_path):
     assert lb.memorize(c, t).decision == "stored"
     lb.close()
     lb.close()  # twice is fine
-    for call in (lambda: lb.get(1), lb.list, lambda: len(lb), lb.stats, lambda: lb.memorize(c, t),
-                 lambda: lb.add_keyposes(c[::5], t[::5]), lambda: lb.search([0]), lambda: lb.delete(1),
-                 lambda: lb.rename(1, "x"), lambda: lb.export_json(1), lb.check_writable):
+    for call in (
+        lambda: lb.get(1),
+        lb.list,
+        lambda: len(lb),
+        lb.stats,
+        lambda: lb.memorize(c, t),
+        lambda: lb.add_keyposes(c[::5], t[::5]),
+        lambda: lb.search([0]),
+        lambda: lb.delete(1),
+        lambda: lb.rename(1, "x"),
+        lambda: lb.export_json(1),
+        lb.check_writable,
+    ):
         with pytest.raises(LibraryAccessError, match="the library is closed"):
             call()
     with Library.open(tmp_path / "lib.db") as again:
@@ -208,8 +218,14 @@ def test_search_refuses_what_is_not_a_series_of_group_ids(lib):
     c, t = motion()
     assert lib.memorize(c, t).decision == "stored"
     n = len(lib.codebook)
-    for bad, words in ((["a"], "integers"), (np.zeros((2, 2), int), "1-D"), ([0.5, 1.0], "integers"),
-                       ([10**9], f"group ID {10**9} is not"), ([0, -1], "group ID -1 is not"), (3, "1-D")):
+    for bad, words in (
+        (["a"], "integers"),
+        (np.zeros((2, 2), int), "1-D"),
+        ([0.5, 1.0], "integers"),
+        ([10**9], f"group ID {10**9} is not"),
+        ([0, -1], "group ID -1 is not"),
+        (3, "1-D"),
+    ):
         with pytest.raises(ValueError, match=words):
             lib.search(bad)
     series = np.frombuffer(lib._conn.execute("SELECT match FROM actions").fetchone()[0], "<u2").astype(np.int64)
@@ -330,9 +346,18 @@ def test_a_reader_giving_times_that_do_not_increase_is_an_input_error_naming_the
 
     n, j = 4, len(KINECT_JOINTS)
     pos = np.random.default_rng(0).uniform(-0.5, 0.5, (n, j, 3))
-    kw = dict(path="rec.txt", positions_m=pos, joint_names=KINECT_JOINTS, confidence=np.ones((n, j)),
-              missing=np.zeros((n, j), bool), frame_ids=np.arange(n), lines=np.array([1, 21, 41, 61]), rate_hz=15.0,
-              frames=None, max_gap_frames=3)
+    kw = dict(
+        path="rec.txt",
+        positions_m=pos,
+        joint_names=KINECT_JOINTS,
+        confidence=np.ones((n, j)),
+        missing=np.zeros((n, j), bool),
+        frame_ids=np.arange(n),
+        lines=np.array([1, 21, 41, 61]),
+        rate_hz=15.0,
+        frames=None,
+        max_gap_frames=3,
+    )
     with pytest.raises(InputError, match=r"rec.txt:41: frame time 0.1 s is not after"):
         finish(times_s=np.array([0.0, 0.1, 0.1, 0.2]), **kw)
     assert finish(times_s=np.array([0.0, 0.1, 0.2, 0.3]), **kw).n_frames == n

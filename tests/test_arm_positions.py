@@ -20,10 +20,16 @@ def _points(rng, n, scale=12):
 def test_fast_similarity_equals_the_plain_dp(seed):
     rng = np.random.default_rng(seed)
     a = _points(rng, int(rng.integers(1, 25)))
-    b = a[np.sort(rng.choice(len(a), size=max(1, len(a) - 3), replace=True))] + rng.integers(-6, 7, size=(1, 4, 3)) \
-        if seed % 2 else _points(rng, int(rng.integers(1, 25)))
-    cfg = ap.PositionMatch(tolerance_torso=float(rng.choice([0.1, 0.3, 0.5])), other_arm_torso=float(rng.choice([0.3, 1.2])),
-                           window=float(rng.choice([0.0, 0.1, 0.2, 1.0])))
+    b = (
+        a[np.sort(rng.choice(len(a), size=max(1, len(a) - 3), replace=True))] + rng.integers(-6, 7, size=(1, 4, 3))
+        if seed % 2
+        else _points(rng, int(rng.integers(1, 25)))
+    )
+    cfg = ap.PositionMatch(
+        tolerance_torso=float(rng.choice([0.1, 0.3, 0.5])),
+        other_arm_torso=float(rng.choice([0.3, 1.2])),
+        window=float(rng.choice([0.0, 0.1, 0.2, 1.0])),
+    )
     assert ap.similarity(a, b, cfg) == ap.similarity_reference(a, b, cfg)
 
 
@@ -106,9 +112,17 @@ def test_arm_points_refuse_what_cannot_be_measured():
         ap.arm_points(sk.positions_m[:, :3], sk.joint_names, sk.times_s)
 
 
-@pytest.mark.parametrize("field, value", [("tolerance_torso", 0.0), ("other_arm_torso", float("nan")),
-                                          ("quantum_torso", -1.0), ("sample_s", 0.0), ("window", 1.5),
-                                          ("threshold", 2.0)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("tolerance_torso", 0.0),
+        ("other_arm_torso", float("nan")),
+        ("quantum_torso", -1.0),
+        ("sample_s", 0.0),
+        ("window", 1.5),
+        ("threshold", 2.0),
+    ],
+)
 def test_position_match_validates(field, value):
     with pytest.raises(ValueError, match=field):
         ap.PositionMatch(**{field: value})
@@ -166,7 +180,11 @@ def test_on_msr_the_positions_find_more_repetitions_than_the_joint_angles(msr_di
     items = [it for it in ev.load_msr(msr_dir, **QUIET) if it.subject in (1, 2, 3)]
     cache = {}
     pos = ev.score([ev.simulate(ev.subject_order(items, s), ev.ARM_POSITIONS, CFG.threshold, cache) for s in (1, 2, 3)])
-    ang = ev.score([ev.simulate(ev.subject_order(items, s), ev.KEYCLONE, ev.shipped_threshold(ev.KEYCLONE), cache)
-                    for s in (1, 2, 3)])
+    ang = ev.score(
+        [
+            ev.simulate(ev.subject_order(items, s), ev.KEYCLONE, ev.shipped_threshold(ev.KEYCLONE), cache)
+            for s in (1, 2, 3)
+        ]
+    )
     assert pos["precision"] >= 0.9 and ang["precision"] >= 0.9
     assert pos["recall"] > ang["recall"] + 0.15

@@ -20,28 +20,39 @@ def _manifest(tmp_path, rows, header="path,subject,action,execution,frames,forma
 
 def test_manifest_reads_subjects_actions_executions_and_frame_ranges(tmp_path):
     write_csv(load("demo:II:3"), tmp_path / "two.csv")
-    m = _manifest(tmp_path, [
-        "demo:I:1,7,wave,,0:119,",
-        "demo:I:2,7,wave,,0:99,",
-        "two.csv,7,point,5,,csv",  # relative to the manifest
-        "demo:III:1,8,wave,2,10:70,auto",
-    ])
+    m = _manifest(
+        tmp_path,
+        [
+            "demo:I:1,7,wave,,0:119,",
+            "demo:I:2,7,wave,,0:99,",
+            "two.csv,7,point,5,,csv",  # relative to the manifest
+            "demo:III:1,8,wave,2,10:70,auto",
+        ],
+    )
     items = ev.load_manifest(m, **QUIET)
-    assert [(it.subject, it.action, it.execution) for it in items] == [(7, "wave", 1), (7, "wave", 2), (7, "point", 5), (8, "wave", 2)]
+    assert [(it.subject, it.action, it.execution) for it in items] == [
+        (7, "wave", 1),
+        (7, "wave", 2),
+        (7, "point", 5),
+        (8, "wave", 2),
+    ]
     assert [len(it.counts) for it in items] == [120, 100, load(tmp_path / "two.csv").n_frames, 61]
     assert all(it.times_s[0] == 0 for it in items)
     assert "two.csv" in items[2].path
 
 
-@pytest.mark.parametrize("rows, header, line, words", [
-    (["demo:I,1,a"], "path,subject", 1, "lacks action"),
-    (["demo:I,one,a"], "path,subject,action", 2, "subject must be an integer"),
-    (["demo:I,1,a", "demo:II,1"], "path,subject,action", 3, "2 fields"),
-    (["demo:I,1,a,5-9"], "path,subject,action,frames", 2, "START:END"),
-    (["demo:I,1,a,bvh"], "path,subject,action,format", 2, "unknown format"),
-    (["demo:I,1,"], "path,subject,action", 2, "empty action"),
-    ([",1,a"], "path,subject,action", 2, "empty path"),
-])
+@pytest.mark.parametrize(
+    "rows, header, line, words",
+    [
+        (["demo:I,1,a"], "path,subject", 1, "lacks action"),
+        (["demo:I,one,a"], "path,subject,action", 2, "subject must be an integer"),
+        (["demo:I,1,a", "demo:II,1"], "path,subject,action", 3, "2 fields"),
+        (["demo:I,1,a,5-9"], "path,subject,action,frames", 2, "START:END"),
+        (["demo:I,1,a,bvh"], "path,subject,action,format", 2, "unknown format"),
+        (["demo:I,1,"], "path,subject,action", 2, "empty action"),
+        ([",1,a"], "path,subject,action", 2, "empty path"),
+    ],
+)
 def test_a_malformed_manifest_names_its_line(tmp_path, rows, header, line, words):
     with pytest.raises(InputError) as e:
         ev.load_manifest(_manifest(tmp_path, rows, header), **QUIET)
@@ -51,8 +62,9 @@ def test_a_malformed_manifest_names_its_line(tmp_path, rows, header, line, words
 def test_unreadable_recordings_are_skipped_and_logged_and_none_readable_is_an_error(tmp_path):
     (tmp_path / "bad.csv").write_text("not a skeleton\n")
     said = []
-    items = ev.load_manifest(_manifest(tmp_path, ["bad.csv,1,a,,,csv", "demo:I,1,a,,0:50,", "missing.txt,1,b,,,"]),
-                             log=said.append)
+    items = ev.load_manifest(
+        _manifest(tmp_path, ["bad.csv,1,a,,,csv", "demo:I,1,a,,0:50,", "missing.txt,1,b,,,"]), log=said.append
+    )
     assert len(items) == 1 and len(said) == 2 and "line 2" in said[0] and "line 4" in said[1]
     with pytest.raises(InputError, match="no recording"):
         ev.load_manifest(_manifest(tmp_path, ["bad.csv,1,a,,,csv"]), **QUIET)
@@ -62,9 +74,13 @@ def test_unreadable_recordings_are_skipped_and_logged_and_none_readable_is_an_er
 
 def _demo_rows(subject):
     # per subject: two executions (different noise seeds) of two actions, one of a third
-    return [f"demo:I:{subject}1,{subject},I,,0:110,", f"demo:II:{subject}1,{subject},II,,0:110,",
-            f"demo:I:{subject}2,{subject},I,,0:110,", f"demo:II:{subject}2,{subject},II,,0:110,",
-            f"demo:IV:{subject}1,{subject},IV,,0:110,"]
+    return [
+        f"demo:I:{subject}1,{subject},I,,0:110,",
+        f"demo:II:{subject}1,{subject},II,,0:110,",
+        f"demo:I:{subject}2,{subject},I,,0:110,",
+        f"demo:II:{subject}2,{subject},II,,0:110,",
+        f"demo:IV:{subject}1,{subject},IV,,0:110,",
+    ]
 
 
 def test_untuned_run_reports_the_shipped_thresholds_and_leave_one_out(tmp_path):
@@ -102,7 +118,9 @@ def test_cli_manifest_storage_untuned(tmp_path, capsys):
     rows = res["curve"]
     assert "held_out_record_bytes_per_frame" in rows[0] and "train_s01_s03_record_bytes_per_frame" not in rows[0]
     assert list(res["jitter_deg_by_subject"]) == ["s04"] and 0 < res["jitter_deg_by_subject"]["s04"] < 10
-    assert main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "none", "--what", "codebook", "--json"]) == 0
+    assert (
+        main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "none", "--what", "codebook", "--json"]) == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["train_subjects"] == [] and out["subjects"] == [4] and out["table5"] == {}
 

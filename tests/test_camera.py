@@ -173,8 +173,11 @@ def test_record_preview_headless_is_skipped(video_path, tmp_path, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     err = io.StringIO()
-    rc = run_record(RecordConfig(source=f"video:{video_path}", out=tmp_path / "p.csv", preview=True, max_frames=2),
-                    out=io.StringIO(), err=err)
+    rc = run_record(
+        RecordConfig(source=f"video:{video_path}", out=tmp_path / "p.csv", preview=True, max_frames=2),
+        out=io.StringIO(),
+        err=err,
+    )
     assert rc == 0 and "preview skipped" in err.getvalue()
 
 
@@ -265,8 +268,11 @@ def virtual_display(monkeypatch):
     exe = shutil.which("Xvfb")
     if exe is None:
         pytest.skip("Xvfb not installed (apt-get install xvfb): the preview window needs a screen")
-    proc = subprocess.Popen([exe, "-displayfd", "1", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [exe, "-displayfd", "1", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         number = proc.stdout.readline().decode().strip()
         if not number.isdigit():
@@ -297,8 +303,9 @@ def test_record_preview_shows_frames_and_q_stops(video_path, tmp_path, virtual_d
     monkeypatch.setattr(cv2, "imshow", spy_imshow)
     monkeypatch.setattr(cv2, "waitKey", press_q_on_third)
     out = tmp_path / "p.csv"
-    rc = run_record(RecordConfig(source=f"video:{video_path}", out=out, preview=True), out=io.StringIO(),
-                    err=io.StringIO())
+    rc = run_record(
+        RecordConfig(source=f"video:{video_path}", out=out, preview=True), out=io.StringIO(), err=io.StringIO()
+    )
     assert rc == 0
     assert [s[0] for s in shown] == [PREVIEW_WINDOW] * 3 and shown[0][1] == (512, 512, 3)
     assert all(s[2] > 0 for s in shown)  # green joint dots were drawn

@@ -9,7 +9,18 @@ from keyclone.cli.main import main
 from keyclone.keypose import keypose_error_deg
 from keyclone.kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS
 
-FIELDS = {"input", "frames", "rate_hz", "joints", "algorithm", "keypose_frames", "error_deg", "times_s", "counts", "clamped"}
+FIELDS = {
+    "input",
+    "frames",
+    "rate_hz",
+    "joints",
+    "algorithm",
+    "keypose_frames",
+    "error_deg",
+    "times_s",
+    "counts",
+    "clamped",
+}
 
 
 def _json_lines(capsys):
@@ -90,14 +101,30 @@ def test_unknown_algorithm_is_a_usage_error(capsys):
 
 
 def test_evaluate_table3_json(capsys):
-    args = ["evaluate", "demo:I", "demo:II", "--frames", "0:120", "--budget", "0.4", "--budget", "0.28",
-            "--algorithm", "keyclone", "--algorithm", "uniform", "--algorithm", "revised", "--json"]
+    args = [
+        "evaluate",
+        "demo:I",
+        "demo:II",
+        "--frames",
+        "0:120",
+        "--budget",
+        "0.4",
+        "--budget",
+        "0.28",
+        "--algorithm",
+        "keyclone",
+        "--algorithm",
+        "uniform",
+        "--algorithm",
+        "revised",
+        "--json",
+    ]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["inputs"] == 2 and out["table"] == "3"
     rows = {(r["algorithm"], r["budget"]): r for r in out["rows"]}
     assert set(rows) == {(a, b) for a in ("optimal", "keyclone", "uniform", "revised") for b in (0.4, 0.28)}
-    for (a, b), r in rows.items():
+    for (_a, b), r in rows.items():
         assert r["mean_keyposes"] == pytest.approx(round(b * 121))
         assert r["ratio_to_optimal"] >= 1.0 - 1e-9
     assert rows[("optimal", 0.4)]["ratio_to_optimal"] == pytest.approx(1.0)
@@ -106,8 +133,23 @@ def test_evaluate_table3_json(capsys):
 
 
 def test_evaluate_table4_sweep_and_human(capsys):
-    assert main(["evaluate", "demo:I", "--frames", "0:100", "--algorithm", "revised", "--sweep-threshold",
-                 "--thresholds", "0.2,0.35", "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "demo:I",
+                "--frames",
+                "0:100",
+                "--algorithm",
+                "revised",
+                "--sweep-threshold",
+                "--thresholds",
+                "0.2,0.35",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["table"] == "4"
     assert [r["threshold"] for r in out["rows"]] == [0.2, 0.35]
@@ -154,7 +196,10 @@ def test_keyclone_close_to_optimal_on_a_few_real_recordings(msr_files, capsys):
 def test_evaluate_stream_gap(capsys):
     assert main(["evaluate", "demo:I", "demo:IV", "--frames", "0:90", "--stream-gap", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
-    assert [(r["offline"], r["streaming"]) for r in rows] == [("revised", "revised-live"), ("original", "original-live")]
+    assert [(r["offline"], r["streaming"]) for r in rows] == [
+        ("revised", "revised-live"),
+        ("original", "original-live"),
+    ]
     for r in rows:
         assert 0.0 <= r["decisions_differ_fraction"] <= 1.0
         assert r["mean_keyposes_offline"] >= 2 and r["mean_keyposes_streaming"] >= 2

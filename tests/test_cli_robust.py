@@ -11,7 +11,6 @@ import time
 import pytest
 
 from keyclone.cli.main import build_parser, main
-from keyclone.link.packet import PacketCodec
 from keyclone.link.sender import PacketSender
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.server import AuthRejectWarner, RobotConfig, RobotServer
@@ -60,8 +59,21 @@ def test_sender_reports_the_first_send_error_once():
 def test_stream_where_every_send_fails_warns_once_and_exits_3(key, capsys):
     """Broadcast without SO_BROADCAST: the kernel refuses every sendto (nothing leaves the host)."""
     capsys.readouterr()
-    rc = main(["stream", "--demo", "I", "--pace", "fast", "--fast-rate-hz", "20000", "--to", "255.255.255.255:9751",
-               "--key", key])
+    rc = main(
+        [
+            "stream",
+            "--demo",
+            "I",
+            "--pace",
+            "fast",
+            "--fast-rate-hz",
+            "20000",
+            "--to",
+            "255.255.255.255:9751",
+            "--key",
+            key,
+        ]
+    )
     out, err = capsys.readouterr()
     assert rc == 3
     res = json.loads(out.strip().splitlines()[-1])
@@ -94,8 +106,7 @@ def test_auth_reject_warner_rate_limits():
 
 def test_robot_warns_once_on_stderr_when_packets_have_the_wrong_key(tmp_path, capsys):
     events = tmp_path / "ev.jsonl"
-    srv = RobotServer(RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(events)),
-                      backend=MockBackend(BASE))
+    srv = RobotServer(RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(events)), backend=MockBackend(BASE))
     th = srv.serve_in_thread()
     try:
         bad = PacketSender(OTHER_KEY, srv.address)
@@ -139,8 +150,9 @@ def test_long_render_shows_progress(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(render.FrameRecorder, "PROGRESS_EVERY_S", 0.0)  # every step, not every 3 s
     frames = tmp_path / "frames"
-    rc = main(["render", "--input", "demo:III", "--speed", "8", "--frames", str(frames), "--size", "32x24",
-               "--fps", "2"])
+    rc = main(
+        ["render", "--input", "demo:III", "--speed", "8", "--frames", str(frames), "--size", "32x24", "--fps", "2"]
+    )
     err = capsys.readouterr().err
     if rc == 1 and "headless rendering failed" in err:
         pytest.skip("no EGL/OSMesa here")
@@ -152,24 +164,48 @@ def test_long_render_shows_progress(tmp_path, capsys, monkeypatch):
 
 
 # -- 4. option errors as typed --------------------------------------------------------------
-@pytest.mark.parametrize("argv, expected, internal", [
-    (["replay", "--input", "demo:I", "--backend", "mock", "--track-lead-ms", "-1000"],
-     "--track-lead-ms must be > 0 and <= 1000 ms, got -1000", "track_lead_s"),
-    (["replay", "--input", "demo:I", "--backend", "mock", "--control-period-ms", "0"],
-     "--control-period-ms must be within 1..1000 ms, got 0", "control_period_s"),
-    (["replay", "--input", "demo:I", "--backend", "mock", "--speed", "50"], "--speed must be within 0.05..20",
-     "speed_factor"),
-    (["replay", "--input", "demo:I", "--backend", "mock", "--push-counts", "-1"], "--push-counts must be >= 0",
-     "push_counts"),
-    (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--fast-rate-hz", "0"], "--fast-rate-hz must be > 0 Hz, got 0",
-     "fast_rate_hz"),
-    (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--rest-s", "-1"], "--rest-s must be >= 0 s", "rest_s"),
-    (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--end-repeats", "-1"], "--end-repeats must be >= 0, got -1",
-     "cb_speed"),
-    (["robot", "--listen", "127.0.0.1:0", "--watchdog-ms", "0"], "--watchdog-ms must be > 0 ms", "watchdog_ms"),
-    (["robot", "--listen", "127.0.0.1:0", "--realtime-priority", "100"], "--realtime-priority must be within 0..99",
-     "realtime_priority"),
-])
+@pytest.mark.parametrize(
+    "argv, expected, internal",
+    [
+        (
+            ["replay", "--input", "demo:I", "--backend", "mock", "--track-lead-ms", "-1000"],
+            "--track-lead-ms must be > 0 and <= 1000 ms, got -1000",
+            "track_lead_s",
+        ),
+        (
+            ["replay", "--input", "demo:I", "--backend", "mock", "--control-period-ms", "0"],
+            "--control-period-ms must be within 1..1000 ms, got 0",
+            "control_period_s",
+        ),
+        (
+            ["replay", "--input", "demo:I", "--backend", "mock", "--speed", "50"],
+            "--speed must be within 0.05..20",
+            "speed_factor",
+        ),
+        (
+            ["replay", "--input", "demo:I", "--backend", "mock", "--push-counts", "-1"],
+            "--push-counts must be >= 0",
+            "push_counts",
+        ),
+        (
+            ["stream", "--demo", "I", "--to", "127.0.0.1:9", "--fast-rate-hz", "0"],
+            "--fast-rate-hz must be > 0 Hz, got 0",
+            "fast_rate_hz",
+        ),
+        (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--rest-s", "-1"], "--rest-s must be >= 0 s", "rest_s"),
+        (
+            ["stream", "--demo", "I", "--to", "127.0.0.1:9", "--end-repeats", "-1"],
+            "--end-repeats must be >= 0, got -1",
+            "cb_speed",
+        ),
+        (["robot", "--listen", "127.0.0.1:0", "--watchdog-ms", "0"], "--watchdog-ms must be > 0 ms", "watchdog_ms"),
+        (
+            ["robot", "--listen", "127.0.0.1:0", "--realtime-priority", "100"],
+            "--realtime-priority must be within 0..99",
+            "realtime_priority",
+        ),
+    ],
+)
 def test_option_errors_name_the_option_and_unit_as_typed(key, capsys, argv, expected, internal):
     capsys.readouterr()
     if argv[0] in ("stream", "robot"):
@@ -187,13 +223,24 @@ def _sub(parser, *names):
     return parser
 
 
-@pytest.mark.parametrize("cmd, option, default", [
-    (("stream",), "--fast-rate-hz", "1000"), (("stream",), "--rest-s", "1"), (("stream",), "--end-repeats", "4"),
-    (("replay",), "--control-period-ms", "20"), (("replay",), "--speed", "1"), (("replay",), "--push-counts", "120"),
-    (("replay",), "--track-lead-ms", "50"), (("render",), "--fps", "30"), (("render",), "--size", "640x480"),
-    (("render",), "--camera", "oblique"), (("robot",), "--log-time", "relative"), (("robot",), "--on-stop", "hold"),
-    (("bench", "replay"), "--speed", None),
-])
+@pytest.mark.parametrize(
+    "cmd, option, default",
+    [
+        (("stream",), "--fast-rate-hz", "1000"),
+        (("stream",), "--rest-s", "1"),
+        (("stream",), "--end-repeats", "4"),
+        (("replay",), "--control-period-ms", "20"),
+        (("replay",), "--speed", "1"),
+        (("replay",), "--push-counts", "120"),
+        (("replay",), "--track-lead-ms", "50"),
+        (("render",), "--fps", "30"),
+        (("render",), "--size", "640x480"),
+        (("render",), "--camera", "oblique"),
+        (("robot",), "--log-time", "relative"),
+        (("robot",), "--on-stop", "hold"),
+        (("bench", "replay"), "--speed", None),
+    ],
+)
 def test_options_have_help_with_their_default(cmd, option, default):
     p = _sub(build_parser(), *cmd)
     action = next(a for a in p._actions if option in a.option_strings)
@@ -244,12 +291,15 @@ def test_keygen_on_a_directory_says_so(tmp_path, capsys):
     assert "is a directory" in err and "file path" in err and "exists" not in err
 
 
-@pytest.mark.parametrize("argv", [
-    ["keygen", "{d}/nope/k.key"],
-    ["render", "--input", "demo:I", "--out", "{d}/nope/x.mp4"],
-    ["replay", "--input", "demo:I", "--backend", "mock", "--log-commands", "{d}/nope/c.jsonl"],
-    ["replay", "--input", "demo:I", "--backend", "mock", "--log-positions", "{d}/nope/p.jsonl"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["keygen", "{d}/nope/k.key"],
+        ["render", "--input", "demo:I", "--out", "{d}/nope/x.mp4"],
+        ["replay", "--input", "demo:I", "--backend", "mock", "--log-commands", "{d}/nope/c.jsonl"],
+        ["replay", "--input", "demo:I", "--backend", "mock", "--log-positions", "{d}/nope/p.jsonl"],
+    ],
+)
 def test_missing_folder_says_create_it_first(tmp_path, capsys, argv):
     capsys.readouterr()
     assert main([a.format(d=tmp_path) for a in argv]) == 2
@@ -259,12 +309,15 @@ def test_missing_folder_says_create_it_first(tmp_path, capsys, argv):
 
 
 # -- 8. unknown options on the right subcommand ----------------------------------------------
-@pytest.mark.parametrize("argv, prog", [
-    (["library", "--db", "x.db", "list", "--bogus"], "keyclone library list"),
-    (["library", "--bogus", "--db", "x.db", "list"], "keyclone library"),
-    (["bench", "link", "--bogus"], "keyclone bench link"),
-    (["replay", "--bogus"], "keyclone replay"),
-])
+@pytest.mark.parametrize(
+    "argv, prog",
+    [
+        (["library", "--db", "x.db", "list", "--bogus"], "keyclone library list"),
+        (["library", "--bogus", "--db", "x.db", "list"], "keyclone library"),
+        (["bench", "link", "--bogus"], "keyclone bench link"),
+        (["replay", "--bogus"], "keyclone replay"),
+    ],
+)
 def test_unknown_option_is_reported_by_its_subcommand(tmp_path, capsys, monkeypatch, argv, prog):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as e:

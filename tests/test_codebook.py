@@ -79,7 +79,11 @@ def test_config_validates():
 
 def test_centroid_grid_of_16_stays_inside_table6():
     cb = Codebook(None, 5.0, centroid_step=16)
-    for pose in ([1300, 512, 4095, 2700, 3584, 0], [1301, 2560, 2048, 1024, 1536, 2048], [2222, 1111, 3333, 2000, 2500, 1000]):
+    for pose in (
+        [1300, 512, 4095, 2700, 3584, 0],
+        [1301, 2560, 2048, 1024, 1536, 2048],
+        [2222, 1111, 3333, 2000, 2500, 1000],
+    ):
         g = cb.assign(pose)
         c = cb.centroids[g]
         assert within_limits(c) and np.all(c % 16 == 0)
@@ -89,15 +93,24 @@ def test_centroid_grid_of_16_stays_inside_table6():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(0, 40), st.integers(1, 60), st.sampled_from([4.0, 12.0, 16.0, 30.0]),
-       st.sampled_from([1, 16]))
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 40),
+    st.integers(1, 60),
+    st.sampled_from([4.0, 12.0, 16.0, 30.0]),
+    st.sampled_from([1, 16]),
+)
 def test_assign_many_is_assign_pose_by_pose(seed, n_initial, n_poses, tol_deg, step):
     rng = np.random.default_rng(seed)
     base = np.array([2048, 2048, 2048, 2048, 2048, 2048], dtype=np.float64)
     init = base + rng.integers(-4, 5, (n_initial, 6)) * round(tol_deg / DEG_PER_COUNT / 2) if n_initial else None
     # clustered poses (ties and near-ties at the tolerance), some beyond Table 6 (clamped)
     lattice = round(tol_deg / DEG_PER_COUNT / 2)  # poses on a lattice of half the tolerance: exact ties are common
-    poses = base + rng.integers(-4, 5, (n_poses, 6)) * lattice + (rng.random((n_poses, 6)) < 0.1) * rng.normal(0, 40, (n_poses, 6))
+    poses = (
+        base
+        + rng.integers(-4, 5, (n_poses, 6)) * lattice
+        + (rng.random((n_poses, 6)) < 0.1) * rng.normal(0, 40, (n_poses, 6))
+    )
     poses[rng.random(n_poses) < 0.3] = poses[0]
     poses[rng.random(poses.shape) < 0.02] = -3000
     poses[rng.random(poses.shape) < 0.02] = 5000
@@ -122,7 +135,11 @@ def test_nearest_many_compiled_is_the_numpy_reference(seed, n_groups, n_poses):
     rng = np.random.default_rng(seed)
     lattice = 57  # coarse positions: equal distances to several groups are common
     cb = Codebook(2048 + rng.integers(-6, 7, (n_groups, 6)) * lattice if n_groups else None, 12.0)
-    poses = 2048 + rng.integers(-6, 7, (n_poses, 6)) * lattice + (rng.random((n_poses, 6)) < 0.2) * rng.integers(-30, 31, (n_poses, 6))
+    poses = (
+        2048
+        + rng.integers(-6, 7, (n_poses, 6)) * lattice
+        + (rng.random((n_poses, 6)) < 0.2) * rng.integers(-30, 31, (n_poses, 6))
+    )
     (i, d), (ir, dr) = cb.nearest_many(poses), cb.nearest_many_reference(poses)
     assert i.tolist() == ir.tolist() and d.tolist() == dr.tolist()
     for k in range(n_poses):  # and the single-pose definition

@@ -105,8 +105,14 @@ def test_cell_width_respects_factor_and_cell_cap():
 
 # -- the indexed assignment against the plain rule ------------------------------------------
 @settings(max_examples=150, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(TOLERANCE_KINDS), step=st.sampled_from([1, 16]),
-       n_groups=st.integers(0, 60), n_poses=st.integers(0, 60), split=st.integers(1, 60))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(TOLERANCE_KINDS),
+    step=st.sampled_from([1, 16]),
+    n_groups=st.integers(0, 60),
+    n_poses=st.integers(0, 60),
+    split=st.integers(1, 60),
+)
 def test_assign_many_is_the_plain_rule(seed, kind, step, n_groups, n_poses, split):
     rng = np.random.default_rng(seed)
     tol = _tolerance(rng, kind)
@@ -177,8 +183,10 @@ def test_groups_exactly_at_the_tolerance_across_a_cell_boundary(kind):
 def test_poses_outside_table6_are_clamped_first_and_non_counts_refused():
     cb = Codebook(None, 16.0)
     ref = Codebook(None, 16.0)
-    p = np.array([[99999, -5, 0, 4095, 0, 4095], [3.5e5, 1e6, -1e6, 7000, 2000.4, 2000.6],
-                  [1840, 512, 2070, 1024, 1536, 0]], dtype=np.float64)
+    p = np.array(
+        [[99999, -5, 0, 4095, 0, 4095], [3.5e5, 1e6, -1e6, 7000, 2000.4, 2000.6], [1840, 512, 2070, 1024, 1536, 0]],
+        dtype=np.float64,
+    )
     assert np.array_equal(cb.assign_many(p), ref.assign_many_reference(p))
     _same_codebook(cb, ref)
     assert np.all(cb.centroids >= MIN_COUNTS) and np.all(cb.centroids <= MAX_COUNTS)
@@ -191,13 +199,14 @@ def test_poses_outside_table6_are_clamped_first_and_non_counts_refused():
     _same_codebook(cb, ref)  # a refused batch opened nothing
 
 
-@pytest.mark.parametrize("dtype", [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,
-                                   np.float32, np.float64])
+@pytest.mark.parametrize(
+    "dtype", [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64, np.float32, np.float64]
+)
 def test_integer_fast_path_clamps_like_clamp_counts(dtype):
     info = np.iinfo(dtype) if np.issubdtype(dtype, np.integer) else None
     rng = np.random.default_rng(3)
     if info is not None:
-        lo, hi = max(int(info.min), -2**40), min(int(info.max), 2**40)
+        lo, hi = max(int(info.min), -(2**40)), min(int(info.max), 2**40)
         x = rng.integers(lo, hi, size=(200, N_JOINTS), endpoint=True).astype(dtype)
         x[0], x[1] = info.min, info.max
     else:
@@ -207,8 +216,12 @@ def test_integer_fast_path_clamps_like_clamp_counts(dtype):
 
 # -- the compiled search against its plain twin ---------------------------------------------
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(TOLERANCE_KINDS),
-       factor=st.sampled_from([0.3, 1.0, 1.5, 2.0, 3.0]), max_cells=st.sampled_from([1, 64, 1 << 18]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(TOLERANCE_KINDS),
+    factor=st.sampled_from([0.3, 1.0, 1.5, 2.0, 3.0]),
+    max_cells=st.sampled_from([1, 64, 1 << 18]),
+)
 def test_compiled_indexed_search_is_its_plain_reference(seed, kind, factor, max_cells):
     rng = np.random.default_rng(seed)
     tol = _tolerance(rng, kind)
@@ -313,8 +326,23 @@ def test_nearest_keeps_its_unbounded_meaning():
 
 # -- the benchmark command -------------------------------------------------------------------
 def test_bench_codebook_cli_reports_zero_mismatches(capsys):
-    rc = main(["bench", "codebook", "--groups", "300", "--poses", "400", "--runs", "2", "--batch", "37",
-               "--tolerance-deg", "9.5", "--json"])
+    rc = main(
+        [
+            "bench",
+            "codebook",
+            "--groups",
+            "300",
+            "--poses",
+            "400",
+            "--runs",
+            "2",
+            "--batch",
+            "37",
+            "--tolerance-deg",
+            "9.5",
+            "--json",
+        ]
+    )
     cap = capsys.readouterr()
     out = json.loads(cap.out)  # stdout is exactly the JSON; the runs are reported on stderr
     assert rc == 0

@@ -17,9 +17,7 @@ from keyclone.library.dedupe import (
     verify_similarity,
     verify_tolerances_deg,
 )
-from keyclone.library.similarity import lcss_reference
-from keyclone.library.similarity import SearchIndex
-
+from keyclone.library.similarity import SearchIndex, lcss_reference
 from test_library_store import demo_motion
 
 
@@ -106,8 +104,9 @@ def test_msr_repetitions_are_found_more_often_than_other_actions(msr_dir):
 def test_two_stage_rejects_a_candidate_whose_motion_differs():
     from keyclone.codebook import Codebook
 
-    cfg = MatchConfig(threshold=0.3, match_tolerance_deg=25.0, verify_tolerance_deg=10.0, verify_window=0.2,
-                      verify_threshold=0.8)
+    cfg = MatchConfig(
+        threshold=0.3, match_tolerance_deg=25.0, verify_tolerance_deg=10.0, verify_window=0.2, verify_threshold=0.8
+    )
     cb = Codebook(None, 16.0)
     t = np.linspace(0, 2.0, 5)
     up = np.array([[2048] * 6, [2150] * 6, [2250] * 6, [2150] * 6, [2048] * 6])
@@ -165,10 +164,12 @@ def test_per_arm_stage_two_holds_the_moving_arm_and_loosens_the_other():
 
 def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
     rng = np.random.default_rng(4)
-    for k in range(30):
+    for _k in range(30):
         a = rng.integers(1500, 2600, (int(rng.integers(1, 15)), 6))
         b = rng.integers(1500, 2600, (int(rng.integers(1, 15)), 6))
-        cfg = MatchConfig(verify_tolerance_deg=float(rng.integers(10, 40)), verify_other_arm_deg=float(rng.integers(20, 90)))
+        cfg = MatchConfig(
+            verify_tolerance_deg=float(rng.integers(10, 40)), verify_other_arm_deg=float(rng.integers(20, 90))
+        )
         assert verify_similarity(a, b, cfg) == verify_similarity(b, a, cfg)
         assert np.array_equal(verify_tolerances_deg(a, b, cfg), verify_tolerances_deg(b, a, cfg))
         want = lcss_reference(a, b, verify_tolerances_deg(a, b, cfg) / (360 / 4096), cfg.verify_window)
@@ -180,8 +181,12 @@ def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
 
 
 def test_match_config_validates_stage_two():
-    for bad in (dict(verify_tolerance_deg=-1.0), dict(verify_window=0.0), dict(verify_threshold=1.5),
-                dict(verify_other_arm_deg=-1.0)):
+    for bad in (
+        dict(verify_tolerance_deg=-1.0),
+        dict(verify_window=0.0),
+        dict(verify_threshold=1.5),
+        dict(verify_other_arm_deg=-1.0),
+    ):
         with pytest.raises(ValueError):
             MatchConfig(**bad)
 

@@ -14,8 +14,12 @@ QUIET = dict(log=lambda *a: None)
 def _manifest(tmp_path, subjects=(1, 2)):
     rows = []
     for s in subjects:
-        rows += [f"demo:I:{s}1,{s},I,,0:110,", f"demo:II:{s}1,{s},II,,0:110,", f"demo:I:{s}2,{s},I,,0:110,",
-                 f"demo:IV:{s}1,{s},IV,,0:110,"]
+        rows += [
+            f"demo:I:{s}1,{s},I,,0:110,",
+            f"demo:II:{s}1,{s},II,,0:110,",
+            f"demo:I:{s}2,{s},I,,0:110,",
+            f"demo:IV:{s}1,{s},IV,,0:110,",
+        ]
     p = tmp_path / "m.csv"
     p.write_text("\n".join(["path,subject,action,execution,frames,format", *rows]) + "\n")
     return p
@@ -54,14 +58,33 @@ def test_the_plot_has_one_panel_per_group_and_refuses_nothing_to_plot(tmp_path):
 def test_cli_plot_writes_the_png_and_refuses_what_has_no_duplicate_figures(tmp_path, capsys):
     m = _manifest(tmp_path, subjects=(1,))
     png = tmp_path / "pr.png"
-    assert main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "none", "--what", "dedupe",
-                 "--plot", str(png), "--json"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "dedupe",
+                "--manifest",
+                str(m),
+                "--train-subjects",
+                "none",
+                "--what",
+                "dedupe",
+                "--plot",
+                str(png),
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [len(d["pr_curve"]) for d in res["dedupe"]] == [len(ev.THRESHOLDS)] * len(res["dedupe"])
     assert main(["bench", "dedupe", "--manifest", str(m), "--what", "storage", "--plot", str(png)]) == 2
     assert "--what dedupe" in capsys.readouterr().err
-    assert main(["bench", "dedupe", "--manifest", str(m), "--what", "dedupe", "--plot", str(tmp_path / "no" / "x.png")]) == 2
+    assert (
+        main(["bench", "dedupe", "--manifest", str(m), "--what", "dedupe", "--plot", str(tmp_path / "no" / "x.png")])
+        == 2
+    )
     assert "does not exist" in capsys.readouterr().err
 
 
@@ -70,7 +93,7 @@ def test_text_mode_ends_with_a_table_of_every_method(tmp_path, capsys):
     assert main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "1", "--what", "dedupe"]) == 0
     out = capsys.readouterr().out.splitlines()
     k = next(i for i, x in enumerate(out) if x.startswith("duplicate skips, precision / recall / F1"))
-    head, rows = out[k + 1], out[k + 3:]
+    head, rows = out[k + 1], out[k + 3 :]
     assert head.split()[:3] == ["method", "tuned", "at"] and "leave-one-out" in head
     names = [r.split("  ")[0].strip() for r in rows]
     assert names[0] == "keyclone, default" and len(rows) == 6

@@ -118,12 +118,54 @@ def test_summary_maps_ids_to_names():
     def act(name, ev):
         return ActionData(name, f"demo:{name}", None, np.zeros((10, 6), dtype=np.int64), np.arange(10) / 10.0, ev)
 
-    rows = summarize_actions([
-        act("I", {"decision": "stored", "action_id": 7, "matched_id": None, "similarity": 0.0, "keyposes": 4, "bytes": 30}),
-        act("II", {"decision": "stored", "action_id": 8, "matched_id": None, "similarity": 0.1, "keyposes": 5, "bytes": 31}),
-        act("III", {"decision": "duplicate", "action_id": None, "matched_id": 7, "similarity": 0.9, "keyposes": 4, "bytes": 0}),
-        act("IV", {"decision": "duplicate", "action_id": None, "matched_id": 8, "similarity": 0.7, "keyposes": 4, "bytes": 0}),
-    ])
+    rows = summarize_actions(
+        [
+            act(
+                "I",
+                {
+                    "decision": "stored",
+                    "action_id": 7,
+                    "matched_id": None,
+                    "similarity": 0.0,
+                    "keyposes": 4,
+                    "bytes": 30,
+                },
+            ),
+            act(
+                "II",
+                {
+                    "decision": "stored",
+                    "action_id": 8,
+                    "matched_id": None,
+                    "similarity": 0.1,
+                    "keyposes": 5,
+                    "bytes": 31,
+                },
+            ),
+            act(
+                "III",
+                {
+                    "decision": "duplicate",
+                    "action_id": None,
+                    "matched_id": 7,
+                    "similarity": 0.9,
+                    "keyposes": 4,
+                    "bytes": 0,
+                },
+            ),
+            act(
+                "IV",
+                {
+                    "decision": "duplicate",
+                    "action_id": None,
+                    "matched_id": 8,
+                    "similarity": 0.7,
+                    "keyposes": 4,
+                    "bytes": 0,
+                },
+            ),
+        ]
+    )
     assert [r["matched"] for r in rows] == [None, None, "I", "II"]
     assert rows[0]["raw_bytes"] == 10 * 12
     ok, notes = paper_outcome(rows)

@@ -8,8 +8,8 @@ import pytest
 from keyclone.errors import InputError
 from keyclone.kinematics import JOINT_NAMES, solve
 from keyclone.kinematics.ik import LIMITS_HIGH_DEG, LIMITS_LOW_DEG
-from keyclone.source import load
 from keyclone.source import demonstrator as D
+from keyclone.source import load
 from keyclone.source.demonstrator import DEMO_ACTIONS, demo_action
 
 
@@ -52,7 +52,6 @@ def test_experiment_structure():
     a1 = demo_action("I", noise=False).meta["angles_deg"]
     a2 = demo_action("II", noise=False).meta["angles_deg"]
     a3 = demo_action("III", noise=False).meta["angles_deg"]
-    a4 = demo_action("IV", noise=False).meta["angles_deg"]
     # (IV's later part and its different start: test_action_iv_shares_only_is_later_part)
     # II is unlike I
     m = min(len(a1), len(a2))
@@ -114,7 +113,7 @@ def test_action_iv_shares_only_is_later_part(rate_hz):
     shift = (join4_s - join1_s) * rate_hz
     assert shift == pytest.approx(round(shift), abs=1e-6)  # whole frames: both sample it alike
     k1, shift = int(np.ceil(join1_s * rate_hz - 1e-6)), int(round(shift))
-    late1, late4 = a1[k1:], a4[k1 + shift:]
+    late1, late4 = a1[k1:], a4[k1 + shift :]
     assert len(late1) == len(late4) and len(late1) >= 8.0 * rate_hz  # the whole later part, ~8 s
     np.testing.assert_allclose(late4, late1, atol=1e-6)
     pose = dict(D.REST_DEG)  # IV's join pose is where I's script is at the join

@@ -11,8 +11,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_benchmarks_md_is_collected_from_the_sections():
-    r = subprocess.run([sys.executable, str(REPO / "scripts" / "collect_benchmarks.py"), "--check"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "collect_benchmarks.py"), "--check"], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
 
 

@@ -11,7 +11,6 @@ import pytest
 pytest.importorskip("dynamixel_sdk")
 
 from fake_servo_bus import SYNC_WRITE, FakeServo, FakeServoBus, crc16, stuff, unstuff  # noqa: E402
-
 from keyclone.errors import HardwareError, InputError  # noqa: E402
 from keyclone.kinematics.joints import JOINT_NAMES, SERVO_IDS  # noqa: E402
 from keyclone.robot.dynamixel import DynamixelBackend, DynamixelConfig, JointServo, load_config, scan  # noqa: E402
@@ -115,8 +114,9 @@ def test_direction_and_offset_map_counts_to_raw():
     )
     servos = _servos(1)
     with FakeServoBus(1, servos) as bus:
-        b = DynamixelBackend(config=DynamixelConfig(port=bus.port, protocol=1, joints=joints,
-                                                    latency_timer_ms=LATENCY_MS))
+        b = DynamixelBackend(
+            config=DynamixelConfig(port=bus.port, protocol=1, joints=joints, latency_timer_ms=LATENCY_MS)
+        )
         b.connect()
         goals = np.array([2148, 2048, 2048, 2048, 2048, 2048])
         b.write_goals(goals)
@@ -225,8 +225,16 @@ def test_safe_state_torque_off_config():
 # -- config ----------------------------------------------------------------------------------
 def test_config_json_and_toml(tmp_path):
     j = tmp_path / "servos.json"
-    j.write_text(json.dumps({"port": "/dev/ttyUSB1", "baud": 57600, "protocol": 2,
-                             "joints": {"l_elbow": {"id": 16, "direction": -1, "offset_counts": 12}}}))
+    j.write_text(
+        json.dumps(
+            {
+                "port": "/dev/ttyUSB1",
+                "baud": 57600,
+                "protocol": 2,
+                "joints": {"l_elbow": {"id": 16, "direction": -1, "offset_counts": 12}},
+            }
+        )
+    )
     c = load_config(j)
     assert (c.port, c.baud, c.protocol) == ("/dev/ttyUSB1", 57600, 2)
     assert c.joints[0] == JointServo("l_elbow", 16, -1, 12)

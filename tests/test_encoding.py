@@ -10,12 +10,10 @@ from hypothesis import strategies as st
 
 from keyclone.errors import InputError
 from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS, N_JOINTS, within_limits
-from keyclone.library import Library
+from keyclone.library import Library, entropy
 from keyclone.library import encoding as enc
-from keyclone.library import entropy
 from keyclone.library.store import _crc
 from keyclone.library.tracks import TrackConfig, choose_tracks
-
 from test_library_store import demo_motion
 
 RATE = TrackConfig(1.97, 5.0, chooser="rate", rate_kind=0x06)  # the 5-deg option with its own record kind
@@ -34,7 +32,9 @@ def track_sets(draw):
         if last == 0:
             f = [0]
         else:
-            inner = draw(st.lists(st.integers(1, last - 1), max_size=min(40, last - 1), unique=True)) if last > 1 else []
+            inner = (
+                draw(st.lists(st.integers(1, last - 1), max_size=min(40, last - 1), unique=True)) if last > 1 else []
+            )
             f = [0] + sorted(inner) + [last]
         v = draw(st.lists(st.integers(bottom, top), min_size=len(f), max_size=len(f)))
         frames.append(np.array(f, dtype=np.int64))
@@ -43,9 +43,11 @@ def track_sets(draw):
 
 
 def same(a: enc.Tracks, b: enc.Tracks) -> bool:
-    return ((a.period_us, a.last_frame, a.quantum) == (b.period_us, b.last_frame, b.quantum)
-            and all(np.array_equal(x, y) for x, y in zip(a.frames, b.frames))
-            and all(np.array_equal(x, y) for x, y in zip(a.values, b.values)))
+    return (
+        (a.period_us, a.last_frame, a.quantum) == (b.period_us, b.last_frame, b.quantum)
+        and all(np.array_equal(x, y) for x, y in zip(a.frames, b.frames))
+        and all(np.array_equal(x, y) for x, y in zip(a.values, b.values))
+    )
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -66,7 +68,9 @@ def test_round_trip_is_exact(tr, kind):
 
 
 @settings(max_examples=80, deadline=None)
-@given(track_sets(), st.sampled_from([enc.KIND_TRACKS_RC3, enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1]))
+@given(
+    track_sets(), st.sampled_from([enc.KIND_TRACKS_RC3, enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC, enc.KIND_TRACKS_RC1])
+)
 def test_corrupt_range_coded_record_is_an_error(tr, kind):
     blob = enc.encode_tracks(tr, kind)
     for bad in (blob + b"\x00", blob + b"\x5a\x00", blob + b"\x01"):
@@ -116,7 +120,9 @@ def test_a_body_whose_values_leave_int64_is_a_corrupt_record(monkeypatch, refere
     def overflow(*_a, **_k):
         raise OverflowError("Python int too large to convert to C long")
 
-    monkeypatch.setattr(entropy if reference else enc, "decode_body_reference" if reference else "decode_body", overflow)
+    monkeypatch.setattr(
+        entropy if reference else enc, "decode_body_reference" if reference else "decode_body", overflow
+    )
     with pytest.raises(InputError, match="corrupt .a value far outside the motor range"):
         enc.decode_tracks(blob, "lib.db action 7", reference=reference)
 
@@ -138,30 +144,49 @@ def test_random_corruption_never_leaves_table6_or_raises_otherwise(kind):
 
 
 # frozen bytes: these must keep decoding to the same tracks in every later version
-GOLDEN_TRACKS = enc.Tracks(66667, 20, 46, tuple(np.array(f) for f in ([0, 4, 9, 20], [0, 20], [0, 1, 2, 20], [0, 10, 20],
-                                                                          [0, 20], [0, 5, 6, 7, 20])),
-                           tuple(np.array(v) for v in ([44, 46, 40, 41], [44, 30], [45, 45, 46, 47], [41, 43, 41],
-                                                       [44, 44], [45, 50, 51, 50, 45])))
+GOLDEN_TRACKS = enc.Tracks(
+    66667,
+    20,
+    46,
+    tuple(np.array(f) for f in ([0, 4, 9, 20], [0, 20], [0, 1, 2, 20], [0, 10, 20], [0, 20], [0, 5, 6, 7, 20])),
+    tuple(
+        np.array(v)
+        for v in ([44, 46, 40, 41], [44, 30], [45, 45, 46, 47], [41, 43, 41], [44, 44], [45, 50, 51, 50, 45])
+    ),
+)
 GOLDEN_01 = "0101142e258c882bf2c9f5af3b294291d662d215ddad"  # written by the schema-1 encoder
 GOLDEN_03 = "03f48bf30da63a7ac3a6f33eb9d00a17725e"  # written at commit 05aa69f
 GOLDEN_04 = "04f48d5043ed98e4ca1816f623848a10d9cca3"
 GOLDEN_05 = "f48f6cc9cc89292a398f01836b60672f13"  # kind 0x05 with its kind byte implicit
 GOLDEN_06 = "00f0cadf3286701e80f462e4b0c6fcd63572975808"  # kind 0x06 (quantum 46 is not its default: 8 raw bits)
-GOLDEN_TRACKS_57 = enc.Tracks(66667, 20, 57, GOLDEN_TRACKS.frames,
-                              tuple(np.array(v) for v in ([35, 37, 32, 33], [35, 24], [36, 36, 37, 37], [33, 34, 33],
-                                                          [35, 35], [36, 40, 41, 40, 36])))
+GOLDEN_TRACKS_57 = enc.Tracks(
+    66667,
+    20,
+    57,
+    GOLDEN_TRACKS.frames,
+    tuple(
+        np.array(v)
+        for v in ([35, 37, 32, 33], [35, 24], [36, 36, 37, 37], [33, 34, 33], [35, 35], [36, 40, 41, 40, 36])
+    ),
+)
 GOLDEN_06_57 = "00f0c20c15d2f948e352b0f4b32c12ff739768"  # kind 0x06 on its own 5-degree grid
-PRIORS_SHA256 = {"PRIORS_V1": "baab5c120c7c387d21edf96f33474a43ff94d30b348093e79a446e4b00af96aa",
-                 "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7",
-                 "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61",
-                 "PRIORS_V4": "c06d6019aa6ea703874d5146401ae07a8d81204a8913ab7bb63ea59349e9fb75"}
+PRIORS_SHA256 = {
+    "PRIORS_V1": "baab5c120c7c387d21edf96f33474a43ff94d30b348093e79a446e4b00af96aa",
+    "PRIORS_V2": "ead7deeec3e6f23370cb8e3dfed42882780fd5ef8cc0bc7c472b6c60731f9eb7",
+    "PRIORS_V3": "84a1819a0197eebaa1ab648b326759d9e826bf9618e2834935aaf5f99dbe5c61",
+    "PRIORS_V4": "c06d6019aa6ea703874d5146401ae07a8d81204a8913ab7bb63ea59349e9fb75",
+}
 
 
 def test_golden_records_still_decode():
     tr = GOLDEN_TRACKS
     assert enc.encode_tracks(tr, enc.KIND_TRACKS).hex() == GOLDEN_01
     assert same(enc.decode_tracks(bytes.fromhex(GOLDEN_01)), tr)
-    for kind, golden in ((enc.KIND_TRACKS_RC1, GOLDEN_03), (enc.KIND_TRACKS_RC, GOLDEN_04), (enc.KIND_TRACKS_RC2, GOLDEN_05)):
+    for kind, golden in (
+        (enc.KIND_TRACKS_RC1, GOLDEN_03),
+        (enc.KIND_TRACKS_RC, GOLDEN_04),
+        (enc.KIND_TRACKS_RC2, GOLDEN_05),
+    ):
         rc = enc.encode_tracks(tr, kind)
         assert rc.hex() == golden
         assert same(enc.decode_tracks(bytes.fromhex(golden)), tr)
@@ -182,13 +207,25 @@ def test_a_newer_model_selector_is_refused_not_guessed():
 def test_priors_and_context_layout_are_frozen():
     for name, want in PRIORS_SHA256.items():
         table = getattr(entropy, name)
-        assert len(table) == {"PRIORS_V3": entropy.N_CONTEXTS_2, "PRIORS_V4": entropy.N_CONTEXTS_3}.get(name, entropy.N_CONTEXTS)
+        assert len(table) == {"PRIORS_V3": entropy.N_CONTEXTS_2, "PRIORS_V4": entropy.N_CONTEXTS_3}.get(
+            name, entropy.N_CONTEXTS
+        )
         assert all(0 < p < entropy.PROB_ONE for p in table)
         digest = hashlib.sha256(",".join(map(str, table)).encode()).hexdigest()
         assert digest == want, f"{name} changed: that is a new record kind, not an edit"
-    assert (entropy.ADAPT_SHIFT, entropy.CAP, entropy.ESC, entropy.REST_COUNTS) == (5, 16, 6, (2254, 2024, 2070, 1886, 2024, 2070))
+    assert (entropy.ADAPT_SHIFT, entropy.CAP, entropy.ESC, entropy.REST_COUNTS) == (
+        5,
+        16,
+        6,
+        (2254, 2024, 2070, 1886, 2024, 2070),
+    )
     assert (entropy.N_CONTEXTS, entropy.N_CONTEXTS_2, entropy.B_HAZ) == (766, 878, 766)
-    assert (entropy.B_SEL, entropy.N_CONTEXTS_3, entropy.DEFAULT_QUANTUM, entropy.DEFAULT_QUANTUM_3) == (878, 879, 46, 57)
+    assert (entropy.B_SEL, entropy.N_CONTEXTS_3, entropy.DEFAULT_QUANTUM, entropy.DEFAULT_QUANTUM_3) == (
+        878,
+        879,
+        46,
+        57,
+    )
     assert entropy.model_of(entropy.PRIORS_V2) == 1 and entropy.model_of(entropy.PRIORS_V3) == 2
     assert entropy.model_of(entropy.PRIORS_V4) == 3
 
@@ -234,8 +271,9 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
     a_before = lib.get(r1.action_id)
     lib.close()
     con = sqlite3.connect(p)
-    data, groups, match, opened = con.execute("SELECT data, groups, match, opened FROM actions WHERE id=?",
-                                              (r1.action_id,)).fetchone()
+    data, groups, match, opened = con.execute(
+        "SELECT data, groups, match, opened FROM actions WHERE id=?", (r1.action_id,)
+    ).fetchone()
     assert enc.blob_kind(data) in (enc.KIND_TRACKS_RC2, enc.KIND_TRACKS_RC3)  # the shorter of 0x05 / 0x06
     old = enc.encode_tracks(enc.decode_tracks(data), old_kind)  # the same action as an older row
     con.execute("UPDATE actions SET data=?, crc=? WHERE id=?", (old, _crc(old, groups, match, opened), r1.action_id))
@@ -251,7 +289,10 @@ def test_library_reads_old_kind_rows_and_counts_all_as_tracks(tmp_path, old_kind
 
 
 def test_representation_counts():
-    assert enc.representation_counts({b"\x01": 2, b"\x03": 3, b"\x04": 4, b"\x05": 5, b"\x02": 1}) == {"tracks": 14, "groups": 1}
+    assert enc.representation_counts({b"\x01": 2, b"\x03": 3, b"\x04": 4, b"\x05": 5, b"\x02": 1}) == {
+        "tracks": 14,
+        "groups": 1,
+    }
     assert enc.representation_counts({b"\x00": 2, b"\xf4": 3}) == {"tracks": 5}
 
 
@@ -358,8 +399,15 @@ def test_rate_programme_numba_and_plain_agree():
         kc = rng.integers(0, 4, n).astype(np.int64)
         lam = float(rng.choice([0.0, 0.4, 3.0, 40.0, 900.0]))
         for j in range(N_JOINTS):
-            args = (np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]), np.ascontiguousarray(g[:, j]),
-                    kc, lam, *tabs, lmax)
+            args = (
+                np.ascontiguousarray(cost[:, :, j]),
+                np.ascontiguousarray(ep[:, j]),
+                np.ascontiguousarray(g[:, j]),
+                kc,
+                lam,
+                *tabs,
+                lmax,
+            )
             (fa, ca), (fb, cb) = T._rate_dp_nb(*args), T._rate_dp_ref(*args)
             assert np.array_equal(fa, fb) and ca == pytest.approx(cb, rel=1e-12)
     c, t = _resting_on_a_limit(1, 0, n=13)
@@ -385,8 +433,15 @@ def test_rate_programme_minimises_error_plus_the_coders_own_bits():
         frames, optima, n_brk, arms = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
         for j in range(N_JOINTS):  # the chooser's own loop, one lam
             kc = np.where(n_brk == 0, 0, np.where(n_brk >= 2, 3, 1 + ((arms >> (j // 3)) & 1))).astype(np.int64)
-            fr, opt = T._rate_dp_nb(np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]),
-                                    np.ascontiguousarray(g[:, j]), kc, lam, *tabs, n - 1)
+            fr, opt = T._rate_dp_nb(
+                np.ascontiguousarray(cost[:, :, j]),
+                np.ascontiguousarray(ep[:, j]),
+                np.ascontiguousarray(g[:, j]),
+                kc,
+                lam,
+                *tabs,
+                n - 1,
+            )
             frames.append(fr)
             optima.append(opt)
             n_brk[frames[-1][1:-1]] += 1
@@ -404,10 +459,14 @@ def test_rate_programme_minimises_error_plus_the_coders_own_bits():
             assert best == pytest.approx(optima[j], rel=1e-9)
             inner = list(frames[j][1:-1])
             others = [k for k in range(1, n - 1) if k not in inner]
-            trials = [inner[:i] + inner[i + 1:] for i in range(len(inner))]
+            trials = [inner[:i] + inner[i + 1 :] for i in range(len(inner))]
             trials += [sorted(inner + [int(k)]) for k in rng.choice(others, min(6, len(others)), replace=False)]
-            trials += [sorted(set(inner[:i] + [inner[i] + d] + inner[i + 1:])) for i in range(len(inner)) for d in (-1, 1)
-                       if 0 < inner[i] + d < n - 1]
+            trials += [
+                sorted(set(inner[:i] + [inner[i] + d] + inner[i + 1 :]))
+                for i in range(len(inner))
+                for d in (-1, 1)
+                if 0 < inner[i] + d < n - 1
+            ]
             for tr_ in trials:
                 assert objective(np.array([0] + tr_ + [n - 1]), j) >= best - 1e-6
 
@@ -432,7 +491,9 @@ def test_rate_chooser_keeps_the_bound_on_the_replay_and_the_nearest_decoded_valu
             assert np.all(tr.values[2][tr.frames[2] < 20] * q <= MIN_COUNTS[2])  # resting on the limit: exact there
             for k in (enc.KIND_TRACKS_RC3, enc.KIND_SHORTEST):
                 assert same(enc.decode_tracks(enc.encode_tracks(tr, k)), tr)
-    c, t = _resting_on_a_limit(0, 0)  # "rate" keeps the nearest decoded value: value_choice (an old library's) is ignored
+    c, t = _resting_on_a_limit(
+        0, 0
+    )  # "rate" keeps the nearest decoded value: value_choice (an old library's) is ignored
     rate = TrackConfig(chooser="rate")
     assert same(choose_tracks(c, t, TrackConfig(value_choice=1, chooser="rate"))[0], choose_tracks(c, t, rate)[0])
     with pytest.raises(ValueError):
@@ -495,10 +556,13 @@ def test_value_range_check_is_its_reference_at_the_edges(quantum, data):
     lo = -(-(int(MIN_COUNTS.min()) - 2 * quantum) // quantum)
     hi = (int(MAX_COUNTS.max()) + 2 * quantum) // quantum
     top = 1 << enc._grid_bits(quantum)
-    edge = st.sampled_from([lo - 1, lo, lo + 1, hi - 1, hi, hi + 1, 0, -1, top - 1, top, 2**62, -(2**62),
-                            2**62 // quantum + 1])
-    vals = tuple(np.array(data.draw(st.lists(st.one_of(edge, st.integers(lo, hi)), min_size=1, max_size=5)),
-                          dtype=np.int64) for _ in range(N_JOINTS))
+    edge = st.sampled_from(
+        [lo - 1, lo, lo + 1, hi - 1, hi, hi + 1, 0, -1, top - 1, top, 2**62, -(2**62), 2**62 // quantum + 1]
+    )
+    vals = tuple(
+        np.array(data.draw(st.lists(st.one_of(edge, st.integers(lo, hi)), min_size=1, max_size=5)), dtype=np.int64)
+        for _ in range(N_JOINTS)
+    )
     tr = enc.Tracks(66667, 10, quantum, tuple(np.zeros(len(v), np.int64) for v in vals), vals)
 
     def outcome(f):

@@ -45,7 +45,13 @@ def outcome(fn, *args, **kw):
     assert all(type(x) is int for x in (period, last, quantum))
     assert len(frames) == len(values) == N_JOINTS
     assert all(a.dtype == np.int64 and a.ndim == 1 for a in list(frames) + list(values))
-    return "ok", (period, last, quantum, tuple(tuple(f.tolist()) for f in frames), tuple(tuple(v.tolist()) for v in values))
+    return "ok", (
+        period,
+        last,
+        quantum,
+        tuple(tuple(f.tolist()) for f in frames),
+        tuple(tuple(v.tolist()) for v in values),
+    )
 
 
 @st.composite
@@ -54,14 +60,16 @@ def bodies(draw):
     period = draw(st.one_of(st.sampled_from(E.PERIODS_US), st.integers(1, 2**32 - 1), st.just(2**32 - 1)))
     quantum = draw(st.one_of(st.sampled_from([E.DEFAULT_QUANTUM, E.DEFAULT_QUANTUM_3]), st.integers(1, 255)))
     last = draw(st.one_of(st.just(0), st.just(1), st.integers(2, 40), st.integers(41, 400), st.integers(401, 1500)))
-    step = st.one_of(st.integers(-3, 3), st.integers(-60, 60), st.integers(-2**20, 2**20), st.integers(-2**44, 2**44))
+    step = st.one_of(
+        st.integers(-3, 3), st.integers(-60, 60), st.integers(-(2**20), 2**20), st.integers(-(2**44), 2**44)
+    )
     frames, values = [], []
     for _ in range(N_JOINTS):
         inner = []
         if last > 1:
             inner = sorted(draw(st.sets(st.integers(1, last - 1), max_size=min(25, last - 1))))
         f = [0] + inner + ([last] if last else [])
-        v0 = draw(st.one_of(st.integers(0, 100), st.integers(-2**30, 2**30)))
+        v0 = draw(st.one_of(st.integers(0, 100), st.integers(-(2**30), 2**30)))
         v = np.cumsum([v0] + [draw(step) for _ in f[1:]])
         frames.append(np.array(f, dtype=np.int64))
         values.append(np.asarray(v, dtype=np.int64))
@@ -88,8 +96,9 @@ def test_same_bytes_and_same_decode_for_every_table(body):
 
 def _compare_decoders(data, pri, where="w"):
     """Same outcome from both decoders; False when the reference would be too slow to ask (a long action)."""
-    err, _, _, last, *_ = F._decode_nb(np.frombuffer(data, dtype=np.uint8), F._priors_array(pri), E.model_of(pri),
-                                       F._REST)
+    err, _, _, last, *_ = F._decode_nb(
+        np.frombuffer(data, dtype=np.uint8), F._priors_array(pri), E.model_of(pri), F._REST
+    )
     if last > SLOW_LAST and err != F.ERR_LAST:
         return False
     with compiled_only():
@@ -103,11 +112,20 @@ def _real_bodies(pri, n=6, seed=0):
     out = []
     for _ in range(n):
         last = int(rng.integers(1, 40))
-        frames = [np.array([0] + sorted(rng.choice(np.arange(1, last), min(last - 1, int(rng.integers(0, 5))),
-                                                   replace=False).tolist()) + [last]) for _ in range(N_JOINTS)]
+        frames = [
+            np.array(
+                [0]
+                + sorted(rng.choice(np.arange(1, last), min(last - 1, int(rng.integers(0, 5))), replace=False).tolist())
+                + [last]
+            )
+            for _ in range(N_JOINTS)
+        ]
         values = [np.cumsum(rng.integers(-25, 26, len(f))) + 45 for f in frames]
-        out.append(E.encode_body_reference(int(rng.choice(E.PERIODS_US)), last, int(rng.choice([46, 57, 23])),
-                                           frames, values, pri))
+        out.append(
+            E.encode_body_reference(
+                int(rng.choice(E.PERIODS_US)), last, int(rng.choice([46, 57, 23])), frames, values, pri
+            )
+        )
     return out
 
 
@@ -120,7 +138,7 @@ def test_truncated_flipped_and_extended_bodies_give_the_same_outcome(name):
         variants = [body[:cut] for cut in range(len(body))] + [body + b"\x00", body + b"\x01", body + b"\xff\x00"]
         for i in range(len(body)):
             for x in (0x01, 0x80, int(rng.integers(1, 256))):
-                variants.append(body[:i] + bytes([body[i] ^ x]) + body[i + 1:])
+                variants.append(body[:i] + bytes([body[i] ^ x]) + body[i + 1 :])
         compared += sum(_compare_decoders(v, pri) for v in variants)
     assert compared > 200
 
@@ -149,8 +167,11 @@ def _crafted(pri, *steps):
 
 
 def _header(code=1, last=5, quantum_bin=0):
-    return [lambda c: E._number(c, E.B_HDR, code, len(E.PERIODS_US)), lambda c: E._number(c, E.B_HDR + E.SET, last),
-            lambda c: c.bit(E.B_HDR + 2 * E.SET, quantum_bin)]
+    return [
+        lambda c: E._number(c, E.B_HDR, code, len(E.PERIODS_US)),
+        lambda c: E._number(c, E.B_HDR + E.SET, last),
+        lambda c: c.bit(E.B_HDR + 2 * E.SET, quantum_bin),
+    ]
 
 
 def test_decoder_errors_are_the_references():
@@ -167,10 +188,23 @@ def test_decoder_errors_are_the_references():
         (E.PRIORS_V2, _header(quantum_bin=1) + [lambda c: E._raw(c, 0, 8)], "(quantum 0)"),
         (E.PRIORS_V3, _header() + [v0_escape], "(escape code too long)"),
         (E.PRIORS_V4, sel0 + _header(last=0) + [v0_escape], "(escape code too long)"),
-        (E.PRIORS_V1, _header(last=30) + [lambda c: E._number(c, E.B_V0, 0), lambda c: c.bit(E.B_FIN + E._left_class(30), 0),
-                                          lambda c: E._number(c, E.B_STEP, 100)], "(a number beyond its limit)"),
-        (E.PRIORS_V3, _header(last=0) + [lambda c, j=j: E._number(c, E.B_V0 + j * E.SET, 0) for j in range(6)]
-         + [lambda c: E._raw(c, 0x5A5, 12)], "(range-coded body is not what it decodes to)"),
+        (
+            E.PRIORS_V1,
+            _header(last=30)
+            + [
+                lambda c: E._number(c, E.B_V0, 0),
+                lambda c: c.bit(E.B_FIN + E._left_class(30), 0),
+                lambda c: E._number(c, E.B_STEP, 100),
+            ],
+            "(a number beyond its limit)",
+        ),
+        (
+            E.PRIORS_V3,
+            _header(last=0)
+            + [lambda c, j=j: E._number(c, E.B_V0 + j * E.SET, 0) for j in range(6)]
+            + [lambda c: E._raw(c, 0x5A5, 12)],
+            "(range-coded body is not what it decodes to)",
+        ),
     ]
     for pri, steps, message in cases:
         data = _crafted(pri, *steps)
@@ -196,8 +230,12 @@ def test_encoder_errors_and_odd_inputs_are_the_references():
         (66667, 7, 46, f_ok[:5], v_ok[:5]),  # five joints
         (66667, 7, 46, [np.array([], dtype=np.int64)] * N_JOINTS, v_ok),
         (66667, 7, 46, f_ok, [np.array([2**61, 0, 1])] * N_JOINTS),  # beyond int64-safe: the reference's big ints
-        (0, 7, 46, f_ok, v_ok), (2**32, 7, 46, f_ok, v_ok), (66667, 7, 0, f_ok, v_ok), (66667, 7, 256, f_ok, v_ok),
-        (66667, E.MAX_LAST_FRAME + 1, 46, f_ok, v_ok), (np.int64(12345), np.int32(7), np.uint8(57), f_ok, v_ok),
+        (0, 7, 46, f_ok, v_ok),
+        (2**32, 7, 46, f_ok, v_ok),
+        (66667, 7, 0, f_ok, v_ok),
+        (66667, 7, 256, f_ok, v_ok),
+        (66667, E.MAX_LAST_FRAME + 1, 46, f_ok, v_ok),
+        (np.int64(12345), np.int32(7), np.uint8(57), f_ok, v_ok),
     ]
     for pri in list(TABLES.values()) + [list(E.PRIORS_V4), None]:
         for args in cases:
@@ -224,9 +262,9 @@ def test_a_priors_table_outside_1_to_4095_is_refused_not_looped_on(entry):
             bad = list(pri)
             bad[5] = entry  # context 5: the first joint's start-value bins, used by every record
             bad = tuple(bad)
-            for enc in (F.encode_body, E.encode_body_reference):
+            for encode in (F.encode_body, E.encode_body_reference):
                 with pytest.raises(ValueError, match="priors table entry 5"):
-                    enc(66667, 7, 46, [np.array([0, 3, 7])] * N_JOINTS, [np.array([40, 41, 39])] * N_JOINTS, bad)
+                    encode(66667, 7, 46, [np.array([0, 3, 7])] * N_JOINTS, [np.array([40, 41, 39])] * N_JOINTS, bad)
             for dec in (F.decode_body, E.decode_body_reference):
                 with pytest.raises(ValueError, match="every entry must be an integer in 1..4095"):
                     dec(body, name, bad)
@@ -241,7 +279,7 @@ def test_long_bodies_outgrow_the_first_buffers():
     rng = np.random.default_rng(2)
     last = 30
     frames = [np.arange(last + 1)] * N_JOINTS
-    values = [np.cumsum(rng.integers(-2**39, 2**39, last + 1)) for _ in range(N_JOINTS)]  # long escapes, none refused
+    values = [np.cumsum(rng.integers(-(2**39), 2**39, last + 1)) for _ in range(N_JOINTS)]  # long escapes, none refused
     fin, _, _ = F._flat(frames, values)
     for name, pri in TABLES.items():
         body = E.encode_body_reference(66667, last, 46, frames, values, pri)
@@ -337,8 +375,12 @@ def test_msr_records_round_trip_and_match_the_reference(msr_files):
     from keyclone.library.tracks import TrackConfig, choose_tracks
     from keyclone.source import load
 
-    kinds = {enc.KIND_TRACKS_RC1: E.PRIORS_V1, enc.KIND_TRACKS_RC: E.PRIORS_V2, enc.KIND_TRACKS_RC2: E.PRIORS_V3,
-             enc.KIND_TRACKS_RC3: E.PRIORS_V4}
+    kinds = {
+        enc.KIND_TRACKS_RC1: E.PRIORS_V1,
+        enc.KIND_TRACKS_RC: E.PRIORS_V2,
+        enc.KIND_TRACKS_RC2: E.PRIORS_V3,
+        enc.KIND_TRACKS_RC3: E.PRIORS_V4,
+    }
     done = 0
     for path in msr_files[::6]:
         try:
@@ -362,7 +404,6 @@ def test_msr_records_round_trip_and_match_the_reference(msr_files):
     assert done >= 40
 
 
-
 def _outcome(blob, reference):
     try:
         t = enc.decode_tracks(blob, reference=reference)
@@ -381,10 +422,13 @@ def test_decode_tracks_reference_flag_reads_the_same_tracks():
         blob = enc.encode_tracks(tr)
         got = _outcome(blob, False)
         assert got == _outcome(blob, True)
-        assert got == ((tr.period_us, tr.last_frame, tr.quantum), [np.asarray(v).tolist() for v in tr.frames + tr.values])
+        assert got == (
+            (tr.period_us, tr.last_frame, tr.quantum),
+            [np.asarray(v).tolist() for v in tr.frames + tr.values],
+        )
     errors = 0
     for k in range(len(blob)):  # every single-bit flip of the last record: the same tracks or the same error
-        bad = blob[:k] + bytes([blob[k] ^ (1 << (k % 8))]) + blob[k + 1:]
+        bad = blob[:k] + bytes([blob[k] ^ (1 << (k % 8))]) + blob[k + 1 :]
         out = _outcome(bad, False)
         assert out == _outcome(bad, True)
         errors += out[0] == "error"

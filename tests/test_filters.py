@@ -20,8 +20,12 @@ from keyclone.kinematics.filters import (
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.lists(st.floats(0, 4095), min_size=6, max_size=6), min_size=2, max_size=40),
-       st.floats(0.1, 10), st.floats(0, 0.05), st.lists(st.floats(0.0, 0.2), min_size=40, max_size=40))
+@given(
+    st.lists(st.lists(st.floats(0, 4095), min_size=6, max_size=6), min_size=2, max_size=40),
+    st.floats(0.1, 10),
+    st.floats(0, 0.05),
+    st.lists(st.floats(0.0, 0.2), min_size=40, max_size=40),
+)
 def test_vector_filter_equals_scalar_reference_and_stays_in_range(rows, mc, beta, dts):
     cfg = OneEuroConfig(min_cutoff_hz=mc, beta=beta)
     x = np.array(rows)

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from keyclone.keypose.error import keypose_error_deg, per_joint_error_deg, reconstruct
 from keyclone.kinematics.joints import DEG_PER_COUNT

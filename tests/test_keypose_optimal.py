@@ -4,7 +4,8 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from keyclone.keypose import ALGORITHMS, detect
 from keyclone.keypose.error import keypose_error_deg

@@ -39,11 +39,20 @@ def body(angles_deg: np.ndarray, *, rotation=None, offset_m=(0.0, 0.0, 2.5), rol
     a = np.atleast_2d(angles_deg)
     nf = a.shape[0]
     torso = {  # (forward, left, up) metres
-        "hip_center": (0.0, 0.0, 0.0), "spine": (0.0, 0.0, 0.2), "shoulder_center": (0.0, 0.0, 0.45),
-        "head": (0.0, 0.0, 0.65), "shoulder_left": (0.0, 0.18, 0.42), "shoulder_right": (0.0, -0.18, 0.42),
-        "hip_left": (0.0, 0.1, 0.0), "hip_right": (0.0, -0.1, 0.0), "knee_left": (0.0, 0.1, -0.45),
-        "knee_right": (0.0, -0.1, -0.45), "ankle_left": (0.0, 0.1, -0.85), "ankle_right": (0.0, -0.1, -0.85),
-        "foot_left": (0.1, 0.1, -0.9), "foot_right": (0.1, -0.1, -0.9),
+        "hip_center": (0.0, 0.0, 0.0),
+        "spine": (0.0, 0.0, 0.2),
+        "shoulder_center": (0.0, 0.0, 0.45),
+        "head": (0.0, 0.0, 0.65),
+        "shoulder_left": (0.0, 0.18, 0.42),
+        "shoulder_right": (0.0, -0.18, 0.42),
+        "hip_left": (0.0, 0.1, 0.0),
+        "hip_right": (0.0, -0.1, 0.0),
+        "knee_left": (0.0, 0.1, -0.45),
+        "knee_right": (0.0, -0.1, -0.45),
+        "ankle_left": (0.0, 0.1, -0.85),
+        "ankle_right": (0.0, -0.1, -0.85),
+        "foot_left": (0.1, 0.1, -0.9),
+        "foot_right": (0.1, -0.1, -0.9),
     }
     arms = forward_arms(a, roll_offset_deg=roll_offset_deg)
     pts = np.zeros((nf, len(KINECT_JOINTS), 3))

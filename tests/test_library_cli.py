@@ -53,7 +53,9 @@ def test_force_and_duplicate_via_cli(tmp_path, capsys):
     out = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     if out[0]["decision"] == "rejected":
         pytest.skip("the built-in demonstrator is not available: " + out[0].get("reason", ""))
-    assert rc == 0 and out[0]["decision"] == "stored" and out[1]["decision"] == "duplicate" and out[1]["matched_id"] == 1
+    assert (
+        rc == 0 and out[0]["decision"] == "stored" and out[1]["decision"] == "duplicate" and out[1]["matched_id"] == 1
+    )
     main(["library", "--db", db, "add", "demo:I", "--force", "--json"])
     assert json.loads(capsys.readouterr().out)["decision"] == "stored"
 
@@ -81,7 +83,11 @@ def test_bench_library_refuses_nonsense_sizes(capsys):
             main(["bench", "library", *argv])
         assert e.value.code == 2
     err = capsys.readouterr().err
-    assert "--actions: must be at least 1, got 0" in err and "--queries: must be at least 1" in err and "expected an integer" in err
+    assert (
+        "--actions: must be at least 1, got 0" in err
+        and "--queries: must be at least 1" in err
+        and "expected an integer" in err
+    )
 
 
 def test_add_text_output_says_what_happened(tmp_path, capsys):

@@ -12,8 +12,7 @@ import pytest
 
 from keyclone.errors import InputError
 from keyclone.kinematics.joints import clamp_counts
-from keyclone.library import Library, LibraryConfig, MatchConfig
-from keyclone.library import dbfile, derived
+from keyclone.library import Library, LibraryConfig, MatchConfig, dbfile, derived
 from keyclone.library import encoding as enc
 from keyclone.library.dedupe import label_action
 from keyclone.library.store import _snapper
@@ -55,17 +54,25 @@ def _copies(path, n, verbatim):
         out.append((f"{name}-c{j}", source, frames, data, gb, mb, derived.row_crc(data, gb, mb, b"")))
     assert len(cb) == n0
     con = sqlite3.connect(str(path))
-    con.executemany("INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
-                    "VALUES (?, '[]', 0, ?, ?, ?, ?, ?, ?, x'')", out)
+    con.executemany(
+        "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
+        "VALUES (?, '[]', 0, ?, ?, ?, ?, ?, ?, x'')",
+        out,
+    )
     con.commit()
     con.close()
 
 
 def _make(path, kind):
-    cfg = {"replay": None, "references": None,
-           "groups": LibraryConfig(representation="groups"),
-           "groups-keyposes": LibraryConfig(representation="groups", match=MatchConfig(
-               series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0))}[kind]
+    cfg = {
+        "replay": None,
+        "references": None,
+        "groups": LibraryConfig(representation="groups"),
+        "groups-keyposes": LibraryConfig(
+            representation="groups",
+            match=MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
+        ),
+    }[kind]
     lib = _memorize(path, cfg, range(N_REAL))
     openers = [r[0] for r in lib._conn.execute("SELECT id FROM actions WHERE length(opened) > 0 ORDER BY id")]
     lib.delete(openers[3] if openers else 4)  # its groups become literal (and enter a replay at their IDs)
@@ -109,8 +116,10 @@ def _outcome(p, write):
     except InputError as e:
         res = ("error", str(e).replace(str(p), "LIB"))  # (each run has its own copy)
     con = sqlite3.connect(str(p))
-    after = (con.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall(),
-             con.execute("SELECT value FROM meta WHERE key=?", (derived.INDEX_KEY,)).fetchone())
+    after = (
+        con.execute("SELECT id, centroid FROM groups ORDER BY id").fetchall(),
+        con.execute("SELECT value FROM meta WHERE key=?", (derived.INDEX_KEY,)).fetchone(),
+    )
     con.close()
     return res, after
 
@@ -142,8 +151,10 @@ def _row(con, aid):
 def _set(con, aid, **cols):
     r = dict(zip(("data", "groups", "match", "opened"), _row(con, aid)))
     r.update(cols)
-    con.execute("UPDATE actions SET data=?, groups=?, match=?, opened=?, crc=? WHERE id=?",
-                (r["data"], r["groups"], r["match"], r["opened"], derived.row_crc(*r.values()), aid))
+    con.execute(
+        "UPDATE actions SET data=?, groups=?, match=?, opened=?, crc=? WHERE id=?",
+        (r["data"], r["groups"], r["match"], r["opened"], derived.row_crc(*r.values()), aid),
+    )
 
 
 def _mid(ids):
@@ -190,26 +201,26 @@ def an_opener_reference_moved(con, ids):
 
 
 def early_series_then_late_beyond(con, ids):  # the pass order decides which error is first
-    series_changed(con, ids[:len(ids) // 3])
+    series_changed(con, ids[: len(ids) // 3])
     s = enc.unpack_series(_row(con, ids[-3])[2]).copy()
     s[-1] = 65000
     _set(con, ids[-3], match=enc.pack_series(s))
 
 
 def two_beyond_the_codebook(con, ids):  # the first is named, not the farthest
-    for aid, g in ((_mid(ids[:len(ids) // 3]), 64000), (ids[-3], 65000)):
+    for aid, g in ((_mid(ids[: len(ids) // 3]), 64000), (ids[-3], 65000)):
         s = enc.unpack_series(_row(con, aid)[2]).copy()
         s[-1] = g
         _set(con, aid, match=enc.pack_series(s))
 
 
 def early_series_then_late_crc(con, ids):
-    series_changed(con, ids[:len(ids) // 3])
-    crc_fails(con, ids[len(ids) // 2:])
+    series_changed(con, ids[: len(ids) // 3])
+    crc_fails(con, ids[len(ids) // 2 :])
 
 
 def early_series_then_late_group_record(con, ids):  # the replay raises at the later record, not the mismatch
-    series_changed(con, ids[:len(ids) // 3])
+    series_changed(con, ids[: len(ids) // 3])
     g = enc.unpack_series(_row(con, ids[-3])[1])
     _set(con, ids[-3], data=enc.encode_groups(g, np.full(len(g) - 1, 400)))
 
@@ -223,10 +234,20 @@ def index_damaged(con, ids):
     con.execute("UPDATE groups SET centroid=? WHERE id=3", (derived.centroid_blob(np.full(6, 2000)),))
 
 
-DAMAGE = [crc_fails, series_changed, match_changed, beyond_the_codebook, references_garbled, data_swapped,
-          an_opener_reference_moved, early_series_then_late_beyond, two_beyond_the_codebook,
-          early_series_then_late_crc,
-          early_series_then_late_group_record, literal_out_of_range]
+DAMAGE = [
+    crc_fails,
+    series_changed,
+    match_changed,
+    beyond_the_codebook,
+    references_garbled,
+    data_swapped,
+    an_opener_reference_moved,
+    early_series_then_late_beyond,
+    two_beyond_the_codebook,
+    early_series_then_late_crc,
+    early_series_then_late_group_record,
+    literal_out_of_range,
+]
 
 
 # -- tests --------------------------------------------------------------------------------
@@ -251,21 +272,32 @@ ENCODING = "group series disagrees with its encoding"
 # damage -> {kind: (what the first error says, at which action: "mid", "early", "late", "crc", "opener")}
 EXPECT = {
     crc_fails: dict.fromkeys(("replay", "references", "groups"), ("fails its CRC", "mid")),
-    series_changed: {"replay": (REPLAYED, "mid"), "groups": (ENCODING, "mid"),
-                     "references": None},  # a key pose's group, with no reference on it: only a replay can tell
-    match_changed: {"replay": (REPLAYED, "mid"), "references": ("match series disagrees", "mid"),
-                    "groups": ("match series disagrees", "mid")},
+    series_changed: {
+        "replay": (REPLAYED, "mid"),
+        "groups": (ENCODING, "mid"),
+        "references": None,
+    },  # a key pose's group, with no reference on it: only a replay can tell
+    match_changed: {
+        "replay": (REPLAYED, "mid"),
+        "references": ("match series disagrees", "mid"),
+        "groups": ("match series disagrees", "mid"),
+    },
     beyond_the_codebook: dict.fromkeys(("replay", "references", "groups"), ("codebook does not have", "mid")),
     references_garbled: dict.fromkeys(("replay", "references", "groups"), ("references are corrupt", "mid")),
     data_swapped: {"replay": (REPLAYED, "mid"), "references": ("key poses but", "mid"), "groups": (ENCODING, "mid")},
     an_opener_reference_moved: {"replay": (REPLAYED, "opener"), "references": ("references disagree", "opener")},
-    early_series_then_late_beyond: {"replay": ("codebook does not have", "late"),
-                                    "references": ("codebook does not have", "late"), "groups": (ENCODING, "early")},
+    early_series_then_late_beyond: {
+        "replay": ("codebook does not have", "late"),
+        "references": ("codebook does not have", "late"),
+        "groups": (ENCODING, "early"),
+    },
     two_beyond_the_codebook: dict.fromkeys(("replay", "references", "groups"), ("codebook does not have", "early")),
     early_series_then_late_crc: dict.fromkeys(("replay", "references", "groups"), ("fails its CRC", "crc")),
-    early_series_then_late_group_record: {"replay": ("a group-ID record in a library whose codebook is replayed", "late"),
-                                          "references": ("codebook references on a group-ID record", "late"),
-                                          "groups": (ENCODING, "early")},
+    early_series_then_late_group_record: {
+        "replay": ("a group-ID record in a library whose codebook is replayed", "late"),
+        "references": ("codebook references on a group-ID record", "late"),
+        "groups": (ENCODING, "early"),
+    },
     literal_out_of_range: dict.fromkeys(("replay", "references", "groups"), ("literal group table is corrupt", None)),
 }
 
@@ -278,8 +310,13 @@ def test_a_corrupt_row_gives_the_same_first_error(libs, kind, damage, tmp_path, 
     got = _both(libs[kind], tmp_path, monkeypatch, damage=damage, write=True)
     ids = _ids(libs[kind])
     con = sqlite3.connect(str(libs[kind]))
-    at = dict(mid=_mid(ids), early=_mid(ids[:len(ids) // 3]), late=ids[-3], crc=_mid(ids[len(ids) // 2:]),
-              opener=([a for a in ids if len(_row(con, a)[3])] or [None])[-2:][0])
+    at = dict(
+        mid=_mid(ids),
+        early=_mid(ids[: len(ids) // 3]),
+        late=ids[-3],
+        crc=_mid(ids[len(ids) // 2 :]),
+        opener=([a for a in ids if len(_row(con, a)[3])] or [None])[-2:][0],
+    )
     con.close()
     if EXPECT[damage][kind] is None:  # (the store cannot tell; the two rebuilds agreeing is what is tested)
         assert got["index_was_valid"] and not got["written"]
@@ -333,7 +370,9 @@ def test_memory_does_not_grow_with_the_actions(libs, kind, tmp_path, monkeypatch
     big = tmp_path / "big.db"
     shutil.copy(libs[kind], big)
     _copies(big, 600, verbatim=False)  # 600 more actions, no group opened
-    grow = {fn.__name__: _peak_bytes(fn, big) - _peak_bytes(fn, libs[kind])
-            for fn in (derived.rebuild, derived._rebuild_reference)}
+    grow = {
+        fn.__name__: _peak_bytes(fn, big) - _peak_bytes(fn, libs[kind])
+        for fn in (derived.rebuild, derived._rebuild_reference)
+    }
     assert grow["_rebuild_reference"] > 600 * 500, grow  # the reference holds every row (the measure works)
     assert grow["rebuild"] < 600 * 50, grow  # the stream: a page, not the rows

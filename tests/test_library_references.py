@@ -10,8 +10,7 @@ from hypothesis import strategies as st
 
 from keyclone.cli.main import main
 from keyclone.errors import InputError
-from keyclone.library import SCHEMA_VERSION, Library, LibraryConfig, MatchConfig
-from keyclone.library import derived
+from keyclone.library import SCHEMA_VERSION, Library, LibraryConfig, MatchConfig, derived
 from keyclone.library import encoding as enc
 from test_library_store import demo_motion
 
@@ -31,8 +30,9 @@ def _decisions(path):
     for s in ("", "-wal", "-shm"):
         shutil.copy(str(path) + s, tmp + s) if (path.parent / (path.name + s)).exists() else None
     lib = Library.open(tmp)
-    out = [(r.decision, r.matched_id, round(r.similarity, 9), r.groups_opened)
-           for r in (lib.memorize(*p) for p in PROBES)]
+    out = [
+        (r.decision, r.matched_id, round(r.similarity, 9), r.groups_opened) for r in (lib.memorize(*p) for p in PROBES)
+    ]
     cents = lib.codebook.centroids.copy()
     lib.close()
     return out, cents
@@ -100,8 +100,10 @@ def test_every_opened_group_is_a_reference(tmp_path):
 
 
 def test_paper_form_and_initial_codebook_stay_literal(tmp_path):
-    cfg = LibraryConfig(representation="groups", match=MatchConfig(series="keyposes", match_tolerance_deg=0.0,
-                                                                   threshold=0.6, verify_tolerance_deg=0.0))
+    cfg = LibraryConfig(
+        representation="groups",
+        match=MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
+    )
     lib = _build(tmp_path / "g.db", 4, cfg)
     st_ = lib.stats()
     assert st_["groups_literal"] == st_["groups"] > 0 and st_["breakdown"]["codebook_reference_bytes"] == 0
@@ -167,8 +169,9 @@ def test_reindex_cli(built, capsys):
 
 # -- corrupt references --------------------------------------------------------------------------
 def _first_opener(con):
-    return con.execute("SELECT id, data, groups, match, opened FROM actions WHERE length(opened) > 0 "
-                       "ORDER BY id LIMIT 1").fetchone()
+    return con.execute(
+        "SELECT id, data, groups, match, opened FROM actions WHERE length(opened) > 0 ORDER BY id LIMIT 1"
+    ).fetchone()
 
 
 @pytest.mark.parametrize("how", ["garbage", "truncated", "past_the_points", "shifted", "one_fewer", "no_crc_update"])
@@ -189,8 +192,11 @@ def test_corrupt_references_are_an_error_never_a_wrong_centroid(built, how):
         new = enc.pack_references(np.concatenate([idx[:-1], [later[0] if later else idx[-1] + 1]]))
     else:
         new = enc.pack_references(idx[:-1])
-    crc = derived.row_crc(data, gb, mb, new) if how != "no_crc_update" else con.execute(
-        "SELECT crc FROM actions WHERE id=?", (aid,)).fetchone()[0]
+    crc = (
+        derived.row_crc(data, gb, mb, new)
+        if how != "no_crc_update"
+        else con.execute("SELECT crc FROM actions WHERE id=?", (aid,)).fetchone()[0]
+    )
     con.execute("UPDATE actions SET opened=?, crc=? WHERE id=?", (new, crc, aid))
     con.commit()
     con.close()

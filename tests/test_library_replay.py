@@ -8,8 +8,7 @@ import pytest
 
 from keyclone.codebook import Codebook
 from keyclone.errors import InputError
-from keyclone.library import Library, LibraryConfig, MatchConfig
-from keyclone.library import derived
+from keyclone.library import Library, LibraryConfig, MatchConfig, derived
 from keyclone.library import encoding as enc
 from test_library_store import demo_motion
 
@@ -17,7 +16,9 @@ from test_library_store import demo_motion
 def _rows(path):
     con = sqlite3.connect(str(path))
     rows = con.execute("SELECT id, data, groups, match, opened FROM actions ORDER BY id").fetchall()
-    lit = {int(g): derived.centroid_from_blob(b, "t") for g, b in con.execute("SELECT id, centroid FROM literal_groups")}
+    lit = {
+        int(g): derived.centroid_from_blob(b, "t") for g, b in con.execute("SELECT id, centroid FROM literal_groups")
+    }
     cents = [derived.centroid_from_blob(b, "t") for _, b in con.execute("SELECT id, centroid FROM groups ORDER BY id")]
     con.close()
     return rows, lit, np.array(cents, dtype=np.int64).reshape(-1, 6)
@@ -35,7 +36,7 @@ def _assert_replay_gives_back(path, cfg):
     rows, lit, cents = _rows(path)
     got_c, got = derived.replay([(aid, data) for aid, data, *_ in rows], lit, cfg, str(path))
     assert np.array_equal(got_c, cents)
-    for aid, data, gb, mb, ob in rows:
+    for aid, _data, gb, mb, ob in rows:
         gids, series, idx = got[aid]
         assert np.array_equal(gids, enc.unpack_series(gb)) and np.array_equal(series, enc.unpack_series(mb))
         assert np.array_equal(idx, enc.unpack_references(ob))
@@ -88,8 +89,10 @@ def test_bytes_per_frame_counts_no_references_when_replayed(tmp_path):
     assert st["bytes_per_frame"] == pytest.approx(b["record_bytes"] / st["frames"])
     lib.close()
     # the paper's group form keeps its codebook literally (the records are group IDs)
-    cfg = LibraryConfig(representation="groups", match=MatchConfig(series="keyposes", match_tolerance_deg=0.0,
-                                                                   threshold=0.6, verify_tolerance_deg=0.0))
+    cfg = LibraryConfig(
+        representation="groups",
+        match=MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6, verify_tolerance_deg=0.0),
+    )
     g = Library.open(tmp_path / "g.db", cfg)
     g.memorize(*demo_motion(1))
     st = g.stats()
@@ -100,8 +103,13 @@ def test_bytes_per_frame_counts_no_references_when_replayed(tmp_path):
 
 def test_given_group_ids_must_be_the_librarys_own(tmp_path):
     lib = Library.open(tmp_path / "k.db")
-    kp = np.array([[2048, 1500, 2300, 1800, 2600, 1700], [2200, 1400, 2700, 1700, 2900, 1500],
-                   [2100, 1500, 2500, 1800, 2600, 1600]])
+    kp = np.array(
+        [
+            [2048, 1500, 2300, 1800, 2600, 1700],
+            [2200, 1400, 2700, 1700, 2900, 1500],
+            [2100, 1500, 2500, 1800, 2600, 1600],
+        ]
+    )
     kt = np.array([0.0, 0.6, 1.25])
     a = lib.get(lib.add_keyposes(kp, kt).action_id)
     n = len(lib.codebook)
@@ -120,7 +128,9 @@ def test_a_changed_series_is_caught_by_the_replay(tmp_path):
     lib = _forced(p, 4)
     lib.close()
     con = sqlite3.connect(str(p))
-    aid, data, gb, mb, ob = con.execute("SELECT id, data, groups, match, opened FROM actions ORDER BY id DESC").fetchone()
+    aid, data, gb, mb, ob = con.execute(
+        "SELECT id, data, groups, match, opened FROM actions ORDER BY id DESC"
+    ).fetchone()
     g = enc.unpack_series(gb).copy()
     g[-1] = 0 if g[-1] != 0 else 1  # a key pose's group changed, CRC recomputed: only the replay can tell
     gb2 = enc.pack_series(g)
@@ -144,7 +154,9 @@ def test_replay_refuses_inconsistent_literals():
     with pytest.raises(InputError, match="past the codebook"):
         derived.replay([(1, data)], {len(cents) + 3: cents[0]}, cfg, "t")
     with pytest.raises(InputError, match="group-ID record"):
-        derived.replay([(1, enc.encode_groups(np.array([0, 1]), np.array([500])))], {0: cents[0], 1: cents[1]}, cfg, "t")
+        derived.replay(
+            [(1, enc.encode_groups(np.array([0, 1]), np.array([500])))], {0: cents[0], 1: cents[1]}, cfg, "t"
+        )
 
 
 def test_schema_2_library_keeps_its_references_as_truth(tmp_path):
@@ -158,7 +170,10 @@ def test_schema_2_library_keeps_its_references_as_truth(tmp_path):
     con.close()
     lib = Library.open(p)
     st = lib.stats()
-    assert lib.codebook_store == "references" and st["breakdown"]["codebook_bytes"] == st["breakdown"]["codebook_reference_bytes"] > 0
+    assert (
+        lib.codebook_store == "references"
+        and st["breakdown"]["codebook_bytes"] == st["breakdown"]["codebook_reference_bytes"] > 0
+    )
     lib.close()
     con = sqlite3.connect(str(p))
     con.execute("UPDATE meta SET value='sometimes' WHERE key=?", (derived.STORE_KEY,))

@@ -21,9 +21,8 @@ from hypothesis import strategies as st
 from keyclone.cli.main import main
 from keyclone.errors import InputError
 from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS
-from keyclone.library import Library, LibraryConfig
+from keyclone.library import Library, LibraryConfig, exchange
 from keyclone.library import encoding as enc
-from keyclone.library import exchange
 from keyclone.library.dbfile import LibraryAccessError, db_error
 
 KEYCLONE = [sys.executable, "-m", "keyclone.cli.main"]
@@ -46,8 +45,12 @@ def built(tmp_path):
     p = tmp_path / "lib.db"
     with Library.open(p) as lib:
         for k in range(4):
-            assert lib.memorize(*motion(k, seed=k), name=f"m{k}", source=f"/data/a0{k}_s01_e01_skeleton3D.txt",
-                                force=True).decision == "stored"
+            assert (
+                lib.memorize(
+                    *motion(k, seed=k), name=f"m{k}", source=f"/data/a0{k}_s01_e01_skeleton3D.txt", force=True
+                ).decision
+                == "stored"
+            )
     return p
 
 
@@ -58,8 +61,13 @@ def test_read_only_open_reads_everything_and_refuses_every_write(built):
         assert [r["name"] for r in lib.list()] == ["m0", "m1", "m2", "m3"]
         assert lib.get(2).keyposes_counts.shape[1] == 6 and lib.stats()["actions"] == 4
         assert lib.export_json(1)["name"] == "m0"
-        for write in (lambda: lib.rename(1, "x"), lambda: lib.delete(1), lambda: lib.memorize(*motion(5)),
-                      lambda: lib.add_keyposes(*motion(5)), lambda: lib.check_writable("add")):
+        for write in (
+            lambda: lib.rename(1, "x"),
+            lambda: lib.delete(1),
+            lambda: lib.memorize(*motion(5)),
+            lambda: lib.add_keyposes(*motion(5)),
+            lambda: lib.check_writable("add"),
+        ):
             with pytest.raises(LibraryAccessError, match="read-only library"):
                 write()
         lib.read_only = False  # past keyclone's own guard: SQLite's mode=ro refusal says the same
@@ -113,9 +121,14 @@ def test_read_only_file_and_unwritable_folder_as_a_plain_user(built, world_dir):
         pytest.skip(f"keyclone not importable as the plain user: {probe.stderr.decode()[-200:]}")
     r = subprocess.run(pre + KEYCLONE + ["library", "--db", str(db), "list"], capture_output=True, text=True, env=env)
     assert r.returncode == 0 and "m3" in r.stdout, r.stderr
-    for args, doing in ((["add", "demo:I"], "add actions"), (["rename", "1", "q"], "rename an action"),
-                        (["delete", "1"], "delete an action")):
-        r = subprocess.run(pre + KEYCLONE + ["library", "--db", str(db), *args], capture_output=True, text=True, env=env)
+    for args, doing in (
+        (["add", "demo:I"], "add actions"),
+        (["rename", "1", "q"], "rename an action"),
+        (["delete", "1"], "delete an action"),
+    ):
+        r = subprocess.run(
+            pre + KEYCLONE + ["library", "--db", str(db), *args], capture_output=True, text=True, env=env
+        )
         assert r.returncode == 2, r.stderr
         assert f"read-only library: cannot {doing}" in r.stderr and "Traceback" not in r.stderr
         assert "corrupt" not in r.stderr
@@ -141,11 +154,17 @@ def test_missing_folder_says_so(tmp_path, capsys):
     assert not (tmp_path / "nodir").exists()
 
 
-@pytest.mark.parametrize("code,name,words", [
-    (5, "SQLITE_BUSY", "locked by another process"), (13, "SQLITE_FULL", "disk is full"),
-    (10 | (3 << 8), "SQLITE_IOERR_WRITE", "I/O error"), (8, "SQLITE_READONLY", "read-only library"),
-    (11, "SQLITE_CORRUPT", "truncated or corrupt"), (26, "SQLITE_NOTADB", "truncated or corrupt"),
-])
+@pytest.mark.parametrize(
+    "code,name,words",
+    [
+        (5, "SQLITE_BUSY", "locked by another process"),
+        (13, "SQLITE_FULL", "disk is full"),
+        (10 | (3 << 8), "SQLITE_IOERR_WRITE", "I/O error"),
+        (8, "SQLITE_READONLY", "read-only library"),
+        (11, "SQLITE_CORRUPT", "truncated or corrupt"),
+        (26, "SQLITE_NOTADB", "truncated or corrupt"),
+    ],
+)
 def test_sqlite_errors_say_what_happened(tmp_path, code, name, words):
     e = sqlite3.OperationalError("message")
     e.sqlite_errorcode, e.sqlite_errorname = code, name
@@ -196,12 +215,20 @@ def test_processes_adding_to_a_new_library_together_lose_nothing(tmp_path):
     for rep in range(2):
         db = tmp_path / f"p{rep}.db"
         start = time.time() + 3.0  # every process past its imports before any opens the library
-        code = ("import sys, time; from keyclone.cli.main import main; s = float(sys.argv[1]);\n"
-                "while time.time() < s: time.sleep(0.001)\n"
-                "sys.exit(main(sys.argv[2:]))")
-        procs = [subprocess.Popen([sys.executable, "-c", code, str(start), "library", "--db", str(db), "add", d,
-                                   "--force", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for d in ("demo:I", "demo:II", "demo:IV")]
+        code = (
+            "import sys, time; from keyclone.cli.main import main; s = float(sys.argv[1]);\n"
+            "while time.time() < s: time.sleep(0.001)\n"
+            "sys.exit(main(sys.argv[2:]))"
+        )
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-c", code, str(start), "library", "--db", str(db), "add", d, "--force", "--json"],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for d in ("demo:I", "demo:II", "demo:IV")
+        ]
         res = [p.communicate(timeout=120) for p in procs]
         assert [p.returncode for p in procs] == [0, 0, 0], [r[1][-300:] for r in res]
         assert sorted(json.loads(o)["decision"] for o, _ in res) == ["stored"] * 3
@@ -222,18 +249,21 @@ def _import(doc, tmp_path, name="in.json", force=False):
         return lib.import_json(json.loads(f.read_text()), where=str(f), force=force), f
 
 
-@pytest.mark.parametrize("edit,words", [
-    (lambda d: d.update(keyposes=[]), "no key poses"),
-    (lambda d: d["keyposes"][-1].update(t_s=1e9), "in seconds"),
-    (lambda d: [k.update(t_s=k["t_s"] * 1000) for k in d["keyposes"]], "divide them by 1000"),
-    (lambda d: d["keyposes"][3]["counts"].__setitem__(0, 99999), "count 99999 of l_elbow is outside Table 6"),
-    (lambda d: d["keyposes"][4]["counts"].__setitem__(1, 0), "key pose 4: count 0 of l_shoulder_roll is outside"),
-    (lambda d: d["keyposes"][2]["counts"].__setitem__(1, 2000.5), "counts are integers"),
-    (lambda d: d["keyposes"][3].update(t_s=float("nan")), "key pose 3: t_s is nan"),
-    (lambda d: d["keyposes"][3].update(t_s=0.0), "key pose 3: t_s 0.0 is not after key pose 2"),
-    (lambda d: d["keyposes"][1].update(counts=[1, 2]), "key pose 1: 'counts' must be a list of 6"),
-    (lambda d: d.update(record="%%%"), "not the base64"),
-])
+@pytest.mark.parametrize(
+    "edit,words",
+    [
+        (lambda d: d.update(keyposes=[]), "no key poses"),
+        (lambda d: d["keyposes"][-1].update(t_s=1e9), "in seconds"),
+        (lambda d: [k.update(t_s=k["t_s"] * 1000) for k in d["keyposes"]], "divide them by 1000"),
+        (lambda d: d["keyposes"][3]["counts"].__setitem__(0, 99999), "count 99999 of l_elbow is outside Table 6"),
+        (lambda d: d["keyposes"][4]["counts"].__setitem__(1, 0), "key pose 4: count 0 of l_shoulder_roll is outside"),
+        (lambda d: d["keyposes"][2]["counts"].__setitem__(1, 2000.5), "counts are integers"),
+        (lambda d: d["keyposes"][3].update(t_s=float("nan")), "key pose 3: t_s is nan"),
+        (lambda d: d["keyposes"][3].update(t_s=0.0), "key pose 3: t_s 0.0 is not after key pose 2"),
+        (lambda d: d["keyposes"][1].update(counts=[1, 2]), "key pose 1: 'counts' must be a list of 6"),
+        (lambda d: d.update(record="%%%"), "not the base64"),
+    ],
+)
 def test_bad_imports_are_rejected_naming_the_import_file_and_the_key_pose(built, tmp_path, edit, words):
     doc = _doc(built)
     edit(doc)
@@ -251,8 +281,18 @@ def test_cli_import_rejects_csv_and_garbage_and_carries_on(built, tmp_path, caps
     assert main(["library", "--db", db, "export", "1", "--out", str(tmp_path / "a.json")]) == 0
     (tmp_path / "junk.json").write_text("{not json")
     target = str(tmp_path / "t.db")
-    rc = main(["library", "--db", target, "import", str(tmp_path / "a.csv"), str(tmp_path / "junk.json"),
-               str(tmp_path / "a.json"), "--json"])
+    rc = main(
+        [
+            "library",
+            "--db",
+            target,
+            "import",
+            str(tmp_path / "a.csv"),
+            str(tmp_path / "junk.json"),
+            str(tmp_path / "a.json"),
+            "--json",
+        ]
+    )
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert rc == 2 and [r["decision"] for r in rows] == ["rejected", "rejected", "stored"]
     assert "CSV exports cannot be imported; export with --json" in rows[0]["reason"]
@@ -293,7 +333,9 @@ def test_without_its_record_an_import_gives_back_exactly_the_key_poses(built, tm
         lean, _ = exchange.exact_tracks(c, t_us, "x")
         assert lean.period_us == 33333  # the grid the times sit on, not 1 ms
         fr = np.rint(t_us / lean.period_us).astype(np.int64)
-        every = enc.Tracks(lean.period_us, int(fr[-1]), 1, tuple(fr for _ in range(6)), tuple(c[:, j] for j in range(6)))
+        every = enc.Tracks(
+            lean.period_us, int(fr[-1]), 1, tuple(fr for _ in range(6)), tuple(c[:, j] for j in range(6))
+        )
         assert len(row) == len(enc.encode_tracks(lean)) < len(enc.encode_tracks(every))  # only the breakpoints needed
     with Library.open(tmp_path / "target.db") as lib:
         st_ = lib.stats()
@@ -321,8 +363,13 @@ def test_exact_tracks_decode_to_the_given_key_poses(k, seed, period, limits):
     tr, warning = exchange.exact_tracks(c, t_us, "x")
     kp, kt = tr.keyposes()
     assert warning == "" and np.array_equal(kp, c) and np.array_equal(np.rint(kt * 1e6), t_us)
-    full = enc.Tracks(tr.period_us, tr.last_frame, 1, tuple(np.rint(t_us / tr.period_us).astype(np.int64)
-                                                           for _ in range(6)), tuple(c[:, j] for j in range(6)))
+    full = enc.Tracks(
+        tr.period_us,
+        tr.last_frame,
+        1,
+        tuple(np.rint(t_us / tr.period_us).astype(np.int64) for _ in range(6)),
+        tuple(c[:, j] for j in range(6)),
+    )
     assert np.array_equal(full.keyposes()[0], kp)  # the plain form (every breakpoint) agrees
     assert sum(map(len, tr.frames)) <= sum(map(len, full.frames))
     assert enc.decode_tracks(enc.encode_tracks(tr)).keyposes()[0].tolist() == kp.tolist()
@@ -350,8 +397,10 @@ def test_msr_round_trip(msr_files, tmp_path):
 
     src = tmp_path / "src.db"
     with Library.open(src) as lib:
-        ids = [lib.memorize(*(lambda tr: (tr.counts, tr.times_s))(solve(load(p))), source=str(p), force=True).action_id
-               for p in msr_files[:3]]
+        ids = [
+            lib.memorize(*(lambda tr: (tr.counts, tr.times_s))(solve(load(p))), source=str(p), force=True).action_id
+            for p in msr_files[:3]
+        ]
         docs = [lib.export_json(i) for i in ids]
     for d in docs:
         res, back, row = _round_trip(json.loads(json.dumps(d)), tmp_path, "m.json")
@@ -389,8 +438,10 @@ def test_blank_names_are_refused(built, capsys):
 
 def test_one_name_for_several_inputs_is_numbered(tmp_path, capsys):
     db = str(tmp_path / "n.db")
-    assert main(["library", "--db", db, "add", "demo:I", "demo:II", "demo:III", "--name", "wave", "--force",
-                 "--json"]) == 0
+    assert (
+        main(["library", "--db", db, "add", "demo:I", "demo:II", "demo:III", "--name", "wave", "--force", "--json"])
+        == 0
+    )
     capsys.readouterr()
     with Library.open(db) as lib:
         assert [r["name"] for r in lib.list()] == ["wave", "wave-2", "wave-3"]

@@ -102,7 +102,13 @@ def test_out_of_range_input_is_clamped(lib):
 
 
 def test_add_keyposes_exact_and_groups_given(lib):
-    kp = np.array([[2048, 1500, 2300, 1800, 2600, 1700], [2200, 1400, 2700, 1700, 2900, 1500], [2100, 1500, 2500, 1800, 2600, 1600]])
+    kp = np.array(
+        [
+            [2048, 1500, 2300, 1800, 2600, 1700],
+            [2200, 1400, 2700, 1700, 2900, 1500],
+            [2100, 1500, 2500, 1800, 2600, 1600],
+        ]
+    )
     kt = np.array([0.0, 0.6, 1.25])
     r = lib.add_keyposes(kp, kt, name="kp")
     assert r.decision == "stored" and r.keyposes == 3
@@ -116,7 +122,9 @@ def test_add_keyposes_exact_and_groups_given(lib):
 
 
 def test_paper_groups_representation(tmp_path):
-    cfg = LibraryConfig(representation="groups", match=MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6))
+    cfg = LibraryConfig(
+        representation="groups", match=MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.6)
+    )
     lb = Library.open(tmp_path / "p.db", cfg)
     c, t = demo_motion(0)
     r = lb.memorize(c, t)
@@ -254,7 +262,7 @@ def test_kill9_mid_batch_leaves_whole_actions(tmp_path):
     p = tmp_path / "k.db"
     rnd = random.Random(7)
     here = os.path.dirname(__file__)
-    for trial in range(3):
+    for _trial in range(3):
         proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(p), here], stdout=subprocess.PIPE, text=True)
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(rnd.uniform(0.2, 0.8))

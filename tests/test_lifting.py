@@ -24,7 +24,7 @@ def plane_depth(z_m: float, scale: float = 0.001) -> np.ndarray:
 
 def render_spheres(centres_opt: np.ndarray, radius_m: float, background_m: float = 4.0) -> np.ndarray:
     """z16 depth (mm) of spheres in front of a wall, ray-cast per pixel."""
-    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width].astype(np.float64)
     d = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)  # ray with z = 1
     depth = np.full(u.shape, background_m)
     for c in centres_opt:
@@ -134,8 +134,17 @@ def test_depth_scale_and_float_depth():
     assert z == pytest.approx(2.0)
 
 
-@pytest.mark.parametrize("kw", [dict(window_px=4), dict(window_px=0), dict(depth_scale_m=0),
-                                dict(min_depth_m=3, max_depth_m=2), dict(outlier_m=0), dict(min_valid_fraction=0)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(window_px=4),
+        dict(window_px=0),
+        dict(depth_scale_m=0),
+        dict(min_depth_m=3, max_depth_m=2),
+        dict(outlier_m=0),
+        dict(min_valid_fraction=0),
+    ],
+)
 def test_config_validation(kw):
     with pytest.raises(ValueError):
         LiftConfig(**kw)

@@ -9,8 +9,21 @@ from keyclone.cli.main import main
 
 def test_bench_link_small(tmp_path, capsys):
     out = tmp_path / "link.json"
-    rc = main(["bench", "link", "--datagrams", "3000", "--latency-packets", "100", "--loss-frames", "60",
-               "--no-filter", "--out", str(out)])
+    rc = main(
+        [
+            "bench",
+            "link",
+            "--datagrams",
+            "3000",
+            "--latency-packets",
+            "100",
+            "--loss-frames",
+            "60",
+            "--no-filter",
+            "--out",
+            str(out),
+        ]
+    )
     res = json.loads(out.read_text())
     assert res["fuzz"]["ok"] and res["fuzz"]["out_of_limit_commands"] == 0
     assert res["fuzz"]["accepted"] == res["fuzz"]["genuine"] > 0

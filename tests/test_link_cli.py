@@ -25,20 +25,25 @@ def test_keygen_writes_0600_and_refuses_to_overwrite(key, capsys):
     assert main(["keygen", str(key), "--force"]) == 0
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["stream", "--to", "127.0.0.1:9"], "exactly one"),
-    (["stream", "a.txt", "--demo", "I", "--to", "127.0.0.1:9"], "exactly one"),
-    (["stream", "--demo", "I", "--to", "nowhere"], "HOST:PORT"),
-    (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--algorithm", "nope"], "--algorithm"),
-    (["stream", "--source", "bogus:1", "--to", "127.0.0.1:9"], ""),
-    (["stream", "missing-file.txt", "--to", "127.0.0.1:9"], "missing-file.txt"),
-    (["robot", "--listen", "127.0.0.1:x"], "port"),
-    (["robot", "--backend", "warp-drive", "--listen", "127.0.0.1:0"], "mock, sim, dynamixel"),
-    (["robot", "--backend-option", "novalue", "--listen", "127.0.0.1:0"], "KEY=VALUE"),
-    (["robot", "--max-actions", "0", "--listen", "127.0.0.1:0"], "--max-actions must be >= 1, got 0"),
-    (["robot", "--log-commands", "/nonexistent-dir/x.jsonl", "--listen", "127.0.0.1:0"],
-     "folder /nonexistent-dir does not exist: create it first"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["stream", "--to", "127.0.0.1:9"], "exactly one"),
+        (["stream", "a.txt", "--demo", "I", "--to", "127.0.0.1:9"], "exactly one"),
+        (["stream", "--demo", "I", "--to", "nowhere"], "HOST:PORT"),
+        (["stream", "--demo", "I", "--to", "127.0.0.1:9", "--algorithm", "nope"], "--algorithm"),
+        (["stream", "--source", "bogus:1", "--to", "127.0.0.1:9"], ""),
+        (["stream", "missing-file.txt", "--to", "127.0.0.1:9"], "missing-file.txt"),
+        (["robot", "--listen", "127.0.0.1:x"], "port"),
+        (["robot", "--backend", "warp-drive", "--listen", "127.0.0.1:0"], "mock, sim, dynamixel"),
+        (["robot", "--backend-option", "novalue", "--listen", "127.0.0.1:0"], "KEY=VALUE"),
+        (["robot", "--max-actions", "0", "--listen", "127.0.0.1:0"], "--max-actions must be >= 1, got 0"),
+        (
+            ["robot", "--log-commands", "/nonexistent-dir/x.jsonl", "--listen", "127.0.0.1:0"],
+            "folder /nonexistent-dir does not exist: create it first",
+        ),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(key, capsys, argv, words):
     assert main(argv + ["--key", str(key)]) == 2
     err = capsys.readouterr().err

@@ -41,9 +41,28 @@ def write_msr(path: Path, n_frames: int = 90) -> Path:
         wr = er + 0.25 * np.array([np.sin(a + e), -np.cos(a + e), 0.0])
         el = sl + np.array([-0.03, -0.28, 0.02])
         wl = el + np.array([0.0, -0.25, -0.05])
-        joints = [sl, sr, sc, spine, hl, hr, hc, el, er, wl, wr, wl + [0, -0.05, 0], wr + [0.03, -0.04, 0],
-                  hl + [0, -0.45, 0], hr + [0, -0.45, 0], hl + [0, -0.85, 0], hr + [0, -0.85, 0],
-                  hl + [0, -0.9, -0.1], hr + [0, -0.9, -0.1], sc + [0, 0.2, 0]]
+        joints = [
+            sl,
+            sr,
+            sc,
+            spine,
+            hl,
+            hr,
+            hc,
+            el,
+            er,
+            wl,
+            wr,
+            wl + [0, -0.05, 0],
+            wr + [0.03, -0.04, 0],
+            hl + [0, -0.45, 0],
+            hr + [0, -0.45, 0],
+            hl + [0, -0.85, 0],
+            hr + [0, -0.85, 0],
+            hl + [0, -0.9, -0.1],
+            hr + [0, -0.9, -0.1],
+            sc + [0, 0.2, 0],
+        ]
         rows += [f"{p[0]:.6f} {p[1]:.6f} {p[2]:.6f} 1.000000" for p in joints]
     path.write_text("\n".join(rows) + "\n")
     return path
@@ -84,15 +103,21 @@ class HostileRelay:
         self._inject(bytes(flipped))  # bit flip
         self._inject(d[: rng.randrange(len(d))])  # truncation
         self._inject(os.urandom(rng.randrange(1, 120)))  # garbage
-        forged = Packet(session_id=p.session_id, seq=p.seq + 1 + rng.randrange(5000), send_time_us=p.send_time_us,
-                        action=p.action, frame_time_ms=p.frame_time_ms, counts=(4095, 0, 4095, 0, 4095, 0))
+        forged = Packet(
+            session_id=p.session_id,
+            seq=p.seq + 1 + rng.randrange(5000),
+            send_time_us=p.send_time_us,
+            action=p.action,
+            frame_time_ms=p.frame_time_ms,
+            counts=(4095, 0, 4095, 0, 4095, 0),
+        )
         self._inject(self.forger.encode(forged))  # right layout, same session, wrong key
 
     def _run(self) -> None:
         while not self.stop.is_set():
             try:
                 d = self.sock.recv(2048)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             p = self.codec.decode(d)
             assert not isinstance(p, str), p
@@ -125,18 +150,50 @@ def test_only_the_genuine_stream_moves_the_motors(tmp_path):
     key = read_key(key_path)
     log = tmp_path / "commands.jsonl"
     robot = subprocess.Popen(
-        PY + ["robot", "--listen", "127.0.0.1:0", "--key", str(key_path), "--backend", "mock",
-              "--log-commands", str(log), "--exit-after-idle", "60"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+        PY
+        + [
+            "robot",
+            "--listen",
+            "127.0.0.1:0",
+            "--key",
+            str(key_path),
+            "--backend",
+            "mock",
+            "--log-commands",
+            str(log),
+            "--exit-after-idle",
+            "60",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     relay = None
     try:
         host, port = read_ready(robot)["listen"].rsplit(":", 1)
         relay = HostileRelay((host, int(port)), key).start()
         src = write_msr(tmp_path / "a99_s99_e01_skeleton3D.txt")
         rh, rp = relay.address
-        out = subprocess.run(PY + ["stream", str(src), "--to", f"{rh}:{rp}", "--key", str(key_path),
-                                   "--pace", "fast", "--fast-rate-hz", "300"],
-                             capture_output=True, text=True, env=ENV, timeout=120)
+        out = subprocess.run(
+            PY
+            + [
+                "stream",
+                str(src),
+                "--to",
+                f"{rh}:{rp}",
+                "--key",
+                str(key_path),
+                "--pace",
+                "fast",
+                "--fast-rate-hz",
+                "300",
+            ],
+            capture_output=True,
+            text=True,
+            env=ENV,
+            timeout=120,
+        )
         assert out.returncode == 0, out.stderr
         streamed = json.loads(out.stdout.strip().splitlines()[-1])
         assert streamed["packets"] == 90 + 4

@@ -32,11 +32,31 @@ OTHER_KEY = bytes(range(1, 33))
 
 packets = st.builds(
     lambda sess, seq, ts, action, ft, counts, kp, cb, start, end, gid, interval: Packet(
-        session_id=sess, seq=seq, send_time_us=ts, action=action, frame_time_ms=ft, counts=tuple(counts),
-        kp=kp, cb=cb, start=start, end=end, group_id=gid, interval_ms=interval if kp else 0),
-    st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1), st.integers(0, 2**64 - 1), st.integers(0, 2**32 - 1),
-    st.integers(0, 2**32 - 1), st.lists(st.integers(0, 4095), min_size=6, max_size=6), st.booleans(),
-    st.booleans(), st.booleans(), st.booleans(), st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1),
+        session_id=sess,
+        seq=seq,
+        send_time_us=ts,
+        action=action,
+        frame_time_ms=ft,
+        counts=tuple(counts),
+        kp=kp,
+        cb=cb,
+        start=start,
+        end=end,
+        group_id=gid,
+        interval_ms=interval if kp else 0,
+    ),
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 2**64 - 1),
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 2**32 - 1),
+    st.lists(st.integers(0, 4095), min_size=6, max_size=6),
+    st.booleans(),
+    st.booleans(),
+    st.booleans(),
+    st.booleans(),
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 2**32 - 1),
 )
 
 
@@ -49,8 +69,19 @@ def signed(body: bytes, key: bytes = KEY) -> bytes:
 
 
 def test_layout_is_64_bytes_and_fields_sit_where_documented():
-    p = Packet(session_id=0x01020304, seq=0x0A0B0C0D, send_time_us=0x1122334455667788, action=3, frame_time_ms=1234,
-               counts=(1, 2, 3, 4, 5, 4095), kp=True, cb=True, end=True, group_id=17, interval_ms=250)
+    p = Packet(
+        session_id=0x01020304,
+        seq=0x0A0B0C0D,
+        send_time_us=0x1122334455667788,
+        action=3,
+        frame_time_ms=1234,
+        counts=(1, 2, 3, 4, 5, 4095),
+        kp=True,
+        cb=True,
+        end=True,
+        group_id=17,
+        interval_ms=250,
+    )
     d = PacketCodec(KEY).encode(p)
     assert len(d) == PACKET_BYTES == 64 and BODY_BYTES == 48
     assert d[0:2] == b"KC" and d[2] == 1 and d[3] == 0x01 | 0x02 | 0x08
@@ -209,8 +240,7 @@ def test_read_key_rejects_bad_files(tmp_path, content, match):
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 2), st.integers(0, 300)), min_size=1, max_size=300),
-       st.integers(1, 70))
+@given(st.lists(st.tuples(st.integers(0, 2), st.integers(0, 300)), min_size=1, max_size=300), st.integers(1, 70))
 def test_replay_window_matches_a_plain_set_model(ops, window):
     """The bitmask window against the rule written with a set: once each, never older than the window."""
     w = ReplayWindow(window=window)

@@ -8,12 +8,12 @@ import os
 import numpy as np
 import pytest
 
-from keyclone.link.packet import NO_GROUP
+from keyclone.errors import InputError
 from keyclone.link.pacing import Pacer, RatePacer
+from keyclone.link.packet import NO_GROUP
 from keyclone.link.receiver import PacketReceiver
 from keyclone.link.sender import PacketSender, parse_hostport
 from keyclone.link.stream import ActionPipeline, FallbackDetector, StreamConfig, make_detector, stream_actions
-from keyclone.errors import InputError
 
 KEY = os.urandom(32)
 BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
@@ -94,8 +94,9 @@ def test_stream_actions_over_udp_numbers_actions_and_repeats_end():
     cfg = StreamConfig(pace="fast", fast_rate_hz=2000, end_repeats=3)
     counts, t = motion(25)
     with PacketSender(KEY, rx.address) as tx:
-        res = stream_actions([(counts, t), (counts[:10], t[:10])], tx,
-                             lambda: ActionPipeline(FallbackDetector(), cfg), cfg)
+        res = stream_actions(
+            [(counts, t), (counts[:10], t[:10])], tx, lambda: ActionPipeline(FallbackDetector(), cfg), cfg
+        )
     got = []
     while rx.wait(0.2):
         got += [p for p, _ in rx.poll()]
@@ -160,15 +161,30 @@ def test_pacer_reanchors_after_a_stall():
 
 def test_cli_stream_live_source_and_demo_reach_a_receiver(tmp_path, capsys):
     from keyclone.cli.main import main
-    from keyclone.link.packet import write_key, read_key
+    from keyclone.link.packet import read_key, write_key
 
     kp = write_key(tmp_path / "k.key")
     rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
     host, port = rx.address
     try:
         for src in (["--source", "demo:I"], ["--demo", "I"]):
-            assert main(["stream", *src, "--to", f"{host}:{port}", "--key", str(kp), "--pace", "fast",
-                         "--fast-rate-hz", "3000"]) == 0
+            assert (
+                main(
+                    [
+                        "stream",
+                        *src,
+                        "--to",
+                        f"{host}:{port}",
+                        "--key",
+                        str(kp),
+                        "--pace",
+                        "fast",
+                        "--fast-rate-hz",
+                        "3000",
+                    ]
+                )
+                == 0
+            )
             res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
             got = []
             while rx.wait(0.3):
@@ -195,8 +211,26 @@ def test_cli_stream_with_db_sends_group_ids(tmp_path, capsys):
     rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
     host, port = rx.address
     try:
-        assert main(["stream", "--demo", "I", "--db", str(db), "--to", f"{host}:{port}", "--key", str(kp),
-                     "--pace", "fast", "--fast-rate-hz", "3000"]) == 0
+        assert (
+            main(
+                [
+                    "stream",
+                    "--demo",
+                    "I",
+                    "--db",
+                    str(db),
+                    "--to",
+                    f"{host}:{port}",
+                    "--key",
+                    str(kp),
+                    "--pace",
+                    "fast",
+                    "--fast-rate-hz",
+                    "3000",
+                ]
+            )
+            == 0
+        )
         got = []
         while rx.wait(0.3):
             got += [p for p, _ in rx.poll()]
@@ -206,8 +240,9 @@ def test_cli_stream_with_db_sends_group_ids(tmp_path, capsys):
     assert kps and all(p.group_id == NO_GROUP for p in got if not p.kp)
     assert sum(p.group_id != NO_GROUP for p in kps) > 0.5 * len(kps)  # the same action: its poses are known
     capsys.readouterr()
-    assert main(["stream", "--demo", "I", "--db", str(tmp_path / "none.db"), "--to", "127.0.0.1:9",
-                 "--key", str(kp)]) == 2
+    assert (
+        main(["stream", "--demo", "I", "--db", str(tmp_path / "none.db"), "--to", "127.0.0.1:9", "--key", str(kp)]) == 2
+    )
 
 
 def test_cli_stream_warns_when_the_sensor_only_inferred_an_arm(tmp_path, capsys):
@@ -227,8 +262,24 @@ def test_cli_stream_warns_when_the_sensor_only_inferred_an_arm(tmp_path, capsys)
     rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
     host, port = rx.address
     try:
-        assert main(["stream", str(clean), str(guessed), "--to", f"{host}:{port}", "--key", str(kp), "--pace", "fast",
-                     "--fast-rate-hz", "3000"]) == 0
+        assert (
+            main(
+                [
+                    "stream",
+                    str(clean),
+                    str(guessed),
+                    "--to",
+                    f"{host}:{port}",
+                    "--key",
+                    str(kp),
+                    "--pace",
+                    "fast",
+                    "--fast-rate-hz",
+                    "3000",
+                ]
+            )
+            == 0
+        )
     finally:
         rx.close()
     out, err = capsys.readouterr()
@@ -267,7 +318,23 @@ def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
     guessed = tmp_path / "guessed.csv"
     write_csv(dataclasses.replace(sk, confidence=conf), guessed)
     kp = write_key(tmp_path / "k.key")
-    assert main(["stream", "--source", f"file:{guessed}", "--to", "127.0.0.1:9", "--key", str(kp), "--pace", "fast",
-                 "--fast-rate-hz", "3000"]) == 0
+    assert (
+        main(
+            [
+                "stream",
+                "--source",
+                f"file:{guessed}",
+                "--to",
+                "127.0.0.1:9",
+                "--key",
+                str(kp),
+                "--pace",
+                "fast",
+                "--fast-rate-hz",
+                "3000",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert err.count("warning (last 2 s): the sensor only inferred an elbow or wrist") == 1

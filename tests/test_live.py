@@ -218,8 +218,9 @@ def small_skeleton(n: int = 12) -> Skeleton:
     rng = np.random.default_rng(0)
     base = to_kinect_joints(world_to_keyclone(mp_person()), np.ones(33))[0]
     pos = base[None] + rng.normal(0, 0.01, (n, len(LIVE_JOINTS), 3))
-    return Skeleton(pos, LIVE_JOINTS, np.arange(n) / 20.0, np.full((n, len(LIVE_JOINTS)), 0.8),
-                    source="test", rate_hz=20.0)
+    return Skeleton(
+        pos, LIVE_JOINTS, np.arange(n) / 20.0, np.full((n, len(LIVE_JOINTS)), 0.8), source="test", rate_hz=20.0
+    )
 
 
 def test_replay_source_yields_every_frame_and_stops_at_max_seconds():
@@ -261,12 +262,14 @@ def test_record_writes_a_csv_the_readers_load(tmp_path):
 
     def fake_open(spec, **opts):
         opened.update(opts, spec=spec)
-        return SkeletonReplaySource(skel, ReplayConfig(realtime=False, max_seconds=opts.get("max_seconds", 0)),
-                                    spec=spec)
+        return SkeletonReplaySource(
+            skel, ReplayConfig(realtime=False, max_seconds=opts.get("max_seconds", 0)), spec=spec
+        )
 
     buf = io.StringIO()
-    rc = run_record(RecordConfig(source="camera:0", out=out, seconds=1.0), open_source=fake_open, out=buf,
-                    err=io.StringIO())
+    rc = run_record(
+        RecordConfig(source="camera:0", out=out, seconds=1.0), open_source=fake_open, out=buf, err=io.StringIO()
+    )
     assert rc == 0 and out.is_file()
     assert opened["max_seconds"] == 1.0 and opened["spec"] == "camera:0"
     header = out.read_text().splitlines()[0].split(",")
@@ -275,8 +278,9 @@ def test_record_writes_a_csv_the_readers_load(tmp_path):
     back = read_back(out)
     assert back.n_frames == 21
     k = back.joint_names.index("elbow_left")
-    np.testing.assert_allclose(back.positions_m[:, k], skel.positions_m[:21, LIVE_JOINTS.index("elbow_left")],
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        back.positions_m[:, k], skel.positions_m[:21, LIVE_JOINTS.index("elbow_left")], atol=1e-5
+    )
     np.testing.assert_allclose(back.times_s, skel.times_s[:21], atol=1e-5)
 
 
@@ -285,15 +289,21 @@ def test_record_max_frames_and_no_frames(tmp_path):
 
     skel = small_skeleton(30)
     out = tmp_path / "a.csv"
-    rc = run_record(RecordConfig(source="camera:0", out=out, max_frames=7),
-                    open_source=lambda s, **o: SkeletonReplaySource(skel, ReplayConfig(realtime=False)),
-                    out=io.StringIO(), err=io.StringIO())
+    rc = run_record(
+        RecordConfig(source="camera:0", out=out, max_frames=7),
+        open_source=lambda s, **o: SkeletonReplaySource(skel, ReplayConfig(realtime=False)),
+        out=io.StringIO(),
+        err=io.StringIO(),
+    )
     assert rc == 0 and len(out.read_text().splitlines()) == 1 + 7
     empty = skel.slice(0, 0)
     with pytest.raises(InputError, match="nothing written"):
-        run_record(RecordConfig(source="camera:0", out=tmp_path / "b.csv"),
-                   open_source=lambda s, **o: SkeletonReplaySource(empty, ReplayConfig(realtime=False)),
-                   out=io.StringIO(), err=io.StringIO())
+        run_record(
+            RecordConfig(source="camera:0", out=tmp_path / "b.csv"),
+            open_source=lambda s, **o: SkeletonReplaySource(empty, ReplayConfig(realtime=False)),
+            out=io.StringIO(),
+            err=io.StringIO(),
+        )
     assert not (tmp_path / "b.csv").exists()
 
 
@@ -327,9 +337,12 @@ def test_record_turns_missing_joints_into_zero_confidence(tmp_path):
     pos[2, k] = np.nan  # a landmark with no position in frame 2
     holey = Skeleton(pos, skel.joint_names, skel.times_s, skel.confidence, rate_hz=20.0)
     out = tmp_path / "nan.csv"
-    run_record(RecordConfig(source="camera:0", out=out),
-               open_source=lambda s, **o: SkeletonReplaySource(holey, ReplayConfig(realtime=False)),
-               out=io.StringIO(), err=io.StringIO())
+    run_record(
+        RecordConfig(source="camera:0", out=out),
+        open_source=lambda s, **o: SkeletonReplaySource(holey, ReplayConfig(realtime=False)),
+        out=io.StringIO(),
+        err=io.StringIO(),
+    )
     back = read_back(out)
     assert np.isfinite(back.positions_m).all()
     kb = back.joint_names.index("wrist_left")
@@ -338,9 +351,8 @@ def test_record_turns_missing_joints_into_zero_confidence(tmp_path):
 
 
 def test_record_from_the_demonstrator_and_back_from_file(tmp_path):
-    from keyclone.source import load
-
     from keyclone.cli.main import main
+    from keyclone.source import load
 
     a, b = tmp_path / "demo.csv", tmp_path / "again.csv"
     assert main(["record", "--source", "demo:II", "--out", str(a)]) == 0

@@ -18,7 +18,6 @@ from keyclone.source.camera import PoseResult
 from keyclone.source.lifting import Intrinsics, LiftConfig, optical_to_keyclone, project_optical
 from keyclone.source.mediapipe_map import LIVE_JOINTS, to_kinect_joints
 from keyclone.source.realsense import RealSenseConfig, RealSenseSource, rgbd_to_joints
-
 from test_live import mp_person  # tests/ is on sys.path (pytest rootdir insertion)
 
 W, H = 320, 240
@@ -39,11 +38,11 @@ def render(points_opt: np.ndarray, holes: tuple[int, ...] = ()) -> tuple[np.ndar
     for k in order:
         u, v = np.round(px[k]).astype(int)
         if 0 <= u < W and 0 <= v < H:
-            depth[max(v - 3, 0):v + 4, max(u - 3, 0):u + 4] = round(points_opt[k, 2] / DEPTH_SCALE)
+            depth[max(v - 3, 0) : v + 4, max(u - 3, 0) : u + 4] = round(points_opt[k, 2] / DEPTH_SCALE)
     for k in holes:
         u, v = np.round(px[k]).astype(int)
         assert 4 <= u < W - 4 and 4 <= v < H - 4, "put holes inside the image"
-        depth[v - 4:v + 5, u - 4:u + 5] = 0
+        depth[v - 4 : v + 5, u - 4 : u + 5] = 0
     return px, depth
 
 
@@ -77,8 +76,7 @@ def fake_rs(framesets, calls):
     class Frame:
         def __init__(self, data, intr=None):
             self._data = data
-            self.profile = types.SimpleNamespace(
-                as_video_stream_profile=lambda: types.SimpleNamespace(intrinsics=intr))
+            self.profile = types.SimpleNamespace(as_video_stream_profile=lambda: types.SimpleNamespace(intrinsics=intr))
 
         def get_data(self):
             return self._data
@@ -99,8 +97,9 @@ def fake_rs(framesets, calls):
             return Frame(self.depth)
 
         def get_color_frame(self):
-            rs_intr = types.SimpleNamespace(width=W, height=H, fx=INTR.fx, fy=INTR.fy, ppx=INTR.cx, ppy=INTR.cy,
-                                            model="none", coeffs=[0.0] * 5)
+            rs_intr = types.SimpleNamespace(
+                width=W, height=H, fx=INTR.fx, fy=INTR.fy, ppx=INTR.cx, ppy=INTR.cy, model="none", coeffs=[0.0] * 5
+            )
             return Frame(np.zeros((H, W, 3), dtype=np.uint8), rs_intr)
 
     class config:
@@ -167,8 +166,9 @@ def test_source_end_to_end_with_a_fake_sdk():
     framesets = [(1000.0, depth), (1033.3, depth), (1066.7, depth2), (1100.0, depth)]
     rs = fake_rs(framesets, calls)
     est = FakeEstimator([px, None, px2, px])  # nobody found in the 2nd frame
-    src = RealSenseSource(RealSenseConfig(serial="123", width=W, height=H, fps=30, max_seconds=0.09),
-                          estimator=est, rs_module=rs)
+    src = RealSenseSource(
+        RealSenseConfig(serial="123", width=W, height=H, fps=30, max_seconds=0.09), estimator=est, rs_module=rs
+    )
     with src:
         frames = list(src.frames())
     assert ("device", "123") in calls
@@ -177,8 +177,9 @@ def test_source_end_to_end_with_a_fake_sdk():
     assert src.spec == "realsense:123" and src.joint_names == LIVE_JOINTS
     assert [round(f.t_s, 4) for f in frames] == [0.0, 0.0667]  # device time; frame 2 had no person, 4 is past 0.09 s
     exp, _ = expected_joints(pts)
-    np.testing.assert_allclose(frames[0].positions_m[LIVE_JOINTS.index("elbow_right")],
-                               exp[LIVE_JOINTS.index("elbow_right")], atol=0.003)
+    np.testing.assert_allclose(
+        frames[0].positions_m[LIVE_JOINTS.index("elbow_right")], exp[LIVE_JOINTS.index("elbow_right")], atol=0.003
+    )
     c = dict(zip(LIVE_JOINTS, frames[1].confidence))
     assert c["wrist_right"] == 0 and c["hand_right"] == 0 and c["elbow_right"] == pytest.approx(1.0)
     assert c["wrist_left"] == 0  # the raised hand is above the top of the image
@@ -216,8 +217,9 @@ def test_frames_without_any_depth_are_skipped():
     empty = np.zeros((H, W), dtype=np.uint16)
     calls: list = []
     rs = fake_rs([(0.0, empty), (33.0, empty)], calls)
-    src = RealSenseSource(RealSenseConfig(width=W, height=H, max_seconds=0.01), estimator=FakeEstimator([px, px]),
-                          rs_module=rs)
+    src = RealSenseSource(
+        RealSenseConfig(width=W, height=H, max_seconds=0.01), estimator=FakeEstimator([px, px]), rs_module=rs
+    )
     with src:
         assert list(src.frames()) == []
     assert src.n_read == 1 and src.n_detected == 0
@@ -316,7 +318,7 @@ class SoftwareRig:
 
     def wait_for_frames(self, timeout_ms):
         if not self.images:
-            raise RuntimeError("Frame didn't arrive within %d" % timeout_ms)
+            raise RuntimeError(f"Frame didn't arrive within {timeout_ms}")
         depth = self.images.pop(0)
         d = self._push(self.dsen, self.dq, self.dprof, depth, 2)
         c = self._push(self.csen, self.cq, self.cprof, np.zeros((H, W, 3), np.uint8), 3)
@@ -363,7 +365,7 @@ def render_in_depth_camera(points_opt: np.ndarray) -> np.ndarray:
     for i in np.argsort(-points_opt[:, 2]):
         u, v = np.round(px[i]).astype(int)
         if 0 <= u < W and 0 <= v < H:
-            depth[max(v - 5, 0):v + 6, max(u - 5, 0):u + 6] = round(points_opt[i, 2] / DEPTH_SCALE)
+            depth[max(v - 5, 0) : v + 6, max(u - 5, 0) : u + 6] = round(points_opt[i, 2] / DEPTH_SCALE)
     return depth
 
 

@@ -23,7 +23,9 @@ def test_a_writable_install_or_user_cache_needs_nothing(monkeypatch):
     monkeypatch.setattr(keyclone, "_writable", lambda path: seen.append(path) or len(seen) == 2)
     keyclone._ensure_numba_cache()
     assert "NUMBA_CACHE_DIR" not in os.environ
-    assert seen[0].endswith(os.path.join("keyclone", "__pycache__")) and seen[1].endswith(os.path.join(".cache", "numba"))
+    assert seen[0].endswith(os.path.join("keyclone", "__pycache__")) and seen[1].endswith(
+        os.path.join(".cache", "numba")
+    )
 
 
 def test_neither_writable_sends_the_cache_to_a_per_user_temp_folder(monkeypatch):
@@ -42,8 +44,10 @@ def test_writable_is_false_for_a_path_under_a_file(tmp_path):
 def test_a_compiled_kernel_runs_with_its_cache_in_the_chosen_folder(tmp_path):
     """End to end in a child: the chosen folder receives numba's cache files and the kernel gives its answer."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nb"))
-    code = ("import numpy as np; from keyclone.codebook import Codebook; cb = Codebook(tolerance_deg=16.0);"
-            "print(cb.assign_many(np.array([[2048]*6, [2049]*6, [2600]*6])).tolist())")
+    code = (
+        "import numpy as np; from keyclone.codebook import Codebook; cb = Codebook(tolerance_deg=16.0);"
+        "print(cb.assign_many(np.array([[2048]*6, [2049]*6, [2600]*6])).tolist())"
+    )
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[0, 0, 1]"

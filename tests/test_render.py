@@ -13,16 +13,19 @@ pytest.importorskip("mujoco")
 
 def _run(args, gl):
     env = dict(os.environ, MUJOCO_GL=gl)
-    return subprocess.run([sys.executable, "-m", "keyclone.cli.main", *args], env=env, capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "keyclone.cli.main", *args], env=env, capture_output=True, text=True, timeout=300
+    )
 
 
 def test_unavailable_gl_backend_still_replays_and_render_fails_with_one_line(tmp_path):
     r = _run(["replay", "--input", "demo:III", "--speed", "8", "--backend", "sim", "--json"], "osmesa")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "x.mp4"
-    r = _run(["render", "--input", "demo:III", "--speed", "8", "--out", str(out), "--size", "160x120",
-              "--fps", "5"], "osmesa")
+    r = _run(
+        ["render", "--input", "demo:III", "--speed", "8", "--out", str(out), "--size", "160x120", "--fps", "5"],
+        "osmesa",
+    )
     if r.returncode == 0:  # OSMesa is installed here: it rendered
         assert out.stat().st_size > 0
     else:

@@ -165,8 +165,9 @@ def _replay(backend, cb, **cfg):
     plan = plan_replay(counts[idx], t[idx], continuous=cb)
     backend.connect()
     safety = SafetyLayer(backend)
-    rep = run_replay(backend, safety, plan, ReplayConfig(continuous=cb, **cfg),
-                     reference_counts=counts, reference_t_s=t)
+    rep = run_replay(
+        backend, safety, plan, ReplayConfig(continuous=cb, **cfg), reference_counts=counts, reference_t_s=t
+    )
     return rep, safety
 
 
@@ -308,7 +309,8 @@ def test_track_replay_commands_every_step_through_the_safety_layer():
 
 # -- foresight (speed_feasible) and the keep-moving guard ------------------------------------
 def test_speed_feasible_matches_its_reference_and_is_always_feasible():
-    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax, speed_feasible, speed_feasible_reference
+    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax
+    from keyclone.robot.replay import speed_feasible, speed_feasible_reference
 
     rng = np.random.default_rng(7)
     for trial in range(6):
@@ -330,7 +332,8 @@ def test_speed_feasible_matches_its_reference_and_is_always_feasible():
 
 
 def test_speed_feasible_handles_a_long_action_without_a_dense_problem():
-    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax, speed_feasible
+    from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax
+    from keyclone.robot.replay import speed_feasible
 
     rng = np.random.default_rng(3)
     kt = np.arange(0.0, 300.0, 0.1)  # five minutes: the dense reference would need 15,000^2 floats

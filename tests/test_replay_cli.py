@@ -44,14 +44,44 @@ def test_replay_library_action_with_logs(tmp_path, capsys):
     lib.close()
     assert res.action_id is not None
     pos, cmds = tmp_path / "pos.jsonl", tmp_path / "cmd.jsonl"
-    rc = main(["replay", str(res.action_id), "--db", str(db), "--backend", "sim", "--json", "--speed", "2",
-               "--log-positions", str(pos), "--log-commands", str(cmds)])
+    rc = main(
+        [
+            "replay",
+            str(res.action_id),
+            "--db",
+            str(db),
+            "--backend",
+            "sim",
+            "--json",
+            "--speed",
+            "2",
+            "--log-positions",
+            str(pos),
+            "--log-commands",
+            str(cmds),
+        ]
+    )
     assert rc == 0
     d = _json_out(capsys)
     assert d["tracking_reference"].startswith("key poses")
     assert d["speed_factor"] == 2.0
-    assert main(["replay", str(res.action_id), "--db", str(db), "--backend", "sim", "--json", "--speed", "2",
-                 "--no-continuous"]) == 0
+    assert (
+        main(
+            [
+                "replay",
+                str(res.action_id),
+                "--db",
+                str(db),
+                "--backend",
+                "sim",
+                "--json",
+                "--speed",
+                "2",
+                "--no-continuous",
+            ]
+        )
+        == 0
+    )
     off = _json_out(capsys)
     assert d["standstills"] < off["standstills"]
     assert d["tracking_rms_deg"] < off["tracking_rms_deg"]
@@ -99,8 +129,23 @@ def test_render_mp4_and_frames(tmp_path, capsys):
     import imageio.v2 as imageio
 
     out, frames = tmp_path / "r.mp4", tmp_path / "frames"
-    rc = main(["render", "--input", "demo:III", "--speed", "4", "--out", str(out), "--frames", str(frames),
-               "--fps", "5", "--size", "160x120"])
+    rc = main(
+        [
+            "render",
+            "--input",
+            "demo:III",
+            "--speed",
+            "4",
+            "--out",
+            str(out),
+            "--frames",
+            str(frames),
+            "--fps",
+            "5",
+            "--size",
+            "160x120",
+        ]
+    )
     assert rc == 0
     assert out.stat().st_size > 1000
     pngs = sorted(frames.glob("*.png"))
@@ -138,8 +183,21 @@ def test_replay_on_dynamixel_through_fake_bus(capsys, tmp_path):
     cfg = tmp_path / "servos.toml"
     with FakeServoBus(1, servos) as bus:
         cfg.write_text(f'port = "{bus.port}"\nprotocol = 1\nlatency_timer_ms = 100\nretries = 3\n')
-        rc = main(["replay", "--input", "demo:I", "--backend", "dynamixel", "--config", str(cfg), "--speed", "20",
-                   "--json", "--torque-off"])
+        rc = main(
+            [
+                "replay",
+                "--input",
+                "demo:I",
+                "--backend",
+                "dynamixel",
+                "--config",
+                str(cfg),
+                "--speed",
+                "20",
+                "--json",
+                "--torque-off",
+            ]
+        )
         assert rc == 0
         d = _json_out(capsys)
         assert d["backend"] == "dynamixel" and d["commands"] > 10
@@ -170,9 +228,19 @@ def test_stream_counts_are_the_default_jitter_filter_rounded():
 def test_decomposition_medians():
     from keyclone.cli.replay import decomposition
 
-    rows = [{"tracking_rms_deg": tr, "tracking_rms_vs_raw_deg": tr + 1, "jitter_rms_deg": 1.0,
-             "jitter_rms_lag_removed_deg": 0.5, "filter_lag_ms": 30.0, "keypose_rms_deg": 2.0,
-             "speed_limited_rms_deg": 0.5, "ideal_rms_deg": 2.5} for tr in (2.5, 3.0, 6.5)]
+    rows = [
+        {
+            "tracking_rms_deg": tr,
+            "tracking_rms_vs_raw_deg": tr + 1,
+            "jitter_rms_deg": 1.0,
+            "jitter_rms_lag_removed_deg": 0.5,
+            "filter_lag_ms": 30.0,
+            "keypose_rms_deg": 2.0,
+            "speed_limited_rms_deg": 0.5,
+            "ideal_rms_deg": 2.5,
+        }
+        for tr in (2.5, 3.0, 6.5)
+    ]
     d = decomposition(rows)
     assert d["tracking"] == 3.0 and d["tracking_vs_raw"] == 4.0 and d["n_le3_vs_raw"] == 0
     assert d["servo_diff"] == 0.5
@@ -181,10 +249,25 @@ def test_decomposition_medians():
 
 
 def test_replay_track_mode_from_the_cli(capsys):
-    assert main(["replay", "--input", "demo:I", "--backend", "sim", "--advance", "track", "--track-lead-ms", "65",
-                 "--track-anticipate", "--json"]) == 0
+    assert (
+        main(
+            [
+                "replay",
+                "--input",
+                "demo:I",
+                "--backend",
+                "sim",
+                "--advance",
+                "track",
+                "--track-lead-ms",
+                "65",
+                "--track-anticipate",
+                "--json",
+            ]
+        )
+        == 0
+    )
     d = _json_out(capsys)
     assert d["advance"] == "track" and d["standstills"] == 0 and d["tracking_rms_deg"] <= 3.0
-    assert main(["replay", "--input", "demo:I", "--backend", "mock", "--advance", "track",
-                 "--track-lead-ms", "0"]) == 2
+    assert main(["replay", "--input", "demo:I", "--backend", "mock", "--advance", "track", "--track-lead-ms", "0"]) == 2
     assert "--track-lead-ms" in capsys.readouterr().err

@@ -41,8 +41,22 @@ def test_bench_on_msr_recordings(msr_dir, tmp_path, capsys):
     from keyclone.cli.main import main
 
     out = tmp_path / "rows.json"
-    rc = main(["bench", "replay", "--msr-dir", str(msr_dir), "--actions", "a01,a05,a09", "--subjects", "s02,s04",
-               "--json", str(out), "--markdown", str(tmp_path / "t.md")])
+    rc = main(
+        [
+            "bench",
+            "replay",
+            "--msr-dir",
+            str(msr_dir),
+            "--actions",
+            "a01,a05,a09",
+            "--subjects",
+            "s02,s04",
+            "--json",
+            str(out),
+            "--markdown",
+            str(tmp_path / "t.md"),
+        ]
+    )
     assert rc == 0
     rows = json.loads(out.read_text())
     on = [r for r in rows if r["continuous"]]
@@ -56,8 +70,25 @@ def test_bench_on_msr_recordings(msr_dir, tmp_path, capsys):
     assert all(r["pipeline"] == "stream" for r in rows)
     assert all(r["jitter_rms_deg"] > 0 and r["tracking_rms_vs_raw_deg"] > 0 for r in rows)
     out_raw = tmp_path / "raw.json"
-    assert main(["bench", "replay", "--msr-dir", str(msr_dir), "--actions", "a05", "--subjects", "s02",
-                 "--pipeline", "raw", "--json", str(out_raw)]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "replay",
+                "--msr-dir",
+                str(msr_dir),
+                "--actions",
+                "a05",
+                "--subjects",
+                "s02",
+                "--pipeline",
+                "raw",
+                "--json",
+                str(out_raw),
+            ]
+        )
+        == 0
+    )
     raw_rows = json.loads(out_raw.read_text())
     assert raw_rows and all(r["pipeline"] == "raw" for r in raw_rows)
     # raw: the reference is the raw IK output, so both figures are the same measurement
@@ -68,25 +99,69 @@ def test_bench_on_msr_recordings(msr_dir, tmp_path, capsys):
 # Key poses (counts, seconds) the library stored for two real MSR recordings (raw IK): a02 "horizontal
 # arm wave" s05 e03 and a08 "draw tick" s04 e02. With foresight the goal reaches a turn early, or the arm
 # starts slowly from rest, and without the keep-moving guard the arm stood still one period there.
-_FORESIGHT_CASES = {'a02_s05_e03': ([0.0, 0.2667, 0.4, 0.6, 0.7333, 0.8, 1.0, 1.0667, 1.2, 1.3333, 1.4, 1.8667],
-                 [[2300, 1978, 2070, 1748, 2116, 2048], [2300, 1978, 2070, 1748, 2116, 2048],
-                  [2300, 1978, 2070, 1633, 2116, 1904], [2300, 1978, 2070, 1460, 2006, 1656],
-                  [2300, 1978, 2070, 1346, 1932, 1656], [2300, 1978, 2070, 1288, 2001, 1656],
-                  [2300, 1978, 2070, 1288, 2208, 1656], [2300, 1978, 2070, 1288, 2190, 1656],
-                  [2300, 1978, 2070, 1288, 2153, 1863], [2300, 1978, 2070, 1625, 2116, 2048],
-                  [2300, 1978, 2070, 1794, 2116, 2048], [2300, 1978, 2070, 1702, 2116, 2048]]),
- 'a08_s04_e02': ([0.0, 0.4, 0.5333, 0.6, 0.6667, 0.7333, 0.8667, 1.0, 1.2, 1.3333, 1.4667, 1.5333, 1.6,
-                  1.6667, 1.7333, 1.8667, 2.0667, 2.2, 2.4],
-                 [[2392, 2024, 2070, 1794, 2024, 2048], [2401, 2014, 2070, 1794, 2085, 2036],
-                  [2404, 2011, 2070, 1564, 2106, 2024], [2405, 2009, 2070, 1449, 2116, 1794],
-                  [2407, 2008, 2070, 1334, 2024, 1564], [2408, 2006, 2070, 1365, 1932, 1334],
-                  [2411, 2003, 2070, 1426, 1748, 1058], [2414, 1999, 2070, 1360, 1820, 1058],
-                  [2419, 1994, 2070, 1262, 1927, 1656], [2422, 1991, 2070, 1196, 1998, 1610],
-                  [2425, 1988, 2070, 1441, 2070, 1150], [2426, 1986, 2070, 1564, 2231, 920],
-                  [2428, 1985, 2070, 1582, 2392, 851], [2429, 1983, 2070, 1599, 2392, 782],
-                  [2431, 1981, 2070, 1617, 2392, 828], [2434, 1978, 2070, 1652, 2318, 920],
-                  [2438, 1995, 2070, 1706, 2208, 1610], [2420, 2007, 2070, 1741, 2134, 2048],
-                  [2392, 2024, 2070, 1794, 2024, 2048]])}
+_FORESIGHT_CASES = {
+    "a02_s05_e03": (
+        [0.0, 0.2667, 0.4, 0.6, 0.7333, 0.8, 1.0, 1.0667, 1.2, 1.3333, 1.4, 1.8667],
+        [
+            [2300, 1978, 2070, 1748, 2116, 2048],
+            [2300, 1978, 2070, 1748, 2116, 2048],
+            [2300, 1978, 2070, 1633, 2116, 1904],
+            [2300, 1978, 2070, 1460, 2006, 1656],
+            [2300, 1978, 2070, 1346, 1932, 1656],
+            [2300, 1978, 2070, 1288, 2001, 1656],
+            [2300, 1978, 2070, 1288, 2208, 1656],
+            [2300, 1978, 2070, 1288, 2190, 1656],
+            [2300, 1978, 2070, 1288, 2153, 1863],
+            [2300, 1978, 2070, 1625, 2116, 2048],
+            [2300, 1978, 2070, 1794, 2116, 2048],
+            [2300, 1978, 2070, 1702, 2116, 2048],
+        ],
+    ),
+    "a08_s04_e02": (
+        [
+            0.0,
+            0.4,
+            0.5333,
+            0.6,
+            0.6667,
+            0.7333,
+            0.8667,
+            1.0,
+            1.2,
+            1.3333,
+            1.4667,
+            1.5333,
+            1.6,
+            1.6667,
+            1.7333,
+            1.8667,
+            2.0667,
+            2.2,
+            2.4,
+        ],
+        [
+            [2392, 2024, 2070, 1794, 2024, 2048],
+            [2401, 2014, 2070, 1794, 2085, 2036],
+            [2404, 2011, 2070, 1564, 2106, 2024],
+            [2405, 2009, 2070, 1449, 2116, 1794],
+            [2407, 2008, 2070, 1334, 2024, 1564],
+            [2408, 2006, 2070, 1365, 1932, 1334],
+            [2411, 2003, 2070, 1426, 1748, 1058],
+            [2414, 1999, 2070, 1360, 1820, 1058],
+            [2419, 1994, 2070, 1262, 1927, 1656],
+            [2422, 1991, 2070, 1196, 1998, 1610],
+            [2425, 1988, 2070, 1441, 2070, 1150],
+            [2426, 1986, 2070, 1564, 2231, 920],
+            [2428, 1985, 2070, 1582, 2392, 851],
+            [2429, 1983, 2070, 1599, 2392, 782],
+            [2431, 1981, 2070, 1617, 2392, 828],
+            [2434, 1978, 2070, 1652, 2318, 920],
+            [2438, 1995, 2070, 1706, 2208, 1610],
+            [2420, 2007, 2070, 1741, 2134, 2048],
+            [2392, 2024, 2070, 1794, 2024, 2048],
+        ],
+    ),
+}
 
 
 @pytest.mark.parametrize("name", sorted(_FORESIGHT_CASES))
@@ -110,8 +185,24 @@ def test_bench_replay_json_alone_goes_to_stdout_and_the_progress_to_stderr(msr_d
 
     from keyclone.cli.main import main
 
-    assert main(["bench", "replay", "--msr-dir", str(msr_dir), "--actions", "a07", "--subjects", "s04",
-                 "--executions", "e01", "--json"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "replay",
+                "--msr-dir",
+                str(msr_dir),
+                "--actions",
+                "a07",
+                "--subjects",
+                "s04",
+                "--executions",
+                "e01",
+                "--json",
+            ]
+        )
+        == 0
+    )
     cap = capsys.readouterr()
     rows = json.loads(cap.out)  # nothing else on stdout
     assert len(rows) == 2 and {r["continuous"] for r in rows} == {True, False}

@@ -44,8 +44,16 @@ def test_video_stick_figure_without_renderer(skel, tmp_path):
 
 def test_video_uses_given_robot_frames(skel, tmp_path):
     robot = [np.full((200, 320, 3), 30 * k, dtype=np.uint8) for k in range(8)]  # 8 frames at 10 fps = 0.7 s
-    out = side_by_side_video(skel, np.array([0.0]), np.full((1, N_JOINTS), CENTER_COUNT), tmp_path / "v.mp4",
-                             fps=10, panel_w=320, panel_h=240, robot_frames=robot)
+    out = side_by_side_video(
+        skel,
+        np.array([0.0]),
+        np.full((1, N_JOINTS), CENTER_COUNT),
+        tmp_path / "v.mp4",
+        fps=10,
+        panel_w=320,
+        panel_h=240,
+        robot_frames=robot,
+    )
     frames = _frames(out)
     assert len(frames) == 8  # the skeleton's 0.73 s at 10 fps
     # below the 40-px label strip the right panel is the given frame (dark at first, lighter later)
@@ -66,11 +74,30 @@ def test_report_says_when_the_outcome_differs_from_the_paper(tmp_path):
     import matplotlib.pyplot as plt
 
     plt.imsave(png, np.zeros((4, 4, 3)))
-    acts = [{"name": n, "decision": d, "matched": m, "similarity": s, "keyposes": 5, "bytes": b, "raw_bytes": 600,
-             "frames": 50} for n, d, m, s, b in (("I", "stored", None, 0.0, 40), ("II", "stored", None, 0.0, 41),
-                                                 ("III", "duplicate", "I", 0.93, 0), ("IV", "duplicate", "I", 0.7, 0))]
-    summary = {"actions": acts, "outcome_as_paper": False, "outcome_notes": ["Action IV was duplicate as I"],
-               "match": {"threshold": 0.62}}
+    acts = [
+        {
+            "name": n,
+            "decision": d,
+            "matched": m,
+            "similarity": s,
+            "keyposes": 5,
+            "bytes": b,
+            "raw_bytes": 600,
+            "frames": 50,
+        }
+        for n, d, m, s, b in (
+            ("I", "stored", None, 0.0, 40),
+            ("II", "stored", None, 0.0, 41),
+            ("III", "duplicate", "I", 0.93, 0),
+            ("IV", "duplicate", "I", 0.7, 0),
+        )
+    ]
+    summary = {
+        "actions": acts,
+        "outcome_as_paper": False,
+        "outcome_notes": ["Action IV was duplicate as I"],
+        "match": {"threshold": 0.62},
+    }
     html = render_report(summary, [Figure("f", "Figure 3: groups", png, "A sentence.")])
     assert "NOT the outcome the paper reports" in html and "Action IV was duplicate as I" in html
     assert "recognised <b>III</b> as <b>I</b>" in html and "below 0.62" in html

@@ -57,9 +57,18 @@ _CHECK_JS = r"""
 </script>
 """
 
-_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
-          "--mute-audio", "--hide-scrollbars"]
+_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-extensions",
+    "--mute-audio",
+    "--hide-scrollbars",
+]
 
 
 def find_chromium() -> str:
@@ -68,15 +77,18 @@ def find_chromium() -> str:
         p = shutil.which(exe)
         if p:
             return p
-    pytest.skip("headless Chromium not installed: run `make chromium` (scripts/ensure-chromium.sh, "
-                "needs root and apt) to enable the report browser test")
+    pytest.skip(
+        "headless Chromium not installed: run `make chromium` (scripts/ensure-chromium.sh, "
+        "needs root and apt) to enable the report browser test"
+    )
 
 
 def _chromium(args: list[str], user_dir: Path, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
     exe = find_chromium()
     try:
-        return subprocess.run([exe, *_FLAGS, f"--user-data-dir={user_dir}", *args], capture_output=True,
-                              text=True, timeout=timeout_s)
+        return subprocess.run(
+            [exe, *_FLAGS, f"--user-data-dir={user_dir}", *args], capture_output=True, text=True, timeout=timeout_s
+        )
     except subprocess.TimeoutExpired:
         pytest.skip(f"{exe} did not finish within {timeout_s:.0f} s (cannot run a headless browser here)")
 
@@ -100,8 +112,15 @@ def check_in_chromium(report: Path, tmp: Path) -> dict:
 
 
 def screenshot(report: Path, out_png: Path, tmp: Path, height_px: int = 5200) -> Path:
-    p = _chromium(["--window-size=1280,%d" % height_px, "--virtual-time-budget=8000",
-                   f"--screenshot={out_png}", report.resolve().as_uri()], tmp / "ud-shot")
+    p = _chromium(
+        [
+            f"--window-size=1280,{height_px}",
+            "--virtual-time-budget=8000",
+            f"--screenshot={out_png}",
+            report.resolve().as_uri(),
+        ],
+        tmp / "ud-shot",
+    )
     if not out_png.is_file():
         pytest.skip(f"chromium made no screenshot (exit {p.returncode}): {p.stderr.strip()[-300:]}")
     return out_png
@@ -133,6 +152,7 @@ def assert_not_blank(png: Path) -> None:
 
 # ----------------------------------------------------------------- a small report, no other part needed
 
+
 @pytest.fixture(scope="module")
 def small_report(tmp_path_factory) -> Path:
     from keyclone.report import figures as F
@@ -149,18 +169,35 @@ def small_report(tmp_path_factory) -> Path:
     f1 = F.plot_actions_overview([("I", t, counts, "stored"), ("II", t, counts[::-1], "stored")], out / "ov.png")
     f2 = F.plot_clustering(counts, t, counts[idx], t[idx], counts[idx] + 10, out / "cl.png")
     f3 = F.plot_groups(counts[idx], np.arange(len(idx)) % 3, counts[idx[:3]], out / "gr.png", tolerance_deg=12)
-    runs = {"off": {"t_s": t, "goal_counts": counts, "measured_counts": counts - 5, "standstill_t_s": [1.0]},
-            "on": {"t_s": t, "goal_counts": None, "measured_counts": counts + 5, "standstill_t_s": []}}
+    runs = {
+        "off": {"t_s": t, "goal_counts": counts, "measured_counts": counts - 5, "standstill_t_s": [1.0]},
+        "on": {"t_s": t, "goal_counts": None, "measured_counts": counts + 5, "standstill_t_s": []},
+    }
     f4 = F.plot_replay(runs, out / "rp.png", reference=(t, counts))
     f5 = F.plot_replay_zoom(runs, out / "rz.png")
     f6 = plot_keyposes(counts, t, idx, out / "kp.png", title="test")
     figs = [Figure(f"f{i}", f"figure {i}", p, "caption") for i, p in enumerate((f1, f2, f3, f4, f5, f6))]
     frames = (np.full((96, 160, 3), 40 * k % 255, dtype=np.uint8) for k in range(20))
     video = write_mp4(frames, out / "replay.mp4", fps=10)
-    summary = {"actions": [{"name": "I", "decision": "stored", "matched": None, "similarity": 0.0, "keyposes": 6,
-                            "bytes": 40, "raw_bytes": 600, "frames": 50}],
-               "replay": {"action": "I", "continuous": {"standstills": 0, "tracking_rms_deg": 1.0},
-                          "no_continuous": {"standstills": 3, "tracking_rms_deg": 2.0}}}
+    summary = {
+        "actions": [
+            {
+                "name": "I",
+                "decision": "stored",
+                "matched": None,
+                "similarity": 0.0,
+                "keyposes": 6,
+                "bytes": 40,
+                "raw_bytes": 600,
+                "frames": 50,
+            }
+        ],
+        "replay": {
+            "action": "I",
+            "continuous": {"standstills": 0, "tracking_rms_deg": 1.0},
+            "no_continuous": {"standstills": 3, "tracking_rms_deg": 2.0},
+        },
+    }
     _ = Skeleton  # the type the video module draws (covered by tests/test_report.py)
     return write_report(out / "report.html", summary, figs, video)
 
@@ -186,8 +223,10 @@ def test_broken_image_is_detected(small_report: Path, tmp_path: Path):
     """The check can fail: a report whose image data is corrupt is reported as not loaded."""
     html = small_report.read_text(encoding="utf-8")
     bad = tmp_path / "bad.html"
-    bad.write_text(re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]{40}", "data:image/png;base64,AAAA", html, count=1),
-                   encoding="utf-8")
+    bad.write_text(
+        re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]{40}", "data:image/png;base64,AAAA", html, count=1),
+        encoding="utf-8",
+    )
     res = check_in_chromium(bad, tmp_path)
     with pytest.raises(AssertionError, match="did not load"):
         assert_all_loaded(res, min_images=5, video=True)

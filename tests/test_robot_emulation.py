@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from keyclone.errors import InputError
 from keyclone.link.packet import Packet
 from keyclone.robot.backends import backend_names, make_backend
 from keyclone.robot.emulation import EmulationConfig, Emulator
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.safety import SafetyConfig, SafetyLayer
-from keyclone.errors import InputError
 
 BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
 
@@ -24,8 +24,15 @@ def make(step=0, **cfg):
 
 def pk(seq, counts=None, session=1, action=1, ft=None, **kw):
     c = BASE + seq if counts is None else counts
-    return Packet(session_id=session, seq=seq, send_time_us=0, action=action,
-                  frame_time_ms=seq * 50 if ft is None else ft, counts=tuple(int(v) for v in c), **kw)
+    return Packet(
+        session_id=session,
+        seq=seq,
+        send_time_us=0,
+        action=action,
+        frame_time_ms=seq * 50 if ft is None else ft,
+        counts=tuple(int(v) for v in c),
+        **kw,
+    )
 
 
 def test_each_newer_packet_becomes_a_goal_reached_by_the_next_frame():

@@ -17,8 +17,14 @@ from keyclone.source import demo_action
 def _demo_item(name, seed=0):
     sk = demo_action(name, seed=seed)
     tr = solve(sk)
-    return ev.Item(action=name, subject=1, execution=seed + 1, path=f"demo:{name}:{seed}",
-                   counts=tr.counts.astype(np.int64), times_s=np.asarray(sk.times_s, dtype=np.float64))
+    return ev.Item(
+        action=name,
+        subject=1,
+        execution=seed + 1,
+        path=f"demo:{name}:{seed}",
+        counts=tr.counts.astype(np.int64),
+        times_s=np.asarray(sk.times_s, dtype=np.float64),
+    )
 
 
 def test_stream_items_are_the_counts_keyclone_stream_sends():
@@ -61,14 +67,46 @@ def test_a_robot_over_udp_decides_as_the_bench_says(tmp_path):
     kc = [sys.executable, "-m", "keyclone"]
     key = tmp_path / "k.key"
     subprocess.run([*kc, "keygen", str(key)], check=True, capture_output=True)
-    robot = subprocess.Popen([*kc, "robot", "--listen", "127.0.0.1:0", "--key", str(key), "--backend", "mock",
-                              "--db", str(tmp_path / "lib.sqlite"), "--exit-after-idle", "4"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # events on stdout
+    robot = subprocess.Popen(
+        [
+            *kc,
+            "robot",
+            "--listen",
+            "127.0.0.1:0",
+            "--key",
+            str(key),
+            "--backend",
+            "mock",
+            "--db",
+            str(tmp_path / "lib.sqlite"),
+            "--exit-after-idle",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # events on stdout
     try:
         ready = json.loads(robot.stdout.readline() or "{}")  # the first event names the port it got
         assert ready.get("event") == "ready", robot.stderr.read()
-        r = subprocess.run([*kc, "stream", *[it.path for it in order], "--to", ready["listen"], "--key", str(key),
-                            "--pace", "fast", "--fast-rate-hz", "300"], capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [
+                *kc,
+                "stream",
+                *[it.path for it in order],
+                "--to",
+                ready["listen"],
+                "--key",
+                str(key),
+                "--pace",
+                "fast",
+                "--fast-rate-hz",
+                "300",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 0, r.stderr
         rest, _ = robot.communicate(timeout=120)
     finally:

@@ -33,8 +33,11 @@ def test_every_packet_rejection_has_a_hint_and_its_own_rate_limit():
 def _serve(tmp_path, **cfg):
     events = tmp_path / "ev.jsonl"
     warned: list[str] = []
-    srv = RobotServer(RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(events), **cfg),
-                      backend=MockBackend(BASE), warn=warned.append)
+    srv = RobotServer(
+        RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(events), **cfg),
+        backend=MockBackend(BASE),
+        warn=warned.append,
+    )
     return srv, srv.serve_in_thread(), events, warned
 
 
@@ -55,7 +58,11 @@ def test_clock_skew_and_foreign_datagrams_are_warned_about_by_kind(tmp_path):
         raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         for _ in range(3):  # another program on the port
             raw.sendto(b"hello robot", srv.address)
-        _wait(lambda: srv.receiver.stats.rejected.get("clock", 0) >= 5 and srv.receiver.stats.rejected.get("length", 0) >= 3)
+        _wait(
+            lambda: (
+                srv.receiver.stats.rejected.get("clock", 0) >= 5 and srv.receiver.stats.rejected.get("length", 0) >= 3
+            )
+        )
         snd.send(BASE, action=1, frame_time_ms=0, start=True)  # a good packet still gets through
         _wait(lambda: srv.receiver.stats.accepted >= 1)
         raw.close()
@@ -66,8 +73,10 @@ def test_clock_skew_and_foreign_datagrams_are_warned_about_by_kind(tmp_path):
     assert srv.summary["link"]["rejected"]["clock"] == 5 and srv.summary["link"]["accepted"] == 1
     # one line per kind (the first of a kind is said at once, however many of it the loop has read)
     assert len(warned) == 2, warned
-    assert sum(bool(re.match(r"\d+ packets? rejected \(sent at a time too far", w)) and "synchronise" in w
-               for w in warned) == 1
+    assert (
+        sum(bool(re.match(r"\d+ packets? rejected \(sent at a time too far", w)) and "synchronise" in w for w in warned)
+        == 1
+    )
     assert sum("rejected (not keyclone packets" in w and "another program" in w for w in warned) == 1
     ev = [json.loads(x) for x in events.read_text().splitlines()]
     assert sorted(e["reason"] for e in ev if e["event"] == "warning") == ["clock", "length"]

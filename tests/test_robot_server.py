@@ -55,8 +55,12 @@ def wait_for(cond, timeout_s=10.0, step_s=0.01):
 
 
 def start(tmp_path, **kw):
-    cfg = dict(listen=("127.0.0.1", 0), key=KEY, log_commands=str(tmp_path / "cmd.jsonl"),
-               events_path=str(tmp_path / "events.jsonl"))
+    cfg = dict(
+        listen=("127.0.0.1", 0),
+        key=KEY,
+        log_commands=str(tmp_path / "cmd.jsonl"),
+        events_path=str(tmp_path / "events.jsonl"),
+    )
     opener = kw.pop("library_opener", None)
     cfg.update(kw)
     mock = MockBackend(BASE)
@@ -137,7 +141,6 @@ def test_fuzz_20000_random_and_mutated_datagrams(tmp_path):
     assert mock.violations == 0
     assert all(within_limits(c.counts) for c in mock.commands)
     assert sum(summary["link"]["rejected"].values()) == summary["link"]["datagrams"] - n_genuine
-
 
     def flush(self):
         for h in self.held:

@@ -40,8 +40,11 @@ def assert_all_within(backend: MockBackend):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(goals, min_size=1, max_size=20), st.integers(0, 800),
-       st.lists(st.one_of(st.none(), goals), min_size=20, max_size=20))
+@given(
+    st.lists(goals, min_size=1, max_size=20),
+    st.integers(0, 800),
+    st.lists(st.one_of(st.none(), goals), min_size=20, max_size=20),
+)
 def test_no_command_outside_limits_and_steps_bounded(seq, step, speeds):
     b, s = layer(step)
     prev = None
@@ -76,10 +79,17 @@ def test_corrupt_library_rows_replayed_never_leave_limits(rows):
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.one_of(
-    st.binary(min_size=0, max_size=100),
-    st.lists(st.integers(0, 4095), min_size=6, max_size=6),
-), min_size=1, max_size=60), st.integers(0, 2**32 - 1))
+@given(
+    st.lists(
+        st.one_of(
+            st.binary(min_size=0, max_size=100),
+            st.lists(st.integers(0, 4095), min_size=6, max_size=6),
+        ),
+        min_size=1,
+        max_size=60,
+    ),
+    st.integers(0, 2**32 - 1),
+)
 def test_arbitrary_packets_through_receiver_and_emulator(items, session):
     """Random datagrams and validly signed packets with any counts: only limits-respecting commands."""
     b, s = layer()
@@ -89,8 +99,9 @@ def test_arbitrary_packets_through_receiver_and_emulator(items, session):
         if isinstance(it, bytes):
             data = it
         else:
-            data = codec.encode(Packet(session_id=session, seq=seq, send_time_us=0, action=1,
-                                       frame_time_ms=seq * 66, counts=tuple(it)))
+            data = codec.encode(
+                Packet(session_id=session, seq=seq, send_time_us=0, action=1, frame_time_ms=seq * 66, counts=tuple(it))
+            )
             seq += 1
         p = rx.accept(data)
         t += 0.03
@@ -124,7 +135,9 @@ def test_speed_arrives_in_duration_and_caps():
     b.settle()
     s.command_arriving_in([2100, 1500, 2800, 1800, 2000, 1000], 0.1, source="emulate")
     sp = b.commands[-1].speeds_counts_per_s
-    assert sp[0] == pytest.approx(1000.0) and sp[2] == pytest.approx(3000.0) and sp[1] == s.config.min_speed_counts_per_s
+    assert (
+        sp[0] == pytest.approx(1000.0) and sp[2] == pytest.approx(3000.0) and sp[1] == s.config.min_speed_counts_per_s
+    )
     b.update(0.1)
     assert b.read_positions().tolist() == [2100, 1500, 2800, 1800, 2000, 1000]
     s.command([2000, 1500, 2500, 1800, 2000, 1000], [np.nan, -50.0, 1e9, 0, 1, 2], source="emulate")
@@ -167,10 +180,16 @@ def test_mock_counts_violations_when_bypassed():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.integers(0, 4095), min_size=6, max_size=6), st.sampled_from(["emulate", "hold", "replay"]),
-       st.dictionaries(st.text(max_size=8), st.one_of(st.integers(-(2**40), 2**40), st.text(max_size=10),
-                                                      st.booleans(), st.floats(allow_nan=False)), max_size=4),
-       st.floats(0, 1e6))
+@given(
+    st.lists(st.integers(0, 4095), min_size=6, max_size=6),
+    st.sampled_from(["emulate", "hold", "replay"]),
+    st.dictionaries(
+        st.text(max_size=8),
+        st.one_of(st.integers(-(2**40), 2**40), st.text(max_size=10), st.booleans(), st.floats(allow_nan=False)),
+        max_size=4,
+    ),
+    st.floats(0, 1e6),
+)
 def test_command_log_lines_are_json(tmp_path_factory, counts, source, extra, t):
     path = tmp_path_factory.mktemp("log") / "c.jsonl"
     log = CommandLog(path)

@@ -43,8 +43,12 @@ class FailingBackend(MockBackend):
 
 def test_hardware_error_mid_run_is_reported_as_itself_and_stop_is_clean(tmp_path):
     backend = FailingBackend(fail_on_write=3)
-    cfg = RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"),
-                      log_commands=str(tmp_path / "cmd.jsonl"))
+    cfg = RobotConfig(
+        listen=("127.0.0.1", 0),
+        key=KEY,
+        events_path=str(tmp_path / "ev.jsonl"),
+        log_commands=str(tmp_path / "cmd.jsonl"),
+    )
     srv = RobotServer(cfg, backend=backend)
     srv.start()
     errors: list[BaseException] = []
@@ -94,7 +98,7 @@ def _bus_free_backend(joints, protocol):
     return b, sent
 
 
-_any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
+_any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-(10**6), 10**6))
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -145,8 +149,7 @@ class HardwareLikeMock(MockBackend):
 
 def test_servo_error_bit_mid_run_is_noticed_without_any_packet(tmp_path):
     backend = HardwareLikeMock(fail_after_reads=3)
-    cfg = RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"),
-                      health_check_ms=20.0)
+    cfg = RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"), health_check_ms=20.0)
     srv = RobotServer(cfg, backend=backend)
     srv.start()
     errors: list[BaseException] = []
@@ -176,11 +179,14 @@ def test_health_check_config_is_validated():
 from keyclone.cli.main import main  # noqa: E402
 
 
-@pytest.mark.parametrize("extra", [
-    ["replay", "--backend", "mock", "--input", "demo:I", "--log-commands", "{missing}/cmd.jsonl"],
-    ["replay", "--backend", "mock", "--input", "demo:I", "--log-positions", "{dir}"],
-    ["library", "--db", "{dir}", "list"],
-])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["replay", "--backend", "mock", "--input", "demo:I", "--log-commands", "{missing}/cmd.jsonl"],
+        ["replay", "--backend", "mock", "--input", "demo:I", "--log-positions", "{dir}"],
+        ["library", "--db", "{dir}", "list"],
+    ],
+)
 def test_unopenable_path_is_one_line_exit_2(tmp_path, capsys, extra):
     argv = [a.format(missing=tmp_path / "no" / "such", dir=tmp_path) for a in extra]
     assert main(argv) == 2
@@ -260,13 +266,17 @@ from hypothesis.extra import numpy as hnp  # noqa: E402
 from keyclone.kinematics.ik import FrameSolver, solve_angles, to_trajectory  # noqa: E402
 from keyclone.source.skeleton import KINECT_JOINTS  # noqa: E402
 
-_coord = st.one_of(st.sampled_from([0.0, 0.5, 1.0, -1.0]),  # coincident points are likely
-                   st.floats(-1e4, 1e4), st.floats(allow_nan=True, allow_infinity=True))
+_coord = st.one_of(
+    st.sampled_from([0.0, 0.5, 1.0, -1.0]),  # coincident points are likely
+    st.floats(-1e4, 1e4),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(pos=hnp.arrays(np.float64, st.tuples(st.integers(1, 6), st.just(len(KINECT_JOINTS)), st.just(3)),
-                      elements=_coord))
+@given(
+    pos=hnp.arrays(np.float64, st.tuples(st.integers(1, 6), st.just(len(KINECT_JOINTS)), st.just(3)), elements=_coord)
+)
 def test_ik_on_arbitrary_skeletons_is_finite_and_counted(pos):
     angles = solve_angles(pos, KINECT_JOINTS)
     tr = to_trajectory(angles, np.arange(pos.shape[0], dtype=np.float64))
@@ -312,8 +322,11 @@ from keyclone.robot.replay import ReplayConfig, run_replay  # noqa: E402
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    kp=hnp.arrays(np.int64, st.tuples(st.integers(1, 5), st.just(N_JOINTS)),
-                  elements=st.one_of(st.integers(-500, 4600), st.sampled_from([0, 4095, 2048]))),
+    kp=hnp.arrays(
+        np.int64,
+        st.tuples(st.integers(1, 5), st.just(N_JOINTS)),
+        elements=st.one_of(st.integers(-500, 4600), st.sampled_from([0, 4095, 2048])),
+    ),
     gaps=st.lists(st.floats(0.0, 0.4), min_size=5, max_size=5),
     continuous=st.booleans(),
     advance=st.sampled_from(["auto", "taken", "joint", "timed"]),
@@ -321,8 +334,7 @@ from keyclone.robot.replay import ReplayConfig, run_replay  # noqa: E402
 )
 def test_replay_never_sends_a_goal_or_speed_outside_the_limits(kp, gaps, continuous, advance, push):
     t = np.concatenate([[0.0], np.cumsum(gaps[: len(kp) - 1])])
-    cfg = ReplayConfig(continuous=continuous, advance=advance, push_counts=push, start_timeout_s=0.2,
-                       max_wait_s=0.2)
+    cfg = ReplayConfig(continuous=continuous, advance=advance, push_counts=push, start_timeout_s=0.2, max_wait_s=0.2)
     plan = cfg.plan(kp, t)
     assert np.all((plan.goal >= MIN_COUNTS) & (plan.goal <= MAX_COUNTS))  # pushed goals are clipped
     assert np.all(np.isfinite(plan.speed_counts_per_s)) and np.all(plan.speed_counts_per_s >= 0)
@@ -345,8 +357,10 @@ def test_robot_server_on_the_servo_bus_stops_on_an_overload_mid_run(tmp_path):
         # the longest status timeout and 3 retries: the bus thread shares 2 busy cores in CI (a ping once went
         # unanswered for 2 x 82 ms there); an overload is a status error, never retried, so the test is unchanged
         b = DynamixelBackend(config=DynamixelConfig(port=bus.port, protocol=1, latency_timer_ms=100.0, retries=3))
-        srv = RobotServer(RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"),
-                                      health_check_ms=50.0), backend=b)
+        srv = RobotServer(
+            RobotConfig(listen=("127.0.0.1", 0), key=KEY, events_path=str(tmp_path / "ev.jsonl"), health_check_ms=50.0),
+            backend=b,
+        )
         srv.start()
         errors: list[BaseException] = []
         th = threading.Thread(target=lambda: _run_catching(srv, errors), daemon=True)

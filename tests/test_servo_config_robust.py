@@ -91,8 +91,12 @@ def test_the_reported_offset_1024_config_is_refused_naming_joint_and_range(tmp_p
 
 def test_docs_offset_table_matches_allowed_offsets():
     text = (ROOT / "docs" / "hardware.md").read_text(encoding="utf-8")
-    rows = {m.group(1): m.groups()[1:] for m in re.finditer(
-        r"^\s*\| (\w+) \| (-?\d+)\.\.(-?\d+) \| (-?\d+)\.\.(-?\d+) \| (-?\d+)\.\.(-?\d+) \|$", text, re.M)}
+    rows = {
+        m.group(1): m.groups()[1:]
+        for m in re.finditer(
+            r"^\s*\| (\w+) \| (-?\d+)\.\.(-?\d+) \| (-?\d+)\.\.(-?\d+) \| (-?\d+)\.\.(-?\d+) \|$", text, re.M
+        )
+    }
     assert set(rows) == set(JOINT_NAMES)
     for i, name in enumerate(JOINT_NAMES):
         got = tuple(int(x) for x in rows[name])
@@ -119,10 +123,26 @@ def test_a_raw_clip_that_gets_past_the_check_is_reported(tmp_path, capsys, monke
     monkeypatch.setattr(config_mod, "offset_problem", lambda *a: None, raising=False)  # the hole the check closes
     servos = [FakeServo(i) for i in range(1, 7)]
     with FakeServoBus(1, servos) as bus:
-        cfg = _toml(tmp_path, f'port = "{bus.port}"\nlatency_timer_ms = {LATENCY_MS:g}\nretries = 3\n'
-                              "[joints.l_shoulder_pitch]\noffset_counts = 1024\n")
-        rc = main(["replay", "--input", "demo:I", "--backend", "dynamixel", "--config", str(cfg), "--speed", "20",
-                   "--json", "--torque-off"])
+        cfg = _toml(
+            tmp_path,
+            f'port = "{bus.port}"\nlatency_timer_ms = {LATENCY_MS:g}\nretries = 3\n'
+            "[joints.l_shoulder_pitch]\noffset_counts = 1024\n",
+        )
+        rc = main(
+            [
+                "replay",
+                "--input",
+                "demo:I",
+                "--backend",
+                "dynamixel",
+                "--config",
+                str(cfg),
+                "--speed",
+                "20",
+                "--json",
+                "--torque-off",
+            ]
+        )
         out, err = capsys.readouterr()
     assert rc == 0, err
     d = json.loads(out)
@@ -141,8 +161,12 @@ def test_robot_warns_when_its_backend_clipped(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(MockBackend, "raw_clipped_values", 7, raising=False)
     capsys.readouterr()
     events = tmp_path / "events.jsonl"
-    assert main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--exit-after-idle", "0.2",
-                 "--events", str(events)]) == 0
+    assert (
+        main(
+            ["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--exit-after-idle", "0.2", "--events", str(events)]
+        )
+        == 0
+    )
     assert "7 goal value(s) fell outside the servo's 0..4095" in capsys.readouterr().err
     stats = [json.loads(x) for x in events.read_text().splitlines() if '"stats"' in x][-1]
     assert stats["backend"] == {"raw_clipped_values": 7}  # and in the final stats event
@@ -155,22 +179,25 @@ def test_no_clip_no_warning_and_no_field(tmp_path, capsys):
 
 
 # -- 2. types ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("line,key,expected", [
-    ('check_model = "no"', "check_model", "true or false (a boolean)"),
-    ('check_model = 1', "check_model", "true or false (a boolean)"),
-    ('latency_timer_ms = "16"', "latency_timer_ms", "a number"),
-    ('baud = "1000000"', "baud", "an integer"),
-    ("baud = 1000000.0", "baud", "an integer"),
-    ("protocol = true", "protocol", "an integer"),
-    ("retries = 1.5", "retries", "an integer"),
-    ("port = 5", "port", "a string"),
-    ("safe_state = 1", "safe_state", "a string"),
-    ("read_mode = false", "read_mode", "a string"),
-    ("[joints.l_elbow]\nid = true", "joints.l_elbow.id", "an integer"),
-    ('[joints.l_elbow]\nid = "6"', "joints.l_elbow.id", "an integer"),
-    ("[joints.r_elbow]\ndirection = true", "joints.r_elbow.direction", "an integer"),
-    ("[joints.r_elbow]\noffset_counts = 1.5", "joints.r_elbow.offset_counts", "an integer"),
-])
+@pytest.mark.parametrize(
+    "line,key,expected",
+    [
+        ('check_model = "no"', "check_model", "true or false (a boolean)"),
+        ("check_model = 1", "check_model", "true or false (a boolean)"),
+        ('latency_timer_ms = "16"', "latency_timer_ms", "a number"),
+        ('baud = "1000000"', "baud", "an integer"),
+        ("baud = 1000000.0", "baud", "an integer"),
+        ("protocol = true", "protocol", "an integer"),
+        ("retries = 1.5", "retries", "an integer"),
+        ("port = 5", "port", "a string"),
+        ("safe_state = 1", "safe_state", "a string"),
+        ("read_mode = false", "read_mode", "a string"),
+        ("[joints.l_elbow]\nid = true", "joints.l_elbow.id", "an integer"),
+        ('[joints.l_elbow]\nid = "6"', "joints.l_elbow.id", "an integer"),
+        ("[joints.r_elbow]\ndirection = true", "joints.r_elbow.direction", "an integer"),
+        ("[joints.r_elbow]\noffset_counts = 1.5", "joints.r_elbow.offset_counts", "an integer"),
+    ],
+)
 def test_wrong_type_names_key_file_and_type(tmp_path, line, key, expected):
     cfg = _toml(tmp_path, line + "\n")
     with pytest.raises(InputError) as e:
@@ -183,7 +210,9 @@ def test_wrong_type_names_key_file_and_type(tmp_path, line, key, expected):
 def test_quoted_number_gets_a_hint_and_json_too(tmp_path, capsys):
     cfg = _toml(tmp_path, json.dumps({"latency_timer_ms": "16"}), "servos.json")
     assert main(["servos", "read", "--config", str(cfg)]) == 2
-    assert "latency_timer_ms must be a number" in (line := _one_error_line(capsys)) and "write 16 without quotes" in line
+    assert (
+        "latency_timer_ms must be a number" in (line := _one_error_line(capsys)) and "write 16 without quotes" in line
+    )
     assert str(cfg) in line
 
 
@@ -201,19 +230,22 @@ def test_code_built_config_checks_types_too():
 
 
 # -- 3. servos scan ---------------------------------------------------------------------------
-@pytest.mark.parametrize("args,words", [
-    (["--latency-ms", "-1"], "--latency-ms must be > 0 and <= 100 ms, got -1"),
-    (["--latency-ms", "0"], "--latency-ms must be > 0"),
-    (["--latency-ms", "101"], "--latency-ms must be > 0"),
-    (["--baud", "12345"], "--baud 12345 is not a rate the MX-28 runs at; use one of 9600, 57600"),
-    (["--ids", "5-1"], "the range 5-1 is reversed; write 1-5"),
-    (["--ids", ""], "--ids is empty"),
-    (["--ids", " "], "--ids is empty"),
-    (["--ids", "1,,2"], "empty item"),
-    (["--ids", "3-300"], "ID 300 is outside 0..252"),
-    (["--ids", "253"], "ID 253 is outside 0..252"),
-    (["--ids", "a-b"], "'a-b' is not an ID or a range"),
-])
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["--latency-ms", "-1"], "--latency-ms must be > 0 and <= 100 ms, got -1"),
+        (["--latency-ms", "0"], "--latency-ms must be > 0"),
+        (["--latency-ms", "101"], "--latency-ms must be > 0"),
+        (["--baud", "12345"], "--baud 12345 is not a rate the MX-28 runs at; use one of 9600, 57600"),
+        (["--ids", "5-1"], "the range 5-1 is reversed; write 1-5"),
+        (["--ids", ""], "--ids is empty"),
+        (["--ids", " "], "--ids is empty"),
+        (["--ids", "1,,2"], "empty item"),
+        (["--ids", "3-300"], "ID 300 is outside 0..252"),
+        (["--ids", "253"], "ID 253 is outside 0..252"),
+        (["--ids", "a-b"], "'a-b' is not an ID or a range"),
+    ],
+)
 def test_scan_arguments_are_checked_before_the_port_opens(tmp_path, capsys, args, words):
     port = str(tmp_path / "ttyNOPE")  # opening it would fail with "cannot open servo port", exit 1
     assert main(["servos", "scan", "--port", port, *args]) == 2
@@ -252,8 +284,10 @@ def test_scan_prints_progress_on_stderr(capsys):
     from fake_servo_bus import FakeServo, FakeServoBus
 
     with FakeServoBus(1, [FakeServo(1), FakeServo(5)]) as bus:
-        assert main(["servos", "scan", "--port", bus.port, "--ids", "0-6", "--json",
-                     "--latency-ms", f"{LATENCY_MS:g}"]) == 0
+        assert (
+            main(["servos", "scan", "--port", bus.port, "--ids", "0-6", "--json", "--latency-ms", f"{LATENCY_MS:g}"])
+            == 0
+        )
     out, err = capsys.readouterr()
     assert [r["servo_id"] for r in json.loads(out)] == [1, 5]  # stdout stays pure JSON
     assert "ID 1 answered" in err and "ID 5 answered" in err
@@ -283,8 +317,9 @@ def test_robot_backend_config_needs_dynamixel(tmp_path, capsys, key, backend, op
 def test_robot_config_alias_reaches_the_servo_config(tmp_path, capsys, key, option):
     cfg = _toml(tmp_path, 'check_model = "no"\n')  # refused at load: proves the file was read
     capsys.readouterr()
-    assert main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--backend", "dynamixel", option,
-                 str(cfg)]) == 2
+    assert (
+        main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--backend", "dynamixel", option, str(cfg)]) == 2
+    )
     assert "check_model must be true or false" in _one_error_line(capsys)
 
 
@@ -298,8 +333,23 @@ def test_robot_with_config_drives_the_fake_bus_as_the_readme_says(tmp_path, caps
     servos = [FakeServo(i) for i in range(1, 7)]
     with FakeServoBus(1, servos) as bus:
         cfg = _toml(tmp_path, f'port = "{bus.port}"\nlatency_timer_ms = {LATENCY_MS:g}\nretries = 3\n')
-        rc = main(["robot", "--key", str(key), "--listen", "127.0.0.1:0", "--backend", "dynamixel",
-                   "--config", str(cfg), "--exit-after-idle", "0.3", "--on-stop", "torque-off"])
+        rc = main(
+            [
+                "robot",
+                "--key",
+                str(key),
+                "--listen",
+                "127.0.0.1:0",
+                "--backend",
+                "dynamixel",
+                "--config",
+                str(cfg),
+                "--exit-after-idle",
+                "0.3",
+                "--on-stop",
+                "torque-off",
+            ]
+        )
         err = capsys.readouterr().err
         assert rc == 0, err
         assert all(any(a == 24 and b[:1] == b"\x01" for a, b in s.writes) for s in servos)  # torque went on

@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from keyclone.kinematics import joints as J  # noqa: E402
+from keyclone.robot.backend import NotConnectedError  # noqa: E402
 from keyclone.robot.safety import SafetyLayer  # noqa: E402
 from keyclone.robot.sim import (  # noqa: E402
     MX28_MAX_SPEED_COUNTS_PER_S,
@@ -107,7 +108,7 @@ def test_safety_layer_in_front_of_sim(sim):
 
 def test_not_connected_raises():
     b = SimBackend()
-    with pytest.raises(Exception):
+    with pytest.raises(NotConnectedError):
         b.read_positions()
 
 

@@ -48,8 +48,12 @@ def test_bitparallel_equals_reference(a, b, seed, density):
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**31), threshold=st.sampled_from([0.2, 0.5, 0.62, 0.8, 1.0]),
-       normaliser=st.sampled_from(NORMALISERS), tol=st.sampled_from([0.0, 10.0, 30.0]))
+@given(
+    seed=st.integers(0, 2**31),
+    threshold=st.sampled_from([0.2, 0.5, 0.62, 0.8, 1.0]),
+    normaliser=st.sampled_from(NORMALISERS),
+    tol=st.sampled_from([0.0, 10.0, 30.0]),
+)
 def test_search_equals_reference(seed, threshold, normaliser, tol):
     rng = np.random.default_rng(seed)
     cb = Codebook(rng.integers(1536, 2049, size=(12, 6)), 5.0)
@@ -100,8 +104,12 @@ def test_bad_normaliser():
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**31), threshold=st.sampled_from([0.2, 0.5, 0.8]),
-       normaliser=st.sampled_from(NORMALISERS), tol=st.sampled_from([0.0, 30.0]))
+@given(
+    seed=st.integers(0, 2**31),
+    threshold=st.sampled_from([0.2, 0.5, 0.8]),
+    normaliser=st.sampled_from(NORMALISERS),
+    tol=st.sampled_from([0.0, 30.0]),
+)
 def test_candidates_equal_reference_and_lead_with_the_search_answer(seed, threshold, normaliser, tol):
     rng = np.random.default_rng(seed)
     cb = Codebook(rng.integers(1536, 2049, size=(10, 6)), 5.0)
@@ -118,8 +126,9 @@ def test_candidates_equal_reference_and_lead_with_the_search_answer(seed, thresh
         want = candidates_reference(q, stored, match=rel, threshold=threshold, normaliser=normaliser)
         got = idx.candidates(q, match=rel, n_symbols=10, threshold=threshold, normaliser=normaliser)
         assert got == want
-        assert idx.candidates(q, match=rel, n_symbols=10, threshold=threshold, normaliser=normaliser,
-                              limit=3) == want[:3]
+        assert (
+            idx.candidates(q, match=rel, n_symbols=10, threshold=threshold, normaliser=normaliser, limit=3) == want[:3]
+        )
         best = idx.search(q, match=rel, n_symbols=10, threshold=threshold, normaliser=normaliser)
         assert (best.action_id, best.similarity) == (want[0] if want else (None, 0.0))
 
@@ -136,8 +145,12 @@ def test_lcss_fast_equals_reference(a, b, tol, window):
 
 
 @settings(max_examples=120, deadline=None)
-@given(a=poses, b=poses, tol=st.lists(st.sampled_from([0, 3, 10, 25, 60]), min_size=6, max_size=6),
-       window=st.sampled_from([0.05, 0.2, 0.5, 1.0]))
+@given(
+    a=poses,
+    b=poses,
+    tol=st.lists(st.sampled_from([0, 3, 10, 25, 60]), min_size=6, max_size=6),
+    window=st.sampled_from([0.05, 0.2, 0.5, 1.0]),
+)
 def test_lcss_per_joint_tolerance_fast_equals_reference(a, b, tol, window):
     a = np.array(a, dtype=np.int64).reshape(-1, 6)
     b = np.array(b, dtype=np.int64).reshape(-1, 6)

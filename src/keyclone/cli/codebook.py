@@ -24,7 +24,8 @@ def _positive_float(text: str) -> float:
 
 def register(subparsers, bench_subparsers) -> None:
     b = bench_subparsers.add_parser(
-        "codebook", help="the codebook's assignment: grid index against the linear scan (exact, timed)",
+        "codebook",
+        help="the codebook's assignment: grid index against the linear scan (exact, timed)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
 Time the codebook's assignment rule (a pose joins the nearest group within the
@@ -53,18 +54,36 @@ examples:
   keyclone bench codebook --groups 1000 --tolerance-deg 25
 
 The poses of a run may open groups; groups plus those opened must stay within the
-codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""")
-    b.add_argument("--groups", type=int_in(1, 65535), default=10_000,
-                   help="groups in the synthetic codebook (default 10000, at most 65535)")
+codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""",
+    )
+    b.add_argument(
+        "--groups",
+        type=int_in(1, 65535),
+        default=10_000,
+        help="groups in the synthetic codebook (default 10000, at most 65535)",
+    )
     b.add_argument("--poses", type=int_in(1), default=20_000, help="poses assigned in each timed run (default 20000)")
-    b.add_argument("--tolerance-deg", type=_positive_float, default=16.0,
-                   help="the codebook's tolerance in degrees (default 16, the library's)")
+    b.add_argument(
+        "--tolerance-deg",
+        type=_positive_float,
+        default=16.0,
+        help="the codebook's tolerance in degrees (default 16, the library's)",
+    )
     b.add_argument("--runs", type=int_in(1), default=5, help="timed runs of each search (default 5)")
     b.add_argument("--batch", type=int_in(1), default=50, help="poses per assign_many call (default 50)")
-    b.add_argument("--check", type=int_in(0), default=500,
-                   help="poses also assigned by the plain rule to check exactness (default 500; 0 = none)")
-    b.add_argument("--centroid-step", type=int, choices=(1, 16), default=1,
-                   help="centroid grid in counts (default 1; 16 = one byte a joint)")
+    b.add_argument(
+        "--check",
+        type=int_in(0),
+        default=500,
+        help="poses also assigned by the plain rule to check exactness (default 500; 0 = none)",
+    )
+    b.add_argument(
+        "--centroid-step",
+        type=int,
+        choices=(1, 16),
+        default=1,
+        help="centroid grid in counts (default 1; 16 = one byte a joint)",
+    )
     b.add_argument("--seed", type=int, default=0, help="seed of the synthetic codebook and poses (default 0)")
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
     b.set_defaults(func=cmd_bench_codebook)
@@ -73,8 +92,16 @@ codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""")
 def cmd_bench_codebook(args) -> int:
     from ..codebook.bench import CodebookBenchConfig, bench_codebook
 
-    cfg = CodebookBenchConfig(groups=args.groups, poses=args.poses, tolerance_deg=args.tolerance_deg, runs=args.runs,
-                              batch=args.batch, check=args.check, centroid_step=args.centroid_step, seed=args.seed)
+    cfg = CodebookBenchConfig(
+        groups=args.groups,
+        poses=args.poses,
+        tolerance_deg=args.tolerance_deg,
+        runs=args.runs,
+        batch=args.batch,
+        check=args.check,
+        centroid_step=args.centroid_step,
+        seed=args.seed,
+    )
     res = bench_codebook(cfg, progress=lambda text: print(f"bench codebook: {text}", file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps(res))

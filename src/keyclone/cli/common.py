@@ -48,8 +48,9 @@ def expand_inputs(inputs: list[str]) -> list[str]:
     return out
 
 
-def check_option(value, option: str, *, lo: float | None = None, hi: float | None = None,
-                 lo_open: bool = False, unit: str = "") -> None:
+def check_option(
+    value, option: str, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False, unit: str = ""
+) -> None:
     """InputError naming the option as the user typed it (``--track-lead-ms must be > 0 and <= 1000 ms,
     got -1000``) unless ``value`` is finite and within ``lo``..``hi`` (``lo_open``: ``> lo``).
     ``value`` None (option not given) passes. The configs check again; this only words it for the CLI."""
@@ -68,8 +69,11 @@ def check_option(value, option: str, *, lo: float | None = None, hi: float | Non
         rng = f"{'>' if lo_open else '>='} {lo:g}{u}"
     else:
         rng = f"<= {hi:g}{u}"
-    raise InputError(f"{option} must be {rng}, got {value:g}" if isinstance(value, (int, float)) else
-                     f"{option} must be {rng}, got {value!r}")
+    raise InputError(
+        f"{option} must be {rng}, got {value:g}"
+        if isinstance(value, (int, float))
+        else f"{option} must be {rng}, got {value!r}"
+    )
 
 
 def check_options(args, specs) -> None:

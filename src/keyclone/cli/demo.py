@@ -24,16 +24,30 @@ takes well under 2 minutes); --pace realtime sends them at the recording's own r
 
 
 def register(subparsers, bench_subparsers) -> None:
-    p = subparsers.add_parser("demo", help="the whole system in one command (make demo)", description=HELP,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "demo",
+        help="the whole system in one command (make demo)",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--out", default="demo-out", metavar="DIR", help="output folder (default: demo-out)")
-    p.add_argument("--input", nargs="+", default=None, metavar="FILE",
-                   help="real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator")
-    p.add_argument("--pace", choices=("realtime", "fast"), default="fast",
-                   help="frame pacing of the PC side (default: fast)")
+    p.add_argument(
+        "--input",
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator",
+    )
+    p.add_argument(
+        "--pace", choices=("realtime", "fast"), default="fast", help="frame pacing of the PC side (default: fast)"
+    )
     p.add_argument("--seed", type=int, default=0, help="demonstrator seed (default 0)")
-    p.add_argument("--actions", default="I,II,III,IV", metavar="LIST",
-                   help="demonstrator actions in order, comma-separated (default I,II,III,IV)")
+    p.add_argument(
+        "--actions",
+        default="I,II,III,IV",
+        metavar="LIST",
+        help="demonstrator actions in order, comma-separated (default I,II,III,IV)",
+    )
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
     p.add_argument("--port", type=int, default=0, help="robot UDP port on 127.0.0.1 (default: a free one)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
@@ -49,15 +63,31 @@ def summary_table(summary: dict):
     thr = (summary.get("match") or {}).get("threshold")
 
     t = Table(title="What the robot learned (Table 7, memorization, Table 2)")
-    for col in ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes",
-                "raw counts", "paper's decision"):
+    for col in (
+        "action",
+        "frames → key poses",
+        "paper",
+        "decision",
+        "matched",
+        "similarity",
+        "bytes",
+        "raw counts",
+        "paper's decision",
+    ):
         t.add_column(col, justify="right" if col in ("similarity", "bytes", "raw counts") else "left")
     for a in summary.get("actions", []):
         paper = PAPER_TABLE7.get(a["name"])
-        t.add_row(a["name"], f"{a.get('frames')} → {a.get('keyposes')}", f"250 → {paper}" if paper else "–",
-                  str(a.get("decision")), a.get("matched") or "–", similarity_text(a, thr),
-                  "–" if a.get("bytes") is None else str(a["bytes"]), str(a.get("raw_bytes")),
-                  PAPER_EXPECTED.get(a["name"], "–"))
+        t.add_row(
+            a["name"],
+            f"{a.get('frames')} → {a.get('keyposes')}",
+            f"250 → {paper}" if paper else "–",
+            str(a.get("decision")),
+            a.get("matched") or "–",
+            similarity_text(a, thr),
+            "–" if a.get("bytes") is None else str(a["bytes"]),
+            str(a.get("raw_bytes")),
+            PAPER_EXPECTED.get(a["name"], "–"),
+        )
     tables = [t]
     st = summary.get("storage", {})
     s = Table(title="Storage per action against the paper's Table 2")
@@ -67,8 +97,11 @@ def summary_table(summary: dict):
     s.add_row("paper (Table 2)", "about 3 KB", "about 100 KB")
     bpa = st.get("bytes_per_action_mean")
     raw = st.get("raw_counts_bytes_per_action_mean")
-    s.add_row("this run, mean of stored actions", "–" if bpa is None else f"{bpa:.0f} B",
-              "–" if raw is None else f"{raw:.0f} B (uint16, every frame)")
+    s.add_row(
+        "this run, mean of stored actions",
+        "–" if bpa is None else f"{bpa:.0f} B",
+        "–" if raw is None else f"{raw:.0f} B (uint16, every frame)",
+    )
     tables.append(s)
     rp = summary.get("replay")
     if rp:
@@ -79,8 +112,13 @@ def summary_table(summary: dict):
             v = rp.get(key) or {}
             rms = v.get("tracking_rms_deg")
             dur = v.get("duration_s")
-            r.add_row(label, str(v.get("standstills")), "–" if rms is None else f"{rms:.2f}",
-                      "–" if dur is None else f"{dur:.1f}", str(v.get("commands")))
+            r.add_row(
+                label,
+                str(v.get("standstills")),
+                "–" if rms is None else f"{rms:.2f}",
+                "–" if dur is None else f"{dur:.1f}",
+                str(v.get("commands")),
+            )
         tables.append(r)
     return tables
 
@@ -96,9 +134,15 @@ def run(args) -> int:
 
     # progress on stderr with --json, so stdout is exactly the summary
     console = Console(width=max(Console().width, 120), stderr=bool(args.json))
-    cfg = DemoConfig(out_dir=Path(args.out), inputs=tuple(Path(p) for p in (args.input or ())),
-                     names=tuple(n.strip() for n in args.actions.split(",") if n.strip()),
-                     pace=args.pace, seed=args.seed, video=not args.no_video, port=args.port)
+    cfg = DemoConfig(
+        out_dir=Path(args.out),
+        inputs=tuple(Path(p) for p in (args.input or ())),
+        names=tuple(n.strip() for n in args.actions.split(",") if n.strip()),
+        pace=args.pace,
+        seed=args.seed,
+        video=not args.no_video,
+        port=args.port,
+    )
 
     class RichProgress(Progress):
         def __init__(self, status):
@@ -117,8 +161,11 @@ def run(args) -> int:
     nothing = not any(a.get("decision") == "stored" for a in acts)
     if nothing:  # e.g. every input rejected (too short, all-zero): the report has nothing to replay
         why = "; ".join(f"{a.get('name')}: {a.get('decision')} {a.get('reason', '')}".strip() for a in acts)
-        print(f"keyclone: error: the robot stored no action ({why or 'no action reached it'}); "
-              f"see {Path(args.out) / 'summary.json'}", file=sys.stderr)
+        print(
+            f"keyclone: error: the robot stored no action ({why or 'no action reached it'}); "
+            f"see {Path(args.out) / 'summary.json'}",
+            file=sys.stderr,
+        )
     if args.json:
         print(json.dumps(summary, indent=2))
         return 2 if nothing else 0
@@ -132,6 +179,8 @@ def run(args) -> int:
     for f in summary.get("degraded", []):
         console.print(f"[yellow]reduced here: {f}[/yellow]")
     out = Path(args.out)
-    console.print(f"done in {summary.get('elapsed_s')} s: {out / 'summary.json'}, {out / 'report.html'}"
-                  + (f", {out / 'replay.mp4'}" if (out / "replay.mp4").is_file() else ""))
+    console.print(
+        f"done in {summary.get('elapsed_s')} s: {out / 'summary.json'}, {out / 'report.html'}"
+        + (f", {out / 'replay.mp4'}" if (out / "replay.mp4").is_file() else "")
+    )
     return 2 if nothing else 0

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from .common import expand_inputs
 
@@ -21,18 +20,29 @@ def register(subparsers, bench_subparsers) -> None:
         "ik-report", help="inverse kinematics on recordings: clamps per joint (how often, how far), rest-pose reading"
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
-    p.add_argument("--format", default="auto", choices=("auto", "msr", "utkinect", "csv", "demo"),
-                   help="input format (default: auto, by name and content)")
+    p.add_argument(
+        "--format",
+        default="auto",
+        choices=("auto", "msr", "utkinect", "csv", "demo"),
+        help="input format (default: auto, by name and content)",
+    )
     p.add_argument("--frames", default=None, metavar="START:END", help="frame ids to keep, inclusive")
-    p.add_argument("--first-frames", type=int, default=3, metavar="N",
-                   help="frames at the start averaged for the rest-pose reading (default 3)")
+    p.add_argument(
+        "--first-frames",
+        type=int,
+        default=3,
+        metavar="N",
+        help="frames at the start averaged for the rest-pose reading (default 3)",
+    )
     p.add_argument("--skip-bad", action="store_true", help="report unreadable inputs and go on (default: exit 2)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="one JSON object")
     out.add_argument("--markdown", action="store_true", help="markdown tables (for docs/benchmarks)")
     p.set_defaults(func=cmd_ik_report)
 
-    b = bench_subparsers.add_parser("ik", help="per-frame cost of the IK: whole-sequence solve and live FrameSolver.step")
+    b = bench_subparsers.add_parser(
+        "ik", help="per-frame cost of the IK: whole-sequence solve and live FrameSolver.step"
+    )
     b.add_argument("--repeats", type=int, default=20, help="timed runs of the whole sequence (default 20)")
     b.set_defaults(func=cmd_bench_ik)
 
@@ -55,22 +65,26 @@ def summarize(per_file: list[dict], first_frames: int) -> dict:
     rows = []
     for j, name in enumerate(JOINT_NAMES):
         c = exc[:, j] > 0
-        rows.append({
-            "joint": name,
-            "range_deg": [round(float(LIMITS_LOW_DEG[j]), 1) + 0.0, round(float(LIMITS_HIGH_DEG[j]), 1) + 0.0],
-            "clamped_frames": int(c.sum()),
-            "clamped_pct": round(100.0 * float(c.mean()), 2),
-            "below_pct": round(100.0 * float((low[:, j] > 0).mean()), 2),
-            "above_pct": round(100.0 * float((high[:, j] > 0).mean()), 2),
-            "mean_excess_deg": round(float(exc[c, j].mean()), 2) if c.any() else 0.0,
-            "median_excess_deg": round(float(np.median(exc[c, j])), 2) if c.any() else 0.0,
-            "max_excess_deg": round(float(exc[:, j].max()), 2),
-            "clamped_over_10deg_pct": round(100.0 * float((exc[:, j] > 10.0).mean()), 2),
-            "files_with_clamps_pct": round(100.0 * float(files_clamped[:, j].mean()), 1),
-            "rest_median_deg": round(float(np.median(rest[:, j])), 1),
-            "rest_iqr_deg": [round(float(np.percentile(rest[:, j], 25)), 1),
-                             round(float(np.percentile(rest[:, j], 75)), 1)],
-        })
+        rows.append(
+            {
+                "joint": name,
+                "range_deg": [round(float(LIMITS_LOW_DEG[j]), 1) + 0.0, round(float(LIMITS_HIGH_DEG[j]), 1) + 0.0],
+                "clamped_frames": int(c.sum()),
+                "clamped_pct": round(100.0 * float(c.mean()), 2),
+                "below_pct": round(100.0 * float((low[:, j] > 0).mean()), 2),
+                "above_pct": round(100.0 * float((high[:, j] > 0).mean()), 2),
+                "mean_excess_deg": round(float(exc[c, j].mean()), 2) if c.any() else 0.0,
+                "median_excess_deg": round(float(np.median(exc[c, j])), 2) if c.any() else 0.0,
+                "max_excess_deg": round(float(exc[:, j].max()), 2),
+                "clamped_over_10deg_pct": round(100.0 * float((exc[:, j] > 10.0).mean()), 2),
+                "files_with_clamps_pct": round(100.0 * float(files_clamped[:, j].mean()), 1),
+                "rest_median_deg": round(float(np.median(rest[:, j])), 1),
+                "rest_iqr_deg": [
+                    round(float(np.percentile(rest[:, j], 25)), 1),
+                    round(float(np.percentile(rest[:, j], 75)), 1),
+                ],
+            }
+        )
     truth = [f for f in per_file if "truth_deg" in f]
     if truth:
         err = np.concatenate([np.abs(f["angles_deg"] - f["truth_deg"]) for f in truth])
@@ -194,6 +208,10 @@ def cmd_bench_ik(args) -> int:
             fs.step(sk.positions_m[k], sk.joint_names)
             step.append(time.perf_counter() - t0)
     print(f"demo:I, {sk.n_frames} frames")
-    print(f"solve_angles (sequence, vectorised):  {1e6 * float(np.median(seq)):7.1f} us a frame (median of {len(seq)} runs)")
-    print(f"FrameSolver.step (live, reference):   {1e6 * float(np.median(step)):7.1f} us a frame (median of {len(step)} frames)")
+    print(
+        f"solve_angles (sequence, vectorised):  {1e6 * float(np.median(seq)):7.1f} us a frame (median of {len(seq)} runs)"
+    )
+    print(
+        f"FrameSolver.step (live, reference):   {1e6 * float(np.median(step)):7.1f} us a frame (median of {len(step)} frames)"
+    )
     return 0

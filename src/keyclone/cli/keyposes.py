@@ -69,19 +69,34 @@ def _finite(text: str) -> float:
 
 
 def _add_source_args(p) -> None:
-    p.add_argument("--format", default="auto",
-                   help="auto | msr | utkinect | csv | demo (default: auto, by name and content)")
-    p.add_argument("--frames", default=None, metavar="A:B",
-                   help="frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)")
+    p.add_argument(
+        "--format", default="auto", help="auto | msr | utkinect | csv | demo (default: auto, by name and content)"
+    )
+    p.add_argument(
+        "--frames",
+        default=None,
+        metavar="A:B",
+        help="frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)",
+    )
 
 
 def _add_mode_args(p) -> None:
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--budget", type=_fraction, default=None, metavar="FRACTION",
-                   help="keep exactly round(FRACTION x frames) key poses")
+    g.add_argument(
+        "--budget",
+        type=_fraction,
+        default=None,
+        metavar="FRACTION",
+        help="keep exactly round(FRACTION x frames) key poses",
+    )
     g.add_argument("--count", type=_count, default=None, metavar="K", help="keep exactly K key poses")
-    g.add_argument("--threshold", type=_finite, default=None, metavar="T",
-                   help="the detector's native threshold (default: its tuned default; see docs/keypose.md)")
+    g.add_argument(
+        "--threshold",
+        type=_finite,
+        default=None,
+        metavar="T",
+        help="the detector's native threshold (default: its tuned default; see docs/keypose.md)",
+    )
 
 
 def _algorithm_name(text: str) -> str:
@@ -100,30 +115,62 @@ def register(subparsers, bench_subparsers) -> None:
     p = subparsers.add_parser("keyposes", help="detect key poses in recordings (one line or JSON object per input)")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="recording file, directory, or demo:NAME")
     _add_source_args(p)
-    p.add_argument("--algorithm", type=_algorithm_name, default="keyclone",
-                   help="keyclone (default) | keyclone-d1 | revised | revised-live | original | original-live | "
-                        "condition | uniform | optimal; variants NAME:param=value (docs/keypose.md)")
+    p.add_argument(
+        "--algorithm",
+        type=_algorithm_name,
+        default="keyclone",
+        help="keyclone (default) | keyclone-d1 | revised | revised-live | original | original-live | "
+        "condition | uniform | optimal; variants NAME:param=value (docs/keypose.md)",
+    )
     _add_mode_args(p)
     p.add_argument("--json", action="store_true", help="one JSON object a line per input")
     p.add_argument("--skip-bad", action="store_true", help="skip unreadable inputs with a warning instead of exit 2")
     p.set_defaults(func=cmd_keyposes)
 
-    e = subparsers.add_parser("evaluate", help="Table 3 (equal budgets, ratio to optimal) or Table 4 (--sweep-threshold)")
+    e = subparsers.add_parser(
+        "evaluate", help="Table 3 (equal budgets, ratio to optimal) or Table 4 (--sweep-threshold)"
+    )
     e.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
     _add_source_args(e)
-    e.add_argument("--budget", type=_fraction, action="append", default=None, metavar="FRACTION",
-                   help=f"budget as a fraction of the frames (repeatable; default {', '.join(map(str, EVAL_BUDGETS))})")
-    e.add_argument("--algorithm", type=_algorithm_name, action="append", default=None, metavar="NAME",
-                   help=f"detector (repeatable; default {', '.join(EVAL_ALGORITHMS)})")
-    e.add_argument("--sweep-threshold", action="store_true",
-                   help="Table 4: each detector in threshold mode over a grid of thresholds")
-    e.add_argument("--thresholds", default=None, metavar="T1,T2,...",
-                   help="the grid for --sweep-threshold (default: one per detector)")
-    e.add_argument("--stream-gap", action="store_true",
-                   help="the paper's detectors: running (streaming) against whole-action statistics, same threshold")
-    e.add_argument("--tune", default=None, metavar="PARAM=V1,V2,...",
-                   help="tuning: evaluate variants NAME:PARAM=V of each --algorithm at the budgets and name the best "
-                        "(lowest mean ratio to optimal over the budgets); use on training subjects only")
+    e.add_argument(
+        "--budget",
+        type=_fraction,
+        action="append",
+        default=None,
+        metavar="FRACTION",
+        help=f"budget as a fraction of the frames (repeatable; default {', '.join(map(str, EVAL_BUDGETS))})",
+    )
+    e.add_argument(
+        "--algorithm",
+        type=_algorithm_name,
+        action="append",
+        default=None,
+        metavar="NAME",
+        help=f"detector (repeatable; default {', '.join(EVAL_ALGORITHMS)})",
+    )
+    e.add_argument(
+        "--sweep-threshold",
+        action="store_true",
+        help="Table 4: each detector in threshold mode over a grid of thresholds",
+    )
+    e.add_argument(
+        "--thresholds",
+        default=None,
+        metavar="T1,T2,...",
+        help="the grid for --sweep-threshold (default: one per detector)",
+    )
+    e.add_argument(
+        "--stream-gap",
+        action="store_true",
+        help="the paper's detectors: running (streaming) against whole-action statistics, same threshold",
+    )
+    e.add_argument(
+        "--tune",
+        default=None,
+        metavar="PARAM=V1,V2,...",
+        help="tuning: evaluate variants NAME:PARAM=V of each --algorithm at the budgets and name the best "
+        "(lowest mean ratio to optimal over the budgets); use on training subjects only",
+    )
     e.add_argument("--skip-bad", action="store_true", help="skip unreadable inputs with a warning instead of exit 2")
     e.add_argument("--json", action="store_true", help="one JSON object with the rows and per-file results")
     e.set_defaults(func=cmd_evaluate)
@@ -132,15 +179,20 @@ def register(subparsers, bench_subparsers) -> None:
     pl.add_argument("input", metavar="INPUT", help="one recording file or demo:NAME")
     _add_source_args(pl)
     pl.add_argument("--out", required=True, metavar="FILE.png", help="PNG to write (its folder is created)")
-    pl.add_argument("--algorithm", type=_algorithm_name, default="keyclone",
-                    help="the detector whose key poses are drawn (default: keyclone; the names of `keyposes --help`)")
+    pl.add_argument(
+        "--algorithm",
+        type=_algorithm_name,
+        default="keyclone",
+        help="the detector whose key poses are drawn (default: keyclone; the names of `keyposes --help`)",
+    )
     _add_mode_args(pl)
     pl.set_defaults(func=cmd_plot)
 
     import argparse
 
     b = bench_subparsers.add_parser(
-        "keyposes", help="per-frame cost of each streaming key-pose detector",
+        "keyposes",
+        help="per-frame cost of each streaming key-pose detector",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
 Per-frame cost of each streaming key-pose detector on one --frames-frame action, the median
@@ -150,7 +202,8 @@ detectors' accuracy on real people is `keyclone evaluate` (Tables 3 and 4).""",
         epilog="""\
 examples:
   keyclone bench keyposes              # 250 frames, as the paper
-  keyclone bench keyposes --json""")
+  keyclone bench keyposes --json""",
+    )
     b.add_argument("--frames", type=int, default=250, help="frames in the benchmark action (default 250, as the paper)")
     b.add_argument("--repeats", type=int, default=15, help="timed repeats; the median is reported (default 15)")
     b.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -222,9 +275,11 @@ def cmd_keyposes(args) -> int:
         else:
             n, k = traj.n_frames, len(kp.indices)
             mode = kp.params.get("mode", "")
-            print(f"{inp}: {n} frames at {skel.rate_hz:g} Hz, {kp.algorithm} ({mode}): "
-                  f"{k} key poses ({100.0 * k / n:.0f}%), error {kp.error_deg:.3f} deg, {traj.n_clamped} clamped values",
-                  flush=True)
+            print(
+                f"{inp}: {n} frames at {skel.rate_hz:g} Hz, {kp.algorithm} ({mode}): "
+                f"{k} key poses ({100.0 * k / n:.0f}%), error {kp.error_deg:.3f} deg, {traj.n_clamped} clamped values",
+                flush=True,
+            )
             where = f" (counted from the first frame of --frames {args.frames})" if args.frames else ""
             print(f"  key poses at frames{where}: " + " ".join(str(int(i)) for i in kp.indices), flush=True)
     return 0
@@ -235,8 +290,14 @@ def _progress():
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeRemainingColumn(), console=Console(stderr=True), transient=True)
+    return Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
 
 
 def _each_readable(args, files):
@@ -279,15 +340,34 @@ def evaluate_budgets(loaded, algorithms, budgets, progress=None):
         opt = optimal_many(c, t, ks.values())
         for b in budgets:
             k = ks[b]
-            per_file.append(dict(input=name, frames=n, algorithm="optimal", budget=b, keyposes=k,
-                                 error_deg=opt[k][1], optimal_deg=opt[k][1], fixup_frames=0))
+            per_file.append(
+                dict(
+                    input=name,
+                    frames=n,
+                    algorithm="optimal",
+                    budget=b,
+                    keyposes=k,
+                    error_deg=opt[k][1],
+                    optimal_deg=opt[k][1],
+                    fixup_frames=0,
+                )
+            )
             for a in algorithms:
                 if a == "optimal":
                     continue
                 kp = detect(c, t, a, budget=b)
-                per_file.append(dict(input=name, frames=n, algorithm=a, budget=b, keyposes=int(len(kp.indices)),
-                                     error_deg=float(kp.error_deg), optimal_deg=opt[k][1],
-                                     fixup_frames=int(kp.params.get("fixup_frames", 0))))
+                per_file.append(
+                    dict(
+                        input=name,
+                        frames=n,
+                        algorithm=a,
+                        budget=b,
+                        keyposes=int(len(kp.indices)),
+                        error_deg=float(kp.error_deg),
+                        optimal_deg=opt[k][1],
+                        fixup_frames=int(kp.params.get("fixup_frames", 0)),
+                    )
+                )
         if progress:
             progress.advance(task)
     rows = []
@@ -298,15 +378,20 @@ def evaluate_budgets(loaded, algorithms, budgets, progress=None):
             err = np.array([r["error_deg"] for r in sel])
             opt = np.array([r["optimal_deg"] for r in sel])
             ok = opt > 0
-            rows.append(dict(
-                algorithm=a, budget=b, files=len(sel),
-                mean_frames=float(np.mean([r["frames"] for r in sel])),
-                mean_keyposes=float(np.mean([r["keyposes"] for r in sel])),
-                mean_error_deg=float(err.mean()), mean_optimal_deg=float(opt.mean()),
-                ratio_to_optimal=float(err.mean() / opt.mean()) if opt.mean() > 0 else float("nan"),
-                median_file_ratio=float(np.median(err[ok] / opt[ok])) if ok.any() else float("nan"),
-                mean_fixup_frames=float(np.mean([r["fixup_frames"] for r in sel])),
-            ))
+            rows.append(
+                dict(
+                    algorithm=a,
+                    budget=b,
+                    files=len(sel),
+                    mean_frames=float(np.mean([r["frames"] for r in sel])),
+                    mean_keyposes=float(np.mean([r["keyposes"] for r in sel])),
+                    mean_error_deg=float(err.mean()),
+                    mean_optimal_deg=float(opt.mean()),
+                    ratio_to_optimal=float(err.mean() / opt.mean()) if opt.mean() > 0 else float("nan"),
+                    median_file_ratio=float(np.median(err[ok] / opt[ok])) if ok.any() else float("nan"),
+                    mean_fixup_frames=float(np.mean([r["fixup_frames"] for r in sel])),
+                )
+            )
     return rows, per_file
 
 
@@ -318,7 +403,7 @@ def sweep_thresholds(loaded, algorithms, grids, progress=None):
 
     per = {}
     task = progress.add_task("sweep", total=len(loaded)) if progress else None
-    for name, traj in loaded:
+    for _name, traj in loaded:
         c, t = traj.counts, traj.times_s
         runs = []
         for a in algorithms:
@@ -333,10 +418,19 @@ def sweep_thresholds(loaded, algorithms, grids, progress=None):
     rows = []
     for (a, th), vals in per.items():
         v = np.array(vals, dtype=np.float64)
-        rows.append(dict(algorithm=a, threshold=float(th), files=len(vals), mean_frames=float(v[:, 0].mean()),
-                         mean_keyposes=float(v[:, 1].mean()), kept_fraction=float((v[:, 1] / v[:, 0]).mean()),
-                         mean_error_deg=float(v[:, 2].mean()), mean_optimal_deg=float(v[:, 3].mean()),
-                         ratio_to_optimal=float(v[:, 2].mean() / v[:, 3].mean()) if v[:, 3].mean() > 0 else float("nan")))
+        rows.append(
+            dict(
+                algorithm=a,
+                threshold=float(th),
+                files=len(vals),
+                mean_frames=float(v[:, 0].mean()),
+                mean_keyposes=float(v[:, 1].mean()),
+                kept_fraction=float((v[:, 1] / v[:, 0]).mean()),
+                mean_error_deg=float(v[:, 2].mean()),
+                mean_optimal_deg=float(v[:, 3].mean()),
+                ratio_to_optimal=float(v[:, 2].mean() / v[:, 3].mean()) if v[:, 3].mean() > 0 else float("nan"),
+            )
+        )
     return rows
 
 
@@ -363,10 +457,19 @@ def stream_gap(loaded, thresholds=None, progress=None):
             if progress:
                 progress.advance(task)
             v = np.array(vals, dtype=np.float64)
-            rows.append(dict(offline=off, streaming=live, threshold=float(th), files=len(vals),
-                             mean_keyposes_offline=float(v[:, 1].mean()), mean_keyposes_streaming=float(v[:, 2].mean()),
-                             decisions_differ_fraction=float(v[:, 3].sum() / v[:, 0].sum()),
-                             mean_error_offline_deg=float(v[:, 4].mean()), mean_error_streaming_deg=float(v[:, 5].mean())))
+            rows.append(
+                dict(
+                    offline=off,
+                    streaming=live,
+                    threshold=float(th),
+                    files=len(vals),
+                    mean_keyposes_offline=float(v[:, 1].mean()),
+                    mean_keyposes_streaming=float(v[:, 2].mean()),
+                    decisions_differ_fraction=float(v[:, 3].sum() / v[:, 0].sum()),
+                    mean_error_offline_deg=float(v[:, 4].mean()),
+                    mean_error_streaming_deg=float(v[:, 5].mean()),
+                )
+            )
     return rows
 
 
@@ -383,10 +486,12 @@ def cmd_evaluate(args) -> int:
                 print(json.dumps({"inputs": len(loaded), "table": "stream-gap", "rows": rows}))
             else:
                 for r in rows:
-                    print(f"{r['offline']} vs {r['streaming']} at threshold {r['threshold']:g}, {r['files']} recordings: "
-                          f"key poses {r['mean_keyposes_offline']:.1f} vs {r['mean_keyposes_streaming']:.1f}, "
-                          f"{100 * r['decisions_differ_fraction']:.1f}% of frames decided differently, error "
-                          f"{r['mean_error_offline_deg']:.3f} vs {r['mean_error_streaming_deg']:.3f} deg")
+                    print(
+                        f"{r['offline']} vs {r['streaming']} at threshold {r['threshold']:g}, {r['files']} recordings: "
+                        f"key poses {r['mean_keyposes_offline']:.1f} vs {r['mean_keyposes_streaming']:.1f}, "
+                        f"{100 * r['decisions_differ_fraction']:.1f}% of frames decided differently, error "
+                        f"{r['mean_error_offline_deg']:.3f} vs {r['mean_error_streaming_deg']:.3f} deg"
+                    )
             return 0
         if args.tune is not None:
             return _cmd_tune(args, loaded, algorithms, progress)
@@ -395,15 +500,18 @@ def cmd_evaluate(args) -> int:
                 try:
                     grid = tuple(float(x) for x in args.thresholds.split(",") if x.strip())
                 except ValueError:
-                    raise InputError(f"--thresholds expects numbers separated by commas, got {args.thresholds!r}") from None
+                    raise InputError(
+                        f"--thresholds expects numbers separated by commas, got {args.thresholds!r}"
+                    ) from None
                 grids = {a: grid for a in algorithms}
             else:
                 grids = {a: SWEEP_GRIDS.get(a.partition(":")[0], ()) for a in algorithms}
             rows = sweep_thresholds(loaded, algorithms, grids, progress)
             per_file = None
         else:
-            rows, per_file = evaluate_budgets(loaded, algorithms, list(dict.fromkeys(args.budget or EVAL_BUDGETS)),
-                                              progress)
+            rows, per_file = evaluate_budgets(
+                loaded, algorithms, list(dict.fromkeys(args.budget or EVAL_BUDGETS)), progress
+            )
     if args.json:
         out = {"inputs": len(loaded), "table": "4" if args.sweep_threshold else "3", "rows": rows}
         if per_file is not None:
@@ -439,9 +547,14 @@ def _cmd_tune(args, loaded, algorithms, progress) -> int:
         for v in values:
             name = f"{a}:{param.strip()}={v:g}"
             r = [x for x in rows if x["algorithm"] == name]
-            scores.append(dict(value=v, mean_ratio=sum(x["ratio_to_optimal"] for x in r) / len(r),
-                               by_budget={str(x["budget"]): x["ratio_to_optimal"] for x in r},
-                               fixup_frames={str(x["budget"]): x["mean_fixup_frames"] for x in r}))
+            scores.append(
+                dict(
+                    value=v,
+                    mean_ratio=sum(x["ratio_to_optimal"] for x in r) / len(r),
+                    by_budget={str(x["budget"]): x["ratio_to_optimal"] for x in r},
+                    fixup_frames={str(x["budget"]): x["mean_fixup_frames"] for x in r},
+                )
+            )
         best = min(scores, key=lambda x: x["mean_ratio"])
         result.append(dict(algorithm=a, param=param.strip(), best=best["value"], values=scores))
     if args.json:
@@ -462,21 +575,48 @@ def _print_table(rows, n_inputs, sweep) -> None:
 
     if sweep:
         tab = Table(title=f"Table 4 analogue: threshold mode, {n_inputs} recordings")
-        for col in ("algorithm", "threshold", "mean key poses", "kept", "mean error (deg)", "optimal at same K", "ratio"):
+        for col in (
+            "algorithm",
+            "threshold",
+            "mean key poses",
+            "kept",
+            "mean error (deg)",
+            "optimal at same K",
+            "ratio",
+        ):
             tab.add_column(col, justify="left" if col == "algorithm" else "right", no_wrap=col == "algorithm")
         for r in rows:
-            tab.add_row(r["algorithm"], f"{r['threshold']:g}", f"{r['mean_frames']:.0f} -> {r['mean_keyposes']:.1f}",
-                        f"{100 * r['kept_fraction']:.0f}%", f"{r['mean_error_deg']:.3f}", f"{r['mean_optimal_deg']:.3f}",
-                        f"{r['ratio_to_optimal']:.2f}x")
+            tab.add_row(
+                r["algorithm"],
+                f"{r['threshold']:g}",
+                f"{r['mean_frames']:.0f} -> {r['mean_keyposes']:.1f}",
+                f"{100 * r['kept_fraction']:.0f}%",
+                f"{r['mean_error_deg']:.3f}",
+                f"{r['mean_optimal_deg']:.3f}",
+                f"{r['ratio_to_optimal']:.2f}x",
+            )
     else:
         tab = Table(title=f"Table 3 analogue: equal budgets, {n_inputs} recordings")
-        for col in ("budget", "algorithm", "mean key poses", "mean error (deg)", "ratio to optimal", "median file ratio",
-                    "fix-up frames"):
+        for col in (
+            "budget",
+            "algorithm",
+            "mean key poses",
+            "mean error (deg)",
+            "ratio to optimal",
+            "median file ratio",
+            "fix-up frames",
+        ):
             tab.add_column(col, justify="left" if col == "algorithm" else "right", no_wrap=col == "algorithm")
         for r in rows:
-            tab.add_row(f"{100 * r['budget']:.0f}%", r["algorithm"], f"{r['mean_frames']:.0f} -> {r['mean_keyposes']:.1f}",
-                        f"{r['mean_error_deg']:.3f}", f"{r['ratio_to_optimal']:.3f}x", f"{r['median_file_ratio']:.3f}x",
-                        f"{r['mean_fixup_frames']:.1f}")
+            tab.add_row(
+                f"{100 * r['budget']:.0f}%",
+                r["algorithm"],
+                f"{r['mean_frames']:.0f} -> {r['mean_keyposes']:.1f}",
+                f"{r['mean_error_deg']:.3f}",
+                f"{r['ratio_to_optimal']:.3f}x",
+                f"{r['median_file_ratio']:.3f}x",
+                f"{r['mean_fixup_frames']:.1f}",
+            )
     Console(width=150).print(tab)
 
 
@@ -496,10 +636,14 @@ def cmd_plot(args) -> int:
     if kp.algorithm.partition(":")[0] in ("revised", "revised-live", "original", "original-live"):
         score, label = det.score(traj.counts, traj.times_s), "dissimilarity rho"
     k, n = len(kp.indices), traj.n_frames
-    title = (f"{Path(args.input).name if not args.input.startswith('demo:') else args.input}: {kp.algorithm}, "
-             f"{n} -> {k} key poses, error {kp.error_deg:.3f} deg")
+    title = (
+        f"{Path(args.input).name if not args.input.startswith('demo:') else args.input}: {kp.algorithm}, "
+        f"{n} -> {k} key poses, error {kp.error_deg:.3f} deg"
+    )
     try:
-        out = plot_keyposes(traj.counts, traj.times_s, kp.indices, args.out, title=title, score=score, score_label=label)
+        out = plot_keyposes(
+            traj.counts, traj.times_s, kp.indices, args.out, title=title, score=score, score_label=label
+        )
     except OSError as e:
         raise InputError(f"cannot write the figure: {e.strerror or e}", path=str(args.out)) from e
     print(f"wrote {out} ({kp.algorithm}: {k} key poses of {n}, error {kp.error_deg:.3f} deg)")
@@ -549,8 +693,15 @@ def bench_keyposes(n_frames: int = 250, repeats: int = 15) -> list[dict]:
             if r:
                 times.append(dt)
         med = statistics.median(times)
-        rows.append(dict(algorithm=name, delay_frames=det.delay_frames, frames=n_frames, repeats=repeats,
-                         us_per_frame=med / n_frames * 1e6))
+        rows.append(
+            dict(
+                algorithm=name,
+                delay_frames=det.delay_frames,
+                frames=n_frames,
+                repeats=repeats,
+                us_per_frame=med / n_frames * 1e6,
+            )
+        )
     base = next(r["us_per_frame"] for r in rows if r["algorithm"] == "uniform")
     for r in rows:
         r["ratio_to_uniform"] = r["us_per_frame"] / base
@@ -568,6 +719,8 @@ def cmd_bench_keyposes(args) -> int:
         return 0
     print(f"streaming key-pose detectors, {args.frames}-frame action, median of {args.repeats} runs:")
     for r in rows:
-        print(f"  {r['algorithm']:<14} delay {r['delay_frames']} frame(s)  {r['us_per_frame']:8.2f} us/frame  "
-              f"{r['ratio_to_uniform']:6.1f}x uniform")
+        print(
+            f"  {r['algorithm']:<14} delay {r['delay_frames']} frame(s)  {r['us_per_frame']:8.2f} us/frame  "
+            f"{r['ratio_to_uniform']:6.1f}x uniform"
+        )
     return 0

@@ -37,64 +37,124 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing key file")
     p.set_defaults(func=cmd_keygen)
 
-    p = sub.add_parser("stream", help="PC side: send a recording, the demonstrator or a live source to the robot",
-                       epilog=f"exit status: 0 streamed; 2 bad input (an unresolvable --to host, a missing file, "
-                              f"...); {EXIT_NOTHING_SENT} no datagram could be sent at all (every send failed: "
-                              "no route, unreachable network, ...)")
+    p = sub.add_parser(
+        "stream",
+        help="PC side: send a recording, the demonstrator or a live source to the robot",
+        epilog=f"exit status: 0 streamed; 2 bad input (an unresolvable --to host, a missing file, "
+        f"...); {EXIT_NOTHING_SENT} no datagram could be sent at all (every send failed: "
+        "no route, unreachable network, ...)",
+    )
     p.add_argument("inputs", nargs="*", metavar="INPUT", help="skeleton files; each one is one action")
     p.add_argument("--demo", metavar="NAME", help=f"a demonstrator action ({', '.join(DEMO_ACTIONS)}) or 'all'")
     p.add_argument("--source", metavar="SPEC", help="live source: camera:INDEX, video:PATH, realsense[:SERIAL]")
     p.add_argument("--to", required=True, metavar="HOST:PORT", help="the robot's --listen address")
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
-    p.add_argument("--pace", choices=("realtime", "fast"), default="realtime",
-                   help="realtime: at the source's own frame times; fast: --fast-rate-hz datagrams a second")
-    p.add_argument("--fast-rate-hz", type=float, default=1000.0, metavar="HZ",
-                   help="--pace fast: datagrams a second, > 0 (default %(default)g; the robot's socket buffer "
-                        "is finite)")
-    p.add_argument("--algorithm", metavar="NAME", default=None,
-                   help="streaming key-pose detector (keyclone.keypose); 'fallback' = built-in stand-in")
-    p.add_argument("--filter", choices=("one-euro", "none"), default="one-euro",
-                   help="jitter filter (default %(default)s)")
+    p.add_argument(
+        "--pace",
+        choices=("realtime", "fast"),
+        default="realtime",
+        help="realtime: at the source's own frame times; fast: --fast-rate-hz datagrams a second",
+    )
+    p.add_argument(
+        "--fast-rate-hz",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="--pace fast: datagrams a second, > 0 (default %(default)g; the robot's socket buffer is finite)",
+    )
+    p.add_argument(
+        "--algorithm",
+        metavar="NAME",
+        default=None,
+        help="streaming key-pose detector (keyclone.keypose); 'fallback' = built-in stand-in",
+    )
+    p.add_argument(
+        "--filter", choices=("one-euro", "none"), default="one-euro", help="jitter filter (default %(default)s)"
+    )
     p.add_argument("--db", metavar="PATH", help="action library whose codebook gives group IDs")
-    p.add_argument("--rest-s", type=float, default=1.0, metavar="S",
-                   help="--pace realtime: seconds of pause between two actions, >= 0 (default %(default)g)")
-    p.add_argument("--end-repeats", type=int, default=4, metavar="N",
-                   help="extra copies of each action's END packet, >= 0 (default %(default)s)")
+    p.add_argument(
+        "--rest-s",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="--pace realtime: seconds of pause between two actions, >= 0 (default %(default)g)",
+    )
+    p.add_argument(
+        "--end-repeats",
+        type=int,
+        default=4,
+        metavar="N",
+        help="extra copies of each action's END packet, >= 0 (default %(default)s)",
+    )
     p.set_defaults(func=cmd_stream)
 
     p = sub.add_parser("robot", help="robot side: emulate, memorize, hold on silence; only authentic packets move it")
     p.add_argument("--listen", default="127.0.0.1:9870", metavar="HOST:PORT", help="UDP address (port 0 = any)")
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
     p.add_argument("--backend", default="mock", help="mock | sim | dynamixel (default %(default)s)")
-    p.add_argument("--backend-config", "--config", dest="backend_config", metavar="PATH",
-                   help="--backend dynamixel: servo config file (.json/.toml: bus and servos, docs/hardware.md); "
-                        "--config is the same option, as in replay and servos read")
-    p.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra backend constructor option (repeatable; numbers and true/false parsed)")
+    p.add_argument(
+        "--backend-config",
+        "--config",
+        dest="backend_config",
+        metavar="PATH",
+        help="--backend dynamixel: servo config file (.json/.toml: bus and servos, docs/hardware.md); "
+        "--config is the same option, as in replay and servos read",
+    )
+    p.add_argument(
+        "--backend-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra backend constructor option (repeatable; numbers and true/false parsed)",
+    )
     p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only)")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
-    p.add_argument("--log-time", choices=("relative", "monotonic"), default="relative",
-                   help="\"t\" in --log-commands: seconds since the robot started (relative) or the raw "
-                        "monotonic clock, to line up with other logs (default %(default)s)")
+    p.add_argument(
+        "--log-time",
+        choices=("relative", "monotonic"),
+        default="relative",
+        help='"t" in --log-commands: seconds since the robot started (relative) or the raw '
+        "monotonic clock, to line up with other logs (default %(default)s)",
+    )
     p.add_argument("--events", metavar="FILE", help="JSON-lines events (default: stdout)")
-    p.add_argument("--on-stop", choices=("hold", "torque-off"), default="hold",
-                   help="at Ctrl-C / SIGTERM / exit: hold the last position, or relax the motors "
-                        "(default %(default)s)")
+    p.add_argument(
+        "--on-stop",
+        choices=("hold", "torque-off"),
+        default="hold",
+        help="at Ctrl-C / SIGTERM / exit: hold the last position, or relax the motors (default %(default)s)",
+    )
     p.add_argument("--max-actions", type=int, metavar="N", help="exit after N actions")
     p.add_argument("--exit-after-idle", type=float, metavar="S", help="exit after S seconds without a valid packet")
-    p.add_argument("--watchdog-ms", type=float, default=500.0,
-                   help="hold after this long without a valid packet, > 0 (default %(default)g)")
-    p.add_argument("--max-step-counts", type=int, default=400,
-                   help="largest goal change per command, >= 0 (0 = off; default %(default)s)")
-    p.add_argument("--max-clock-skew-s", type=float, default=0.0,
-                   help="reject packets whose send time is this far from the robot's clock (0 = off, the "
-                        "default)")
-    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
-                   help="run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)")
+    p.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=500.0,
+        help="hold after this long without a valid packet, > 0 (default %(default)g)",
+    )
+    p.add_argument(
+        "--max-step-counts",
+        type=int,
+        default=400,
+        help="largest goal change per command, >= 0 (0 = off; default %(default)s)",
+    )
+    p.add_argument(
+        "--max-clock-skew-s",
+        type=float,
+        default=0.0,
+        help="reject packets whose send time is this far from the robot's clock (0 = off, the default)",
+    )
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)",
+    )
     p.set_defaults(func=cmd_robot)
 
     p = bench_sub.add_parser(
-        "link", help="fuzz, authentication, loss and latency figures of the link",
+        "link",
+        help="fuzz, authentication, loss and latency figures of the link",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
 The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md); one JSON
@@ -112,14 +172,27 @@ object on stdout, progress on stderr, exit 1 when a check fails (field "ok").
         epilog="""\
 examples:
   keyclone bench link --msr ../shared/data/msr-action3d --out link.json   # the documented run
-  keyclone bench link --datagrams 20000 --no-filter                        # a quick look""")
-    p.add_argument("--datagrams", type=int, default=1_000_000, help="random and mutated datagrams to fire (default 1000000)")
-    p.add_argument("--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, at least 10)")
-    p.add_argument("--loss-frames", type=int, default=600, help="frames streamed through the lossy link (default 600, at least 10)")
+  keyclone bench link --datagrams 20000 --no-filter                        # a quick look""",
+    )
+    p.add_argument(
+        "--datagrams", type=int, default=1_000_000, help="random and mutated datagrams to fire (default 1000000)"
+    )
+    p.add_argument(
+        "--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, at least 10)"
+    )
+    p.add_argument(
+        "--loss-frames", type=int, default=600, help="frames streamed through the lossy link (default 600, at least 10)"
+    )
     p.add_argument("--out", metavar="FILE", help="write the results as JSON")
     p.add_argument("--seed", type=int, default=4, help="seed of the fuzz and the loss pattern (default 4)")
-    p.add_argument("--msr", "--msr-dir", "--data", dest="msr", metavar="DIR", help="MSR Action3D folder for the filter figures "
-                   "(default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)")
+    p.add_argument(
+        "--msr",
+        "--msr-dir",
+        "--data",
+        dest="msr",
+        metavar="DIR",
+        help="MSR Action3D folder for the filter figures (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
+    )
     p.add_argument("--no-filter", action="store_true", help="skip the filter figures")
     p.add_argument("--filter-grid", action="store_true", help="also try the One Euro parameter grid on s01-s03")
     p.set_defaults(func=cmd_bench_link)
@@ -175,7 +248,9 @@ def _file_actions(paths):
 
     for path in paths:
         sk = load(path)
-        if (msg := inferred_warning(sk.inferred_fraction())) is not None:  # the robot would imitate and memorize a guess
+        if (
+            msg := inferred_warning(sk.inferred_fraction())
+        ) is not None:  # the robot would imitate and memorize a guess
             print(f"{path}: warning: {msg}", file=sys.stderr, flush=True)
         traj = solve(sk)
         yield traj.counts, traj.times_s
@@ -219,8 +294,11 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
                 dropped += 1
                 if dropped == 1:
                     why = "not a finite time" if not math.isfinite(t) else f"not after the previous one ({last_t:g} s)"
-                    print(f"{spec}: warning: a frame's time {t:g} s is {why}; such frames are dropped",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"{spec}: warning: a frame's time {t:g} s is {why}; such frames are dropped",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 continue
             last_t = t
             if (msg := monitor.update(fr.t_s, fr.confidence)) is not None:
@@ -241,8 +319,13 @@ def cmd_stream(args) -> int:
     to = resolve_destination(host, port, what="--to")
     key = _read_key(args.key)
     try:
-        cfg = StreamConfig(filter=args.filter, pace=args.pace, fast_rate_hz=args.fast_rate_hz, rest_s=args.rest_s,
-                           end_repeats=args.end_repeats)
+        cfg = StreamConfig(
+            filter=args.filter,
+            pace=args.pace,
+            fast_rate_hz=args.fast_rate_hz,
+            rest_s=args.rest_s,
+            end_repeats=args.end_repeats,
+        )
     except ValueError as e:
         raise InputError(str(e)) from None
     try:
@@ -262,14 +345,23 @@ def cmd_stream(args) -> int:
     old = signal.signal(signal.SIGINT, lambda n, f: stop.set())
     old_term = signal.signal(signal.SIGTERM, lambda n, f: stop.set())
     try:
+
         def first_error(e: OSError) -> None:  # once, as soon as it happens: the stream goes on
-            print(f"keyclone: warning: cannot send to {args.to} ({e.strerror or e}); the robot gets nothing "
-                  "while this lasts", file=sys.stderr, flush=True)
+            print(
+                f"keyclone: warning: cannot send to {args.to} ({e.strerror or e}); the robot gets nothing "
+                "while this lasts",
+                file=sys.stderr,
+                flush=True,
+            )
 
         with PacketSender(key, to, on_first_error=first_error) as sender:
             res = stream_actions(
-                actions, sender, lambda: ActionPipeline(make_detector(args.algorithm), cfg, group_of), cfg,
-                live=live, should_stop=(lambda: stop.is_set() and not live),
+                actions,
+                sender,
+                lambda: ActionPipeline(make_detector(args.algorithm), cfg, group_of),
+                cfg,
+                live=live,
+                should_stop=(lambda: stop.is_set() and not live),
             )
             res_d = {**res.as_dict(), "send_errors": sender.stats.send_errors}
     finally:
@@ -278,12 +370,15 @@ def cmd_stream(args) -> int:
     print(json.dumps({"event": "streamed", "to": args.to, **res_d}))
     errors, sent = res_d["send_errors"], sender.stats.sent
     if errors and not sent:
-        print(f"keyclone: error: none of the {errors} datagrams could be sent to {args.to} "
-              f"(exit {EXIT_NOTHING_SENT})", file=sys.stderr)
+        print(
+            f"keyclone: error: none of the {errors} datagrams could be sent to {args.to} (exit {EXIT_NOTHING_SENT})",
+            file=sys.stderr,
+        )
         return EXIT_NOTHING_SENT
     if errors:
-        print(f"keyclone: warning: {errors} of {errors + sent} datagrams could not be sent to {args.to}",
-              file=sys.stderr)
+        print(
+            f"keyclone: warning: {errors} of {errors + sent} datagrams could not be sent to {args.to}", file=sys.stderr
+        )
     return 0
 
 
@@ -315,15 +410,27 @@ def cmd_robot(args) -> int:
     opts = dict(_parse_option(o) for o in args.backend_option)
     if args.backend_config:
         if args.backend != "dynamixel":
-            raise InputError(f"--backend-config/--config applies to --backend dynamixel (the servo config), "
-                             f"not --backend {args.backend}", path=args.backend_config)
+            raise InputError(
+                f"--backend-config/--config applies to --backend dynamixel (the servo config), "
+                f"not --backend {args.backend}",
+                path=args.backend_config,
+            )
         opts["config_path"] = args.backend_config
     try:
         cfg = RobotConfig(
-            listen=listen, key=key, backend=args.backend, backend_options=opts, db_path=args.db,
-            log_commands=args.log_commands, log_time=args.log_time, events_path=args.events, on_stop=args.on_stop,
-            max_actions=args.max_actions, exit_after_idle_s=args.exit_after_idle,
-            max_clock_skew_s=args.max_clock_skew_s, realtime_priority=args.realtime_priority,
+            listen=listen,
+            key=key,
+            backend=args.backend,
+            backend_options=opts,
+            db_path=args.db,
+            log_commands=args.log_commands,
+            log_time=args.log_time,
+            events_path=args.events,
+            on_stop=args.on_stop,
+            max_actions=args.max_actions,
+            exit_after_idle_s=args.exit_after_idle,
+            max_clock_skew_s=args.max_clock_skew_s,
+            realtime_priority=args.realtime_priority,
             emulation=EmulationConfig(watchdog_ms=args.watchdog_ms),
             safety=SafetyConfig(max_step_counts=args.max_step_counts),
         )
@@ -345,14 +452,19 @@ def cmd_bench_link(args) -> int:
 
     if args.datagrams < 1 or args.latency_packets < 10 or args.loss_frames < 10:
         raise InputError("--datagrams must be >= 1, --latency-packets and --loss-frames >= 10")
-    res = run_all(datagrams=args.datagrams, latency_packets=args.latency_packets, loss_frames=args.loss_frames,
-                  seed=args.seed, msr_dir=args.msr, with_filter=not args.no_filter,
-                  filter_grid=args.filter_grid,
-                  progress=lambda m: print(m, file=sys.stderr))
+    res = run_all(
+        datagrams=args.datagrams,
+        latency_packets=args.latency_packets,
+        loss_frames=args.loss_frames,
+        seed=args.seed,
+        msr_dir=args.msr,
+        with_filter=not args.no_filter,
+        filter_grid=args.filter_grid,
+        progress=lambda m: print(m, file=sys.stderr),
+    )
     text = json.dumps(res, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(text + "\n")
     print(text)
     return 0 if res.get("ok") else 1
-

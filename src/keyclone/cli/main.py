@@ -15,14 +15,14 @@ import sys
 from ..errors import InputError, KeycloneError
 
 COMMAND_MODULES = (
-    "keyclone.cli.keyposes",   # keyposes, evaluate, plot, bench keyposes
-    "keyclone.cli.library",    # library ..., bench library
-    "keyclone.cli.codebook",   # bench codebook
-    "keyclone.cli.link",       # keygen, stream, robot, bench link
-    "keyclone.cli.replay",     # replay, servos, render
-    "keyclone.cli.demo",       # demo
-    "keyclone.cli.record",     # record (live sources)
-    "keyclone.cli.ik",         # ik-report
+    "keyclone.cli.keyposes",  # keyposes, evaluate, plot, bench keyposes
+    "keyclone.cli.library",  # library ..., bench library
+    "keyclone.cli.codebook",  # bench codebook
+    "keyclone.cli.link",  # keygen, stream, robot, bench link
+    "keyclone.cli.replay",  # replay, servos, render
+    "keyclone.cli.demo",  # demo
+    "keyclone.cli.record",  # record (live sources)
+    "keyclone.cli.ik",  # ik-report
 )
 
 DESCRIPTION = """\

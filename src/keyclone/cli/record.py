@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -112,8 +113,9 @@ class Preview:
                 pass
 
 
-def run_record(cfg: RecordConfig, *, open_source: Callable | None = None, out: TextIO | None = None,
-               err: TextIO | None = None) -> int:
+def run_record(
+    cfg: RecordConfig, *, open_source: Callable | None = None, out: TextIO | None = None, err: TextIO | None = None
+) -> int:
     """Record ``cfg.source`` into ``cfg.out``; returns the exit code. ``open_source`` is for tests."""
     out = sys.stdout if out is None else out  # looked up per call: sys.stdout may be replaced
     err = sys.stderr if err is None else err
@@ -133,8 +135,11 @@ def run_record(cfg: RecordConfig, *, open_source: Callable | None = None, out: T
     preview = Preview(err) if cfg.preview else None
     try:
         with src:
-            print(f"keyclone record: reading {src.spec} ({len(src.joint_names)} joints, ~{src.rate_hz:.0f} Hz); "
-                  "Ctrl-C stops", file=err)
+            print(
+                f"keyclone record: reading {src.spec} ({len(src.joint_names)} joints, ~{src.rate_hz:.0f} Hz); "
+                "Ctrl-C stops",
+                file=err,
+            )
             try:
                 for f in src.frames():
                     if cfg.seconds and f.t_s > cfg.seconds:
@@ -150,8 +155,10 @@ def run_record(cfg: RecordConfig, *, open_source: Callable | None = None, out: T
         if preview is not None:
             preview.close()
     if not frames:
-        raise InputError(f"no frame with a person came from {src.spec}; nothing written "
-                         "(is someone in view, lit, and waist-up or more in the picture?)")
+        raise InputError(
+            f"no frame with a person came from {src.spec}; nothing written "
+            "(is someone in view, lit, and waist-up or more in the picture?)"
+        )
     # drop the images before collecting: only positions go to the file
     skel = frames_to_skeleton(frames, src.joint_names, source=src.spec, rate_hz=src.rate_hz)
     path = Path(cfg.out)
@@ -166,15 +173,18 @@ def run_record(cfg: RecordConfig, *, open_source: Callable | None = None, out: T
     ik = [skel.joint_names.index(j) for j in IK_JOINTS if j in skel.joint_names]
     good = float(np.mean(skel.confidence[:, ik] >= 0.5)) if ik else 0.0
     dur = float(skel.times_s[-1]) if skel.n_frames else 0.0
-    print(f"{path}: {skel.n_frames} frames over {dur:.2f} s from {src.spec}; "
-          f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + (" (stopped by Ctrl-C)" if interrupted else ""),
-          file=out)
+    print(
+        f"{path}: {skel.n_frames} frames over {dur:.2f} s from {src.spec}; "
+        f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + (" (stopped by Ctrl-C)" if interrupted else ""),
+        file=out,
+    )
     return 0
 
 
 def cmd_record(args) -> int:
-    cfg = RecordConfig(source=args.source, out=Path(args.out), seconds=args.seconds, preview=args.preview,
-                       max_frames=args.max_frames)
+    cfg = RecordConfig(
+        source=args.source, out=Path(args.out), seconds=args.seconds, preview=args.preview, max_frames=args.max_frames
+    )
     return run_record(cfg)
 
 
@@ -185,17 +195,27 @@ def register(subparsers, bench_subparsers) -> None:
         description="Record a live skeleton source into the generic CSV format. Sources: camera:INDEX, "
         "video:PATH, realsense[:SERIAL] (need the camera extra: make camera), file:PATH, demo:NAME.",
     )
-    p.add_argument("--source", required=True, metavar="SPEC",
-                   help="camera:INDEX | video:PATH | realsense[:SERIAL] | file:PATH | demo:NAME")
+    p.add_argument(
+        "--source",
+        required=True,
+        metavar="SPEC",
+        help="camera:INDEX | video:PATH | realsense[:SERIAL] | file:PATH | demo:NAME",
+    )
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
-    p.add_argument("--seconds", type=float, default=0.0, metavar="S",
-                   help="stop after S seconds of capture time (default: until the source ends or Ctrl-C)")
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="stop after S seconds of capture time (default: until the source ends or Ctrl-C)",
+    )
     p.add_argument("--max-frames", type=int, default=0, metavar="N", help="stop after N recorded frames")
     p.add_argument("--preview", action="store_true", help="show a preview window (skipped without a display)")
     p.set_defaults(func=cmd_record)
 
     b = bench_subparsers.add_parser(
-        "camera", help="time MediaPipe Pose per frame (camera extra) and the depth lifting",
+        "camera",
+        help="time MediaPipe Pose per frame (camera extra) and the depth lifting",
         description="Median time per frame of MediaPipe Pose (model_complexity=1, CPU) on skimage's astronaut "
         "photo, in detection and tracking mode, and of the RealSense depth lifting of 33 landmarks.",
     )
@@ -225,7 +245,9 @@ def cmd_bench_camera(args) -> int:
     intr = Intrinsics(640, 480, 600.0, 600.0, 320.0, 240.0)
     depth = rng.integers(1500, 2500, (480, 640)).astype(np.uint16)
     uv = np.column_stack([rng.uniform(0, 640, 33), rng.uniform(0, 480, 33)])
-    rows = [("depth lifting, 33 landmarks, 5x5 window", _median_ms(lambda: lift_landmarks(uv, np.ones(33), depth, intr), n))]
+    rows = [
+        ("depth lifting, 33 landmarks, 5x5 window", _median_ms(lambda: lift_landmarks(uv, np.ones(33), depth, intr), n))
+    ]
     try:
         from skimage import data
 
@@ -239,8 +261,10 @@ def cmd_bench_camera(args) -> int:
             rows.append((f"MediaPipe Pose 512x512, {'detect every frame' if static else 'tracking'}", ms))
     except (ImportError, KeycloneError) as e:
         print(f"MediaPipe not timed: {e}", file=sys.stderr)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
-          f"numpy {np.__version__}; {n} frames each")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
+        f"numpy {np.__version__}; {n} frames each"
+    )
     print("| what | median ms / frame | frames / s |")
     print("|---|---|---|")
     for what, ms in rows:

@@ -35,8 +35,12 @@ REPLAY_CHECKS = (
     ("fps", "--fps", *FPS_RANGE, False, "frames/s"),
 )
 # ReplayConfig field -> the option that sets it (a config message that gets past REPLAY_CHECKS)
-CONFIG_OPTIONS = {"speed_factor": "--speed", "push_counts": "--push-counts",
-                  "control_period_s": "--control-period-ms (in s)", "track_lead_s": "--track-lead-ms (in s)"}
+CONFIG_OPTIONS = {
+    "speed_factor": "--speed",
+    "push_counts": "--push-counts",
+    "control_period_s": "--control-period-ms (in s)",
+    "track_lead_s": "--track-lead-ms (in s)",
+}
 DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by > 0.5 s and > 25 % of the longer
 # ... or when the key poses are this far (RMS, deg) from --input at their times. Measured over MSR
 # (scripts/measure_replay_warning.py, docs/benchmarks/replay.md): an action's own recording at most 4.4 deg
@@ -51,14 +55,26 @@ SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --laten
 
 
 def _add_track_args(p) -> None:
-    p.add_argument("--track-lead-ms", type=float, default=None, metavar="MS",
-                   help="--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 "
-                        "(default 50)")
-    p.add_argument("--track-speed", choices=("arrive", "max"), default=None,
-                   help="--advance track: moving speed that reaches the goal on time, or the no-load speed")
-    p.add_argument("--track-anticipate", action=argparse.BooleanOptionalAction, default=None,
-                   help="--advance track: follow the 55 rpm-feasible version of the motion, starting too-fast "
-                        "moves early (default: on)")
+    p.add_argument(
+        "--track-lead-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 (default 50)",
+    )
+    p.add_argument(
+        "--track-speed",
+        choices=("arrive", "max"),
+        default=None,
+        help="--advance track: moving speed that reaches the goal on time, or the no-load speed",
+    )
+    p.add_argument(
+        "--track-anticipate",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="--advance track: follow the 55 rpm-feasible version of the motion, starting too-fast "
+        "moves early (default: on)",
+    )
 
 
 def _config_extra(args) -> dict:
@@ -77,8 +93,12 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
     p.add_argument("action_id", nargs="?", type=int, metavar="ACTION_ID", help="stored action (with --db)")
     p.add_argument("--db", metavar="PATH", help="action library (keyclone library)")
     p.add_argument("--input", metavar="FILE", help="a recording (or demo:NAME) to replay / to compare against")
-    p.add_argument("--keyposes", default=None, metavar="ALG",
-                   help="key-pose detector for --input (keyclone.keypose; default its default)")
+    p.add_argument(
+        "--keyposes",
+        default=None,
+        metavar="ALG",
+        help="key-pose detector for --input (keyclone.keypose; default its default)",
+    )
     if backend:
         p.add_argument("--backend", choices=BACKENDS, default="sim", help="default %(default)s")
         p.add_argument("--config", metavar="FILE", help="dynamixel: servo config (.json/.toml, docs/hardware.md)")
@@ -86,21 +106,43 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
         p.add_argument("--baud", type=int, help="dynamixel: baud rate (overrides the config)")
         p.add_argument("--protocol", type=int, choices=(1, 2), help="dynamixel: protocol (overrides the config)")
     p.add_argument("--no-continuous", action="store_true", help="replay without the continuous bit")
-    p.add_argument("--speed", type=float, default=1.0, metavar="F",
-                   help="speed factor, 0.05..20 (2 = twice as fast; default %(default)g)")
-    p.add_argument("--push-counts", type=int, default=None, metavar="N",
-                   help="continuous-bit constant: how far beyond a key pose the goal is pushed, counts >= 0 "
-                        "(default 120)")
-    p.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction",
-                   help="push only joints that keep their direction, or every moving joint (default %(default)s)")
-    p.add_argument("--advance", choices=ADVANCES, default="auto",
-                   help="joint: each joint goes on once it took its key pose; taken: the whole pose first; "
-                        "timed: on the clock; track: time-aligned goals (the trajectory --track-lead-ms ahead, "
-                        "every step, foresighted by default); auto (default): track with the continuous bit, "
-                        "taken without (the paper's robot without it)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="speed factor, 0.05..20 (2 = twice as fast; default %(default)g)",
+    )
+    p.add_argument(
+        "--push-counts",
+        type=int,
+        default=None,
+        metavar="N",
+        help="continuous-bit constant: how far beyond a key pose the goal is pushed, counts >= 0 (default 120)",
+    )
+    p.add_argument(
+        "--push-policy",
+        choices=("same_direction", "always"),
+        default="same_direction",
+        help="push only joints that keep their direction, or every moving joint (default %(default)s)",
+    )
+    p.add_argument(
+        "--advance",
+        choices=ADVANCES,
+        default="auto",
+        help="joint: each joint goes on once it took its key pose; taken: the whole pose first; "
+        "timed: on the clock; track: time-aligned goals (the trajectory --track-lead-ms ahead, "
+        "every step, foresighted by default); auto (default): track with the continuous bit, "
+        "taken without (the paper's robot without it)",
+    )
     _add_track_args(p)
-    p.add_argument("--control-period-ms", type=float, default=20.0, metavar="MS",
-                   help="one control step (read the servos, decide, command), 1..1000 ms (default %(default)g)")
+    p.add_argument(
+        "--control-period-ms",
+        type=float,
+        default=20.0,
+        metavar="MS",
+        help="one control step (read the servos, decide, command), 1..1000 ms (default %(default)g)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--log-positions", metavar="FILE", help="JSON line per control step: t, measured counts")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
@@ -117,30 +159,53 @@ def register(sub, bench_sub) -> None:
     _add_replay_args(p, backend=False)
     p.add_argument("--out", metavar="FILE.mp4", help="the video file")
     p.add_argument("--frames", metavar="DIR", help="also write one PNG per frame here")
-    p.add_argument("--fps", type=float, default=30.0,
-                   help=f"frames per second of simulated time, {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
-                        "(default %(default)g; rendering time grows with it)")
-    p.add_argument("--size", default="640x480", metavar="WxH",
-                   help="frame size in pixels, 16x16 .. 1280x720 (default %(default)s)")
-    p.add_argument("--camera", default="oblique", choices=("oblique", "front"),
-                   help="viewpoint (default %(default)s)")
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=30.0,
+        help=f"frames per second of simulated time, {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
+        "(default %(default)g; rendering time grows with it)",
+    )
+    p.add_argument(
+        "--size", default="640x480", metavar="WxH", help="frame size in pixels, 16x16 .. 1280x720 (default %(default)s)"
+    )
+    p.add_argument("--camera", default="oblique", choices=("oblique", "front"), help="viewpoint (default %(default)s)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("servos", help="Dynamixel servo tools")
     ss = p.add_subparsers(dest="servos_command", metavar="WHAT")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-    s = ss.add_parser("scan", help="ping IDs on a bus and list what answers (model, firmware)",
-                      epilog="progress goes to stderr while scanning (the default 253 IDs take ~9 s at "
-                             "--latency-ms 16: each silent ID waits out its status timeout)")
+    s = ss.add_parser(
+        "scan",
+        help="ping IDs on a bus and list what answers (model, firmware)",
+        epilog="progress goes to stderr while scanning (the default 253 IDs take ~9 s at "
+        "--latency-ms 16: each silent ID waits out its status timeout)",
+    )
     s.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=1000000,
-                   help=f"bus speed in bps, one of {', '.join(map(str, SCAN_BAUD_RATES))} (default %(default)s)")
-    s.add_argument("--protocol", type=int, choices=(1, 2), default=1,
-                   help="1 = MX-28 firmware (Protocol 1.0), 2 = MX-28 (2.0) firmware (default %(default)s)")
-    s.add_argument("--ids", default="0-252",
-                   help="IDs to ping, within 0..252: a range 1-20, a list 1,2,3 or both 1-6,10 (default %(default)s)")
-    s.add_argument("--latency-ms", type=float, default=16.0,
-                   help="USB latency timer used for status timeouts, > 0 and <= 100 ms (default %(default)g)")
+    s.add_argument(
+        "--baud",
+        type=int,
+        default=1000000,
+        help=f"bus speed in bps, one of {', '.join(map(str, SCAN_BAUD_RATES))} (default %(default)s)",
+    )
+    s.add_argument(
+        "--protocol",
+        type=int,
+        choices=(1, 2),
+        default=1,
+        help="1 = MX-28 firmware (Protocol 1.0), 2 = MX-28 (2.0) firmware (default %(default)s)",
+    )
+    s.add_argument(
+        "--ids",
+        default="0-252",
+        help="IDs to ping, within 0..252: a range 1-20, a list 1,2,3 or both 1-6,10 (default %(default)s)",
+    )
+    s.add_argument(
+        "--latency-ms",
+        type=float,
+        default=16.0,
+        help="USB latency timer used for status timeouts, > 0 and <= 100 ms (default %(default)g)",
+    )
     s.add_argument("--json", action="store_true", help="print what answered as JSON")
     s.set_defaults(func=cmd_servos_scan)
     r = ss.add_parser("read", help="read each joint's present position (torque untouched): for calibration")
@@ -148,34 +213,59 @@ def register(sub, bench_sub) -> None:
     r.add_argument("--port", help="serial port (overrides the config)")
     r.add_argument("--baud", type=int)
     r.add_argument("--protocol", type=int, choices=(1, 2))
-    r.add_argument("--latency-ms", type=float,
-                   help="USB latency timer used for timeouts, > 0 and <= 100 ms (overrides the config)")
+    r.add_argument(
+        "--latency-ms", type=float, help="USB latency timer used for timeouts, > 0 and <= 100 ms (overrides the config)"
+    )
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_servos_read)
 
     b = bench_sub.add_parser("replay", help="standstills and tracking error with / without the continuous bit")
     b.add_argument("inputs", nargs="*", metavar="FILE", help="recordings (default: MSR Action3D in ../shared)")
-    b.add_argument("--msr-dir", "--msr", "--data", dest="msr_dir", metavar="DIR",
-                   help="folder of *_skeleton3D.txt files (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)")
-    b.add_argument("--actions", default="a01,a02,a03,a05,a06,a07,a08,a09,a10,a11,a12,a17,a18",
-                   help="MSR action classes (upper-body actions by default)")
+    b.add_argument(
+        "--msr-dir",
+        "--msr",
+        "--data",
+        dest="msr_dir",
+        metavar="DIR",
+        help="folder of *_skeleton3D.txt files (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
+    )
+    b.add_argument(
+        "--actions",
+        default="a01,a02,a03,a05,a06,a07,a08,a09,a10,a11,a12,a17,a18",
+        help="MSR action classes (upper-body actions by default)",
+    )
     b.add_argument("--subjects", default="s01,s02,s03,s04,s05")
     b.add_argument("--executions", default="e01")
     b.add_argument("--backend", choices=("sim", "mock"), default="sim")
     b.add_argument("--push-counts", type=int, default=None)
     b.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction")
-    b.add_argument("--speed", type=float, default=1.0, metavar="F", help="speed factor (tracking vs the original, time-scaled)")
+    b.add_argument(
+        "--speed", type=float, default=1.0, metavar="F", help="speed factor (tracking vs the original, time-scaled)"
+    )
     b.add_argument("--advance", choices=ADVANCES, default="auto")
     _add_track_args(b)
-    b.add_argument("--source", choices=("library", "detector"), default="library",
-                   help="library: key poses as Library.memorize stores them; detector: keyclone.keypose.detect")
-    b.add_argument("--pipeline", choices=PIPELINES, default="stream",
-                   help="stream (default, what the real system does): IK -> the jitter filter `keyclone stream` "
-                        "applies by default -> Library.memorize -> replay, tracked against the filtered counts "
-                        "the robot received (the raw IK figure is reported beside it); raw: IK counts unfiltered")
-    b.add_argument("--json", nargs="?", const="-", metavar="FILE",
-                   help="every row as JSON: on stdout with --json alone (the progress and summary lines then go to "
-                        "stderr, as the other benches do), or also written to FILE")
+    b.add_argument(
+        "--source",
+        choices=("library", "detector"),
+        default="library",
+        help="library: key poses as Library.memorize stores them; detector: keyclone.keypose.detect",
+    )
+    b.add_argument(
+        "--pipeline",
+        choices=PIPELINES,
+        default="stream",
+        help="stream (default, what the real system does): IK -> the jitter filter `keyclone stream` "
+        "applies by default -> Library.memorize -> replay, tracked against the filtered counts "
+        "the robot received (the raw IK figure is reported beside it); raw: IK counts unfiltered",
+    )
+    b.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="every row as JSON: on stdout with --json alone (the progress and summary lines then go to "
+        "stderr, as the other benches do), or also written to FILE",
+    )
     b.add_argument("--markdown", metavar="FILE", help="also write the per-action table (Markdown)")
     b.set_defaults(func=cmd_bench_replay)
 
@@ -245,8 +335,14 @@ def _what_to_replay(args):
             lib.close()
         label = f"action {act.id} ({act.name})"
         if ref_t is not None:
-            _warn_mismatch(args.input, ref_c, np.asarray(ref_t), label, np.asarray(act.keyposes_counts),
-                           np.asarray(act.keyposes_t_s))
+            _warn_mismatch(
+                args.input,
+                ref_c,
+                np.asarray(ref_t),
+                label,
+                np.asarray(act.keyposes_counts),
+                np.asarray(act.keyposes_t_s),
+            )
         return np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s), ref_c, ref_t, label
     if ref_c is None:
         raise InputError("give ACTION_ID --db PATH, or --input FILE")
@@ -269,8 +365,10 @@ def keypose_distance_deg(ref_c, ref_t, kp_c, kp_t) -> float:
 
     ref_t, kp_t = np.asarray(ref_t, dtype=np.float64), np.asarray(kp_t, dtype=np.float64)
     at = np.clip(kp_t - kp_t[0] + ref_t[0], ref_t[0], ref_t[-1])
-    return float(np.sqrt(np.mean((interpolate_counts(ref_t, np.asarray(ref_c, dtype=np.float64), at)
-                                  - np.asarray(kp_c)) ** 2)) * DEG_PER_COUNT)
+    return float(
+        np.sqrt(np.mean((interpolate_counts(ref_t, np.asarray(ref_c, dtype=np.float64), at) - np.asarray(kp_c)) ** 2))
+        * DEG_PER_COUNT
+    )
 
 
 def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> None:
@@ -281,17 +379,25 @@ def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> Non
     d_act = float(kp_t[-1] - kp_t[0]) if len(kp_t) else 0.0
     diff = d_in - d_act
     if duration_mismatch(d_in, d_act):
-        print(f"keyclone: warning: --input {input_name} lasts {d_in:.2f} s but {label} lasts {d_act:.2f} s "
-              f"({diff:+.2f} s, {abs(diff) / max(d_in, d_act):.0%} of the longer): is it the recording this action "
-              "came from? the tracking error compares the two", file=sys.stderr, flush=True)
+        print(
+            f"keyclone: warning: --input {input_name} lasts {d_in:.2f} s but {label} lasts {d_act:.2f} s "
+            f"({diff:+.2f} s, {abs(diff) / max(d_in, d_act):.0%} of the longer): is it the recording this action "
+            "came from? the tracking error compares the two",
+            file=sys.stderr,
+            flush=True,
+        )
         return
     if len(ref_t) < 2 or len(kp_t) < 1:
         return
     far_deg = keypose_distance_deg(ref_c, ref_t, kp_c, kp_t)
     if far_deg > KEYPOSE_WARN_DEG:
-        print(f"keyclone: warning: the key poses of {label} are {far_deg:.1f} deg RMS away from --input "
-              f"{input_name} at their times (its own recording: within ~{KEYPOSE_WARN_DEG:g} deg): is it the "
-              "recording this action came from? the tracking error compares the two", file=sys.stderr, flush=True)
+        print(
+            f"keyclone: warning: the key poses of {label} are {far_deg:.1f} deg RMS away from --input "
+            f"{input_name} at their times (its own recording: within ~{KEYPOSE_WARN_DEG:g} deg): is it the "
+            "recording this action came from? the tracking error compares the two",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _plan_and_config(args, kp_c, kp_t):
@@ -300,8 +406,14 @@ def _plan_and_config(args, kp_c, kp_t):
     cont = not args.no_continuous
     extra = _config_extra(args)
     try:
-        cfg = ReplayConfig(continuous=cont, speed_factor=args.speed, push_policy=args.push_policy,
-                           advance=args.advance, control_period_s=args.control_period_ms / 1000.0, **extra)
+        cfg = ReplayConfig(
+            continuous=cont,
+            speed_factor=args.speed,
+            push_policy=args.push_policy,
+            advance=args.advance,
+            control_period_s=args.control_period_ms / 1000.0,
+            **extra,
+        )
     except ValueError as e:
         msg = str(e)
         for field, option in CONFIG_OPTIONS.items():
@@ -352,9 +464,14 @@ def _hold_where_it_is(backend, safety) -> None:
 
 def _render_progress(duration_s: float):
     """A progress line on stderr every few seconds of a render (frames so far, simulated time)."""
+
     def report(n_frames: int, sim_s: float) -> None:
-        print(f"render: {n_frames} frames, {sim_s:.1f} s of about {duration_s:.1f} s simulated", file=sys.stderr,
-              flush=True)
+        print(
+            f"render: {n_frames} frames, {sim_s:.1f} s of about {duration_s:.1f} s simulated",
+            file=sys.stderr,
+            flush=True,
+        )
+
     return report
 
 
@@ -371,13 +488,22 @@ def _run(args, backend, video=None, frames=None, fps=30.0, size=(640, 480), came
         if video or frames:
             from ..robot.render import attach_recorder
 
-            attach_recorder(backend, video=video, frames_dir=frames, fps=fps, width=size[0], height=size[1],
-                            camera=camera, progress=_render_progress(plan.duration_s))
+            attach_recorder(
+                backend,
+                video=video,
+                frames_dir=frames,
+                fps=fps,
+                width=size[0],
+                height=size[1],
+                camera=camera,
+                progress=_render_progress(plan.duration_s),
+            )
         safety = SafetyLayer(backend, log=log)
         with _sigterm_as_interrupt():
             try:
-                rep = run_replay(backend, safety, plan, cfg, reference_counts=ref_c, reference_t_s=ref_t,
-                                 log_positions=pos_f)
+                rep = run_replay(
+                    backend, safety, plan, cfg, reference_counts=ref_c, reference_t_s=ref_t, log_positions=pos_f
+                )
             except KeyboardInterrupt:  # Ctrl-C / SIGTERM: stop where the arms are, not at the last goal
                 _hold_where_it_is(backend, safety)
                 raise
@@ -402,9 +528,13 @@ def backend_stats(backend) -> dict:
     n = int(backend.raw_clipped_values)  # MotorBackend: 0 unless the backend maps to a device range
     if not n:
         return {}
-    print(f"keyclone: warning: {n} goal value(s) fell outside the servo's 0..4095 after the servo config's "
-          "direction/offset_counts and were sent as the nearest end (the arm did not reach them); check "
-          "offset_counts in the servo config (docs/hardware.md, section 3)", file=sys.stderr, flush=True)
+    print(
+        f"keyclone: warning: {n} goal value(s) fell outside the servo's 0..4095 after the servo config's "
+        "direction/offset_counts and were sent as the nearest end (the arm did not reach them); check "
+        "offset_counts in the servo config (docs/hardware.md, section 3)",
+        file=sys.stderr,
+        flush=True,
+    )
     return {"raw_clipped_values": n}
 
 
@@ -420,7 +550,9 @@ def _print_report(rep, label, args, video=None, extra: dict | None = None) -> No
     cb = "on" if rep.continuous else "off"
     print(f"replayed {label} on {rep.backend}: continuous bit {cb}, advance {rep.advance}, speed x{rep.speed_factor:g}")
     print(f"  standstills        {rep.standstills} ({rep.standstill_s:.2f} s)")
-    print(f"  tracking RMS       {rep.tracking_rms_deg:.2f} deg (max {rep.tracking_max_deg:.2f}) vs {rep.tracking_reference}")
+    print(
+        f"  tracking RMS       {rep.tracking_rms_deg:.2f} deg (max {rep.tracking_max_deg:.2f}) vs {rep.tracking_reference}"
+    )
     print(f"  duration           {rep.duration_s:.2f} s (scheduled {rep.scheduled_s:.2f} s)")
     print(f"  commands           {rep.commands}; key poses {rep.key_poses}; late {rep.late_key_poses}")
     if d.get("raw_clipped_values"):
@@ -472,8 +604,9 @@ def cmd_render(args) -> int:
     args.backend, args.torque_off = "sim", False
     from ..robot.backends import make_backend
 
-    rep, label = _run(args, make_backend("sim"), video=args.out, frames=args.frames, fps=args.fps, size=(w, h),
-                      camera=args.camera)
+    rep, label = _run(
+        args, make_backend("sim"), video=args.out, frames=args.frames, fps=args.fps, size=(w, h), camera=args.camera
+    )
     _print_report(rep, label, args, video=args.out)
     return 0
 
@@ -497,8 +630,10 @@ def _parse_ids(text: str) -> list[int]:
             raise InputError(f"--ids {text!r}: the range {part} is reversed; write {hi}-{lo}")
         for v in (lo, hi):
             if not 0 <= v <= 252:
-                raise InputError(f"--ids {text!r}: ID {v} is outside 0..252 (Dynamixel IDs; 253 and up are "
-                                 "reserved, 254 is broadcast)")
+                raise InputError(
+                    f"--ids {text!r}: ID {v} is outside 0..252 (Dynamixel IDs; 253 and up are "
+                    "reserved, 254 is broadcast)"
+                )
         ids.extend(i for i in range(lo, hi + 1) if i not in ids)
     return ids
 
@@ -508,25 +643,34 @@ def _scan_progress(port: str):
     shown = [0]  # how many of ``found`` were announced
 
     def report(done: int, total: int, found) -> None:
-        for r in found[shown[0]:]:
+        for r in found[shown[0] :]:
             print(f"servos scan: ID {r.servo_id} answered ({r.model_name})", file=sys.stderr, flush=True)
         shown[0] = len(found)
         if done % SCAN_PROGRESS_EVERY == 0 or done == total:
-            print(f"servos scan: {port}: {done} of {total} IDs pinged, {len(found)} answered", file=sys.stderr,
-                  flush=True)
+            print(
+                f"servos scan: {port}: {done} of {total} IDs pinged, {len(found)} answered", file=sys.stderr, flush=True
+            )
+
     return report
 
 
 def cmd_servos_scan(args) -> int:
     if args.baud not in SCAN_BAUD_RATES:
-        raise InputError(f"--baud {args.baud} is not a rate the MX-28 runs at; use one of "
-                         f"{', '.join(map(str, SCAN_BAUD_RATES))}")
+        raise InputError(
+            f"--baud {args.baud} is not a rate the MX-28 runs at; use one of {', '.join(map(str, SCAN_BAUD_RATES))}"
+        )
     check_options(args, SERVO_CHECKS)
     ids = _parse_ids(args.ids)
     from ..robot.dynamixel import scan
 
-    found = scan(args.port, args.baud, args.protocol, ids=ids, latency_timer_ms=args.latency_ms,
-                 progress=_scan_progress(args.port))
+    found = scan(
+        args.port,
+        args.baud,
+        args.protocol,
+        ids=ids,
+        latency_timer_ms=args.latency_ms,
+        progress=_scan_progress(args.port),
+    )
     if args.json:
         print(json.dumps([r.__dict__ for r in found], indent=2))
         return 0
@@ -560,7 +704,9 @@ def cmd_servos_read(args) -> int:
     print(f"{cfg.port}, protocol {cfg.protocol}.0 (torque untouched)")
     print("  joint              ID    raw  keyclone counts  offset if this is the rest pose")
     for r in rows:
-        print(f"  {r['joint']:17s} {r['servo_id']:3d}  {r['raw']:5d}  {r['counts']:15d}  {r['offset_if_reference_pose']:+d}")
+        print(
+            f"  {r['joint']:17s} {r['servo_id']:3d}  {r['raw']:5d}  {r['counts']:15d}  {r['offset_if_reference_pose']:+d}"
+        )
     return 0
 
 

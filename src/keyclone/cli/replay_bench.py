@@ -37,16 +37,14 @@ def _bench_files(args) -> list[Path]:
 
 def bench_one(path: Path, args, lib=None) -> list[dict]:
     """Replay one recording both ways; one row per way."""
-    import numpy as np
-
-    from ..robot.backends import make_backend
-    from ..robot.replay import ReplayConfig, run_replay
-    from ..robot.safety import SafetyLayer
-
     import io
 
+    import numpy as np
+
     from ..kinematics.joints import DEG_PER_COUNT
-    from ..robot.replay import interpolate_counts, tracking_rms_deg
+    from ..robot.backends import make_backend
+    from ..robot.replay import ReplayConfig, interpolate_counts, run_replay, tracking_rms_deg
+    from ..robot.safety import SafetyLayer
 
     raw, t = load_recording(str(path))
     pipeline = getattr(args, "pipeline", "raw")
@@ -54,15 +52,21 @@ def bench_one(path: Path, args, lib=None) -> list[dict]:
     # (a) Kinect jitter the filter removes: raw IK vs its filtered version, on a 20 ms grid
     t_grid = np.arange(0.0, float(t[-1] - t[0]) + 1e-9, 0.02) + float(t[0])
     filt = stream_counts(raw, t) if pipeline == "raw" else counts
-    jitter_deg = float(np.sqrt(np.mean((interpolate_counts(t, raw, t_grid) - interpolate_counts(t, filt, t_grid)) ** 2))
-                       * DEG_PER_COUNT)
+    jitter_deg = float(
+        np.sqrt(np.mean((interpolate_counts(t, raw, t_grid) - interpolate_counts(t, filt, t_grid)) ** 2))
+        * DEG_PER_COUNT
+    )
     # ... of which the filter's delay: raw shifted by the best lag (kinematics.filters.lag_ms) vs filtered
     from ..kinematics.filters import lag_ms
 
     lag_s = lag_ms(raw, filt, t) / 1000.0
     keep = t_grid >= t[0] + lag_s
-    jitter_nolag_deg = float(np.sqrt(np.mean((interpolate_counts(t, raw, t_grid[keep] - lag_s)
-                                              - interpolate_counts(t, filt, t_grid[keep])) ** 2)) * DEG_PER_COUNT)
+    jitter_nolag_deg = float(
+        np.sqrt(
+            np.mean((interpolate_counts(t, raw, t_grid[keep] - lag_s) - interpolate_counts(t, filt, t_grid[keep])) ** 2)
+        )
+        * DEG_PER_COUNT
+    )
     if args.source == "library" and lib is not None:
         res = lib.memorize(counts, t, name=path.stem, source=str(path), force=True)
         if res.action_id is None:
@@ -76,27 +80,40 @@ def bench_one(path: Path, args, lib=None) -> list[dict]:
     rows = []
     for cont in (True, False):
         try:
-            cfg = ReplayConfig(continuous=cont, advance=args.advance, push_policy=args.push_policy,
-                               speed_factor=args.speed, **_config_extra(args))
+            cfg = ReplayConfig(
+                continuous=cont,
+                advance=args.advance,
+                push_policy=args.push_policy,
+                speed_factor=args.speed,
+                **_config_extra(args),
+            )
         except ValueError as e:
             raise InputError(str(e)) from e
         plan = cfg.plan(kp_c, kp_t)
         b = make_backend(args.backend)
         b.connect()
         pos_log = io.StringIO()
-        rep = run_replay(b, SafetyLayer(b), plan, cfg, reference_counts=counts, reference_t_s=t,
-                         log_positions=pos_log)
+        rep = run_replay(b, SafetyLayer(b), plan, cfg, reference_counts=counts, reference_t_s=t, log_positions=pos_log)
         b.disconnect()
         steps = [json.loads(line) for line in pos_log.getvalue().splitlines()]
         m_t = np.array([s_["t"] for s_ in steps])
         m_c = np.array([s_["counts"] for s_ in steps], dtype=np.float64)
-        rows.append({"file": path.name, "subject": path.name.split("_")[1], "action": path.name.split("_")[0],
-                     "keyposes_from": how, "frames": int(len(counts)), "pipeline": pipeline,
-                     "jitter_rms_deg": round(jitter_deg, 4), "filter_lag_ms": round(lag_s * 1000.0, 1),
-                     "jitter_rms_lag_removed_deg": round(jitter_nolag_deg, 4),
-                     # the raw figure, never hidden: measured vs the unfiltered IK output
-                     "tracking_rms_vs_raw_deg": round(tracking_rms_deg(m_t, m_c, (t - t[0]) / args.speed, raw), 4),
-                     **rep.to_dict()})
+        rows.append(
+            {
+                "file": path.name,
+                "subject": path.name.split("_")[1],
+                "action": path.name.split("_")[0],
+                "keyposes_from": how,
+                "frames": int(len(counts)),
+                "pipeline": pipeline,
+                "jitter_rms_deg": round(jitter_deg, 4),
+                "filter_lag_ms": round(lag_s * 1000.0, 1),
+                "jitter_rms_lag_removed_deg": round(jitter_nolag_deg, 4),
+                # the raw figure, never hidden: measured vs the unfiltered IK output
+                "tracking_rms_vs_raw_deg": round(tracking_rms_deg(m_t, m_c, (t - t[0]) / args.speed, raw), 4),
+                **rep.to_dict(),
+            }
+        )
     return rows
 
 
@@ -104,16 +121,20 @@ def markdown_table(rows: list[dict]) -> str:
     """Per action, both ways: standstills, tracking RMS (and the floors)."""
     on = {r["file"]: r for r in rows if r["continuous"]}
     off = {r["file"]: r for r in rows if not r["continuous"]}
-    lines = ["| recording | frames | key poses | standstills CB on | CB off | strict on | strict off "
-             "| RMS deg CB on | CB off | floor: key poses | floor: ideal MX-28 | CB on vs raw IK | jitter (raw vs filtered) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| recording | frames | key poses | standstills CB on | CB off | strict on | strict off "
+        "| RMS deg CB on | CB off | floor: key poses | floor: ideal MX-28 | CB on vs raw IK | jitter (raw vs filtered) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for f in sorted(on):
         a, b = on[f], off.get(f, {})
-        lines.append(f"| {f.replace('_skeleton3D.txt', '')} | {a['frames']} | {a['key_poses']} | {a['standstills']} "
-                     f"| {b.get('standstills', '')} | {a['standstills_strict']} | {b.get('standstills_strict', '')} "
-                     f"| {a['tracking_rms_deg']:.2f} | {b.get('tracking_rms_deg', float('nan')):.2f} "
-                     f"| {a['keypose_rms_deg']:.2f} | {a['ideal_rms_deg']:.2f} "
-                     f"| {a.get('tracking_rms_vs_raw_deg', float('nan')):.2f} | {a.get('jitter_rms_deg', float('nan')):.2f} |")
+        lines.append(
+            f"| {f.replace('_skeleton3D.txt', '')} | {a['frames']} | {a['key_poses']} | {a['standstills']} "
+            f"| {b.get('standstills', '')} | {a['standstills_strict']} | {b.get('standstills_strict', '')} "
+            f"| {a['tracking_rms_deg']:.2f} | {b.get('tracking_rms_deg', float('nan')):.2f} "
+            f"| {a['keypose_rms_deg']:.2f} | {a['ideal_rms_deg']:.2f} "
+            f"| {a.get('tracking_rms_vs_raw_deg', float('nan')):.2f} | {a.get('jitter_rms_deg', float('nan')):.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -177,11 +198,14 @@ def cmd_bench_replay(args) -> int:
                     continue
                 rows.extend(r)
                 on, off = r
-                print(f"{p.name:28s} K={on['key_poses']:3d}  standstills on/off {on['standstills']:2d}/{off['standstills']:2d}  "
-                      f"RMS on/off {on['tracking_rms_deg']:5.2f}/{off['tracking_rms_deg']:5.2f} deg  "
-                      f"(floors: key poses {on['keypose_rms_deg']:4.2f}, 55 rpm {on['speed_limited_rms_deg']:5.2f}, "
-                      f"both {on['ideal_rms_deg']:5.2f})",
-                      file=say, flush=True)
+                print(
+                    f"{p.name:28s} K={on['key_poses']:3d}  standstills on/off {on['standstills']:2d}/{off['standstills']:2d}  "
+                    f"RMS on/off {on['tracking_rms_deg']:5.2f}/{off['tracking_rms_deg']:5.2f} deg  "
+                    f"(floors: key poses {on['keypose_rms_deg']:4.2f}, 55 rpm {on['speed_limited_rms_deg']:5.2f}, "
+                    f"both {on['ideal_rms_deg']:5.2f})",
+                    file=say,
+                    flush=True,
+                )
         finally:
             if lib is not None:
                 lib.close()
@@ -195,25 +219,30 @@ def cmd_bench_replay(args) -> int:
         off = [r for r in sel if not r["continuous"]]
         if not on:
             return
-        print(f"{label}: {len(on)} actions; standstills total on {sum(r['standstills'] for r in on)}, "
-              f"off {sum(r['standstills'] for r in off)} (strict count: on "
-              f"{sum(r['standstills_strict'] for r in on)}, off {sum(r['standstills_strict'] for r in off)}); "
-              f"actions with >0 standstills on "
-              f"{sum(r['standstills'] > 0 for r in on)}, off {sum(r['standstills'] > 0 for r in off)}; "
-              f"tracking RMS median on {np.median([r['tracking_rms_deg'] for r in on]):.2f}, "
-              f"off {np.median([r['tracking_rms_deg'] for r in off]):.2f} deg; "
-              f"max on {max(r['tracking_rms_deg'] for r in on):.2f} deg; ideal-MX-28 floor median "
-              f"{np.median([r['ideal_rms_deg'] for r in on]):.2f} deg; "
-              f"on <= 3 deg in {sum(r['tracking_rms_deg'] <= 3 for r in on)}/{len(on)}; "
-              f"lower with CB in {sum(a['tracking_rms_deg'] < b['tracking_rms_deg'] for a, b in zip(on, off))}/{len(on)}",
-              file=say)
+        print(
+            f"{label}: {len(on)} actions; standstills total on {sum(r['standstills'] for r in on)}, "
+            f"off {sum(r['standstills'] for r in off)} (strict count: on "
+            f"{sum(r['standstills_strict'] for r in on)}, off {sum(r['standstills_strict'] for r in off)}); "
+            f"actions with >0 standstills on "
+            f"{sum(r['standstills'] > 0 for r in on)}, off {sum(r['standstills'] > 0 for r in off)}; "
+            f"tracking RMS median on {np.median([r['tracking_rms_deg'] for r in on]):.2f}, "
+            f"off {np.median([r['tracking_rms_deg'] for r in off]):.2f} deg; "
+            f"max on {max(r['tracking_rms_deg'] for r in on):.2f} deg; ideal-MX-28 floor median "
+            f"{np.median([r['ideal_rms_deg'] for r in on]):.2f} deg; "
+            f"on <= 3 deg in {sum(r['tracking_rms_deg'] <= 3 for r in on)}/{len(on)}; "
+            f"lower with CB in {sum(a['tracking_rms_deg'] < b['tracking_rms_deg'] for a, b in zip(on, off))}/{len(on)}",
+            file=say,
+        )
         d = decomposition(on)
-        print(f"  decomposition (CB on, medians, deg): tracking vs what the robot received {d['tracking']:.2f}, "
-              f"vs raw IK {d['tracking_vs_raw']:.2f} (<= 3 deg: {d['n_le3_vs_raw']}/{len(on)}); "
-              f"(a) Kinect jitter (raw vs filtered) {d['jitter']:.2f} (filter lag {d['filter_lag_ms']:.0f} ms; "
-              f"with the lag removed {d['jitter_lag_removed']:.2f}); (b) key poses vs reference {d['keyposes']:.2f}; "
-              f"(c) 55 rpm limit {d['speed_limit']:.2f}; (b+c) ideal MX-28 {d['ideal']:.2f}; "
-              f"(d) servo loop: tracking - ideal {d['servo_diff']:.2f}, in quadrature {d['servo_quad']:.2f}", file=say)
+        print(
+            f"  decomposition (CB on, medians, deg): tracking vs what the robot received {d['tracking']:.2f}, "
+            f"vs raw IK {d['tracking_vs_raw']:.2f} (<= 3 deg: {d['n_le3_vs_raw']}/{len(on)}); "
+            f"(a) Kinect jitter (raw vs filtered) {d['jitter']:.2f} (filter lag {d['filter_lag_ms']:.0f} ms; "
+            f"with the lag removed {d['jitter_lag_removed']:.2f}); (b) key poses vs reference {d['keyposes']:.2f}; "
+            f"(c) 55 rpm limit {d['speed_limit']:.2f}; (b+c) ideal MX-28 {d['ideal']:.2f}; "
+            f"(d) servo loop: tracking - ideal {d['servo_diff']:.2f}, in quadrature {d['servo_quad']:.2f}",
+            file=say,
+        )
 
     summary([r for r in rows if r["subject"] in ("s01", "s02", "s03")], "tuning subjects s01-s03")
     summary([r for r in rows if r["subject"] not in ("s01", "s02", "s03")], "held-out subjects")

@@ -97,8 +97,10 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig(), progress
         try:
             return _run(cb, p, config.batch)
         except InputError as e:  # the codebook is full
-            raise InputError(f"{config.groups} groups plus those the {config.poses} poses open exceed the "
-                             "codebook's 65,535; use fewer poses or groups") from e
+            raise InputError(
+                f"{config.groups} groups plus those the {config.poses} poses open exceed the "
+                "codebook's 65,535; use fewer poses or groups"
+            ) from e
 
     run(fresh("index"), poses[: min(len(poses), 2 * config.batch)])  # compile / load the kernels
     run(fresh("linear"), poses[: min(len(poses), 2 * config.batch)])

@@ -48,8 +48,10 @@ def _pose_array(x, what: str, *, single: bool, finite: bool) -> np.ndarray:
         if not m <= MAX_ABS_COUNT:  # (NaN fails too)
             bad = ~(np.abs(a.astype(np.float64)) <= MAX_ABS_COUNT)
             k = tuple(int(v) for v in np.argwhere(bad)[0])
-            raise ValueError(f"{what}: expected finite motor counts within +-{MAX_ABS_COUNT:.0e} (values past "
-                             f"Table 6 are clamped), got {float(a[k])!r} at index {k if len(k) > 1 else k[0]}")
+            raise ValueError(
+                f"{what}: expected finite motor counts within +-{MAX_ABS_COUNT:.0e} (values past "
+                f"Table 6 are clamped), got {float(a[k])!r} at index {k if len(k) > 1 else k[0]}"
+            )
     return a
 
 
@@ -93,7 +95,9 @@ class CodebookConfig:
 def _clamped(poses_counts) -> np.ndarray:
     """(k, 6) int64 poses rounded and clamped to Table 6: ``clamp_counts``, without its float round trip for integers."""
     a = np.asarray(poses_counts)
-    if a.dtype.kind == "i" or (a.dtype.kind == "u" and a.dtype.itemsize < 8):  # exact: clipping an integer needs no rounding
+    if a.dtype.kind == "i" or (
+        a.dtype.kind == "u" and a.dtype.itemsize < 8
+    ):  # exact: clipping an integer needs no rounding
         return np.clip(a.reshape(-1, N_JOINTS).astype(np.int64), MIN_COUNTS, MAX_COUNTS)
     return clamp_counts(np.asarray(a, dtype=np.float64).reshape(-1, N_JOINTS))[0]
 
@@ -288,11 +292,11 @@ class Codebook:
         self.version += 1
         self.opened = [g for g in self.opened if g < n_groups]
 
-    def copy(self) -> "Codebook":
+    def copy(self) -> Codebook:
         return Codebook(self.centroids.copy(), self.tolerance_deg, self.centroid_step)
 
     # -- similarity table --------------------------------------------------------------
-    def match_relation(self, tolerance_deg: float | None) -> "CentroidMatch | None":
+    def match_relation(self, tolerance_deg: float | None) -> CentroidMatch | None:
         """The similarity table as a lazy relation (rows computed on demand); None = equal IDs."""
         if not tolerance_deg:
             return None
@@ -315,14 +319,16 @@ class Codebook:
         return head + self._c[: self._n].astype("<u2").tobytes()
 
     @classmethod
-    def from_bytes(cls, data: bytes, *, where: str = "codebook") -> "Codebook":
+    def from_bytes(cls, data: bytes, *, where: str = "codebook") -> Codebook:
         if len(data) < _HEADER.size:
             raise InputError(f"codebook is truncated ({len(data)} bytes, header needs {_HEADER.size})", path=where)
         magic, ver, tol, n = _HEADER.unpack_from(data)
         if magic != _MAGIC:
             raise InputError(f"not a keyclone codebook (magic {magic!r}, expected {_MAGIC!r})", path=where)
         if ver > _VERSION:
-            raise InputError(f"codebook format {ver} is newer than this keyclone ({_VERSION}); upgrade keyclone", path=where)
+            raise InputError(
+                f"codebook format {ver} is newer than this keyclone ({_VERSION}); upgrade keyclone", path=where
+            )
         need = _HEADER.size + n * N_JOINTS * 2
         if len(data) != need:
             raise InputError(f"codebook is truncated or corrupt ({len(data)} bytes, expected {need})", path=where)

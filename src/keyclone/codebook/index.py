@@ -61,8 +61,7 @@ class CentroidGrid:
     g's cell (-1: none); ``cell_of[g]``: g's cell. Rows past the codebook's groups are unused.
     """
 
-    def __init__(self, tol_counts: int, capacity: int = 16, *, factor: float = CELL_FACTOR,
-                 max_cells: int = MAX_CELLS):
+    def __init__(self, tol_counts: int, capacity: int = 16, *, factor: float = CELL_FACTOR, max_cells: int = MAX_CELLS):
         if tol_counts < 0:
             raise ValueError(f"tolerance must be >= 0 counts, got {tol_counts}")
         self.tol_counts = int(tol_counts)  # T: a group is a candidate when every joint is within T counts
@@ -94,8 +93,18 @@ class CentroidGrid:
         """List groups ``g0 <= g < g1`` (rows of ``centroids``), in ascending ID order."""
         if g1 > g0:
             self.reserve(g1)
-            _insert_range(np.ascontiguousarray(centroids, dtype=np.int64), g0, g1, self.head, self.nxt,
-                          self.cell_of, self.lo, self.width, self.ncell, self.strides)
+            _insert_range(
+                np.ascontiguousarray(centroids, dtype=np.int64),
+                g0,
+                g1,
+                self.head,
+                self.nxt,
+                self.cell_of,
+                self.lo,
+                self.width,
+                self.ncell,
+                self.strides,
+            )
 
     def forget(self, n_from: int, n_to: int) -> None:
         """Unlist groups ``n_to <= g < n_from`` (the newest ones, as :meth:`Codebook.truncate`)."""
@@ -209,16 +218,30 @@ def _assign_kernel(c, n, p, snapped, T, head, nxt, cell_of, lo, w, ncell, stride
     return out, n, p.shape[0]
 
 
-def assign_indexed(c: np.ndarray, n: int, p: np.ndarray, snapped: np.ndarray, grid: CentroidGrid,
-                   max_groups: int) -> tuple[np.ndarray, int, int]:
+def assign_indexed(
+    c: np.ndarray, n: int, p: np.ndarray, snapped: np.ndarray, grid: CentroidGrid, max_groups: int
+) -> tuple[np.ndarray, int, int]:
     """Assign poses ``p`` (k, 6; clamped) in order, opening groups at ``snapped[k]``; compiled.
 
     ``c`` must have room for ``min(n + k, max_groups)`` rows and ``grid`` for as many IDs.
     Returns ``(ids, groups now, poses done)``; poses done < k when the next pose would open
     group ``max_groups`` (its ID and the later ones are then undefined).
     """
-    out, n1, done = _assign_kernel(c, n, p, snapped, grid.tol_counts, grid.head, grid.nxt, grid.cell_of,
-                                   grid.lo, grid.width, grid.ncell, grid.strides, max_groups)
+    out, n1, done = _assign_kernel(
+        c,
+        n,
+        p,
+        snapped,
+        grid.tol_counts,
+        grid.head,
+        grid.nxt,
+        grid.cell_of,
+        grid.lo,
+        grid.width,
+        grid.ncell,
+        grid.strides,
+        max_groups,
+    )
     return out, int(n1), int(done)
 
 
@@ -247,8 +270,9 @@ def search_reference(c: np.ndarray, n: int, q: np.ndarray, grid: CentroidGrid) -
     return best[1], best[0]
 
 
-def assign_indexed_reference(c: np.ndarray, n: int, p: np.ndarray, snapped: np.ndarray, grid: CentroidGrid,
-                             max_groups: int) -> tuple[np.ndarray, int, int]:
+def assign_indexed_reference(
+    c: np.ndarray, n: int, p: np.ndarray, snapped: np.ndarray, grid: CentroidGrid, max_groups: int
+) -> tuple[np.ndarray, int, int]:
     """:func:`assign_indexed` in plain Python (same arguments, same results, same updates)."""
     out = np.full(len(p), -1, dtype=np.int64)
     for k in range(len(p)):

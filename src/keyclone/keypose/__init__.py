@@ -12,7 +12,18 @@ from .registry import ALGORITHMS, DEFAULT_ALGORITHM, Detector, detect, get_detec
 from .types import KeyPoses, StreamingDetector
 
 __all__ = [
-    "ALGORITHMS", "DEFAULT_ALGORITHM", "Detector", "KeyPoses", "StreamingDetector",
-    "detect", "get_detector", "keypose_error_deg", "optimal_error_deg", "optimal_indices",
-    "optimal_many", "per_joint_error_deg", "reconstruct", "run_stream",
+    "ALGORITHMS",
+    "DEFAULT_ALGORITHM",
+    "Detector",
+    "KeyPoses",
+    "StreamingDetector",
+    "detect",
+    "get_detector",
+    "keypose_error_deg",
+    "optimal_error_deg",
+    "optimal_indices",
+    "optimal_many",
+    "per_joint_error_deg",
+    "reconstruct",
+    "run_stream",
 ]

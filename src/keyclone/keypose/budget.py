@@ -24,7 +24,7 @@ Pure; never reads files or prints.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -41,8 +41,8 @@ import numpy as np
 from numba import njit
 
 from ..kinematics.joints import DEG_PER_COUNT
-from .types import check_frame
 from .optimal import segment_cost_nb
+from .types import check_frame
 
 
 @dataclass(frozen=True)
@@ -219,8 +219,20 @@ class LookaheadStream:
         self._c[b] = counts
         self._t[b] = t
         self._n = b + 1
-        k = _step_nb(self._c, self._t, self._F, self._B, self._alive, self._keep, self._st, b,
-                     self._lam, self.cfg.delay_frames, self.cfg.max_segment_frames, self._out)
+        k = _step_nb(
+            self._c,
+            self._t,
+            self._F,
+            self._B,
+            self._alive,
+            self._keep,
+            self._st,
+            b,
+            self._lam,
+            self.cfg.delay_frames,
+            self.cfg.max_segment_frames,
+            self._out,
+        )
         return self._out[:k].tolist()
 
     def finish(self) -> list[int]:
@@ -233,7 +245,9 @@ class LookaheadStream:
 
 
 # ---------------------------------------------------------------- plain reference
-def lookahead_reference(counts: np.ndarray, times_s: np.ndarray, cfg: LookaheadConfig = LookaheadConfig()) -> np.ndarray:
+def lookahead_reference(
+    counts: np.ndarray, times_s: np.ndarray, cfg: LookaheadConfig = LookaheadConfig()
+) -> np.ndarray:
     """The same decisions written plainly (no numba): the oracle for the tests."""
     c = np.asarray(counts, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
@@ -246,7 +260,7 @@ def lookahead_reference(counts: np.ndarray, times_s: np.ndarray, cfg: LookaheadC
     keep = [False] * n
 
     def cost(a, b):
-        return float(np.sum(np.abs(c[a] + np.outer((t[a + 1:b] - t[a]) / (t[b] - t[a]), c[b] - c[a]) - c[a + 1:b])))
+        return float(np.sum(np.abs(c[a] + np.outer((t[a + 1 : b] - t[a]) / (t[b] - t[a]), c[b] - c[a]) - c[a + 1 : b])))
 
     def relax(q, last):
         cands = [(F[a] + cost(a, q) + lam, a) for a in range(max(last, q - W), q) if alive[a] and F[a] < inf]

@@ -60,8 +60,11 @@ class Algorithm1Config:
             raise ValueError(f"threshold must be finite, got {self.threshold}")
         if not (np.isfinite(self.deadband_deg) and self.deadband_deg >= 0):
             raise ValueError(f"deadband_deg must be >= 0, got {self.deadband_deg}")
-        for name, val, ok in (("formula", self.formula, ("eq1", "eq2")), ("stats", self.stats, ("offline", "running")),
-                              ("key_rule", self.key_rule, ("change", "same"))):
+        for name, val, ok in (
+            ("formula", self.formula, ("eq1", "eq2")),
+            ("stats", self.stats, ("offline", "running")),
+            ("key_rule", self.key_rule, ("change", "same")),
+        ):
             if val not in ok:
                 raise ValueError(f"{name} must be one of {', '.join(ok)}, got {val!r}")
 
@@ -131,7 +134,9 @@ def direction_changes(counts: np.ndarray, deadband_deg: float) -> np.ndarray:
     return out
 
 
-def algorithm1_from_parts(rho: np.ndarray, dir_keys: np.ndarray, threshold: float, key_rule: str = "change") -> np.ndarray:
+def algorithm1_from_parts(
+    rho: np.ndarray, dir_keys: np.ndarray, threshold: float, key_rule: str = "change"
+) -> np.ndarray:
     """Algorithm 1 given the scores and the direction rule (both threshold-independent)."""
     n = rho.shape[0]
     keep = np.zeros(n, dtype=bool)
@@ -146,8 +151,9 @@ def algorithm1_from_parts(rho: np.ndarray, dir_keys: np.ndarray, threshold: floa
 
 def algorithm1_indices(counts: np.ndarray, cfg: Algorithm1Config) -> np.ndarray:
     """Offline Algorithm 1 (with ``stats="running"`` it equals the streaming result)."""
-    return algorithm1_from_parts(algorithm1_scores(counts, cfg), direction_changes(counts, cfg.deadband_deg),
-                                 cfg.threshold, cfg.key_rule)
+    return algorithm1_from_parts(
+        algorithm1_scores(counts, cfg), direction_changes(counts, cfg.deadband_deg), cfg.threshold, cfg.key_rule
+    )
 
 
 def _sign(x: float) -> float:

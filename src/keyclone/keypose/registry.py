@@ -32,10 +32,10 @@ from .paper import (
     UniformStream,
     algorithm1_from_parts,
     algorithm1_indices,
-    direction_changes,
     algorithm1_scores,
     condition_indices,
     condition_scores,
+    direction_changes,
     joint_speeds_deg_s,
     uniform_indices,
     uniform_step_indices,
@@ -86,8 +86,9 @@ class Detector:
         raise NotImplementedError(f"{self.name} has no streaming form (it needs the whole action)")
 
     def budget(self, counts: np.ndarray, times_s: np.ndarray, k: int) -> tuple[np.ndarray, dict]:
-        idx, th, fix = search_threshold(lambda th: self.run(counts, times_s, th), k,
-                                        self.grid(counts, times_s), self.score(counts, times_s))
+        idx, th, fix = search_threshold(
+            lambda th: self.run(counts, times_s, th), k, self.grid(counts, times_s), self.score(counts, times_s)
+        )
         return idx, {"threshold": th, "fixup_frames": fix}
 
 
@@ -105,8 +106,9 @@ DEADBAND_GRID_DEG = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.
 
 
 class _Algorithm1(Detector):
-    def __init__(self, name: str, formula: str, stats: str, deadband_deg: float, description: str,
-                 search_deadband: bool = False):
+    def __init__(
+        self, name: str, formula: str, stats: str, deadband_deg: float, description: str, search_deadband: bool = False
+    ):
         self.name, self.formula, self.stats, self.deadband_deg = name, formula, stats, deadband_deg
         self.search_deadband = search_deadband
         self.description = description
@@ -115,7 +117,9 @@ class _Algorithm1(Detector):
         self.threshold_unit = "dissimilarity rho (eq. 2)" if formula == "eq2" else "dissimilarity rho (eq. 1)"
 
     def cfg(self, threshold: float) -> Algorithm1Config:
-        return Algorithm1Config(threshold=threshold, deadband_deg=self.deadband_deg, formula=self.formula, stats=self.stats)
+        return Algorithm1Config(
+            threshold=threshold, deadband_deg=self.deadband_deg, formula=self.formula, stats=self.stats
+        )
 
     def run(self, counts, times_s, threshold):
         return algorithm1_indices(counts, self.cfg(threshold))
@@ -223,8 +227,9 @@ class _Keyclone(Detector):
             self.description = f"keyclone detector with decision delay {delay_frames}"
 
     def cfg(self, threshold: float) -> LookaheadConfig:
-        return LookaheadConfig(threshold=max(0.0, threshold), delay_frames=self.delay_frames,
-                               max_segment_frames=self.max_segment_frames)
+        return LookaheadConfig(
+            threshold=max(0.0, threshold), delay_frames=self.delay_frames, max_segment_frames=self.max_segment_frames
+        )
 
     def run(self, counts, times_s, threshold):
         return lookahead_indices(counts, times_s, self.cfg(threshold))
@@ -233,8 +238,7 @@ class _Keyclone(Detector):
         return np.concatenate([[0.0], np.geomspace(0.02, 20000.0, 28)])
 
     def stream(self, threshold=None):
-        return LookaheadStream(self.cfg(self.default_threshold if threshold is None else threshold),
-                               n_joints=6)
+        return LookaheadStream(self.cfg(self.default_threshold if threshold is None else threshold), n_joints=6)
 
 
 _DETECTORS: dict[str, Detector] = {}
@@ -246,14 +250,42 @@ def _register(d: Detector) -> None:
 
 _register(_Keyclone())
 _register(_Keyclone("keyclone-d1", delay_frames=1))
-_register(_Algorithm1("revised", "eq2", "offline", REVISED_DEADBAND_DEG,
-                      "the paper's Algorithm 1 + eq. 2, means over the whole action (offline)"))
-_register(_Algorithm1("revised-live", "eq2", "running", REVISED_DEADBAND_DEG,
-                      "Algorithm 1 + eq. 2 with running means (streaming, delay 1)"))
-_register(_Algorithm1("original", "eq1", "offline", ORIGINAL_DEADBAND_DEG,
-                      "Algorithm 1 + eq. 1 (ref [18]), means over the whole action (offline)"))
-_register(_Algorithm1("original-live", "eq1", "running", ORIGINAL_DEADBAND_DEG,
-                      "Algorithm 1 + eq. 1 with running means (streaming, delay 1)"))
+_register(
+    _Algorithm1(
+        "revised",
+        "eq2",
+        "offline",
+        REVISED_DEADBAND_DEG,
+        "the paper's Algorithm 1 + eq. 2, means over the whole action (offline)",
+    )
+)
+_register(
+    _Algorithm1(
+        "revised-live",
+        "eq2",
+        "running",
+        REVISED_DEADBAND_DEG,
+        "Algorithm 1 + eq. 2 with running means (streaming, delay 1)",
+    )
+)
+_register(
+    _Algorithm1(
+        "original",
+        "eq1",
+        "offline",
+        ORIGINAL_DEADBAND_DEG,
+        "Algorithm 1 + eq. 1 (ref [18]), means over the whole action (offline)",
+    )
+)
+_register(
+    _Algorithm1(
+        "original-live",
+        "eq1",
+        "running",
+        ORIGINAL_DEADBAND_DEG,
+        "Algorithm 1 + eq. 1 with running means (streaming, delay 1)",
+    )
+)
 _register(_Condition())
 _register(_Uniform())
 _register(_Optimal())
@@ -287,24 +319,37 @@ def get_detector(name: str) -> Detector:
         key, eq, val = item.partition("=")
         key = key.strip()
         if not eq or key not in allowed:
-            raise KeyError(f"{base_name} variant parameter {item!r} not understood; "
-                           f"allowed: {', '.join(k + '=VALUE' for k in allowed) or 'none'}")
+            raise KeyError(
+                f"{base_name} variant parameter {item!r} not understood; "
+                f"allowed: {', '.join(k + '=VALUE' for k in allowed) or 'none'}"
+            )
         try:
             params[key] = float(val)
         except ValueError:
             raise KeyError(f"{base_name} variant parameter {key} needs a number, got {val!r}") from None
     if isinstance(base, _Algorithm1):
-        det: Detector = _Algorithm1(name, base.formula, base.stats, params.get("deadband_deg", base.deadband_deg),
-                                    base.description, bool(params.get("search_deadband", base.search_deadband)))
+        det: Detector = _Algorithm1(
+            name,
+            base.formula,
+            base.stats,
+            params.get("deadband_deg", base.deadband_deg),
+            base.description,
+            bool(params.get("search_deadband", base.search_deadband)),
+        )
     else:
         assert isinstance(base, _Keyclone)
         try:
-            LookaheadConfig(delay_frames=int(params.get("delay_frames", base.delay_frames)),
-                            max_segment_frames=int(params.get("max_segment_frames", base.max_segment_frames)))
+            LookaheadConfig(
+                delay_frames=int(params.get("delay_frames", base.delay_frames)),
+                max_segment_frames=int(params.get("max_segment_frames", base.max_segment_frames)),
+            )
         except ValueError as e:
             raise KeyError(f"{name}: {e}") from None
-        det = _Keyclone(name, int(params.get("delay_frames", base.delay_frames)),
-                        int(params.get("max_segment_frames", base.max_segment_frames)))
+        det = _Keyclone(
+            name,
+            int(params.get("delay_frames", base.delay_frames)),
+            int(params.get("max_segment_frames", base.max_segment_frames)),
+        )
         det.default_threshold = base.default_threshold
     return det
 

@@ -46,8 +46,10 @@ def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) 
     except TypeError:
         ok = False
     if not ok:
-        raise ValueError(f"frame {n}: expected {n_joints} counts (one per joint), got "
-                         f"{getattr(counts, 'shape', None) or type(counts).__name__}")
+        raise ValueError(
+            f"frame {n}: expected {n_joints} counts (one per joint), got "
+            f"{getattr(counts, 'shape', None) or type(counts).__name__}"
+        )
     t = float(t_s)
     if t - t != 0:  # NaN or inf
         raise ValueError(f"frame {n}: t_s must be a finite number of seconds, got {t!r}")

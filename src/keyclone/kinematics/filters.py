@@ -124,8 +124,9 @@ def make_filter(name: str, config: OneEuroConfig | None = None):
     raise ValueError(f"unknown filter {name!r}; expected one of {', '.join(FILTERS)}")
 
 
-def filter_counts(counts: np.ndarray, times_s: np.ndarray, name: str = "one-euro",
-                  config: OneEuroConfig | None = None) -> np.ndarray:
+def filter_counts(
+    counts: np.ndarray, times_s: np.ndarray, name: str = "one-euro", config: OneEuroConfig | None = None
+) -> np.ndarray:
     """Filter a whole (N, 6) sequence causally, frame by frame; float (N, 6)."""
     c = np.asarray(counts, dtype=np.float64)
     f = make_filter(name, config)
@@ -147,8 +148,9 @@ def jitter_rms(counts: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d2 * d2)))
 
 
-def lag_ms(raw: np.ndarray, filtered: np.ndarray, times_s: np.ndarray, max_ms: float = 400.0,
-           step_ms: float = 2.0) -> float:
+def lag_ms(
+    raw: np.ndarray, filtered: np.ndarray, times_s: np.ndarray, max_ms: float = 400.0, step_ms: float = 2.0
+) -> float:
     """The delay s minimising mean |filtered(t) - raw(t - s)| (raw linearly interpolated), in ms.
 
     Only joints that move (range > 20 counts) count; 0.0 when nothing moves.

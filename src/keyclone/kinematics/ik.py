@@ -79,8 +79,12 @@ LIMITS_HIGH_DEG = np.maximum(_LIM_A, _LIM_B)
 class IKConfig:
     hold_band_deg: float = 10.0  # upper arm within this angle of the left axis: pitch held at its previous value
     blend_band_deg: float = 30.0  # from hold_band_deg to this: pitch blends linearly from previous to measured
-    branch_hysteresis_deg: float = 25.0  # take the other (p +- 180, 180 - r) solution only if it is this much less out of limits
-    roll_offset_deg: float = 10.0  # subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm inside the
+    branch_hysteresis_deg: float = (
+        25.0  # take the other (p +- 180, 180 - r) solution only if it is this much less out of limits
+    )
+    roll_offset_deg: float = (
+        10.0  # subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm inside the
+    )
     # anatomical ones, so hanging arms read ~10 deg abducted (median of the first frames, MSR s01-s03; docs/kinematics.md)
     elbow_offset_deg: float = 0.0  # subtracted from both elbows (a sensor's resting-elbow bias)
     up_from: str = "auto"  # pelvis point: "auto" (hips midpoint, else hip_center, else spine) or one of them
@@ -181,7 +185,9 @@ def _arm_vectors(positions_m: np.ndarray, joint_names, R: np.ndarray):
 
 def _wrap_pitch(p_deg):
     """Pitch into (-90, 270]: a swing a little backwards stays near 0, one over the top near 180."""
-    return np.where(np.asarray(p_deg) <= -90.0, p_deg + 360.0, np.where(np.asarray(p_deg) > 270.0, p_deg - 360.0, p_deg))
+    return np.where(
+        np.asarray(p_deg) <= -90.0, p_deg + 360.0, np.where(np.asarray(p_deg) > 270.0, p_deg - 360.0, p_deg)
+    )
 
 
 def _wrap180(x):
@@ -199,9 +205,7 @@ def _roll_for_pitch(f: float, a: float, u: float, p_deg: float) -> float:
     return r + 360.0 if r <= -90.0 else r
 
 
-def _select(
-    f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int, cfg: IKConfig
-) -> tuple[float, float]:
+def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int, cfg: IKConfig) -> tuple[float, float]:
     """The sequential step for one arm and one frame: (pitch, roll) in degrees from direction (f, s*l, u)."""
     p_a = math.degrees(math.atan2(f, -u))
     p_a = p_a + 360.0 if p_a <= -90.0 else p_a
@@ -401,6 +405,7 @@ def forward_arms(
         p = np.radians(a[:, ip])
         r = np.radians(s * (a[:, ir] + off))
         e = np.radians(a[:, ie])
+
         # local vectors at zero pose: upper arm (0, 0, -1), forearm (sin e, 0, -cos e)
         def chain(vf, vl, vu):
             l1 = vl * np.cos(r) - vu * np.sin(r)

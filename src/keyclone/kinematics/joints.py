@@ -63,8 +63,9 @@ def joint_index(name: str) -> int:
 def _check_joint_axis(a: np.ndarray, what: str) -> np.ndarray:
     """``a`` itself when its last axis holds the six joints; else a ValueError saying what was expected."""
     if a.shape[-1:] != (N_JOINTS,):
-        raise ValueError(f"{what}: expected shape (..., {N_JOINTS}) (one value per joint, {', '.join(JOINT_NAMES)}), "
-                         f"got {a.shape}")
+        raise ValueError(
+            f"{what}: expected shape (..., {N_JOINTS}) (one value per joint, {', '.join(JOINT_NAMES)}), got {a.shape}"
+        )
     return a
 
 

@@ -12,5 +12,13 @@ from .dedupe import PAPER_MATCH, MatchConfig
 from .store import SCHEMA_VERSION, AddResult, Library, LibraryConfig, StoredAction
 from .tracks import TrackConfig
 
-__all__ = ["AddResult", "Library", "LibraryConfig", "MatchConfig", "PAPER_MATCH", "SCHEMA_VERSION",
-           "StoredAction", "TrackConfig"]
+__all__ = [
+    "AddResult",
+    "Library",
+    "LibraryConfig",
+    "MatchConfig",
+    "PAPER_MATCH",
+    "SCHEMA_VERSION",
+    "StoredAction",
+    "TrackConfig",
+]

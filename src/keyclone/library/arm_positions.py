@@ -80,8 +80,9 @@ def arm_points(positions_m, joint_names, times_s, config: PositionMatch = Positi
     p = np.asarray(positions_m, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(names), 3) or t.shape != (len(p),) or len(p) < 1:
-        raise InputError(f"expected positions (frames, {len(names)}, 3) and times (frames,), got {p.shape} and {t.shape}",
-                         path=where)
+        raise InputError(
+            f"expected positions (frames, {len(names)}, 3) and times (frames,), got {p.shape} and {t.shape}", path=where
+        )
     missing = [j for j in POINT_NAMES if j not in names]
     if missing:
         raise InputError(f"the skeleton has no {', '.join(missing)}: no arm-position reference", path=where)
@@ -119,9 +120,11 @@ def stored_bytes(points: np.ndarray) -> int:
 
 def _moving_more(a: np.ndarray, b: np.ndarray) -> int:
     """0 when the left arm's wrist travels at least as far as the right's over both motions, else 1."""
+
     def path(z, arm):
         w = z[:, 2 * arm + WRIST].astype(np.float64)
         return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+
     return 0 if path(a, 0) + path(b, 0) >= path(a, 1) + path(b, 1) else 1
 
 
@@ -157,7 +160,8 @@ def similarity_reference(a, b, config: PositionMatch = PositionMatch()) -> float
             for j in range(m):
                 hit = in_band(i, n, j, m, config.window) and all(
                     sum((int(a[i, 2 * arm + k, c]) - int(b[j, 2 * arm + k, c])) ** 2 for c in range(3)) <= tol[arm]
-                    for k in range(2))
+                    for k in range(2)
+                )
                 cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
             prev = cur
         out.append(prev[-1])
@@ -194,5 +198,6 @@ def similarity(a, b, config: PositionMatch = PositionMatch()) -> float:
     if len(a) == 0 or len(b) == 0:
         return 0.0
     tol = _tolerances_sq(a, b, config)
-    return min(lcss_of_hits(_ARM_HITS(a, b, arm, float(tol[arm])), config.window)
-               for arm in (0, 1)) / max(len(a), len(b))
+    return min(lcss_of_hits(_ARM_HITS(a, b, arm, float(tol[arm])), config.window) for arm in (0, 1)) / max(
+        len(a), len(b)
+    )

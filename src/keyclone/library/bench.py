@@ -84,7 +84,7 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
     lib.close()
     # a few real records (random smooth motions through the codebook) reused as payloads
     templates = []
-    for k in range(64):
+    for _k in range(64):
         n = int(rng.integers(15, 80))
         path = cents[rng.integers(0, len(cents), 4)].astype(np.float64)
         tt = np.linspace(0, 1, 4)
@@ -112,16 +112,20 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
             m = flat16[offs[i] : offs[i + 1]].tobytes()
             yield (f"synthetic-{i + 1}", "[]", now, "bench", n, data, gblob, m, _crc(data, gblob, m))
 
-    conn.executemany("INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc) "
-                     "VALUES (?,?,?,?,?,?,?,?,?)", rows())
+    conn.executemany(
+        "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc) "
+        "VALUES (?,?,?,?,?,?,?,?,?)",
+        rows(),
+    )
     conn.execute("COMMIT")
     conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     conn.close()
     return dict(build_s=round(time.perf_counter() - t0, 2))
 
 
-def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = None, seed: int = 0,
-                  check: int = 20, progress=None) -> dict:
+def bench_library(
+    actions: int = 450_000, queries: int = 200, db: str | None = None, seed: int = 0, check: int = 20, progress=None
+) -> dict:
     """The figures of ``keyclone bench library``; ``progress(text)`` (optional) hears each stage as it starts."""
     from .similarity import SearchIndex, search_reference
     from .store import Library
@@ -136,8 +140,12 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
         if os.path.exists(db + suffix):
             os.remove(db + suffix)
     say(f"building a synthetic library of {actions:,} actions (a child process; about 20 s at 450,000)")
-    out = subprocess.run([sys.executable, "-m", "keyclone.library.bench", db, str(actions), str(seed)],
-                         check=True, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "keyclone.library.bench", db, str(actions), str(seed)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     built = json.loads(out.stdout.strip().splitlines()[-1])
     say(f"built in {built['build_s']} s; opening it")
     t0 = time.perf_counter()
@@ -179,22 +187,41 @@ def bench_library(actions: int = 450_000, queries: int = 200, db: str | None = N
             sub.add(i, lib.index.series(i))
             stored.append((i, lib.index.series(i)))
         for s in qs[:check]:
-            a = search_reference(s, stored, match=rel, threshold=lib.config.match.threshold,
-                                 normaliser=lib.config.match.normaliser)
-            b = sub.search(s, match=rel, n_symbols=len(lib.codebook), threshold=lib.config.match.threshold,
-                           normaliser=lib.config.match.normaliser)
+            a = search_reference(
+                s, stored, match=rel, threshold=lib.config.match.threshold, normaliser=lib.config.match.normaliser
+            )
+            b = sub.search(
+                s,
+                match=rel,
+                n_symbols=len(lib.codebook),
+                threshold=lib.config.match.threshold,
+                normaliser=lib.config.match.normaliser,
+            )
             mismatches += a != (b.action_id, b.similarity)
     say("timing record decodes (compiled vs reference)")
     decode = _decode_timing(lib)
     st = os.path.getsize(db) + (os.path.getsize(db + "-wal") if os.path.exists(db + "-wal") else 0)
     lib.close()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    res = dict(actions=actions, build_s=built["build_s"], open_s=round(open_s, 3),
-               query_ms_median=round(float(np.median(times)), 3), query_ms_p95=round(float(np.percentile(times, 95)), 3),
-               rss_mb=round(rss_mb, 1), db_bytes=st, queries=queries, found=found,
-               candidates_median=int(np.median(cands)), lcs_computed_median=int(np.median(computed)),
-               groups=len(cents), neighbours_per_group=round(float(neigh_count), 1),
-               exactness_checked=min(check, queries), exactness_mismatches=mismatches, **decode, cpus=os.cpu_count())
+    res = dict(
+        actions=actions,
+        build_s=built["build_s"],
+        open_s=round(open_s, 3),
+        query_ms_median=round(float(np.median(times)), 3),
+        query_ms_p95=round(float(np.percentile(times, 95)), 3),
+        rss_mb=round(rss_mb, 1),
+        db_bytes=st,
+        queries=queries,
+        found=found,
+        candidates_median=int(np.median(cands)),
+        lcs_computed_median=int(np.median(computed)),
+        groups=len(cents),
+        neighbours_per_group=round(float(neigh_count), 1),
+        exactness_checked=min(check, queries),
+        exactness_mismatches=mismatches,
+        **decode,
+        cpus=os.cpu_count(),
+    )
     if tmpdir:
         for suffix in ("", "-wal", "-shm"):
             if os.path.exists(db + suffix):
@@ -219,10 +246,16 @@ def _decode_timing(lib, n: int = 300) -> dict:
         fast.append((t1 - t0) * 1000)
         ref.append((t2 - t1) * 1000)
         differ += (a.period_us, a.last_frame, a.quantum) != (r.period_us, r.last_frame, r.quantum) or not all(
-            np.array_equal(x, y) for x, y in zip(a.frames + a.values, r.frames + r.values))
+            np.array_equal(x, y) for x, y in zip(a.frames + a.values, r.frames + r.values)
+        )
     mf, mr = float(np.median(fast)), float(np.median(ref))
-    return dict(record_decode_ms_median=round(mf, 4), record_decode_ms_median_reference=round(mr, 4),
-                record_decode_speedup=round(mr / mf, 1), record_decode_checked=len(blobs), record_decode_mismatches=differ)
+    return dict(
+        record_decode_ms_median=round(mf, 4),
+        record_decode_ms_median_reference=round(mr, 4),
+        record_decode_speedup=round(mr / mf, 1),
+        record_decode_checked=len(blobs),
+        record_decode_mismatches=differ,
+    )
 
 
 if __name__ == "__main__":  # the build child process

@@ -39,6 +39,7 @@ CREATE TABLE IF NOT EXISTS actions (
 CREATE TABLE IF NOT EXISTS literal_groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL);
 """
 
+
 class LibraryAccessError(InputError):
     """The library file itself cannot be used as asked (read-only, folder missing or not writable, locked).
 
@@ -58,22 +59,34 @@ def db_error(e: sqlite3.Error, path: str, doing: str = "read the library") -> In
     folder = os.path.dirname(os.path.abspath(path))
     base = os.path.basename(path)
     if name == "SQLITE_READONLY_DIRECTORY" or (
-            primary == _SQLITE_READONLY and not os.access(folder, os.W_OK) and not os.path.exists(path + "-shm")):
-        return LibraryAccessError(f"the folder {folder} is not writable; SQLite's WAL needs to create {base}-shm: "
-                                  "copy the library somewhere writable", path=path)
+        primary == _SQLITE_READONLY and not os.access(folder, os.W_OK) and not os.path.exists(path + "-shm")
+    ):
+        return LibraryAccessError(
+            f"the folder {folder} is not writable; SQLite's WAL needs to create {base}-shm: "
+            "copy the library somewhere writable",
+            path=path,
+        )
     if primary == _SQLITE_READONLY:
-        return LibraryAccessError(f"read-only library: cannot {doing} (the file, or its -wal / -shm, is not writable "
-                                  "by this user); copy it somewhere writable or change its permissions", path=path)
+        return LibraryAccessError(
+            f"read-only library: cannot {doing} (the file, or its -wal / -shm, is not writable "
+            "by this user); copy it somewhere writable or change its permissions",
+            path=path,
+        )
     if primary == _SQLITE_CANTOPEN:
         if not os.path.isdir(folder):
             return LibraryAccessError(f"folder {folder} does not exist: create it first", path=path)
-        return LibraryAccessError(f"cannot open the library file ({e}): check that it and its folder {folder} are "
-                                  "readable (and writable to add)", path=path)
+        return LibraryAccessError(
+            f"cannot open the library file ({e}): check that it and its folder {folder} are "
+            "readable (and writable to add)",
+            path=path,
+        )
     if primary in (_SQLITE_CORRUPT, _SQLITE_NOTADB):
         return InputError(f"cannot {doing} ({e}); the file is truncated or corrupt: restore a backup", path=path)
     if primary in (5, 6):  # SQLITE_BUSY, SQLITE_LOCKED
-        return LibraryAccessError(f"cannot {doing}: the library is locked by another process (waited 30 s); "
-                                  "try again when it is done", path=path)
+        return LibraryAccessError(
+            f"cannot {doing}: the library is locked by another process (waited 30 s); try again when it is done",
+            path=path,
+        )
     if primary == 13:  # SQLITE_FULL
         return LibraryAccessError(f"cannot {doing}: the disk is full; nothing of this change was kept", path=path)
     if primary == 10:  # SQLITE_IOERR
@@ -103,21 +116,26 @@ def connect(path: str, create: bool, read_only: bool = False) -> tuple[sqlite3.C
         raise InputError("is a directory; give the library's file, e.g. DIR/actions.sqlite", path=path)
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise LibraryAccessError(f"folder {folder} does not exist: create it first"
-                                 + ("" if create else " (and the library in it with `add`)"), path=path)
+        raise LibraryAccessError(
+            f"folder {folder} does not exist: create it first"
+            + ("" if create else " (and the library in it with `add`)"),
+            path=path,
+        )
     exists = os.path.exists(path) and os.path.getsize(path) > 0
     if not exists and not create:
         raise InputError("no library here; create one with `keyclone library --db PATH add ...`", path=path)
     if not exists and not os.access(folder, os.W_OK):
-        raise LibraryAccessError(f"the folder {folder} is not writable: cannot create the library there; "
-                                 "choose a writable folder", path=path)
+        raise LibraryAccessError(
+            f"the folder {folder} is not writable: cannot create the library there; choose a writable folder", path=path
+        )
     if exists:
         try:
             with open(path, "rb") as f:
                 head = f.read(16)
         except OSError as e:
-            raise LibraryAccessError(f"cannot read the library file ({e.strerror}); check its permissions",
-                                     path=path) from e
+            raise LibraryAccessError(
+                f"cannot read the library file ({e.strerror}); check its permissions", path=path
+            ) from e
         if head != b"SQLite format 3\x00":
             raise InputError("not a keyclone library (not an SQLite file, or its header is damaged)", path=path)
     try:
@@ -139,7 +157,9 @@ def connect(path: str, create: bool, read_only: bool = False) -> tuple[sqlite3.C
     return conn, have
 
 
-def create_tables(conn: sqlite3.Connection, path: str, meta: list[tuple[str, str]], groups: list[tuple[int, bytes]]) -> bool:
+def create_tables(
+    conn: sqlite3.Connection, path: str, meta: list[tuple[str, str]], groups: list[tuple[int, bytes]]
+) -> bool:
     """A new library's tables with these ``meta`` rows and centroids (``groups`` and ``literal_groups``).
 
     Race-safe: under the write lock (BEGIN IMMEDIATE) the tables are looked at again, and when

@@ -38,8 +38,9 @@ from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
 from .similarity import NORMALISERS, SearchIndex, SearchResult, lcss
 
 # the two arms, by joint name through the joint table (stage 2's per-arm option)
-ARM_JOINTS = tuple(np.array([i for i, n in enumerate(JOINT_NAMES) if n.startswith(p)], dtype=np.int64)
-                   for p in ("l_", "r_"))
+ARM_JOINTS = tuple(
+    np.array([i for i, n in enumerate(JOINT_NAMES) if n.startswith(p)], dtype=np.int64) for p in ("l_", "r_")
+)
 
 SERIES = ("resampled", "keyposes")
 
@@ -116,8 +117,9 @@ def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: f
     return np.rint(out).astype(np.int64)
 
 
-def match_series(kp_counts: np.ndarray, kp_times_s: np.ndarray, keypose_groups: np.ndarray, codebook,
-                 config: MatchConfig) -> np.ndarray:
+def match_series(
+    kp_counts: np.ndarray, kp_times_s: np.ndarray, keypose_groups: np.ndarray, codebook, config: MatchConfig
+) -> np.ndarray:
     """The series the search compares (may open codebook groups in "resampled" mode)."""
     if config.series == "keyposes":
         return np.asarray(keypose_groups, dtype=np.int64)
@@ -182,9 +184,15 @@ def verify_similarity(a: np.ndarray, b: np.ndarray, config: MatchConfig) -> floa
     return lcss(a, b, tol, config.verify_window) / nn
 
 
-def find_duplicate(series: np.ndarray, index: SearchIndex, codebook, config: MatchConfig,
-                   match_matrix: np.ndarray | None = None, motion: np.ndarray | None = None,
-                   stored_motion=None) -> SearchResult:
+def find_duplicate(
+    series: np.ndarray,
+    index: SearchIndex,
+    codebook,
+    config: MatchConfig,
+    match_matrix: np.ndarray | None = None,
+    motion: np.ndarray | None = None,
+    stored_motion=None,
+) -> SearchResult:
     """Best stored action that is a duplicate (exact; ties to the lowest id).
 
     One-stage configurations: the best action at or above ``threshold``. Two-stage ones

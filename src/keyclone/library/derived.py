@@ -29,9 +29,9 @@ import zlib
 
 import numpy as np
 
+from ..codebook import Codebook
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, N_JOINTS, clamp_counts
-from ..codebook import Codebook
 from . import encoding as enc
 from .dedupe import label_action, resample_keyposes
 
@@ -136,8 +136,11 @@ def assign_ids(n_groups: int, literal_ids, counts: list[tuple[int, int]], where:
     lit[np.asarray(list(literal_ids), dtype=np.int64)] = True
     free = np.flatnonzero(~lit)
     if len(free) != sum(n for _, n in counts):
-        raise InputError(f"codebook references are corrupt ({sum(n for _, n in counts)} references for "
-                         f"{len(free)} non-literal groups)", path=where)
+        raise InputError(
+            f"codebook references are corrupt ({sum(n for _, n in counts)} references for "
+            f"{len(free)} non-literal groups)",
+            path=where,
+        )
     out, pos = {}, 0
     for aid, n in counts:
         out[aid] = free[pos : pos + n]
@@ -171,7 +174,9 @@ def replay_stream(records, literals: dict, cfg, where: str, on_record) -> np.nda
         if k < len(lit) and lit[k][0] < len(cb):
             raise InputError(f"literal group {lit[k][0]} lies inside an action's run of groups: corrupt", path=w)
         if enc.blob_kind(data, w) not in enc.TRACK_KINDS:
-            raise InputError("a group-ID record in a library whose codebook is replayed from its records: corrupt", path=w)
+            raise InputError(
+                "a group-ID record in a library whose codebook is replayed from its records: corrupt", path=w
+            )
         kp, kt = enc.decode_tracks(data, w).keyposes()
         kp, kt = clamp_counts(kp)[0], np.asarray(kt, dtype=np.float64)  # as record_points decodes, decoded once
         n0 = len(cb)
@@ -227,8 +232,9 @@ def _pages(conn, cols: str, cond: str = ""):
         yield from page
         if len(page) < batch:
             return
-        page = conn.execute(f"SELECT id, {cols} FROM actions WHERE id > ?{extra} ORDER BY id LIMIT ?",
-                            (page[-1][0], batch)).fetchall()
+        page = conn.execute(
+            f"SELECT id, {cols} FROM actions WHERE id > ?{extra} ORDER BY id LIMIT ?", (page[-1][0], batch)
+        ).fetchall()
 
 
 def _decode_kp(data, gids, cents, where):
@@ -276,8 +282,11 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
     for aid, data, gb, mb, ob, crc in _pages(conn, "data, groups, match, opened, crc"):
         where = f"{path} action {aid}"
         if not all(isinstance(b, bytes) for b in (data, gb, mb, ob)) or row_crc(data, gb, mb, ob) != crc:
-            raise InputError("record fails its CRC check: the row is corrupt; delete it "
-                             f"(`keyclone library --db {path} delete {aid}`) or restore a backup", path=where)
+            raise InputError(
+                "record fails its CRC check: the row is corrupt; delete it "
+                f"(`keyclone library --db {path} delete {aid}`) or restore a backup",
+                path=where,
+            )
         n_refs += len(enc.unpack_references(ob, where))
         gids, ser = enc.unpack_series(gb, where), enc.unpack_series(mb, where)
         m = max(int(gids.max()) if len(gids) else -1, int(ser.max()) if len(ser) else -1)
@@ -305,8 +314,12 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
             if pts is None:
                 raise InputError("codebook references on a group-ID record: corrupt", path=where)
             lab = labels_of(enc.unpack_series(gb, where), enc.unpack_series(mb, where), cfg.match)
-            if r[-1] >= len(pts) or len(lab) != len(pts) or not np.array_equal(lab[r], own) or \
-                    any(np.any(lab[:i] == g) for i, g in zip(r, own)):  # a group is opened at its first point
+            if (
+                r[-1] >= len(pts)
+                or len(lab) != len(pts)
+                or not np.array_equal(lab[r], own)
+                or any(np.any(lab[:i] == g) for i, g in zip(r, own))
+            ):  # a group is opened at its first point
                 raise InputError("codebook references disagree with the record's points or series: corrupt", path=where)
             cents[own] = snap(pts[r])
     tol = cfg.codebook.tolerance_deg / DEG_PER_COUNT + 1e-6
@@ -328,16 +341,22 @@ def rebuild(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
 
         def compare(rec, gids, ser, idx):
             aid, _, gb, mb, ob = rec
-            if not bad and not (np.array_equal(gids, enc.unpack_series(gb)) and
-                                np.array_equal(ser, enc.unpack_series(mb)) and
-                                np.array_equal(idx, enc.unpack_references(ob))):
+            if not bad and not (
+                np.array_equal(gids, enc.unpack_series(gb))
+                and np.array_equal(ser, enc.unpack_series(mb))
+                and np.array_equal(idx, enc.unpack_references(ob))
+            ):
                 bad.append(aid)
 
-        c2 = replay_stream(_pages(conn, "data, groups, match, opened"), {g: cents[g] for g in lit_ids}, cfg, path,
-                           compare)
+        c2 = replay_stream(
+            _pages(conn, "data, groups, match, opened"), {g: cents[g] for g in lit_ids}, cfg, path, compare
+        )
         if bad or len(c2) != n or not np.array_equal(c2[lit_ids], cents[lit_ids]):
-            raise InputError("the codebook replayed from the records disagrees with the stored series or references "
-                             f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
+            raise InputError(
+                "the codebook replayed from the records disagrees with the stored series or references "
+                f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt",
+                path=path,
+            )
         cents = c2
     return _write_index(conn, cents, n, len(lit), n_rows, store, write)
 
@@ -357,9 +376,17 @@ def _write_index(conn, cents, n: int, n_lit: int, n_rows: int, store: str, write
         conn.execute("DELETE FROM groups")
         conn.executemany("INSERT INTO groups VALUES (?, ?)", list(enumerate(blobs)))
         conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (INDEX_KEY, index_digest(n, crc)))
-    return dict(groups=n, referenced=n - n_lit, literal=n_lit, actions=n_rows,
-                index_was_valid=bool(valid), index_rows_differing=differ,
-                written=bool(write and not valid), codebook_store=store, replay_checked=store == "replay")
+    return dict(
+        groups=n,
+        referenced=n - n_lit,
+        literal=n_lit,
+        actions=n_rows,
+        index_was_valid=bool(valid),
+        index_rows_differing=differ,
+        written=bool(write and not valid),
+        codebook_store=store,
+        replay_checked=store == "replay",
+    )
 
 
 def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dict:
@@ -373,8 +400,11 @@ def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dic
     for aid, data, gb, mb, ob, crc in rows:
         where = f"{path} action {aid}"
         if not all(isinstance(b, bytes) for b in (data, gb, mb, ob)) or row_crc(data, gb, mb, ob) != crc:
-            raise InputError("record fails its CRC check: the row is corrupt; delete it "
-                             f"(`keyclone library --db {path} delete {aid}`) or restore a backup", path=where)
+            raise InputError(
+                "record fails its CRC check: the row is corrupt; delete it "
+                f"(`keyclone library --db {path} delete {aid}`) or restore a backup",
+                path=where,
+            )
         refs[aid] = enc.unpack_references(ob, where)
         series[aid] = (enc.unpack_series(gb, where), enc.unpack_series(mb, where))
     n = len(lit) + sum(len(r) for r in refs.values())
@@ -396,8 +426,12 @@ def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dic
         if pts is None:
             raise InputError("codebook references on a group-ID record: corrupt", path=where)
         lab = labels_of(*series[aid], cfg.match)
-        if r[-1] >= len(pts) or len(lab) != len(pts) or not np.array_equal(lab[r], ids[aid]) or \
-                any(np.any(lab[:i] == g) for i, g in zip(r, ids[aid])):  # a group is opened at its first point
+        if (
+            r[-1] >= len(pts)
+            or len(lab) != len(pts)
+            or not np.array_equal(lab[r], ids[aid])
+            or any(np.any(lab[:i] == g) for i, g in zip(r, ids[aid]))
+        ):  # a group is opened at its first point
             raise InputError("codebook references disagree with the record's points or series: corrupt", path=where)
         cents[ids[aid]] = snap(pts[r])
     tol = cfg.codebook.tolerance_deg / DEG_PER_COUNT + 1e-6
@@ -411,12 +445,21 @@ def _rebuild_reference(conn, cfg, path: str, snap, *, write: bool = True) -> dic
             _check_samples(data, gids, ser, cents, cfg, tol, where)
     if replayed:  # each record decoded once, here: the codebook, both series and the references it gives back
         c2, lab = replay([(aid, data) for aid, data, *_ in rows], {int(g): cents[int(g)] for g in lit_ids}, cfg, path)
-        bad = [aid for aid in refs if not (np.array_equal(lab[aid][0], series[aid][0]) and
-                                           np.array_equal(lab[aid][1], series[aid][1]) and
-                                           np.array_equal(lab[aid][2], refs[aid]))]
+        bad = [
+            aid
+            for aid in refs
+            if not (
+                np.array_equal(lab[aid][0], series[aid][0])
+                and np.array_equal(lab[aid][1], series[aid][1])
+                and np.array_equal(lab[aid][2], refs[aid])
+            )
+        ]
         if bad or len(c2) != n or not np.array_equal(c2[lit_ids], cents[lit_ids]):
-            raise InputError("the codebook replayed from the records disagrees with the stored series or references "
-                             f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt", path=path)
+            raise InputError(
+                "the codebook replayed from the records disagrees with the stored series or references "
+                f"(first at action {bad[0] if bad else '-'}): the derived columns are corrupt",
+                path=path,
+            )
         cents = c2
     return _write_index(conn, cents, n, len(lit), len(rows), store, write)
 
@@ -427,7 +470,9 @@ def codebook_store(conn, path: str = "library") -> str:
     if r is None:
         return "references"
     if r[0] not in STORES:
-        raise InputError(f"meta {STORE_KEY} is {r[0]!r}, not one of {', '.join(STORES)}: the library is corrupt", path=path)
+        raise InputError(
+            f"meta {STORE_KEY} is {r[0]!r}, not one of {', '.join(STORES)}: the library is corrupt", path=path
+        )
     return r[0]
 
 
@@ -454,7 +499,9 @@ def migrate_1_to_2(conn, cfg, path: str, snap) -> None:
     cents = np.stack([centroid_from_blob(b, path) for _, b in old]) if n else np.zeros((0, N_JOINTS), np.int64)
     referenced: set[int] = set()
     hi = 0
-    for aid, data, gb, mb, crc in conn.execute("SELECT id, data, groups, match, crc FROM actions ORDER BY id").fetchall():
+    for aid, data, gb, mb, crc in conn.execute(
+        "SELECT id, data, groups, match, crc FROM actions ORDER BY id"
+    ).fetchall():
         where = f"{path} action {aid}"
         if not all(isinstance(b, bytes) for b in (data, gb, mb)) or row_crc(data, gb, mb) != crc:
             continue
@@ -476,8 +523,9 @@ def migrate_1_to_2(conn, cfg, path: str, snap) -> None:
             ob = enc.pack_references(ri)
             conn.execute("UPDATE actions SET opened=?, crc=? WHERE id=?", (ob, row_crc(data, gb, mb, ob), aid))
             referenced.update(rg)
-    conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
-                     [(g, old[g][1]) for g in range(n) if g not in referenced])
+    conn.executemany(
+        "INSERT INTO literal_groups VALUES (?, ?)", [(g, old[g][1]) for g in range(n) if g not in referenced]
+    )
     crc = 0
     for _, b in old:
         crc = zlib.crc32(b, crc)
@@ -492,8 +540,9 @@ def opened_ids(conn, row, cfg, codebook, path: str) -> np.ndarray:
     """
     aid, data, groups, match, crc, opened = row[0], row[6], row[7], row[8], row[9], row[10]
     where = f"{path} action {aid}"
-    healthy = (all(isinstance(b, bytes) for b in (data, groups, match, opened))
-               and row_crc(data, groups, match, opened) == crc)
+    healthy = (
+        all(isinstance(b, bytes) for b in (data, groups, match, opened)) and row_crc(data, groups, match, opened) == crc
+    )
     if healthy:
         idx = enc.unpack_references(opened, where)
         if not len(idx):
@@ -504,19 +553,25 @@ def opened_ids(conn, row, cfg, codebook, path: str) -> np.ndarray:
             raise InputError("codebook references disagree with the record: corrupt", path=where)
         ids = lab[idx]
         if ids.max() >= len(codebook) or not np.array_equal(codebook.snap(pts[idx]), codebook.centroids[ids]):
-            raise InputError(f"centroid index disagrees with action {aid}'s references; run "
-                             f"`keyclone library --db {path} reindex`", path=where)
+            raise InputError(
+                f"centroid index disagrees with action {aid}'s references; run `keyclone library --db {path} reindex`",
+                path=where,
+            )
         return ids
     before = after = 0
-    for oid, ob in conn.execute("SELECT id, opened FROM actions WHERE id != ? AND length(opened) > 0",
-                                (int(aid),)).fetchall():
+    for oid, ob in conn.execute(
+        "SELECT id, opened FROM actions WHERE id != ? AND length(opened) > 0", (int(aid),)
+    ).fetchall():
         n = len(enc.unpack_references(ob, f"{path} action {oid}"))
         before, after = (before + n, after) if oid < aid else (before, after + n)
     lit = {int(r[0]) for r in conn.execute("SELECT id FROM literal_groups").fetchall()}
     free = np.array([g for g in range(len(codebook)) if g not in lit], dtype=np.int64)
     if before + after > len(free):
-        raise InputError("codebook references are corrupt (more references than groups); run "
-                         f"`keyclone library --db {path} reindex`", path=where)
+        raise InputError(
+            "codebook references are corrupt (more references than groups); run "
+            f"`keyclone library --db {path} reindex`",
+            path=where,
+        )
     return free[before : len(free) - after]
 
 

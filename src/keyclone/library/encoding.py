@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..kinematics.joints import MAX_COUNT, MIN_COUNTS, MAX_COUNTS, N_JOINTS, clamp_counts
+from ..kinematics.joints import MAX_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
 from . import entropy
 from .entropy import decode_body, encode_body
 
@@ -57,10 +57,20 @@ KIND_DEFAULT = KIND_SHORTEST  # what encode_tracks writes unless told
 IMPLICIT_MIN = 0x06
 # a record whose first byte is EXTENDED is a model-3 body: its first bin selects the kind (0 = 0x06; others refused)
 EXTENDED = 0x00
-TRACK_KINDS = (KIND_TRACKS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2, KIND_TRACKS_RC3)  # record kinds that decode to Tracks
+TRACK_KINDS = (
+    KIND_TRACKS,
+    KIND_TRACKS_RC1,
+    KIND_TRACKS_RC,
+    KIND_TRACKS_RC2,
+    KIND_TRACKS_RC3,
+)  # record kinds that decode to Tracks
 KINDS = (KIND_TRACKS, KIND_GROUPS, KIND_TRACKS_RC1, KIND_TRACKS_RC, KIND_TRACKS_RC2, KIND_TRACKS_RC3)
-_RC_PRIORS = {KIND_TRACKS_RC1: entropy.PRIORS_V1, KIND_TRACKS_RC: entropy.PRIORS_V2, KIND_TRACKS_RC2: entropy.PRIORS_V3,
-              KIND_TRACKS_RC3: entropy.PRIORS_V4}
+_RC_PRIORS = {
+    KIND_TRACKS_RC1: entropy.PRIORS_V1,
+    KIND_TRACKS_RC: entropy.PRIORS_V2,
+    KIND_TRACKS_RC2: entropy.PRIORS_V3,
+    KIND_TRACKS_RC3: entropy.PRIORS_V4,
+}
 
 
 # -- varints and bit streams --------------------------------------------------------
@@ -169,8 +179,10 @@ class Tracks:
     def keyposes(self) -> tuple[np.ndarray, np.ndarray]:
         """Union key poses (K, 6) int64 counts inside Table 6 and their times in seconds."""
         union = np.unique(np.concatenate([np.asarray(f) for f in self.frames]))
-        cols = [np.interp(union, self.frames[j], np.asarray(self.values[j], dtype=np.float64) * self.quantum)
-                for j in range(N_JOINTS)]
+        cols = [
+            np.interp(union, self.frames[j], np.asarray(self.values[j], dtype=np.float64) * self.quantum)
+            for j in range(N_JOINTS)
+        ]
         counts = clamp_counts(np.stack(cols, axis=1))[0]
         return counts, union * (self.period_us * 1e-6)
 
@@ -245,7 +257,7 @@ def encode_tracks(tr: Tracks, kind: int = KIND_DEFAULT) -> bytes:
     out.append(tr.quantum)
     if tr.last_frame == 0:
         return bytes(out) + _track_bits(tr, 0, 0).to_bytes()
-    best = min(((len(_track_bits(tr, a, b).bits), a, b) for a in range(4) for b in range(4)))
+    best = min((len(_track_bits(tr, a, b).bits), a, b) for a in range(4) for b in range(4))
     return bytes(out) + _track_bits(tr, best[1], best[2]).to_bytes()
 
 
@@ -265,7 +277,9 @@ def decode_tracks(blob: bytes, where: str = "action", reference: bool = False) -
         else:
             body, pri = bytes(blob[1:]), _RC_PRIORS[blob[0]]
         try:
-            period_us, last, quantum, frames, values = (entropy.decode_body_reference if reference else decode_body)(body, where, pri)
+            period_us, last, quantum, frames, values = (entropy.decode_body_reference if reference else decode_body)(
+                body, where, pri
+            )
         except OverflowError:  # values summing past int64: only a crafted or corrupt body gets there
             raise InputError("action record is corrupt (a value far outside the motor range)", path=where) from None
         return _checked(Tracks(period_us, last, quantum, tuple(frames), tuple(values)), where)
@@ -285,7 +299,9 @@ def decode_tracks(blob: bytes, where: str = "action", reference: bool = False) -
     quantum = blob[pos]
     pos += 1
     if quantum == 0 or period_us == 0 or last > 10_000_000:
-        raise InputError(f"action record is corrupt (quantum {quantum}, period {period_us} us, last frame {last})", path=where)
+        raise InputError(
+            f"action record is corrupt (quantum {quantum}, period {period_us} us, last frame {last})", path=where
+        )
     br = BitReader(blob[pos:], where)
     gb = _grid_bits(quantum)
     k_iv = k_dv = 0

@@ -49,15 +49,34 @@ _MASK48 = 0xFFFFFFFFFFFF
 _INT64_MAX = (1 << 63) - 1
 _INT64_MIN = -(1 << 63)
 _LIM = 1 << 60  # the compiled encoder takes frames and values within +-_LIM (no int64 overflow on the way)
-if ((E.PROB_BITS, E.ADAPT_SHIFT, E.TOP, E.CAP, E.ESC, E.PERIODS_US, E.DEFAULT_QUANTUM, E.DEFAULT_QUANTUM_3,
-     E.MAX_LAST_FRAME, N_JOINTS)
-        != (12, 5, _TOP, _CAP, _ESC, _PERIODS, _DQ, _DQ3, _MAX_LAST, 6)
-        or (E.B_V0, E.B_V0S, E.B_FIN, E.B_STEP, E.B_DV, E.B_SIGN, E.B_HDR, E.B_HAZ, E.B_SEL)
-        != (_B_V0, _B_V0S, _B_FIN, _B_STEP, _B_DV, _B_SIGN, _B_HDR, _B_HAZ, _B_SEL)):
+if (
+    E.PROB_BITS,
+    E.ADAPT_SHIFT,
+    E.TOP,
+    E.CAP,
+    E.ESC,
+    E.PERIODS_US,
+    E.DEFAULT_QUANTUM,
+    E.DEFAULT_QUANTUM_3,
+    E.MAX_LAST_FRAME,
+    N_JOINTS,
+) != (12, 5, _TOP, _CAP, _ESC, _PERIODS, _DQ, _DQ3, _MAX_LAST, 6) or (
+    E.B_V0,
+    E.B_V0S,
+    E.B_FIN,
+    E.B_STEP,
+    E.B_DV,
+    E.B_SIGN,
+    E.B_HDR,
+    E.B_HAZ,
+    E.B_SEL,
+) != (_B_V0, _B_V0S, _B_FIN, _B_STEP, _B_DV, _B_SIGN, _B_HDR, _B_HAZ, _B_SEL):
     raise ImportError("entropy_fast's constants differ from entropy.py's: update entropy_fast (and its tests)")
 
 # error codes (the wrapper raises the reference's exception for each)
-ERR_ESCAPE, ERR_LIMIT, ERR_PERIOD, ERR_LAST, ERR_QUANTUM, ERR_NEWER, ERR_END, ERR_PAST, ERR_OVERFLOW, ERR_CANON = range(1, 11)
+ERR_ESCAPE, ERR_LIMIT, ERR_PERIOD, ERR_LAST, ERR_QUANTUM, ERR_NEWER, ERR_END, ERR_PAST, ERR_OVERFLOW, ERR_CANON = range(
+    1, 11
+)
 
 # rest grid index of every joint for every quantum 1..255 (row 0 unused), as entropy._rest computes it
 _REST = np.zeros((256, N_JOINTS), dtype=np.int64)
@@ -85,8 +104,11 @@ _U_NUMBER, _U_RAW, _U_BIN, _U_RUN = 0, 1, 2, 3
 
 # one explicit signature: without it numba compiles a specialisation per combination of literal arguments at the
 # call sites (17 of them, ~25 s on a fresh install); with it, one
-@njit("UniTuple(int64, 5)(int64, int64[::1], uint8[::1], uint8[::1], int64, int64, int64, int64, int64, int64, int64, "
-      "int64, int64, int64, int64)", cache=True)
+@njit(
+    "UniTuple(int64, 5)(int64, int64[::1], uint8[::1], uint8[::1], int64, int64, int64, int64, int64, int64, int64, "
+    "int64, int64, int64, int64)",
+    cache=True,
+)
 def _unit(dec, p, io, seen, low, rng, pos, kind, base, x, limit, cur, r, j, pc):
     """Encode x or decode one unit; returns (value, error code, low, rng, pos). kind _U_NUMBER: ``entropy._number``
     on contexts base.. (limit < 0: none); _U_RAW: ``entropy._raw``, ``limit`` bits; _U_BIN: one bin on context
@@ -226,8 +248,9 @@ def _tracks(dec, p, io, seen, low, rng, pos, last, rest, fin, vin, offs, model, 
         lo = offs[j]
         nf = offs[j + 1] - lo
         d0 = 0 if dec else vin[lo] - rest[j]
-        m0, err, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_NUMBER, _B_V0 + j * _SET, abs(d0), -1,
-                                       0, 0, 0, 0)
+        m0, err, low, rng, pos = _unit(
+            dec, p, io, seen, low, rng, pos, _U_NUMBER, _B_V0 + j * _SET, abs(d0), -1, 0, 0, 0, 0
+        )
         if err:
             return err, 0, low, rng, pos, ff, vv
         if m0:
@@ -254,32 +277,65 @@ def _tracks(dec, p, io, seen, low, rng, pos, last, rest, fin, vin, offs, model, 
                     return ERR_END, j, low, rng, pos, ff, vv
                 s_true = fin[lo + k] - fin[lo + k - 1]
             if model >= 2:  # frame by frame: does the joint break at cur + s? (s = r: it must)
-                s, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_RUN, 0, s_true, 0, cur, r, j,
-                                            _prev_class(prev_s))
+                s, _, low, rng, pos = _unit(
+                    dec, p, io, seen, low, rng, pos, _U_RUN, 0, s_true, 0, cur, r, j, _prev_class(prev_s)
+                )
             elif r == 1:
                 s = 1
             else:
-                b, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_BIN, _B_FIN + _left_class(r),
-                                            s_true == r, 0, 0, 0, 0, 0)
+                b, _, low, rng, pos = _unit(
+                    dec, p, io, seen, low, rng, pos, _U_BIN, _B_FIN + _left_class(r), s_true == r, 0, 0, 0, 0, 0
+                )
                 if b:
                     s = r
                 else:
                     ctx = _B_STEP + (0 if prev_s == 0 else 1 + min(_iv_class(prev_s), 3)) * _SET
-                    s, err, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_NUMBER, ctx, s_true - 1, r - 2,
-                                                  0, 0, 0, 0)
+                    s, err, low, rng, pos = _unit(
+                        dec, p, io, seen, low, rng, pos, _U_NUMBER, ctx, s_true - 1, r - 2, 0, 0, 0, 0
+                    )
                     if err:
                         return err, 0, low, rng, pos, ff, vv
                     s += 1
             ic = _iv_class(s)
             dv = 0 if dec else vin[lo + k] - vin[lo + k - 1]
-            m, err, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_NUMBER,
-                                          _B_DV + (ic * 4 + _dv_class(prev_m)) * _SET, abs(dv), -1, 0, 0, 0, 0)
+            m, err, low, rng, pos = _unit(
+                dec,
+                p,
+                io,
+                seen,
+                low,
+                rng,
+                pos,
+                _U_NUMBER,
+                _B_DV + (ic * 4 + _dv_class(prev_m)) * _SET,
+                abs(dv),
+                -1,
+                0,
+                0,
+                0,
+                0,
+            )
             if err:
                 return err, 0, low, rng, pos, ff, vv
             sign = 0
             if m:
-                neg, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_BIN,
-                                              _B_SIGN + prev_sign * 2 + (1 if ic >= 2 else 0), dv < 0, 0, 0, 0, 0, 0)
+                neg, _, low, rng, pos = _unit(
+                    dec,
+                    p,
+                    io,
+                    seen,
+                    low,
+                    rng,
+                    pos,
+                    _U_BIN,
+                    _B_SIGN + prev_sign * 2 + (1 if ic >= 2 else 0),
+                    dv < 0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
                 sign = 2 if neg else 1
                 if neg:
                     m = -m
@@ -328,8 +384,7 @@ def _record(dec, p, io, low, rng, pos, period, last, quantum, fin, vin, offs, mo
             if _PERIODS[i] == period:
                 code = i + 1
                 break
-    code, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_NUMBER, _B_HDR, code, len(_PERIODS),
-                                   0, 0, 0, 0)
+    code, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_NUMBER, _B_HDR, code, len(_PERIODS), 0, 0, 0, 0)
     if code == 0:
         period, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_RAW, 0, period, 32, 0, 0, 0, 0)
         listed = False
@@ -344,8 +399,9 @@ def _record(dec, p, io, low, rng, pos, period, last, quantum, fin, vin, offs, mo
         return err, 0, low, rng, pos, period, last, quantum, cnt, ff, vv
     if last > _MAX_LAST:
         return ERR_LAST, last, low, rng, pos, period, last, quantum, cnt, ff, vv
-    b, _, low, rng, pos = _unit(dec, p, io, seen, low, rng, pos, _U_BIN, _B_HDR + 2 * _SET, quantum != dq,
-                                0, 0, 0, 0, 0)
+    b, _, low, rng, pos = _unit(
+        dec, p, io, seen, low, rng, pos, _U_BIN, _B_HDR + 2 * _SET, quantum != dq, 0, 0, 0, 0, 0
+    )
     if not b:
         quantum = dq
     else:
@@ -354,8 +410,9 @@ def _record(dec, p, io, low, rng, pos, period, last, quantum, fin, vin, offs, mo
             return ERR_QUANTUM, quantum, low, rng, pos, period, last, quantum, cnt, ff, vv
     if model >= 2:
         seen = np.zeros(last + 1, dtype=np.uint8)
-    err, errv, low, rng, pos, ff, vv = _tracks(dec, p, io, seen, low, rng, pos, last, rest_tab[quantum], fin, vin,
-                                               offs, model, ff, vv, cnt)
+    err, errv, low, rng, pos, ff, vv = _tracks(
+        dec, p, io, seen, low, rng, pos, last, rest_tab[quantum], fin, vin, offs, model, ff, vv, cnt
+    )
     return err, errv, low, rng, pos, period, last, quantum, cnt, ff, vv
 
 
@@ -401,8 +458,9 @@ def _encode_nb(period, last, quantum, fin, vin, offs, pri, model, rest_tab):
     size = 64 + 2 * len(fin) + (6 * last) // 16
     while True:
         buf = np.empty(size, dtype=np.uint8)
-        err, errv, low, rng, pos, _, _, _, _, _, _ = _record(0, pri.copy(), buf, 0, _MASK32, 0, period, last,
-                                                             quantum, fin, vin, offs, model, rest_tab, len(fin) + 8)
+        err, errv, low, rng, pos, _, _, _, _, _, _ = _record(
+            0, pri.copy(), buf, 0, _MASK32, 0, period, last, quantum, fin, vin, offs, model, rest_tab, len(fin) + 8
+        )
         if err:
             return err, errv, none
         if pos <= size:
@@ -419,7 +477,22 @@ def _decode_nb(data, pri, model, rest_tab):
         code = (code << 8) | (np.int64(data[i]) if i < len(data) else np.int64(0))
     none = np.zeros(0, dtype=np.int64)
     err, errv, _, _, _, period, last, quantum, cnt, ff, vv = _record(
-        1, pri.copy(), data.copy(), code, _MASK32, 4, 0, 0, 0, none, none, np.zeros(7, dtype=np.int64), model, rest_tab, 64)
+        1,
+        pri.copy(),
+        data.copy(),
+        code,
+        _MASK32,
+        4,
+        0,
+        0,
+        0,
+        none,
+        none,
+        np.zeros(7, dtype=np.int64),
+        model,
+        rest_tab,
+        64,
+    )
     if err:
         return err, errv, period, last, quantum, cnt, ff, vv
     offs = np.zeros(7, dtype=np.int64)
@@ -512,14 +585,15 @@ def decode_body(data: bytes, where: str = "action", priors=None):
     if p is None or not isinstance(data, (bytes, bytearray, memoryview)):
         return E.decode_body_reference(data, where, priors)
     model = E.model_of(pri)
-    err, errv, period, last, quantum, cnt, ff, vv = _decode_nb(np.frombuffer(bytes(data), dtype=np.uint8), p, model,
-                                                                _REST)
+    err, errv, period, last, quantum, cnt, ff, vv = _decode_nb(
+        np.frombuffer(bytes(data), dtype=np.uint8), p, model, _REST
+    )
     if err:
         _raise(int(err), int(errv), where, int(period), int(last), int(quantum))
     frames, values, o = [], [], 0
     for c in cnt.tolist():
-        frames.append(ff[o:o + c])
-        values.append(vv[o:o + c])
+        frames.append(ff[o : o + c])
+        values.append(vv[o : o + c])
         o += c
     return int(period), int(last), int(quantum), frames, values
 
@@ -530,11 +604,13 @@ def _raise(err: int, errv: int, where: str, period: int, last: int, quantum: int
         raise ValueError(f"joint {errv}: breakpoints {'end before' if err == ERR_END else 'go past'} last_frame")
     if err == ERR_OVERFLOW:
         raise OverflowError("Python int too large to convert to C long")
-    msg = {ERR_ESCAPE: "action record is corrupt (escape code too long)",
-           ERR_LIMIT: "action record is corrupt (a number beyond its limit)",
-           ERR_PERIOD: f"action record is corrupt (period {errv} us)",
-           ERR_LAST: f"action record is corrupt (last frame {errv})",
-           ERR_QUANTUM: f"action record is corrupt (quantum {errv})",
-           ERR_NEWER: "action record is of a newer kind (model selector 1): upgrade keyclone",
-           ERR_CANON: "action record is corrupt (range-coded body is not what it decodes to)"}[err]
+    msg = {
+        ERR_ESCAPE: "action record is corrupt (escape code too long)",
+        ERR_LIMIT: "action record is corrupt (a number beyond its limit)",
+        ERR_PERIOD: f"action record is corrupt (period {errv} us)",
+        ERR_LAST: f"action record is corrupt (last frame {errv})",
+        ERR_QUANTUM: f"action record is corrupt (quantum {errv})",
+        ERR_NEWER: "action record is of a newer kind (model selector 1): upgrade keyclone",
+        ERR_CANON: "action record is corrupt (range-coded body is not what it decodes to)",
+    }[err]
     raise InputError(msg, path=where)

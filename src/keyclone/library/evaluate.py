@@ -36,7 +36,15 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig, build_codebook
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
 from . import arm_positions
-from .dedupe import ALL_JOINTS_MATCH, ONE_STAGE_MATCH, PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from .dedupe import (
+    ALL_JOINTS_MATCH,
+    ONE_STAGE_MATCH,
+    PAPER_MATCH,
+    MatchConfig,
+    decision_motion,
+    find_duplicate,
+    label_action,
+)
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
@@ -103,12 +111,17 @@ def load_manifest(manifest, log=print) -> list[Item]:
         raise InputError(f"cannot read the manifest: {e}", path=str(mp)) from None
     rows = list(csv.reader(text.splitlines()))
     if not rows:
-        raise InputError("empty manifest; expected a header path,subject,action[,execution][,frames][,format]", path=str(mp))
+        raise InputError(
+            "empty manifest; expected a header path,subject,action[,execution][,frames][,format]", path=str(mp)
+        )
     head = [h.strip().lower() for h in rows[0]]
     missing = [c for c in MANIFEST_COLUMNS if c not in head]
     if missing:
-        raise InputError(f"manifest header lacks {', '.join(missing)}; expected path,subject,action"
-                         "[,execution][,frames][,format]", path=str(mp), line=1)
+        raise InputError(
+            f"manifest header lacks {', '.join(missing)}; expected path,subject,action[,execution][,frames][,format]",
+            path=str(mp),
+            line=1,
+        )
     col = {h: i for i, h in enumerate(head)}
     items: list[Item] = []
     seen: dict[tuple, int] = {}
@@ -130,12 +143,16 @@ def load_manifest(manifest, log=print) -> list[Item]:
         except InputError as e:
             raise InputError(e.message.replace("--frames", "frames"), path=str(mp), line=lineno) from None
         if f.get("format") and f["format"] not in FORMATS:
-            raise InputError(f"unknown format {f['format']!r}; expected one of {', '.join(FORMATS)}", path=str(mp), line=lineno)
+            raise InputError(
+                f"unknown format {f['format']!r}; expected one of {', '.join(FORMATS)}", path=str(mp), line=lineno
+            )
         if f.get("execution"):
             try:
                 execution = int(f["execution"])
             except ValueError:
-                raise InputError(f"execution must be an integer, got {f['execution']!r}", path=str(mp), line=lineno) from None
+                raise InputError(
+                    f"execution must be an integer, got {f['execution']!r}", path=str(mp), line=lineno
+                ) from None
         else:
             execution = seen.get((subject, action), 0) + 1
         seen[(subject, action)] = execution
@@ -150,8 +167,17 @@ def load_manifest(manifest, log=print) -> list[Item]:
         except InputError as e:
             log(f"  skipped line {lineno} ({Path(src).name}): {e.message[:90]}")
             continue
-        items.append(Item(action, subject, execution, f"{src}#{f.get('frames') or ''}", tr.counts,
-                          tr.times_s - tr.times_s[0], skel))
+        items.append(
+            Item(
+                action,
+                subject,
+                execution,
+                f"{src}#{f.get('frames') or ''}",
+                tr.counts,
+                tr.times_s - tr.times_s[0],
+                skel,
+            )
+        )
     if not items:
         raise InputError("no recording of the manifest could be read", path=str(mp))
     return items
@@ -162,7 +188,7 @@ def short_name(method_name: str) -> str:
     return method_name.split(" (")[0].split(", which")[0]
 
 
-def shipped_threshold(method: "Method") -> float:
+def shipped_threshold(method: Method) -> float:
     """The decision threshold the method ships with (stage 2's when it verifies)."""
     if method.positions is not None:
         return float(method.positions.threshold)
@@ -191,19 +217,37 @@ class Method:
     # memorizes: the counts `keyclone stream` sends, One Euro-filtered, rounded, within Table 6; `stream_items`)
 
 
-KEYCLONE = Method("keyclone, default (two stages: fuzzy LCS prefilter, LCSS on the decoded motion per arm: "
-                  "the arm moving more within 18 deg, the other within 30 deg)", MatchConfig())
+KEYCLONE = Method(
+    "keyclone, default (two stages: fuzzy LCS prefilter, LCSS on the decoded motion per arm: "
+    "the arm moving more within 18 deg, the other within 30 deg)",
+    MatchConfig(),
+)
 ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
-ALL_JOINTS = Method("keyclone two stages, every joint within 25 deg in stage 2 (the previous default)", ALL_JOINTS_MATCH)
+ALL_JOINTS = Method(
+    "keyclone two stages, every joint within 25 deg in stage 2 (the previous default)", ALL_JOINTS_MATCH
+)
 PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scripts)
-PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH,
-               keyposes="revised", representation="groups", codebook_tolerance_deg=25.0, initial_codebook="train",
-               centroid_step=1)
-ROBOT = Method("keyclone on the robot's input (the default decision on what the robot memorizes: the stream's "
-               "jitter-filtered counts, times in whole ms)", MatchConfig(), counts="stream")
-ARM_POSITIONS = Method("reference: the person's 3D arm positions, which the robot's joints do not hold (elbows "
-                       "and wrists, LCSS per arm against every stored action; not stored by the library)",
-                       MatchConfig(), positions=arm_positions.PositionMatch())
+PAPER = Method(
+    "paper (LCS on key-pose group IDs)",
+    PAPER_MATCH,
+    keyposes="revised",
+    representation="groups",
+    codebook_tolerance_deg=25.0,
+    initial_codebook="train",
+    centroid_step=1,
+)
+ROBOT = Method(
+    "keyclone on the robot's input (the default decision on what the robot memorizes: the stream's "
+    "jitter-filtered counts, times in whole ms)",
+    MatchConfig(),
+    counts="stream",
+)
+ARM_POSITIONS = Method(
+    "reference: the person's 3D arm positions, which the robot's joints do not hold (elbows "
+    "and wrists, LCSS per arm against every stored action; not stored by the library)",
+    MatchConfig(),
+    positions=arm_positions.PositionMatch(),
+)
 
 
 def stream_items(items: list[Item], cache: dict) -> list[Item]:
@@ -219,8 +263,10 @@ def stream_items(items: list[Item], cache: dict) -> list[Item]:
         key = ("stream", it.path)
         if key not in cache:
             f = filter_counts(it.counts, it.times_s, "one-euro", OneEuroConfig())
-            cache[key] = (np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64),
-                          np.round((it.times_s - it.times_s[0]) * 1000.0) / 1000.0)
+            cache[key] = (
+                np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64),
+                np.round((it.times_s - it.times_s[0]) * 1000.0) / 1000.0,
+            )
         counts, times_s = cache[key]
         out.append(replace(it, counts=counts, times_s=times_s))
     return out
@@ -246,8 +292,9 @@ def train_codebook(items: list[Item], method: Method, cache: dict, train=TRAIN) 
     if not kps:
         return None
     poses = np.concatenate(kps)
-    return build_codebook(poses, CodebookConfig(tolerance_deg=method.codebook_tolerance_deg,
-                                                centroid_step=method.centroid_step))
+    return build_codebook(
+        poses, CodebookConfig(tolerance_deg=method.codebook_tolerance_deg, centroid_step=method.centroid_step)
+    )
 
 
 def item_arm_points(item: Item, config: arm_positions.PositionMatch, cache: dict) -> np.ndarray:
@@ -258,7 +305,9 @@ def item_arm_points(item: Item, config: arm_positions.PositionMatch, cache: dict
         if sk is None:
             from ..errors import InputError
 
-            raise InputError("no skeleton kept for this recording: the arm-position reference needs one", path=item.path)
+            raise InputError(
+                "no skeleton kept for this recording: the arm-position reference needs one", path=item.path
+            )
         cache[key] = arm_positions.arm_points(sk.positions_m, sk.joint_names, sk.times_s, config, item.path)
     return cache[key]
 
@@ -295,7 +344,11 @@ def simulate(order: list[Item], method: Method, threshold: float, cache: dict, c
         cfg = replace(method.match, verify_threshold=threshold)
     else:
         cfg = replace(method.match, threshold=threshold)
-    cb = codebook0.copy() if codebook0 is not None else Codebook(None, method.codebook_tolerance_deg, method.centroid_step)
+    cb = (
+        codebook0.copy()
+        if codebook0 is not None
+        else Codebook(None, method.codebook_tolerance_deg, method.centroid_step)
+    )
     index = SearchIndex()
     motions: dict[int, np.ndarray] = {}
     out = []
@@ -374,16 +427,23 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
     cb0 = train_codebook(items, method, cache, train) if method.initial_codebook == "train" else None
     run = lambda subs, t: score([_run(items, method, s, t, cache, cb0) for s in subs])  # noqa: E731
     shipped = shipped_threshold(method)
-    res = dict(method=method.name, match=method.match.to_dict(), train_subjects=train_here,
-               codebook_groups_initial=len(cb0) if cb0 is not None else 0)
+    res = dict(
+        method=method.name,
+        match=method.match.to_dict(),
+        train_subjects=train_here,
+        codebook_groups_initial=len(cb0) if cb0 is not None else 0,
+    )
     if method.positions is not None:
         res["positions"] = asdict(method.positions)
         pts = [item_arm_points(it, method.positions, cache) for it in items]
         frames = sum(len(it.counts) for it in items)
         res["stored_bytes_per_frame"] = round(sum(arm_positions.stored_bytes(p) for p in pts) / frames, 3)
-    res["at_shipped_threshold"] = dict(threshold=shipped, all=run(subjects, shipped),
-                                       **({"held_out": run(held, shipped)} if held else {}),
-                                       **{f"s{s:02d}": run([s], shipped) for s in subjects})
+    res["at_shipped_threshold"] = dict(
+        threshold=shipped,
+        all=run(subjects, shipped),
+        **({"held_out": run(held, shipped)} if held else {}),
+        **{f"s{s:02d}": run([s], shipped) for s in subjects},
+    )
     if train_here:
         th = tune(items, method, train_here, cache, cb0)
         res["threshold_tuned_on_s01_s03"] = th
@@ -399,15 +459,26 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
             loso.append(_run(items, method, s, t, cache, cb0))
         res["leave_one_subject_out"] = score(loso)
     # every threshold of the sweep (runs the tuning made already), for precision-recall plots
-    res["pr_curve"] = [dict(threshold=float(t), all=run(subjects, t), **({"train": run(train_here, t)} if train_here else {}),
-                            **({"held_out": run(held, t)} if held else {}))
-                       for t in THRESHOLDS]
+    res["pr_curve"] = [
+        dict(
+            threshold=float(t),
+            all=run(subjects, t),
+            **({"train": run(train_here, t)} if train_here else {}),
+            **({"held_out": run(held, t)} if held else {}),
+        )
+        for t in THRESHOLDS
+    ]
     # the threshold curve the docs tabulate (every 0.04 from 0.40 to 0.90): the same rows without "all"
-    res["curve"] = [{k: v for k, v in row.items() if k != "all"} for row in res["pr_curve"]
-                    if 0.4 <= row["threshold"] <= 0.9 and round(row["threshold"] * 50) % 2 == 0]
+    res["curve"] = [
+        {k: v for k, v in row.items() if k != "all"}
+        for row in res["pr_curve"]
+        if 0.4 <= row["threshold"] <= 0.9 and round(row["threshold"] * 50) % 2 == 0
+    ]
     if train_here:
-        log(f"  {method.name}: threshold {res['threshold_tuned_on_s01_s03']}; train {res['train_s01_s03']}; "
-            f"held out {res.get('held_out_all')}; LOSO {res.get('leave_one_subject_out')}")
+        log(
+            f"  {method.name}: threshold {res['threshold_tuned_on_s01_s03']}; train {res['train_s01_s03']}; "
+            f"held out {res.get('held_out_all')}; LOSO {res.get('leave_one_subject_out')}"
+        )
     log(f"  {method.name}: at its shipped threshold {shipped}: all {res['at_shipped_threshold']['all']}")
     return res
 
@@ -421,9 +492,11 @@ def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
     """
     from .store import Library, LibraryConfig
 
-    configs = configs or ([TrackConfig(e, 4.0) for e in (1.0, 1.4, 1.9, 1.97)]  # the count chooser; the default 1.97
-                          + [TrackConfig(e, q, chooser="rate") for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
-                          + [TrackConfig(e, 5.0, chooser="rate", rate_kind=0x06) for e in (1.4, 1.97)])
+    configs = configs or (
+        [TrackConfig(e, 4.0) for e in (1.0, 1.4, 1.9, 1.97)]  # the count chooser; the default 1.97
+        + [TrackConfig(e, q, chooser="rate") for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
+        + [TrackConfig(e, 5.0, chooser="rate", rate_kind=0x06) for e in (1.4, 1.97)]
+    )
     rows = []
     for tc in configs:
         with tempfile.TemporaryDirectory() as td:
@@ -432,7 +505,9 @@ def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
             frames = 0
             worst = 0.0
             per_subject: dict[int, list[float]] = {}
-            split = {k: [0, 0, 0.0] for k in ("train_s01_s03", "held_out")}  # record bytes, frames, frame-weighted error
+            split = {
+                k: [0, 0, 0.0] for k in ("train_s01_s03", "held_out")
+            }  # record bytes, frames, frame-weighted error
             for it in items:
                 r = lib.memorize(it.counts, it.times_s, force=True)
                 a = lib.get(r.action_id)
@@ -448,21 +523,31 @@ def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
             st = lib.stats()
             lib.close()
         b = st["breakdown"]
-        row = dict(max_error_deg=tc.max_error_deg, quantum_deg=tc.quantum_deg, chooser=tc.chooser, rate_kind=tc.rate_kind,
-                   actions=st["actions"], frames=frames,
-                   bytes_per_frame=round(st["bytes_per_frame"], 3),
-                   record_bytes_per_frame=round(b["record_bytes"] / frames, 3),
-                   codebook_bytes_per_frame=round(b["codebook_bytes"] / frames, 3),
-                   index_bytes_per_frame=round((b["keypose_group_series_bytes"] + b["match_series_bytes"]) / frames, 3),
-                   db_bytes_per_frame=round(st["db_bytes_per_frame"], 2),
-                   bytes_per_action=round(st["bytes_per_action"], 1), groups=st["groups"],
-                   error_deg=round(err_w / frames, 3), worst_action_error_deg=round(worst, 3),
-                   error_deg_by_subject={f"s{s:02d}": round(float(np.mean(v)), 3) for s, v in sorted(per_subject.items())},
-                   **{f"{k}_record_bytes_per_frame": round(x[0] / x[1], 3) for k, x in split.items() if x[1]},
-                   **{f"{k}_error_deg": round(x[2] / x[1], 3) for k, x in split.items() if x[1]})
-        log(f"  {tc.chooser} chooser, max_error {tc.max_error_deg} deg, quantum {tc.quantum_deg} deg: {row['bytes_per_frame']} "
+        row = dict(
+            max_error_deg=tc.max_error_deg,
+            quantum_deg=tc.quantum_deg,
+            chooser=tc.chooser,
+            rate_kind=tc.rate_kind,
+            actions=st["actions"],
+            frames=frames,
+            bytes_per_frame=round(st["bytes_per_frame"], 3),
+            record_bytes_per_frame=round(b["record_bytes"] / frames, 3),
+            codebook_bytes_per_frame=round(b["codebook_bytes"] / frames, 3),
+            index_bytes_per_frame=round((b["keypose_group_series_bytes"] + b["match_series_bytes"]) / frames, 3),
+            db_bytes_per_frame=round(st["db_bytes_per_frame"], 2),
+            bytes_per_action=round(st["bytes_per_action"], 1),
+            groups=st["groups"],
+            error_deg=round(err_w / frames, 3),
+            worst_action_error_deg=round(worst, 3),
+            error_deg_by_subject={f"s{s:02d}": round(float(np.mean(v)), 3) for s, v in sorted(per_subject.items())},
+            **{f"{k}_record_bytes_per_frame": round(x[0] / x[1], 3) for k, x in split.items() if x[1]},
+            **{f"{k}_error_deg": round(x[2] / x[1], 3) for k, x in split.items() if x[1]},
+        )
+        log(
+            f"  {tc.chooser} chooser, max_error {tc.max_error_deg} deg, quantum {tc.quantum_deg} deg: {row['bytes_per_frame']} "
             f"B/frame (records {row['record_bytes_per_frame']}, codebook {row['codebook_bytes_per_frame']}; held-out records "
-            f"{row.get('held_out_record_bytes_per_frame')}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})")
+            f"{row.get('held_out_record_bytes_per_frame')}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})"
+        )
         rows.append(row)
     jitter = {}
     for it in items:
@@ -511,11 +596,18 @@ def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print, train=T
             err_open += replay_error_deg(cb.centroids[go], kt, it.counts, it.times_s) * len(it.counts)
             frames += len(it.counts)
             nbytes += len(enc.encode_groups(go, np.rint(np.diff(kt) * 1000).astype(np.int64)))
-        kp_err = sum(replay_error_deg(*storage_keyposes(it, m, cache), it.counts, it.times_s) * len(it.counts) for it in test)
-        row = dict(tolerance_deg=tol, groups_from_train=n0, groups_opened_on_s04_s05=len(cb) - n0,
-                   keypose_error_deg=round(kp_err / frames, 3), closed_error_deg=round(err_closed / frames, 3),
-                   open_error_deg=round(err_open / frames, 3),
-                   bytes_per_frame_open=round((nbytes + 12 * (len(cb) - n0)) / frames, 3))
+        kp_err = sum(
+            replay_error_deg(*storage_keyposes(it, m, cache), it.counts, it.times_s) * len(it.counts) for it in test
+        )
+        row = dict(
+            tolerance_deg=tol,
+            groups_from_train=n0,
+            groups_opened_on_s04_s05=len(cb) - n0,
+            keypose_error_deg=round(kp_err / frames, 3),
+            closed_error_deg=round(err_closed / frames, 3),
+            open_error_deg=round(err_open / frames, 3),
+            bytes_per_frame_open=round((nbytes + 12 * (len(cb) - n0)) / frames, 3),
+        )
         log(f"  paper form, tolerance {tol}: {row}")
         out.append(row)
     return out
@@ -528,6 +620,7 @@ def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print
         log("  Table 5 analogue: needs training and held-out subjects; skipped")
         return {}
     m = PAPER
+
     def per_joint(use_cb):
         tot = np.zeros(N_JOINTS)
         frames = 0
@@ -545,11 +638,24 @@ def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print
     for tol in tolerances:
         cb = train_codebook(items, replace(m, codebook_tolerance_deg=tol), cache, train)  # 12-byte centroids (paper)
         w = per_joint(cb)
-        rows.append(dict(tolerance_deg=tol, groups=len(cb), per_joint_deg=dict(zip(JOINT_NAMES, np.round(w, 3).tolist())),
-                         mean_deg=round(float(w.mean()), 3), added_deg=round(float(w.mean() - without.mean()), 3)))
-        log(f"  clustering tolerance {tol} deg ({len(cb)} groups): mean {w.mean():.3f} deg (+{w.mean() - without.mean():.3f})")
-    return dict(keyposes=m.keyposes, without=dict(zip(JOINT_NAMES, np.round(without, 3).tolist())),
-                without_mean_deg=round(float(without.mean()), 3), with_closed_codebook=rows)
+        rows.append(
+            dict(
+                tolerance_deg=tol,
+                groups=len(cb),
+                per_joint_deg=dict(zip(JOINT_NAMES, np.round(w, 3).tolist())),
+                mean_deg=round(float(w.mean()), 3),
+                added_deg=round(float(w.mean() - without.mean()), 3),
+            )
+        )
+        log(
+            f"  clustering tolerance {tol} deg ({len(cb)} groups): mean {w.mean():.3f} deg (+{w.mean() - without.mean():.3f})"
+        )
+    return dict(
+        keyposes=m.keyposes,
+        without=dict(zip(JOINT_NAMES, np.round(without, 3).tolist())),
+        without_mean_deg=round(float(without.mean()), 3),
+        with_closed_codebook=rows,
+    )
 
 
 def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN) -> dict:
@@ -559,12 +665,16 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
     items = load_manifest(manifest, log=log) if manifest else load_msr(data_dir, log=log)
     train = tuple(train)
     subjects = sorted({it.subject for it in items})
-    log(f"{len(items)} recordings, subjects {subjects}; training subjects {[s for s in subjects if s in train] or 'none'}")
+    log(
+        f"{len(items)} recordings, subjects {subjects}; training subjects {[s for s in subjects if s in train] or 'none'}"
+    )
     cache: dict = {}
     out: dict = dict(recordings=len(items), subjects=subjects, train_subjects=[s for s in subjects if s in train])
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER, ROBOT)]
+        out["dedupe"] = [
+            dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER, ROBOT)
+        ]
         try:
             out["dedupe"].append(dedupe_figures(items, ARM_POSITIONS, cache, log, train))
         except InputError as e:  # a dataset without elbows and wrists: the reference cannot run
@@ -580,7 +690,9 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
 
 
 # -- cost of the two-stage decision on a large synthetic library ------------------------------
-def two_stage_timing(actions: int = 100_000, queries: int = 100, seed: int = 0, match: MatchConfig | None = None) -> dict:
+def two_stage_timing(
+    actions: int = 100_000, queries: int = 100, seed: int = 0, match: MatchConfig | None = None
+) -> dict:
     """Median ms of the whole duplicate decision (stage 1 + decoding and LCSS of the candidates).
 
     ``match``: the decision to time (same ``sample_s`` as the library's); default the library's.
@@ -621,10 +733,25 @@ def two_stage_timing(actions: int = 100_000, queries: int = 100, seed: int = 0, 
             if k:  # the first one compiles
                 t_all.append((t1 - t0) * 1000)
                 t_one.append((t2 - t1) * 1000)
-                n_cand.append(len(lib.index.candidates(s, match=rel, n_symbols=len(lib.codebook),
-                                                       threshold=cfg.threshold, normaliser=cfg.normaliser)))
+                n_cand.append(
+                    len(
+                        lib.index.candidates(
+                            s,
+                            match=rel,
+                            n_symbols=len(lib.codebook),
+                            threshold=cfg.threshold,
+                            normaliser=cfg.normaliser,
+                        )
+                    )
+                )
         lib.close()
-    return dict(actions=actions, queries=queries, decision_ms_median=round(float(np.median(t_all)), 3),
-                decision_ms_p95=round(float(np.percentile(t_all, 95)), 3),
-                stage1_ms_median=round(float(np.median(t_one)), 3), candidates_median=int(np.median(n_cand)),
-                candidates_max=int(np.max(n_cand)), config=cfg.to_dict())
+    return dict(
+        actions=actions,
+        queries=queries,
+        decision_ms_median=round(float(np.median(t_all)), 3),
+        decision_ms_p95=round(float(np.percentile(t_all, 95)), 3),
+        stage1_ms_median=round(float(np.median(t_one)), 3),
+        candidates_median=int(np.median(n_cand)),
+        candidates_max=int(np.max(n_cand)),
+        config=cfg.to_dict(),
+    )

@@ -62,10 +62,12 @@ def check_plausible_seconds(t_s: np.ndarray, *, action: str, item: str, unit_hin
     dur = float(t_s[-1] - t_s[0])
     if dur > MAX_DURATION_S or (len(steps) and steps.max() > MAX_INTERVAL_S):
         k = int(np.argmax(steps)) + 1 if len(steps) else 0
-        raise InputError(f"implausible times: the {action} would last {dur:.6g} s and {item} {k} comes "
-                         f"{float(steps[k - 1]):.6g} s after {item} {k - 1} (limits {MAX_DURATION_S:g} s and "
-                         f"{MAX_INTERVAL_S:g} s): {unit_hint} -- if these are milliseconds, divide them by 1000",
-                         path=where)
+        raise InputError(
+            f"implausible times: the {action} would last {dur:.6g} s and {item} {k} comes "
+            f"{float(steps[k - 1]):.6g} s after {item} {k - 1} (limits {MAX_DURATION_S:g} s and "
+            f"{MAX_INTERVAL_S:g} s): {unit_hint} -- if these are milliseconds, divide them by 1000",
+            path=where,
+        )
 
 
 def looks_like_csv_export(text: str) -> bool:
@@ -85,18 +87,23 @@ def _number(x, what: str, where: str) -> float:
 def parse_export(doc, where: str) -> ParsedExport:
     """An export document's key poses, checked; :class:`InputError` (path ``where``) naming the key pose otherwise."""
     if not isinstance(doc, dict):
-        raise InputError(f"not an exported action (a JSON object with 'keyposes'), got a {type(doc).__name__}", path=where)
+        raise InputError(
+            f"not an exported action (a JSON object with 'keyposes'), got a {type(doc).__name__}", path=where
+        )
     kps = doc.get("keyposes")
     if not isinstance(kps, list):
-        raise InputError("not an exported action: no 'keyposes' list; `keyclone library export ID --json` writes one",
-                         path=where)
+        raise InputError(
+            "not an exported action: no 'keyposes' list; `keyclone library export ID --json` writes one", path=where
+        )
     if not kps:
         raise InputError("the action has no key poses ('keyposes' is empty): nothing to store", path=where)
     counts = np.zeros((len(kps), N_JOINTS), dtype=np.int64)
     t_s = np.zeros(len(kps))
     for k, kp in enumerate(kps):
         if not isinstance(kp, dict) or "counts" not in kp or "t_s" not in kp:
-            raise InputError(f"key pose {k}: expected {{\"t_s\": seconds, \"counts\": [6 ints]}}, got {kp!r:.80}", path=where)
+            raise InputError(
+                f'key pose {k}: expected {{"t_s": seconds, "counts": [6 ints]}}, got {kp!r:.80}', path=where
+            )
         c = kp["counts"]
         if not isinstance(c, list) or len(c) != N_JOINTS:
             raise InputError(f"key pose {k}: 'counts' must be a list of {N_JOINTS} integers, got {c!r:.80}", path=where)
@@ -105,21 +112,28 @@ def parse_export(doc, where: str) -> ParsedExport:
             if v != int(v):
                 raise InputError(f"key pose {k}: count of {JOINT_NAMES[j]} is {x!r}; counts are integers", path=where)
             if not MIN_COUNTS[j] <= v <= MAX_COUNTS[j]:
-                raise InputError(f"key pose {k}: count {int(v)} of {JOINT_NAMES[j]} is outside Table 6 "
-                                 f"({MIN_COUNTS[j]}..{MAX_COUNTS[j]}); an export holds only counts a replay commands: "
-                                 "fix the file (nothing is clamped on import)", path=where)
+                raise InputError(
+                    f"key pose {k}: count {int(v)} of {JOINT_NAMES[j]} is outside Table 6 "
+                    f"({MIN_COUNTS[j]}..{MAX_COUNTS[j]}); an export holds only counts a replay commands: "
+                    "fix the file (nothing is clamped on import)",
+                    path=where,
+                )
             counts[k, j] = int(v)
         t_s[k] = _number(kp["t_s"], f"key pose {k}: t_s", where)
     span = np.abs(t_s - t_s[0])
     if np.any(span > 1e12):  # (far past any limit below; keeps the microseconds inside int64)
-        raise InputError(f"key-pose times span {span.max():.3g} s: t_s is in seconds from the action's start",
-                         path=where)
+        raise InputError(
+            f"key-pose times span {span.max():.3g} s: t_s is in seconds from the action's start", path=where
+        )
     t_us = np.rint((t_s - t_s[0]) * 1e6).astype(np.int64)
     steps = np.diff(t_us)
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise InputError(f"key pose {k}: t_s {float(t_s[k])!r} is not after key pose {k - 1}'s ({float(t_s[k - 1])!r}); "
-                         "times must increase (by at least 1 us)", path=where)
+        raise InputError(
+            f"key pose {k}: t_s {float(t_s[k])!r} is not after key pose {k - 1}'s ({float(t_s[k - 1])!r}); "
+            "times must increase (by at least 1 us)",
+            path=where,
+        )
     check_plausible_seconds(t_us * 1e-6, action="action", item="key pose", unit_hint="t_s is in seconds", where=where)
     record = None
     if doc.get("record") is not None:
@@ -129,8 +143,9 @@ def parse_export(doc, where: str) -> ParsedExport:
         except (binascii.Error, ValueError):
             record = None
         if not record:
-            raise InputError("'record' is not the base64 of a record; remove it to import from the key poses",
-                             path=where)
+            raise InputError(
+                "'record' is not the base64 of a record; remove it to import from the key poses", path=where
+            )
     name = doc.get("name")
     if name is not None and (not isinstance(name, str) or not name.strip()):
         raise InputError(f"'name' must be a non-blank string, got {name!r}", path=where)
@@ -197,8 +212,13 @@ def exact_tracks(counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[enc.
         if np.any(np.diff(np.rint(t / 1000.0)) <= 0):
             raise InputError("key-pose times must be at least 1 ms apart on this long an action", path=where)
     fr = np.rint(t / period).astype(np.int64)
-    full = enc.Tracks(period, int(fr[-1]), 1, tuple(fr.copy() for _ in range(N_JOINTS)),
-                      tuple(c[:, j].copy() for j in range(N_JOINTS)))
+    full = enc.Tracks(
+        period,
+        int(fr[-1]),
+        1,
+        tuple(fr.copy() for _ in range(N_JOINTS)),
+        tuple(c[:, j].copy() for j in range(N_JOINTS)),
+    )
     if len(fr) <= 2:
         return full, warning
     covered = np.zeros(len(fr), dtype=bool)
@@ -210,6 +230,10 @@ def exact_tracks(counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[enc.
         keeps.append(kj)
     lean = enc.Tracks(period, int(fr[-1]), 1, tuple(fr[k] for k in keeps), tuple(c[k, j] for j, k in enumerate(keeps)))
     kp, kt = lean.keyposes()
-    if kp.shape == c.shape and np.array_equal(kp, clamp_counts(c)[0]) and np.array_equal(np.rint(kt * 1e6), fr * period):
+    if (
+        kp.shape == c.shape
+        and np.array_equal(kp, clamp_counts(c)[0])
+        and np.array_equal(np.rint(kt * 1e6), fr * period)
+    ):
         return lean, warning
     return full, warning  # (every breakpoint on every joint is exact by construction)

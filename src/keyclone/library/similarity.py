@@ -67,8 +67,9 @@ def lcs_reference(a, b, match: np.ndarray | None = None) -> int:
     return prev[-1]
 
 
-def search_reference(query, stored: list[tuple[int, np.ndarray]], *, match=None, threshold: float = 0.8,
-                     normaliser: str = "longer") -> tuple[int | None, float]:
+def search_reference(
+    query, stored: list[tuple[int, np.ndarray]], *, match=None, threshold: float = 0.8, normaliser: str = "longer"
+) -> tuple[int | None, float]:
     """Best stored action (id, similarity) with similarity >= threshold, ties to the lowest id.
 
     Returns ``(None, 0.0)`` when none reaches the threshold.
@@ -88,8 +89,15 @@ def search_reference(query, stored: list[tuple[int, np.ndarray]], *, match=None,
     return (best_id, best_l / best_nn) if best_id is not None else (None, 0.0)
 
 
-def candidates_reference(query, stored: list[tuple[int, np.ndarray]], *, match=None, threshold: float = 0.8,
-                         normaliser: str = "longer", limit: int | None = None) -> list[tuple[int, float]]:
+def candidates_reference(
+    query,
+    stored: list[tuple[int, np.ndarray]],
+    *,
+    match=None,
+    threshold: float = 0.8,
+    normaliser: str = "longer",
+    limit: int | None = None,
+) -> list[tuple[int, float]]:
     """Every stored action with similarity >= threshold as (id, similarity), best first, ties by id."""
     from fractions import Fraction
 
@@ -142,8 +150,9 @@ def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float
     for i in range(n):
         cur = [0] * (m + 1)
         for j in range(m):
-            hit = in_band(i, n, j, m, window) and all(abs(int(a[i, k]) - int(b[j, k])) <= tol[k]
-                                                      for k in range(a.shape[1]))
+            hit = in_band(i, n, j, m, window) and all(
+                abs(int(a[i, k]) - int(b[j, k])) <= tol[k] for k in range(a.shape[1])
+            )
             cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
         prev = cur
     return prev[-1]
@@ -435,7 +444,7 @@ class SearchIndex:
         self._prow = np.zeros(0, dtype=np.int32)
 
     @classmethod
-    def from_packed(cls, ids: np.ndarray, lengths: np.ndarray, flat: np.ndarray) -> "SearchIndex":
+    def from_packed(cls, ids: np.ndarray, lengths: np.ndarray, flat: np.ndarray) -> SearchIndex:
         idx = cls()
         order = np.argsort(ids, kind="stable")
         ids = np.asarray(ids, dtype=np.int64)
@@ -554,8 +563,16 @@ class SearchIndex:
         good = out >= need
         return self._ids[rows[good]], out[good], nn[good], k
 
-    def candidates(self, query, *, match=None, n_symbols: int | None = None, threshold: float = 0.8,
-                   normaliser: str = "longer", limit: int | None = None) -> list[tuple[int, float]]:
+    def candidates(
+        self,
+        query,
+        *,
+        match=None,
+        n_symbols: int | None = None,
+        threshold: float = 0.8,
+        normaliser: str = "longer",
+        limit: int | None = None,
+    ) -> list[tuple[int, float]]:
         """Every live action with similarity >= threshold as (id, similarity), best first, ties by id.
 
         Exactly what :func:`candidates_reference` returns (the first one is :meth:`search`'s
@@ -572,8 +589,9 @@ class SearchIndex:
             order = order[:limit]
         return [(int(ids[i]), float(ratio[i])) for i in order]
 
-    def search(self, query, *, match=None, n_symbols: int | None = None,
-               threshold: float = 0.8, normaliser: str = "longer") -> SearchResult:
+    def search(
+        self, query, *, match=None, n_symbols: int | None = None, threshold: float = 0.8, normaliser: str = "longer"
+    ) -> SearchResult:
         """Exactly what :func:`search_reference` returns, over every live row."""
         ids, l_g, nn_g, k = self._scan_rows(query, match, n_symbols, threshold, normaliser)
         if len(ids) == 0:

@@ -37,9 +37,8 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig
 from ..errors import InputError
 from ..kinematics.joints import N_JOINTS, clamp_counts
-from . import dbfile, derived
+from . import dbfile, derived, exchange
 from . import encoding as enc
-from . import exchange
 from .dbfile import LibraryAccessError, db_error
 from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
@@ -52,7 +51,9 @@ REPRESENTATIONS = ("tracks", "groups")
 @dataclass(frozen=True)
 class LibraryConfig:
     representation: str = "tracks"  # "tracks" (per-joint error-bounded) or "groups" (the paper: centroid IDs only)
-    codebook: CodebookConfig = field(default_factory=CodebookConfig)  # groups: tolerance, centroid grid (16 = 6-byte centroids)
+    codebook: CodebookConfig = field(
+        default_factory=CodebookConfig
+    )  # groups: tolerance, centroid grid (16 = 6-byte centroids)
     tracks: TrackConfig = field(default_factory=TrackConfig)  # what memorize() keeps of a demonstration
     match: MatchConfig = field(default_factory=MatchConfig)  # the duplicate decision
     keypose_quantum: int = 1  # value grid (counts) of add_keyposes() in "tracks" form; 1 = exact
@@ -68,20 +69,29 @@ class LibraryConfig:
         return json.dumps(asdict(self), sort_keys=True)
 
     @classmethod
-    def from_json(cls, text: str) -> "LibraryConfig":
+    def from_json(cls, text: str) -> LibraryConfig:
         d = json.loads(text)
         d["match"].setdefault("verify_tolerance_deg", 0.0)  # written before the two-stage decision: one stage
         d["match"].setdefault("verify_other_arm_deg", 0.0)  # written before the per-arm stage 2: every joint alike
         d["tracks"].setdefault("chooser", "count")  # written before the rate-aware chooser: it stores as it did
-        return cls(representation=d["representation"], codebook=CodebookConfig(**d["codebook"]),
-                   tracks=TrackConfig(**d["tracks"]), match=MatchConfig(**d["match"]),
-                   keypose_quantum=int(d.get("keypose_quantum", 1)), keypose_algorithm=d.get("keypose_algorithm", ""))
+        return cls(
+            representation=d["representation"],
+            codebook=CodebookConfig(**d["codebook"]),
+            tracks=TrackConfig(**d["tracks"]),
+            match=MatchConfig(**d["match"]),
+            keypose_quantum=int(d.get("keypose_quantum", 1)),
+            keypose_algorithm=d.get("keypose_algorithm", ""),
+        )
 
     @classmethod
-    def paper(cls) -> "LibraryConfig":
+    def paper(cls) -> LibraryConfig:
         """The paper's library: detector key poses stored as group IDs, plain LCS (Algorithm 2)."""
-        return cls(representation="groups", codebook=CodebookConfig(tolerance_deg=25.0), match=PAPER_MATCH,
-                   keypose_algorithm="revised")
+        return cls(
+            representation="groups",
+            codebook=CodebookConfig(tolerance_deg=25.0),
+            match=PAPER_MATCH,
+            keypose_algorithm="revised",
+        )
 
 
 @dataclass(frozen=True)
@@ -133,15 +143,22 @@ def _check_seconds(t: np.ndarray, where: str) -> None:
     step = np.diff(t)
     if not np.all(step > 0):
         k = int(np.flatnonzero(~(step > 0))[0]) + 1
-        raise InputError(f"frame {k} at t={float(t[k])!r} s is not after frame {k - 1} at t={float(t[k - 1])!r} s: "
-                         "frame times must increase strictly", path=where)
-    exchange.check_plausible_seconds(t, action="demonstration", item="frame", unit_hint="times are seconds",
-                                     where=where)
+        raise InputError(
+            f"frame {k} at t={float(t[k])!r} s is not after frame {k - 1} at t={float(t[k - 1])!r} s: "
+            "frame times must increase strictly",
+            path=where,
+        )
+    exchange.check_plausible_seconds(
+        t, action="demonstration", item="frame", unit_hint="times are seconds", where=where
+    )
     med = float(np.median(step))
     if med > MAX_MEDIAN_FRAME_S:  # a skeleton stream runs at 5-60 Hz; 33 "s" a frame is 30 Hz in milliseconds
-        raise InputError(f"implausible times: frames come {med:.6g} s apart (median), slower than one frame every "
-                         f"{MAX_MEDIAN_FRAME_S:g} s: times are seconds -- if these are milliseconds, divide them "
-                         "by 1000", path=where)
+        raise InputError(
+            f"implausible times: frames come {med:.6g} s apart (median), slower than one frame every "
+            f"{MAX_MEDIAN_FRAME_S:g} s: times are seconds -- if these are milliseconds, divide them "
+            "by 1000",
+            path=where,
+        )
 
 
 def _action_id(action_id) -> int:
@@ -183,8 +200,15 @@ class Library:
 
     # -- opening -------------------------------------------------------------------------
     @classmethod
-    def open(cls, path, config: LibraryConfig | None = None, *, create: bool = True,
-             initial_codebook: Codebook | None = None, read_only: bool = False) -> "Library":
+    def open(
+        cls,
+        path,
+        config: LibraryConfig | None = None,
+        *,
+        create: bool = True,
+        initial_codebook: Codebook | None = None,
+        read_only: bool = False,
+    ) -> Library:
         """Open (or create) a library. ``config`` applies to a new library only.
 
         ``read_only``: open an existing library without writing (SQLite ``mode=ro``; never
@@ -226,13 +250,19 @@ class Library:
             meta = dict(conn.execute("SELECT key, value FROM meta"))
             ver = int(meta.get("schema_version", "0"))
             if ver > SCHEMA_VERSION:
-                raise InputError(f"library schema {ver} is newer than this keyclone understands ({SCHEMA_VERSION}); "
-                                 "upgrade keyclone to open it", path=path)
+                raise InputError(
+                    f"library schema {ver} is newer than this keyclone understands ({SCHEMA_VERSION}); "
+                    "upgrade keyclone to open it",
+                    path=path,
+                )
             cfg = LibraryConfig.from_json(meta["config"])
             if ver < SCHEMA_VERSION:
                 if read_only:
-                    raise LibraryAccessError(f"library schema {ver} needs an upgrade to {SCHEMA_VERSION}; open it "
-                                             "once writable (without read_only) to upgrade it", path=path)
+                    raise LibraryAccessError(
+                        f"library schema {ver} needs an upgrade to {SCHEMA_VERSION}; open it "
+                        "once writable (without read_only) to upgrade it",
+                        path=path,
+                    )
                 with dbfile.write_tx(conn, path, f"upgrade the library from schema {ver}"):
                     ver = int(conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0])
                     for v in range(ver, SCHEMA_VERSION):  # (another process may have upgraded meanwhile)
@@ -248,8 +278,11 @@ class Library:
             raise db_error(e, path) from e
         except (KeyError, ValueError, TypeError) as e:
             conn.close()
-            raise InputError(f"cannot read the library's meta table ({type(e).__name__}: {e}); the file is corrupt: "
-                             "restore a backup", path=path) from e
+            raise InputError(
+                f"cannot read the library's meta table ({type(e).__name__}: {e}); the file is corrupt: "
+                "restore a backup",
+                path=path,
+            ) from e
         return conn, cfg
 
     @staticmethod
@@ -259,10 +292,14 @@ class Library:
         crc = 0
         for _, b in blobs:
             crc = zlib.crc32(b, crc)
-        meta = [("schema_version", str(SCHEMA_VERSION)), ("config", cfg.to_json()), ("deletions", "0"),
-                ("created", str(time.time())),
-                (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"),  # tracks: the
-                (derived.INDEX_KEY, derived.index_digest(len(blobs), crc))]  # codebook is a function of the records
+        meta = [
+            ("schema_version", str(SCHEMA_VERSION)),
+            ("config", cfg.to_json()),
+            ("deletions", "0"),
+            ("created", str(time.time())),
+            (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"),  # tracks: the
+            (derived.INDEX_KEY, derived.index_digest(len(blobs), crc)),
+        ]  # codebook is a function of the records
         dbfile.create_tables(conn, path, meta, blobs)
 
     @property
@@ -297,7 +334,9 @@ class Library:
                 self._max_id = 0
                 self._deletions = dels
             digest = c.execute("SELECT value FROM meta WHERE key=?", (derived.INDEX_KEY,)).fetchone()
-            rows = c.execute("SELECT id, centroid FROM groups WHERE id >= ? ORDER BY id", (len(self.codebook),)).fetchall()
+            rows = c.execute(
+                "SELECT id, centroid FROM groups WHERE id >= ? ORDER BY id", (len(self.codebook),)
+            ).fetchall()
             fix = f"; rebuild it with `keyclone library --db {self.path} reindex`"
             crc = self._index_crc
             if rows:
@@ -306,12 +345,16 @@ class Library:
                 for r in rows:
                     crc = zlib.crc32(r[1] if isinstance(r[1], bytes) else b"", crc)
             if digest is None or digest[0] != derived.index_digest(len(self.codebook) + len(rows), crc):
-                raise InputError("centroid index fails its check (groups table missing rows or altered)" + fix,
-                                 path=self.path)
+                raise InputError(
+                    "centroid index fails its check (groups table missing rows or altered)" + fix, path=self.path
+                )
             if rows:
                 cents = np.stack([_centroid_from_blob(r[1], self.path, "centroid index") for r in rows])
-                self.codebook = Codebook(np.concatenate([self.codebook.centroids, cents]), self.codebook.tolerance_deg,
-                                         self.codebook.centroid_step)
+                self.codebook = Codebook(
+                    np.concatenate([self.codebook.centroids, cents]),
+                    self.codebook.tolerance_deg,
+                    self.codebook.centroid_step,
+                )
                 self._index_crc = crc
             rows = c.execute("SELECT id, match FROM actions WHERE id > ? ORDER BY id", (self._max_id,)).fetchall()
         except sqlite3.DatabaseError as e:
@@ -326,7 +369,9 @@ class Library:
                 raise InputError("an action's match series is corrupt (odd length)", path=self.path)
             flat = np.frombuffer(b"".join(r[1] for r in rows), dtype="<u2").astype(np.int32)
             if len(flat) and flat.max() >= len(self.codebook):
-                raise InputError("an action refers to a group the codebook does not have: the library is corrupt", path=self.path)
+                raise InputError(
+                    "an action refers to a group the codebook does not have: the library is corrupt", path=self.path
+                )
             if len(self.index) == 0:
                 self.index = SearchIndex.from_packed(ids, lens // 2, flat)
             else:
@@ -337,17 +382,22 @@ class Library:
             self.index.prepare()
 
     # -- adding ----------------------------------------------------------------------------
-    def memorize(self, counts, times_s, *, name: str | None = None, source: str = "", tags=(),
-                 force: bool = False) -> AddResult:
+    def memorize(
+        self, counts, times_s, *, name: str | None = None, source: str = "", tags=(), force: bool = False
+    ) -> AddResult:
         """Store a whole demonstration (every frame) unless the library already knows it."""
         where = source or "demonstration"
         try:
             c = np.asarray(counts, dtype=np.float64)
             t = np.asarray(times_s, dtype=np.float64)
             if c.ndim != 2 or c.shape[1] != N_JOINTS or t.shape != (len(c),):
-                raise InputError(f"expected counts (frames >= 2, 6) and times (frames,), got {c.shape} and {t.shape}", path=where)
+                raise InputError(
+                    f"expected counts (frames >= 2, 6) and times (frames,), got {c.shape} and {t.shape}", path=where
+                )
             if len(c) < 2:
-                raise InputError(f"only {len(c)} frame{'' if len(c) == 1 else 's'}; an action needs at least 2", path=where)
+                raise InputError(
+                    f"only {len(c)} frame{'' if len(c) == 1 else 's'}; an action needs at least 2", path=where
+                )
             if not (np.all(np.isfinite(c)) and np.all(np.isfinite(t))):
                 raise InputError("counts or times contain NaN or inf", path=where)
             _check_seconds(t, where)
@@ -363,34 +413,63 @@ class Library:
                 kp, kt = c[idx].astype(np.int64), t[idx] - t[0]
                 data = None
             else:
-                tr, _ = choose_tracks(c, t, TrackConfig(self.config.tracks.max_error_deg, 0.0879, self.config.tracks.max_segment_frames,
-                                                         chooser="count"), where)
+                tr, _ = choose_tracks(
+                    c,
+                    t,
+                    TrackConfig(
+                        self.config.tracks.max_error_deg, 0.0879, self.config.tracks.max_segment_frames, chooser="count"
+                    ),
+                    where,
+                )
                 kp, kt = tr.keyposes()
                 data = None
         except InputError as e:
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
         err = replay_error_deg(kp, kt, c, t)
-        return self._add(kp, kt, None, data, name=name, source=source, tags=tags, force=force,
-                         frames=len(c), error_deg=err, original=(c, t))
+        return self._add(
+            kp,
+            kt,
+            None,
+            data,
+            name=name,
+            source=source,
+            tags=tags,
+            force=force,
+            frames=len(c),
+            error_deg=err,
+            original=(c, t),
+        )
 
-    def add_keyposes(self, kp_counts, kp_times_s, *, group_ids=None, name: str | None = None, source: str = "",
-                     tags=(), force: bool = False) -> AddResult:
+    def add_keyposes(
+        self,
+        kp_counts,
+        kp_times_s,
+        *,
+        group_ids=None,
+        name: str | None = None,
+        source: str = "",
+        tags=(),
+        force: bool = False,
+    ) -> AddResult:
         """Store key poses already chosen (e.g. from packets): the paper's path."""
         where = source or "key poses"
         try:
             kc = np.asarray(kp_counts, dtype=np.float64)
             kt = np.asarray(kp_times_s, dtype=np.float64)
             if kc.ndim != 2 or kc.shape[1] != N_JOINTS or kt.shape != (len(kc),) or len(kc) == 0:
-                raise InputError(f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {kc.shape} and {kt.shape}",
-                                 path=where)
+                raise InputError(
+                    f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {kc.shape} and {kt.shape}", path=where
+                )
             if self.config.representation == "tracks":
-                tr = tracks_from_keyposes(clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt,
-                                          self.config.keypose_quantum, where)
+                tr = tracks_from_keyposes(
+                    clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt, self.config.keypose_quantum, where
+                )
                 try:
                     data = enc.encode_tracks(tr)
                 except ValueError as e:  # e.g. a span past the record format's 10,000,000 ms
-                    raise InputError(f"key poses cannot be stored ({e}); times are seconds from the action's start",
-                                     path=where) from e
+                    raise InputError(
+                        f"key poses cannot be stored ({e}); times are seconds from the action's start", path=where
+                    ) from e
                 kp, kt2 = tr.keyposes()
             else:
                 tr = tracks_from_keyposes(kc, kt, 1, where)
@@ -401,8 +480,11 @@ class Library:
                 if group_ids.shape != (len(kp),) or np.any(group_ids < 0):
                     raise InputError(f"group_ids must be {len(kp)} non-negative IDs", path=where)
                 if np.any(group_ids >= len(self.codebook)):
-                    raise InputError(f"group ID {int(group_ids.max())} is not in this library's codebook "
-                                     f"({len(self.codebook)} groups); send the key poses without IDs", path=where)
+                    raise InputError(
+                        f"group ID {int(group_ids.max())} is not in this library's codebook "
+                        f"({len(self.codebook)} groups); send the key poses without IDs",
+                        path=where,
+                    )
         except InputError as e:
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
         return self._add(kp, kt2, group_ids, data, name=name, source=source, tags=tags, force=force, frames=0)
@@ -414,8 +496,22 @@ class Library:
         except sqlite3.Error as e:
             raise db_error(e, self.path, "add an action") from e
 
-    def _add_tx(self, kp, kt, group_ids, data, *, name, source, tags, force, frames, error_deg=float("nan"),
-                original=None, warning="") -> AddResult:
+    def _add_tx(
+        self,
+        kp,
+        kt,
+        group_ids,
+        data,
+        *,
+        name,
+        source,
+        tags,
+        force,
+        frames,
+        error_deg=float("nan"),
+        original=None,
+        warning="",
+    ) -> AddResult:
         conn = self._conn
         n_groups0 = None
         try:
@@ -424,31 +520,53 @@ class Library:
             n_groups0 = len(self.codebook)
             replayed = self.codebook_store == "replay"  # group IDs are the library's own, never given
             given = group_ids
-            group_ids, series = label_action(kp, kt, None if replayed else group_ids, self.codebook,
-                                             self.config.representation, self.config.match)
+            group_ids, series = label_action(
+                kp, kt, None if replayed else group_ids, self.codebook, self.config.representation, self.config.match
+            )
             if replayed and given is not None and not np.array_equal(given, group_ids):
                 conn.execute("ROLLBACK")
                 self.codebook.truncate(n_groups0)
                 k = int(np.flatnonzero(np.asarray(given) != group_ids)[0])
-                return AddResult("rejected", None, None, 0.0, len(kp), 0,
-                                 reason=f"{source or 'key poses'}: group ID {int(given[k])} of key pose {k} is not "
-                                        f"the one this library assigns ({int(group_ids[k])}): its codebook is "
-                                        "replayed from the records; send the key poses without IDs")
+                return AddResult(
+                    "rejected",
+                    None,
+                    None,
+                    0.0,
+                    len(kp),
+                    0,
+                    reason=f"{source or 'key poses'}: group ID {int(given[k])} of key pose {k} is not "
+                    f"the one this library assigns ({int(group_ids[k])}): its codebook is "
+                    "replayed from the records; send the key poses without IDs",
+                )
             if self.config.representation == "groups":
                 kp = self.codebook.centroids[group_ids]
                 data = enc.encode_groups(group_ids, np.rint(np.diff(kt) * 1000).astype(np.int64))
                 _, kt = self._decode_groups_times(data)
                 if original is not None:
                     error_deg = replay_error_deg(kp, kt, *original)
-            res = find_duplicate(series, self.index, self.codebook, self.config.match, self._relation(),
-                                 motion=decision_motion(kp, kt, self.config.match), stored_motion=self._stored_motion)
+            res = find_duplicate(
+                series,
+                self.index,
+                self.codebook,
+                self.config.match,
+                self._relation(),
+                motion=decision_motion(kp, kt, self.config.match),
+                stored_motion=self._stored_motion,
+            )
             opened = len(self.codebook) - n_groups0
             if res.action_id is not None and not force:
                 conn.execute("ROLLBACK")
                 self.codebook.truncate(n_groups0)
-                return AddResult("duplicate", None, res.action_id, res.similarity, len(kp), 0,
-                                 reason=f"matches action {res.action_id} (similarity {res.similarity:.3f})",
-                                 error_deg=error_deg)
+                return AddResult(
+                    "duplicate",
+                    None,
+                    res.action_id,
+                    res.similarity,
+                    len(kp),
+                    0,
+                    reason=f"matches action {res.action_id} (similarity {res.similarity:.3f})",
+                    error_deg=error_deg,
+                )
             oblob, index_crc = b"", self._index_crc
             if opened:
                 new = list(range(n_groups0, len(self.codebook)))
@@ -456,16 +574,21 @@ class Library:
                 conn.executemany("INSERT INTO groups VALUES (?, ?)", list(zip(new, blobs)))
                 for b in blobs:
                     index_crc = zlib.crc32(b, index_crc)
-                conn.execute("UPDATE meta SET value=? WHERE key=?",
-                             (derived.index_digest(len(self.codebook), index_crc), derived.INDEX_KEY))
+                conn.execute(
+                    "UPDATE meta SET value=? WHERE key=?",
+                    (derived.index_digest(len(self.codebook), index_crc), derived.INDEX_KEY),
+                )
                 ref_ids, ref_idx = self._references(data, group_ids, series, new)
                 oblob = enc.pack_references(ref_idx)
                 lit = set(new) - set(ref_ids)
                 if replayed and lit:  # cannot happen: records round-trip exactly (tests/test_library_replay.py)
-                    raise RuntimeError(f"internal error: groups {sorted(lit)} are not given back by the record; "
-                                       "please report this with the input")
-                conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
-                                 [(g, b) for g, b in zip(new, blobs) if g in lit])
+                    raise RuntimeError(
+                        f"internal error: groups {sorted(lit)} are not given back by the record; "
+                        "please report this with the input"
+                    )
+                conn.executemany(
+                    "INSERT INTO literal_groups VALUES (?, ?)", [(g, b) for g, b in zip(new, blobs) if g in lit]
+                )
             gblob = enc.pack_series(group_ids)
             mblob = enc.pack_series(series)
             tags_json = json.dumps([str(x) for x in tags])
@@ -473,8 +596,19 @@ class Library:
             cur = conn.execute(
                 "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
                 "VALUES (?,?,?,?,?,?,?,?,?,?)",
-                (name if named else "", tags_json, time.time(), source, frames, data, gblob, mblob,
-                 _crc(data, gblob, mblob, oblob), oblob))
+                (
+                    name if named else "",
+                    tags_json,
+                    time.time(),
+                    source,
+                    frames,
+                    data,
+                    gblob,
+                    mblob,
+                    _crc(data, gblob, mblob, oblob),
+                    oblob,
+                ),
+            )
             aid = int(cur.lastrowid)
             if not named:
                 conn.execute("UPDATE actions SET name=? WHERE id=?", (f"action-{aid}", aid))
@@ -488,9 +622,18 @@ class Library:
             raise
         self.index.add(aid, series)
         self._max_id = aid
-        return AddResult("stored", aid, res.action_id, res.similarity, len(kp), len(data),
-                         reason="forced" if res.action_id is not None else "", error_deg=error_deg, groups_opened=opened,
-                         warning=warning)
+        return AddResult(
+            "stored",
+            aid,
+            res.action_id,
+            res.similarity,
+            len(kp),
+            len(data),
+            reason="forced" if res.action_id is not None else "",
+            error_deg=error_deg,
+            groups_opened=opened,
+            warning=warning,
+        )
 
     def _references(self, data: bytes, group_ids, series, new: list[int]):
         """(referenced group IDs, point indices) of the groups ``new`` this record opened.
@@ -521,14 +664,21 @@ class Library:
         except sqlite3.DatabaseError as e:
             raise db_error(e, self.path, f"read action {action_id}") from e
         if row is None:
-            raise InputError(f"no action {action_id}; `keyclone library --db {self.path} list` shows the ids", path=self.path)
+            raise InputError(
+                f"no action {action_id}; `keyclone library --db {self.path} list` shows the ids", path=self.path
+            )
         return self._decode_row(row)
 
     def _decode_row(self, row) -> StoredAction:
         aid, name, tags, created, source, frames, data, groups, match, crc, opened = row
         where = f"{self.path} action {aid}"
-        if not all(isinstance(b, bytes) for b in (data, groups, match, opened)) or _crc(data, groups, match, opened) != crc:
-            raise InputError("record fails its CRC check: the row is corrupt; delete it or restore a backup", path=where)
+        if (
+            not all(isinstance(b, bytes) for b in (data, groups, match, opened))
+            or _crc(data, groups, match, opened) != crc
+        ):
+            raise InputError(
+                "record fails its CRC check: the row is corrupt; delete it or restore a backup", path=where
+            )
         gids = enc.unpack_series(groups, where)
         if len(gids) and gids.max() >= len(self.codebook):
             raise InputError("record refers to a group the codebook does not have: corrupt", path=where)
@@ -547,14 +697,26 @@ class Library:
             tag_t = tuple(json.loads(tags))
         except ValueError as e:
             raise InputError("record's tags are not JSON: corrupt", path=where) from e
-        return StoredAction(int(aid), name, tag_t, float(created), source, int(frames), gids, kp,
-                            np.asarray(kt, dtype=np.float64), len(data))
+        return StoredAction(
+            int(aid),
+            name,
+            tag_t,
+            float(created),
+            source,
+            int(frames),
+            gids,
+            kp,
+            np.asarray(kt, dtype=np.float64),
+            len(data),
+        )
 
     def list(self) -> list[dict]:
         self._refresh()
         try:
-            rows = self._conn.execute("SELECT id, name, tags, created, source, frames, length(data), length(groups)/2 "
-                                      "FROM actions ORDER BY id").fetchall()
+            rows = self._conn.execute(
+                "SELECT id, name, tags, created, source, frames, length(data), length(groups)/2 "
+                "FROM actions ORDER BY id"
+            ).fetchall()
         except sqlite3.DatabaseError as e:
             raise db_error(e, self.path, "list the actions") from e
         out = []
@@ -563,8 +725,9 @@ class Library:
                 tags = json.loads(r[2]) if r[2] else []
             except ValueError as e:
                 raise InputError("record's tags are not JSON: corrupt", path=f"{self.path} action {r[0]}") from e
-            out.append(dict(id=r[0], name=r[1], tags=tags, created=r[3], source=r[4], frames=r[5], bytes=r[6],
-                            keyposes=r[7]))
+            out.append(
+                dict(id=r[0], name=r[1], tags=tags, created=r[3], source=r[4], frames=r[5], bytes=r[6], keyposes=r[7])
+            )
         return out
 
     def __len__(self) -> int:
@@ -606,8 +769,10 @@ class Library:
                 raise InputError(f"no action {action_id}", path=self.path)
             ids = derived.opened_ids(self._conn, row, self.config, self.codebook, self.path)
             if len(ids):
-                self._conn.executemany("INSERT INTO literal_groups VALUES (?, ?)",
-                                       [(int(g), _centroid_blob(self.codebook.centroids[g])) for g in ids])
+                self._conn.executemany(
+                    "INSERT INTO literal_groups VALUES (?, ?)",
+                    [(int(g), _centroid_blob(self.codebook.centroids[g])) for g in ids],
+                )
             self._conn.execute("DELETE FROM actions WHERE id=?", (int(action_id),))
             self._conn.execute("UPDATE meta SET value = CAST(value AS INTEGER) + 1 WHERE key='deletions'")
         self._refresh()
@@ -622,7 +787,7 @@ class Library:
         a = self._decode_row(row)
         return decision_motion(a.keyposes_counts, a.keyposes_t_s, self.config.match)
 
-    def search(self, series) -> "object":
+    def search(self, series) -> object:
         """Stage 1 of the duplicate decision (the exact indexed search) for a match series (read-only).
 
         ``series``: a 1-D sequence of this library's codebook group IDs (integers 0..groups-1); anything
@@ -630,13 +795,16 @@ class Library:
         """
         s = np.asarray(series)
         if s.ndim != 1 or (s.size and s.dtype.kind not in "iu"):
-            raise ValueError(f"search: expected a 1-D series of codebook group IDs (integers), got an array of "
-                             f"shape {s.shape} and dtype {s.dtype}")
+            raise ValueError(
+                f"search: expected a 1-D series of codebook group IDs (integers), got an array of "
+                f"shape {s.shape} and dtype {s.dtype}"
+            )
         self._refresh()
         if s.size and (s.min() < 0 or s.max() >= len(self.codebook)):
             bad = int(s.min()) if s.min() < 0 else int(s.max())
-            raise ValueError(f"search: group ID {bad} is not in this library's codebook "
-                             f"(IDs 0..{len(self.codebook) - 1})")
+            raise ValueError(
+                f"search: group ID {bad} is not in this library's codebook (IDs 0..{len(self.codebook) - 1})"
+            )
         return find_duplicate(s, self.index, self.codebook, self.config.match, self._relation())
 
     def _relation(self):
@@ -662,32 +830,48 @@ class Library:
         r = self._conn.execute(
             "SELECT count(*), coalesce(sum(frames),0), coalesce(sum(length(data)),0), coalesce(sum(length(groups)),0), "
             "coalesce(sum(length(match)),0), coalesce(sum(length(name)+length(tags)+length(source)+16),0), "
-            "coalesce(sum(CASE WHEN frames>0 THEN length(data) ELSE 0 END),0) FROM actions").fetchone()
+            "coalesce(sum(CASE WHEN frames>0 THEN length(data) ELSE 0 END),0) FROM actions"
+        ).fetchone()
         n, frames, data_b, groups_b, match_b, meta_b, data_framed = r
         ref_b = int(self._conn.execute("SELECT coalesce(sum(length(opened)), 0) FROM actions").fetchone()[0])
-        lit_n, lit_b = self._conn.execute("SELECT count(*), coalesce(sum(length(centroid)), 0) FROM literal_groups").fetchone()
+        lit_n, lit_b = self._conn.execute(
+            "SELECT count(*), coalesce(sum(length(centroid)), 0) FROM literal_groups"
+        ).fetchone()
         idx_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
         # the codebook as stored: literal centroids, plus the references unless they are derived ("replay":
         # the records give them back, like the series and the centroid index)
         cb_b = int(lit_b) + (0 if self.codebook_store == "replay" else ref_b)
         try:
-            self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data (best effort)
+            self._conn.execute(
+                "PRAGMA wal_checkpoint(TRUNCATE)"
+            )  # fold the WAL in so db_bytes is the data (best effort)
         except sqlite3.OperationalError:
             pass  # read-only or busy: db_bytes below counts the WAL file as it is
-        db_b = os.path.getsize(self.path) + (os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0)
+        db_b = os.path.getsize(self.path) + (
+            os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0
+        )
         kinds = dict(self._conn.execute("SELECT substr(data,1,1), count(*) FROM actions GROUP BY 1").fetchall())
         out = dict(
-            actions=n, groups=len(self.codebook), frames=frames,
+            actions=n,
+            groups=len(self.codebook),
+            frames=frames,
             bytes_per_action=(data_b + cb_b) / n if n else 0.0,
             bytes_per_frame=(data_framed + cb_b) / frames if frames else None,  # None: no demonstration frames known
             db_bytes=db_b,
-            breakdown=dict(record_bytes=data_b, keypose_group_series_bytes=groups_b, match_series_bytes=match_b,
-                           metadata_bytes=meta_b, codebook_bytes=cb_b, codebook_reference_bytes=ref_b,
-                           codebook_literal_bytes=int(lit_b), centroid_index_bytes=idx_b,
-                           sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - ref_b - int(lit_b)
-                                                     - idx_b)),
+            breakdown=dict(
+                record_bytes=data_b,
+                keypose_group_series_bytes=groups_b,
+                match_series_bytes=match_b,
+                metadata_bytes=meta_b,
+                codebook_bytes=cb_b,
+                codebook_reference_bytes=ref_b,
+                codebook_literal_bytes=int(lit_b),
+                centroid_index_bytes=idx_b,
+                sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - ref_b - int(lit_b) - idx_b),
+            ),
             codebook_store=self.codebook_store,
-            groups_referenced=len(self.codebook) - int(lit_n), groups_literal=int(lit_n),
+            groups_referenced=len(self.codebook) - int(lit_n),
+            groups_literal=int(lit_n),
             db_bytes_per_action=db_b / n if n else 0.0,
             db_bytes_per_frame=db_b / frames if frames else None,
             raw_bytes_per_frame=12.0,
@@ -702,9 +886,18 @@ class Library:
         """An action as an export document: its key poses (``t_s`` exact to the microsecond), and, for a
         track record, the record itself (``record``, base64) so that an import stores exactly these bytes."""
         a = self.get(action_id)
-        doc = dict(id=a.id, name=a.name, tags=list(a.tags), created=a.created, source=a.source, frames=a.frames,
-                   keyposes=[dict(t_s=round(float(t), 6), counts=[int(x) for x in c], group=int(g))
-                             for t, c, g in zip(a.keyposes_t_s, a.keyposes_counts, a.group_ids)])
+        doc = dict(
+            id=a.id,
+            name=a.name,
+            tags=list(a.tags),
+            created=a.created,
+            source=a.source,
+            frames=a.frames,
+            keyposes=[
+                dict(t_s=round(float(t), 6), counts=[int(x) for x in c], group=int(g))
+                for t, c, g in zip(a.keyposes_t_s, a.keyposes_counts, a.group_ids)
+            ],
+        )
         data = self._conn.execute("SELECT data FROM actions WHERE id=?", (a.id,)).fetchone()[0]
         if enc.blob_kind(data, self.path) in enc.TRACK_KINDS:  # (a group record names this library's codebook)
             doc["record"] = base64.b64encode(data).decode("ascii")
@@ -725,16 +918,34 @@ class Library:
             if ex.record is not None and self.config.representation == "tracks":
                 decoded, why = exchange.record_keyposes(ex.record, ex.counts, ex.t_us, where)
                 if decoded is not None:  # (the key poses as the stored record will replay them, to the bit)
-                    return self._add(*decoded, None, ex.record, name=ex.name, source=ex.source,
-                                     tags=ex.tags, force=force, frames=ex.frames)
+                    return self._add(
+                        *decoded,
+                        None,
+                        ex.record,
+                        name=ex.name,
+                        source=ex.source,
+                        tags=ex.tags,
+                        force=force,
+                        frames=ex.frames,
+                    )
                 warning = f"{why}: stored from the key poses"
             if self.config.representation == "tracks" and self.config.keypose_quantum == 1:
                 tr, w = exchange.exact_tracks(ex.counts, ex.t_us, where)
                 data = enc.encode_tracks(tr)
                 kp, kt = tr.keyposes()
                 warning = "; ".join(x for x in (warning, w) if x)
-                return self._add(kp, kt, None, data, name=ex.name, source=ex.source, tags=ex.tags, force=force,
-                                 frames=0, warning=warning)
+                return self._add(
+                    kp,
+                    kt,
+                    None,
+                    data,
+                    name=ex.name,
+                    source=ex.source,
+                    tags=ex.tags,
+                    force=force,
+                    frames=0,
+                    warning=warning,
+                )
         except InputError as e:
             if isinstance(e, LibraryAccessError):
                 raise

@@ -39,14 +39,17 @@ from numba import njit
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from . import entropy as E
-from .encoding import Tracks
 from .coder_classes import _dv_class as _dv_cls  # the coder's context classes (compiled), one definition
 from .coder_classes import _iv_class as _iv_cls
 from .coder_classes import _prev_class as _prev_cls
 from .coder_classes import _t_class as _t_cls
+from .encoding import Tracks
 
 CHOOSERS = ("count", "rate")
-RATE_PRIORS = {0x05: "PRIORS_V3", 0x06: "PRIORS_V4"}  # record kind -> the entropy table whose code lengths "rate" minimises
+RATE_PRIORS = {
+    0x05: "PRIORS_V3",
+    0x06: "PRIORS_V4",
+}  # record kind -> the entropy table whose code lengths "rate" minimises
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,9 @@ def uniform_grid(counts: np.ndarray, times_s: np.ndarray, where: str = "input") 
     c = np.asarray(counts, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != N_JOINTS or len(t) != len(c):
-        raise InputError(f"expected counts (frames, {N_JOINTS}) and times (frames,), got {c.shape} and {t.shape}", path=where)
+        raise InputError(
+            f"expected counts (frames, {N_JOINTS}) and times (frames,), got {c.shape} and {t.shape}", path=where
+        )
     if len(c) == 0:
         raise InputError("the demonstration has no frames", path=where)
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(t))):
@@ -271,7 +276,7 @@ def rate_tables(kind: int, max_step: int) -> tuple[np.ndarray, np.ndarray, np.nd
         for dc in range(4):
             base = E.B_DV + (ic * 4 + dc) * E.SET
             for m in range(max_step + 1):
-                bits = float(b1[base:base + min(m, E.CAP)].sum())
+                bits = float(b1[base : base + min(m, E.CAP)].sum())
                 if m < E.CAP:
                     bits += b0[base + m]
                 else:  # the escape: Elias gamma of m - CAP + 1, its prefix on contexts while they last
@@ -279,7 +284,7 @@ def rate_tables(kind: int, max_step: int) -> tuple[np.ndarray, np.ndarray, np.nd
                     bits += sum(b0[base + E.CAP + i] if i < E.ESC else 1.0 for i in range(nb))
                     bits += (b1[base + E.CAP + nb] if nb < E.ESC else 1.0) + nb
                 dv[ic, dc, m] = bits
-    sign = np.stack([b0[E.B_SIGN:E.B_SIGN + 6], b1[E.B_SIGN:E.B_SIGN + 6]], axis=1).reshape(3, 2, 2)
+    sign = np.stack([b0[E.B_SIGN : E.B_SIGN + 6], b1[E.B_SIGN : E.B_SIGN + 6]], axis=1).reshape(3, 2, 2)
     return b0[haz], b1[haz], dv, sign
 
 
@@ -382,8 +387,15 @@ def _choose_rate(x: np.ndarray, period_us: int, config: TrackConfig, dp=_rate_dp
         frames = []
         for j in range(N_JOINTS):
             kc = np.where(n_brk == 0, 0, np.where(n_brk >= 2, 3, 1 + ((arms >> arm[j]) & 1)))
-            fr, _ = dp(np.ascontiguousarray(cost[:, :, j]), np.ascontiguousarray(ep[:, j]), np.ascontiguousarray(g[:, j]),
-                       kc.astype(np.int64), float(lam), *tabs, lmax)
+            fr, _ = dp(
+                np.ascontiguousarray(cost[:, :, j]),
+                np.ascontiguousarray(ep[:, j]),
+                np.ascontiguousarray(g[:, j]),
+                kc.astype(np.int64),
+                float(lam),
+                *tabs,
+                lmax,
+            )
             frames.append(fr)
             n_brk[fr[1:-1]] += 1
             arms[fr[1:-1]] |= 1 << arm[j]
@@ -394,12 +406,12 @@ def _choose_rate(x: np.ndarray, period_us: int, config: TrackConfig, dp=_rate_dp
     if best[1] > budget:
         return best[0]  # the grid alone misses the bound: the finest tracks it allows
     lo, hi = -6.0, 12.0  # lam = 2^e: the largest keeping the bound, e bisected
-    top = run(2.0 ** hi)
+    top = run(2.0**hi)
     if top[1] <= budget:
         return top[0]
     for _ in range(18):
         mid = 0.5 * (lo + hi)
-        cand = run(2.0 ** mid)
+        cand = run(2.0**mid)
         if cand[1] <= budget:
             lo, best = mid, cand
         else:
@@ -415,8 +427,9 @@ def _replayed_error_sum(tr: Tracks, x: np.ndarray) -> float:
     return float(sum(np.abs(np.interp(grid, union, kp[:, j]) - x[:, j]).sum() for j in range(N_JOINTS)))
 
 
-def choose_tracks(counts: np.ndarray, times_s: np.ndarray, config: TrackConfig = TrackConfig(),
-                  where: str = "input") -> tuple[Tracks, float]:
+def choose_tracks(
+    counts: np.ndarray, times_s: np.ndarray, config: TrackConfig = TrackConfig(), where: str = "input"
+) -> tuple[Tracks, float]:
     """Tracks for one demonstration and their mean eq.-4 error in degrees (on the frame grid)."""
     x, period_us = uniform_grid(counts, times_s, where)
     n = len(x)
@@ -425,7 +438,13 @@ def choose_tracks(counts: np.ndarray, times_s: np.ndarray, config: TrackConfig =
     if config.chooser == "rate":
         g, _, v = _clamped_grid(x, q)
     if n == 1:
-        tr = Tracks(period_us, 0, q, tuple(np.zeros(1, np.int64) for _ in range(N_JOINTS)), tuple(g[0:1, j] for j in range(N_JOINTS)))
+        tr = Tracks(
+            period_us,
+            0,
+            q,
+            tuple(np.zeros(1, np.int64) for _ in range(N_JOINTS)),
+            tuple(g[0:1, j] for j in range(N_JOINTS)),
+        )
         return tr, float(np.abs(v[0] - x[0]).mean() * DEG_PER_COUNT)
     if config.chooser == "rate":
         tr = _choose_rate(x, period_us, config)
@@ -459,20 +478,25 @@ def choose_tracks(counts: np.ndarray, times_s: np.ndarray, config: TrackConfig =
     return tr, float(err_of(best) * DEG_PER_COUNT / (N_JOINTS * n))
 
 
-def tracks_from_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, quantum: int = 1,
-                         where: str = "input") -> Tracks:
+def tracks_from_keyposes(
+    kp_counts: np.ndarray, kp_times_s: np.ndarray, quantum: int = 1, where: str = "input"
+) -> Tracks:
     """Every given key pose becomes a breakpoint of every joint (times on a 1 ms grid)."""
     c = np.asarray(kp_counts, dtype=np.float64)
     t = np.asarray(kp_times_s, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != N_JOINTS or len(t) != len(c) or len(c) == 0:
-        raise InputError(f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {c.shape} and {t.shape}", path=where)
+        raise InputError(
+            f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {c.shape} and {t.shape}", path=where
+        )
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(t))):
         raise InputError("key poses or times contain NaN or inf", path=where)
     ms = np.rint((t - t[0]) * 1000).astype(np.int64)
     if np.any(np.diff(ms) <= 0):
         raise InputError("key-pose times must increase by at least 1 ms", path=where)
     g, _ = _quantise(c, quantum)
-    return Tracks(1000, int(ms[-1]), quantum, tuple(ms.copy() for _ in range(N_JOINTS)), tuple(g[:, j] for j in range(N_JOINTS)))
+    return Tracks(
+        1000, int(ms[-1]), quantum, tuple(ms.copy() for _ in range(N_JOINTS)), tuple(g[:, j] for j in range(N_JOINTS))
+    )
 
 
 def replay_error_deg(kp_counts: np.ndarray, kp_times_s: np.ndarray, counts: np.ndarray, times_s: np.ndarray) -> float:

@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from ..kinematics.joints import within_limits
-from .packet import PACKET_BYTES, Packet, PacketCodec
 from .pacing import RatePacer
+from .packet import PACKET_BYTES, Packet, PacketCodec
 from .sender import PacketSender
 
 BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
@@ -88,8 +88,9 @@ def mutate(rng: random.Random, good: list[bytes]) -> bytes:
     return bytes(g)
 
 
-def send_fuzz_batch(tx: PacketSender, rng: random.Random, good: list[bytes], count: int, p_genuine: float,
-                    genuine: int) -> int:
+def send_fuzz_batch(
+    tx: PacketSender, rng: random.Random, good: list[bytes], count: int, p_genuine: float, genuine: int
+) -> int:
     """Send ``count`` datagrams: a genuine packet near BASE with probability ``p_genuine`` (always
     while none was sent yet; kept in ``good``), else a :func:`mutate` of an earlier genuine one.
     ``genuine`` is how many genuine ones were sent before; returns the new count."""
@@ -128,10 +129,15 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
             if not within_limits(np.array(json.loads(line)["counts"])):
                 out_of_limits += 1
     return {
-        "datagrams": sent, "genuine": genuine, "received": s["link"]["datagrams"], "accepted": s["link"]["accepted"],
-        "rejected": s["link"]["rejected"], "robot_alive_throughout": alive, "out_of_limit_commands": out_of_limits,
-        "seconds": round(dt, 1), "ok": alive and s["link"]["accepted"] == genuine and out_of_limits == 0
-        and s["link"]["datagrams"] == sent,
+        "datagrams": sent,
+        "genuine": genuine,
+        "received": s["link"]["datagrams"],
+        "accepted": s["link"]["accepted"],
+        "rejected": s["link"]["rejected"],
+        "robot_alive_throughout": alive,
+        "out_of_limit_commands": out_of_limits,
+        "seconds": round(dt, 1),
+        "ok": alive and s["link"]["accepted"] == genuine and out_of_limits == 0 and s["link"]["datagrams"] == sent,
     }
 
 
@@ -153,8 +159,14 @@ def bench_auth(n: int = 1000) -> dict:
         body = bytearray(genuine[i][:48])
         body[28:30] = (4000).to_bytes(2, "big")  # forged: counts changed under the old tag
         tx.send_raw(bytes(body) + genuine[i][48:])
-        forged2 = Packet(session_id=tx.session_id, seq=tx.seq + 10 + i, send_time_us=0, action=1, frame_time_ms=0,
-                         counts=(4000, 600, 4000, 1100, 3500, 100))
+        forged2 = Packet(
+            session_id=tx.session_id,
+            seq=tx.seq + 10 + i,
+            send_time_us=0,
+            action=1,
+            frame_time_ms=0,
+            counts=(4000, 600, 4000, 1100, 3500, 100),
+        )
         tx.send_raw(codec.encode(forged2)[:48] + bytes(16))  # forged: zero tag
         counts["forged"] += 2
         tx.send_raw(genuine[i])  # replayed
@@ -165,8 +177,13 @@ def bench_auth(n: int = 1000) -> dict:
     _wait(lambda: srv.receiver.stats.datagrams >= total, 10)
     s = _stop(srv, th, tx, other)
     rej = s["link"]["rejected"]
-    return {"sent": counts, "accepted": s["link"]["accepted"], "genuine": n, "rejected": rej,
-            "ok": s["link"]["accepted"] == n and sum(rej.values()) == 4 * n}
+    return {
+        "sent": counts,
+        "accepted": s["link"]["accepted"],
+        "genuine": n,
+        "rejected": rej,
+        "ok": s["link"]["accepted"] == n and sum(rej.values()) == 4 * n,
+    }
 
 
 class LossySender(PacketSender):
@@ -228,14 +245,24 @@ def bench_loss(frames: int = 600, seeds=(0, 1, 2, 3, 4)) -> dict:
         time.sleep(0.2)
         err = int(np.abs(mock.read_positions() - goal).max())
         s = _stop(srv, th, tx)
-        runs.append({"seed": seed, "packets": res.packets, "dropped": tx.dropped, "reordered": tx.reordered,
-                     "applied": s["emulation"]["applied"], "late": s["emulation"]["late"],
-                     "final_error_counts": err, "out_of_limit": mock.violations})
+        runs.append(
+            {
+                "seed": seed,
+                "packets": res.packets,
+                "dropped": tx.dropped,
+                "reordered": tx.reordered,
+                "applied": s["emulation"]["applied"],
+                "late": s["emulation"]["late"],
+                "final_error_counts": err,
+                "out_of_limit": mock.violations,
+            }
+        )
     return {"runs": runs, "ok": all(r["final_error_counts"] <= 1 and r["out_of_limit"] == 0 for r in runs)}
 
 
-def bench_latency(n: int = 3000, rate_hz: float = 500.0, realtime_priority: int = 0, memorize: bool = False,
-                  action_frames: int = 250) -> dict:
+def bench_latency(
+    n: int = 3000, rate_hz: float = 500.0, realtime_priority: int = 0, memorize: bool = False, action_frames: int = 250
+) -> dict:
     """``realtime_priority`` > 0: robot subprocess and this sender both run SCHED_FIFO (if allowed).
 
     ``memorize``: the robot has a library and the packets form actions of ``action_frames``
@@ -249,10 +276,32 @@ def bench_latency(n: int = 3000, rate_hz: float = 500.0, realtime_priority: int 
         log = Path(d) / "cmd.jsonl"
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         proc = subprocess.Popen(
-            [sys.executable, "-m", "keyclone.cli.main", "robot", "--listen", "127.0.0.1:0", "--key", str(kp),
-             "--backend", "mock", "--log-commands", str(log), "--log-time", "monotonic", "--exit-after-idle", "2",
-             "--realtime-priority", str(realtime_priority)] + (["--db", str(Path(d) / "lib.db")] if memorize else []),
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+            [
+                sys.executable,
+                "-m",
+                "keyclone.cli.main",
+                "robot",
+                "--listen",
+                "127.0.0.1:0",
+                "--key",
+                str(kp),
+                "--backend",
+                "mock",
+                "--log-commands",
+                str(log),
+                "--log-time",
+                "monotonic",
+                "--exit-after-idle",
+                "2",
+                "--realtime-priority",
+                str(realtime_priority),
+            ]
+            + (["--db", str(Path(d) / "lib.db")] if memorize else []),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         try:
             ready = json.loads(proc.stdout.readline())
             host, port = ready["listen"].rsplit(":", 1)
@@ -272,8 +321,13 @@ def bench_latency(n: int = 3000, rate_hz: float = 500.0, realtime_priority: int 
                 pacer.tick()
                 a, k = divmod(i, action_frames) if memorize else (0, i)
                 c = np.clip(BASE + np.rint(amp[a] * np.sin(k / (8.0 + a))), 0, 4095).astype(int)
-                p = tx.build(c, action=a + 1, frame_time_ms=int(k * 1000 / 15), start=k == 0,
-                             end=memorize and k == action_frames - 1)
+                p = tx.build(
+                    c,
+                    action=a + 1,
+                    frame_time_ms=int(k * 1000 / 15),
+                    start=k == 0,
+                    end=memorize and k == action_frames - 1,
+                )
                 data = tx.codec.encode(p)
                 t_send[p.seq] = time.monotonic()
                 tx.send_raw(data)
@@ -297,18 +351,33 @@ def bench_latency(n: int = 3000, rate_hz: float = 500.0, realtime_priority: int 
                 lat.append(x["t"] - t_send[x["seq"]])
     lat_ms = np.array(lat) * 1e3
     res = {
-        "packets": n, "rate_hz": rate_hz, "logged": int(lat_ms.size),
-        "latency_ms": {"median": round(float(np.median(lat_ms)), 3), "p99": round(float(np.percentile(lat_ms, 99)), 3),
-                       "max": round(float(lat_ms.max()), 3)},
-        "robot_work_ms": stats["work_ms"], "memorized": len(memo),
-        "memorize_ms_median": float(np.median(memo)) if memo else None, "scheduling": {"robot": ready.get("scheduling"), "sender": sender_sched},
+        "packets": n,
+        "rate_hz": rate_hz,
+        "logged": int(lat_ms.size),
+        "latency_ms": {
+            "median": round(float(np.median(lat_ms)), 3),
+            "p99": round(float(np.percentile(lat_ms, 99)), 3),
+            "max": round(float(lat_ms.max()), 3),
+        },
+        "robot_work_ms": stats["work_ms"],
+        "memorized": len(memo),
+        "memorize_ms_median": float(np.median(memo)) if memo else None,
+        "scheduling": {"robot": ready.get("scheduling"), "sender": sender_sched},
     }
     res["ok"] = res["latency_ms"]["p99"] <= 2.0 and (stats["work_ms"]["median"] or 0) <= 0.2
     return res
 
 
-FILTER_GRID = ((1.0, 0.0), (1.0, 0.0003), (1.5, 0.0003), (1.5, 0.001), (2.5, 0.0), (2.5, 0.0003), (2.5, 0.001),
-               (3.5, 0.0))  # (min_cutoff_hz, beta) tried on the tuning subjects
+FILTER_GRID = (
+    (1.0, 0.0),
+    (1.0, 0.0003),
+    (1.5, 0.0003),
+    (1.5, 0.001),
+    (2.5, 0.0),
+    (2.5, 0.0003),
+    (2.5, 0.001),
+    (3.5, 0.0),
+)  # (min_cutoff_hz, beta) tried on the tuning subjects
 
 
 def bench_filter(msr_dir: Path, grid: bool = False) -> dict:
@@ -345,24 +414,38 @@ def bench_filter(msr_dir: Path, grid: bool = False) -> dict:
         out["grid s01-s03"] = []
         for mc, beta in FILTER_GRID:
             j0a, j1a, lags = measure(sets["tuning s01-s03"], OneEuroConfig(min_cutoff_hz=mc, beta=beta))
-            out["grid s01-s03"].append({"min_cutoff_hz": mc, "beta": beta,
-                                        "ratio_median": round(float(np.median(j1a / np.maximum(j0a, 1e-9))), 3),
-                                        "lag_ms_median": float(np.median(lags))})
+            out["grid s01-s03"].append(
+                {
+                    "min_cutoff_hz": mc,
+                    "beta": beta,
+                    "ratio_median": round(float(np.median(j1a / np.maximum(j0a, 1e-9))), 3),
+                    "lag_ms_median": float(np.median(lags)),
+                }
+            )
     for label, trs in sets.items():
         j0a, j1a, lags = measure(trs, OneEuroConfig())
         n = len(trs)
         out[label] = {
-            "files": n, "jitter_raw_median": round(float(np.median(j0a)), 2),
+            "files": n,
+            "jitter_raw_median": round(float(np.median(j0a)), 2),
             "jitter_filtered_median": round(float(np.median(j1a)), 2),
             "ratio_median": round(float(np.median(j1a / np.maximum(j0a, 1e-9))), 3),
-            "lag_ms_median": float(np.median(lags)), "lag_ms_p90": float(np.percentile(lags, 90)),
+            "lag_ms_median": float(np.median(lags)),
+            "lag_ms_p90": float(np.percentile(lags, 90)),
         }
     return out
 
 
-def run_all(datagrams: int = 1_000_000, latency_packets: int = 3000, loss_frames: int = 600, seed: int = 4,
-            msr_dir: str | None = None, with_filter: bool = True, filter_grid: bool = False,
-            progress=lambda m: None) -> dict:
+def run_all(
+    datagrams: int = 1_000_000,
+    latency_packets: int = 3000,
+    loss_frames: int = 600,
+    seed: int = 4,
+    msr_dir: str | None = None,
+    with_filter: bool = True,
+    filter_grid: bool = False,
+    progress=lambda m: None,
+) -> dict:
     res: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_start": [round(x, 2) for x in os.getloadavg()]}}
     progress("auth ...")
     res["auth"] = bench_auth(min(1000, max(10, datagrams // 100)))
@@ -379,8 +462,11 @@ def run_all(datagrams: int = 1_000_000, latency_packets: int = 3000, loss_frames
     progress(f"fuzz ({datagrams} datagrams) ...")
     with tempfile.TemporaryDirectory() as d:
         res["fuzz"] = bench_fuzz(datagrams, seed, log_path=str(Path(d) / "cmd.jsonl"))
-    d = Path(msr_dir) if msr_dir else Path(os.environ.get("KEYCLONE_MSR_DIR", Path.cwd().parent / "shared" / "data"
-                                                          / "msr-action3d"))
+    d = (
+        Path(msr_dir)
+        if msr_dir
+        else Path(os.environ.get("KEYCLONE_MSR_DIR", Path.cwd().parent / "shared" / "data" / "msr-action3d"))
+    )
     if not with_filter:
         res["filter"] = {"skipped": "--no-filter"}
     elif d.is_dir():
@@ -390,5 +476,6 @@ def run_all(datagrams: int = 1_000_000, latency_packets: int = 3000, loss_frames
         res["filter"] = {"skipped": f"MSR Action3D not found at {d}"}
     res["machine"]["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
     res["ok"] = all(res[k].get("ok", True) for k in ("auth", "loss", "fuzz")) and (
-        res["latency"]["ok"] or res["latency_fifo"]["ok"])
+        res["latency"]["ok"] or res["latency_fifo"]["ok"]
+    )
     return res

@@ -24,8 +24,9 @@ class Pacer:
 
     SPIN_S = 0.0002  # the last 0.2 ms are spun for precision
 
-    def __init__(self, *, speed: float = 1.0, reanchor_after_s: float | None = None, clock=time.monotonic,
-                 sleep=time.sleep) -> None:
+    def __init__(
+        self, *, speed: float = 1.0, reanchor_after_s: float | None = None, clock=time.monotonic, sleep=time.sleep
+    ) -> None:
         """``reanchor_after_s``: when a deadline is missed by more than this, move ``t0`` forward
         so later deadlines do not fire in a burst (None = keep the schedule, catch up)."""
         if not speed > 0:

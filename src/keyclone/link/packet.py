@@ -136,8 +136,17 @@ class PacketCodec:
 
     def encode(self, p: Packet) -> bytes:
         body = _BODY.pack(
-            MAGIC, p.version, p.flags, p.session_id, p.seq, p.send_time_us, p.action,
-            p.frame_time_ms, *p.counts, p.group_id, p.interval_ms,
+            MAGIC,
+            p.version,
+            p.flags,
+            p.session_id,
+            p.seq,
+            p.send_time_us,
+            p.action,
+            p.frame_time_ms,
+            *p.counts,
+            p.group_id,
+            p.interval_ms,
         )
         return body + self.tag(body)
 
@@ -152,8 +161,8 @@ class PacketCodec:
             return "version"
         if not hmac.compare_digest(self.tag(body), data[BODY_BYTES:]):
             return "tag"
-        (_, version, flags, session, seq, send_us, action, ftime, c0, c1, c2, c3, c4, c5, gid, interval) = (
-            _BODY.unpack(body)
+        (_, version, flags, session, seq, send_us, action, ftime, c0, c1, c2, c3, c4, c5, gid, interval) = _BODY.unpack(
+            body
         )
         if flags & ~FLAGS_KNOWN or (not flags & FLAG_KP and interval != 0):
             return "flags"
@@ -163,10 +172,19 @@ class PacketCodec:
         # every field was range-checked above (struct widths, counts, flags): skip __post_init__
         p = object.__new__(Packet)
         p.__dict__.update(
-            session_id=session, seq=seq, send_time_us=send_us, action=action, frame_time_ms=ftime,
-            counts=counts, kp=bool(flags & FLAG_KP), cb=bool(flags & FLAG_CB),
-            start=bool(flags & FLAG_START), end=bool(flags & FLAG_END), group_id=gid,
-            interval_ms=interval, version=version,
+            session_id=session,
+            seq=seq,
+            send_time_us=send_us,
+            action=action,
+            frame_time_ms=ftime,
+            counts=counts,
+            kp=bool(flags & FLAG_KP),
+            cb=bool(flags & FLAG_CB),
+            start=bool(flags & FLAG_START),
+            end=bool(flags & FLAG_END),
+            group_id=gid,
+            interval_ms=interval,
+            version=version,
         )
         return p
 
@@ -195,9 +213,19 @@ def decode_reference(key: bytes, data: bytes) -> Packet | str:
     if any(c > MAX_COUNT for c in counts):
         return "counts"
     return Packet(
-        session_id=u(4, 4), seq=u(8, 4), send_time_us=u(12, 8), action=u(20, 4), frame_time_ms=u(24, 4),
-        counts=counts, kp=bool(flags & 1), cb=bool(flags & 2), start=bool(flags & 4), end=bool(flags & 8),
-        group_id=u(40, 4), interval_ms=interval, version=data[2],
+        session_id=u(4, 4),
+        seq=u(8, 4),
+        send_time_us=u(12, 8),
+        action=u(20, 4),
+        frame_time_ms=u(24, 4),
+        counts=counts,
+        kp=bool(flags & 1),
+        cb=bool(flags & 2),
+        start=bool(flags & 4),
+        end=bool(flags & 8),
+        group_id=u(40, 4),
+        interval_ms=interval,
+        version=data[2],
     )
 
 
@@ -306,6 +334,7 @@ def read_key(path: str | Path, *, strict_mode: bool = False) -> bytes:
     if len(key) < MIN_KEY_BYTES:
         raise InputError(
             f"key has {len(key)} bytes, need at least {MIN_KEY_BYTES}; recreate it with `keyclone keygen FILE`",
-            path=str(p), line=1,
+            path=str(p),
+            line=1,
         )
     return key

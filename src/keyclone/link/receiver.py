@@ -31,8 +31,16 @@ class ReceiverStats:
 class PacketReceiver:
     """Strict packet gate; with ``bind`` it also owns a non-blocking UDP socket."""
 
-    def __init__(self, key: bytes, bind: tuple[str, int] | None = None, *, window: int = 1024,
-                 max_sessions: int = 256, max_clock_skew_s: float = 0.0, rcvbuf_bytes: int = 1 << 21) -> None:
+    def __init__(
+        self,
+        key: bytes,
+        bind: tuple[str, int] | None = None,
+        *,
+        window: int = 1024,
+        max_sessions: int = 256,
+        max_clock_skew_s: float = 0.0,
+        rcvbuf_bytes: int = 1 << 21,
+    ) -> None:
         self.codec = PacketCodec(key)
         self.window = ReplayWindow(window, max_sessions)
         self.max_clock_skew_s = max_clock_skew_s  # 0 = do not compare send_time_us with our clock

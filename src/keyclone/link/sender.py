@@ -10,8 +10,8 @@ from __future__ import annotations
 import os
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..errors import InputError
 from .packet import NO_GROUP, Packet, PacketCodec
@@ -40,8 +40,9 @@ def resolve_destination(host: str, port: int, *, what: str = "--to") -> tuple[st
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
     except (socket.gaierror, UnicodeError) as e:
         msg = e.strerror if isinstance(e, socket.gaierror) and e.strerror else str(e)
-        raise InputError(f"{what}: cannot resolve host {host!r} ({msg}); check the name or give the robot's IP "
-                         "address") from None
+        raise InputError(
+            f"{what}: cannot resolve host {host!r} ({msg}); check the name or give the robot's IP address"
+        ) from None
     ipv4 = [i for i in infos if i[0] == socket.AF_INET]
     fam, *_, addr = (ipv4 or infos)[0]
     return str(addr[0]), int(port)
@@ -56,9 +57,16 @@ class SenderStats:
 class PacketSender:
     """One session: ``send(...)`` builds, tags and sends the next datagram."""
 
-    def __init__(self, key: bytes, to: tuple[str, int], *, session_id: int | None = None,
-                 sock: socket.socket | None = None, first_seq: int = 1,
-                 on_first_error: Callable[[OSError], None] | None = None) -> None:
+    def __init__(
+        self,
+        key: bytes,
+        to: tuple[str, int],
+        *,
+        session_id: int | None = None,
+        sock: socket.socket | None = None,
+        first_seq: int = 1,
+        on_first_error: Callable[[OSError], None] | None = None,
+    ) -> None:
         """``on_first_error``: called once, with the error, the first time a datagram cannot be sent
         (the stream goes on; ``stats.send_errors`` counts them all)."""
         self.codec = PacketCodec(key)
@@ -71,12 +79,32 @@ class PacketSender:
         self.first_error: OSError | None = None
         self._on_first_error = on_first_error
 
-    def build(self, counts, *, action: int, frame_time_ms: int, kp: bool = False, cb: bool = False,
-              start: bool = False, end: bool = False, group_id: int = NO_GROUP, interval_ms: int = 0) -> Packet:
+    def build(
+        self,
+        counts,
+        *,
+        action: int,
+        frame_time_ms: int,
+        kp: bool = False,
+        cb: bool = False,
+        start: bool = False,
+        end: bool = False,
+        group_id: int = NO_GROUP,
+        interval_ms: int = 0,
+    ) -> Packet:
         p = Packet(
-            session_id=self.session_id, seq=self.seq, send_time_us=time.time_ns() // 1000, action=action,
-            frame_time_ms=int(frame_time_ms), counts=tuple(int(c) for c in counts), kp=kp, cb=cb, start=start,
-            end=end, group_id=int(group_id), interval_ms=int(interval_ms) if kp else 0,
+            session_id=self.session_id,
+            seq=self.seq,
+            send_time_us=time.time_ns() // 1000,
+            action=action,
+            frame_time_ms=int(frame_time_ms),
+            counts=tuple(int(c) for c in counts),
+            kp=kp,
+            cb=cb,
+            start=start,
+            end=end,
+            group_id=int(group_id),
+            interval_ms=int(interval_ms) if kp else 0,
         )
         self.seq = (self.seq + 1) & 0xFFFFFFFF
         return p
@@ -102,7 +130,7 @@ class PacketSender:
         if self._own_sock:
             self.sock.close()
 
-    def __enter__(self) -> "PacketSender":
+    def __enter__(self) -> PacketSender:
         return self
 
     def __exit__(self, *exc) -> None:

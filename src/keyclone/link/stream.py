@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
 from ..kinematics.filters import FILTERS, OneEuroConfig, make_filter
 from ..kinematics.joints import MAX_COUNTS, MIN_COUNTS, N_JOINTS
-from .packet import NO_GROUP
 from .pacing import Pacer, RatePacer
+from .packet import NO_GROUP
 from .sender import PacketSender
 
 PACES = ("realtime", "fast")
@@ -68,8 +68,9 @@ class OutFrame:
 class ActionPipeline:
     """One action: ``push(counts, t_s)`` / ``finish()`` -> frames ready to send, in order."""
 
-    def __init__(self, detector, config: StreamConfig | None = None,
-                 group_of: Callable[[np.ndarray], int] | None = None) -> None:
+    def __init__(
+        self, detector, config: StreamConfig | None = None, group_of: Callable[[np.ndarray], int] | None = None
+    ) -> None:
         self.cfg = config or StreamConfig()
         self.detector = detector
         # at least one frame is held back: the last frame must go out with END and KP set
@@ -184,8 +185,10 @@ def make_detector(name: str | None = None):
     except ImportError:
         if not name:
             return FallbackDetector()
-        raise ValueError(f"detector {name!r} unavailable: keyclone.keypose.get_detector is not in this build; "
-                         "use --algorithm fallback") from None
+        raise ValueError(
+            f"detector {name!r} unavailable: keyclone.keypose.get_detector is not in this build; "
+            "use --algorithm fallback"
+        ) from None
     det = get_detector(name or DEFAULT_ALGORITHM)
     if hasattr(det, "stream"):
         if not getattr(det, "streaming", True):
@@ -223,9 +226,15 @@ def _frames(action) -> Iterator[tuple[np.ndarray, float]]:
         yield from action
 
 
-def stream_actions(actions: Iterable, sender: PacketSender, make_pipeline: Callable[[], ActionPipeline],
-                   config: StreamConfig | None = None, *, live: bool = False,
-                   should_stop: Callable[[], bool] = lambda: False) -> StreamResult:
+def stream_actions(
+    actions: Iterable,
+    sender: PacketSender,
+    make_pipeline: Callable[[], ActionPipeline],
+    config: StreamConfig | None = None,
+    *,
+    live: bool = False,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> StreamResult:
     """Send each action (one ``ActionPipeline`` each, numbered 1, 2, ...) paced by ``config.pace``.
 
     ``live``: the frames come from a live source that paces itself; no waiting here.
@@ -241,8 +250,17 @@ def stream_actions(actions: Iterable, sender: PacketSender, make_pipeline: Calla
     def send(fr: OutFrame, action_no: int, repeat: bool = False) -> None:
         if fast:
             rate.tick()
-        sender.send(fr.counts, action=action_no, frame_time_ms=int(round(fr.t_s * 1000)), kp=fr.kp, cb=fr.cb,
-                    start=fr.start and not repeat, end=fr.end, group_id=fr.group_id, interval_ms=fr.interval_ms)
+        sender.send(
+            fr.counts,
+            action=action_no,
+            frame_time_ms=int(round(fr.t_s * 1000)),
+            kp=fr.kp,
+            cb=fr.cb,
+            start=fr.start and not repeat,
+            end=fr.end,
+            group_id=fr.group_id,
+            interval_ms=fr.interval_ms,
+        )
         res.packets += 1
 
     for a_no, action in enumerate(actions, start=1):

@@ -28,8 +28,15 @@ def _goal_region(ax) -> None:
         p_min = np.where(2 * r > GOAL_F1, GOAL_F1 * r / (2 * r - GOAL_F1), np.inf)
     p_min = np.maximum(p_min, GOAL_PRECISION)
     ok = p_min <= 1.0
-    ax.fill_between(r[ok], p_min[ok], 1.0, color="tab:green", alpha=0.12, lw=0,
-                    label=f"goal: F1 >= {GOAL_F1}, precision >= {GOAL_PRECISION}")
+    ax.fill_between(
+        r[ok],
+        p_min[ok],
+        1.0,
+        color="tab:green",
+        alpha=0.12,
+        lw=0,
+        label=f"goal: F1 >= {GOAL_F1}, precision >= {GOAL_PRECISION}",
+    )
 
 
 def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path:
@@ -50,8 +57,10 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
             th, rec, prec = map(np.asarray, zip(*pts))
             col = colours[k % len(colours)]
             ax.plot(rec, prec, "-", color=col, lw=1.4, label=short_name(m["method"])[:50])
-            for t, marker, what in ((m.get("threshold_tuned_on_s01_s03"), "o", "tuned"),
-                                    (m["at_shipped_threshold"]["threshold"], "s", "shipped")):
+            for t, marker, what in (
+                (m.get("threshold_tuned_on_s01_s03"), "o", "tuned"),
+                (m["at_shipped_threshold"]["threshold"], "s", "shipped"),
+            ):
                 if t is None:
                     continue
                 i = int(np.argmin(np.abs(th - t)))

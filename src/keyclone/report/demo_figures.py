@@ -27,7 +27,6 @@ def codebook_arrays(lib) -> tuple[np.ndarray, float]:
     return np.asarray(cb.centroids).reshape(-1, N_JOINTS), float(cb.tolerance_deg)
 
 
-
 def _verdict_text(a: ActionData, names_by_id: dict) -> str:
     ev = a.event or {}
     d = ev.get("decision")
@@ -59,16 +58,28 @@ def keypose_comparison(act: ActionData, count: int) -> list[tuple]:
     out = []
     for fig_no, algo, what in DETECTORS_COMPARED:
         try:
-            kps = detect(act.counts, act.times_s, algorithm=algo, count=count) if count >= 2 else \
-                detect(act.counts, act.times_s, algorithm=algo)
+            kps = (
+                detect(act.counts, act.times_s, algorithm=algo, count=count)
+                if count >= 2
+                else detect(act.counts, act.times_s, algorithm=algo)
+            )
         except (KeyError, ValueError, InputError):
             continue  # a detector this build lacks, or that cannot reach the count
         out.append((fig_no, algo, what, kps))
     return out
 
 
-def make_figures(cfg: DemoConfig, actions: list[ActionData], lib, replays: dict, rep_act: ActionData,
-                  rep_id, comparison: list, degraded: list[str], progress: Progress) -> list:
+def make_figures(
+    cfg: DemoConfig,
+    actions: list[ActionData],
+    lib,
+    replays: dict,
+    rep_act: ActionData,
+    rep_id,
+    comparison: list,
+    degraded: list[str],
+    progress: Progress,
+) -> list:
     from . import figures as F
     from .html import Figure
     from .keypose_plots import plot_keyposes
@@ -78,47 +89,79 @@ def make_figures(cfg: DemoConfig, actions: list[ActionData], lib, replays: dict,
     a0 = rep_act
     progress.step("figures: the demonstrations")
     names_by_id = {a.event.get("action_id"): a.name for a in actions if a.event.get("decision") == "stored"}
-    p = F.plot_actions_overview([(a.name, a.times_s, a.counts, _verdict_text(a, names_by_id)) for a in actions],
-                                fig_dir / "actions.png", title="The demonstrations, as six robot joint angles")
-    figs.append(Figure("actions", "The actions the robot was shown", p,
-                       "Each panel is one demonstration turned into the robot's six joint angles (0 = arm hanging "
-                       "down). The title says what the robot decided: a new action is stored; one it already knows "
-                       "is recognised and not stored again."))
+    p = F.plot_actions_overview(
+        [(a.name, a.times_s, a.counts, _verdict_text(a, names_by_id)) for a in actions],
+        fig_dir / "actions.png",
+        title="The demonstrations, as six robot joint angles",
+    )
+    figs.append(
+        Figure(
+            "actions",
+            "The actions the robot was shown",
+            p,
+            "Each panel is one demonstration turned into the robot's six joint angles (0 = arm hanging "
+            "down). The title says what the robot decided: a new action is stored; one it already knows "
+            "is recognised and not stored again.",
+        )
+    )
     # Figures 9-11: key poses of the replayed action by the detectors, at an equal count.
     progress.step("figures: key poses per joint (Figures 9-11)")
     for fig_no, algo, what, kps in comparison:
         path = fig_dir / f"fig{fig_no}_{algo}.png"
-        title = ((f"Figure {fig_no}: " if fig_no else "") + f"Action {a0.name}, {algo} detector, "
-                 f"{len(kps.indices)} key poses, error {kps.error_deg:.2f} deg")
+        title = (
+            f"Figure {fig_no}: " if fig_no else ""
+        ) + f"Action {a0.name}, {algo} detector, {len(kps.indices)} key poses, error {kps.error_deg:.2f} deg"
         score = None
         if algo in ("original", "revised"):  # Figures 10 and 11 (a): the dissimilarity value of each frame
             from ..keypose import get_detector
 
             score = get_detector(algo).score(a0.counts, a0.times_s)
-        p = plot_keyposes(a0.counts, a0.times_s, kps.indices, path, title=title, score=score,
-                          score_label="dissimilarity rho")
-        figs.append(Figure(f"fig{fig_no}_{algo}", f"Figure {fig_no if fig_no else ''}: key poses by {what}".replace(
-            "Figure : ", "keyclone: "), Path(p),
-            f"Each panel is one motor of the robot over the {a0.times_s[-1]:.0f} s of Action {a0.name}: the line is "
-            f"every frame the camera gave, the marked points are the key poses this detector kept "
-            f"({len(kps.indices)} of {len(a0.counts)}); the robot redraws the motion by straight lines between "
-            f"them, {kps.error_deg:.2f} degrees off on average (equation 4)."
-            + (" The top panel is the dissimilarity of each frame to its neighbours that this detector "
-               "thresholds." if score is not None else "")))
+        p = plot_keyposes(
+            a0.counts, a0.times_s, kps.indices, path, title=title, score=score, score_label="dissimilarity rho"
+        )
+        figs.append(
+            Figure(
+                f"fig{fig_no}_{algo}",
+                f"Figure {fig_no if fig_no else ''}: key poses by {what}".replace("Figure : ", "keyclone: "),
+                Path(p),
+                f"Each panel is one motor of the robot over the {a0.times_s[-1]:.0f} s of Action {a0.name}: the line is "
+                f"every frame the camera gave, the marked points are the key poses this detector kept "
+                f"({len(kps.indices)} of {len(a0.counts)}); the robot redraws the motion by straight lines between "
+                f"them, {kps.error_deg:.2f} degrees off on average (equation 4)."
+                + (
+                    " The top panel is the dissimilarity of each frame to its neighbours that this detector thresholds."
+                    if score is not None
+                    else ""
+                ),
+            )
+        )
     # Figure 12: with and without clustering.
     progress.step("figures: clustering (Figure 12) and groups (Figure 3)")
     kp, kt, g = stored_action(lib, rep_id)
     cen, _tol = codebook_arrays(lib)
     t5 = clustering_errors(lib, rep_id, a0)
-    p = F.plot_clustering(a0.counts, a0.times_s, kp, kt, cen[g], fig_dir / "fig12_clustering.png",
-                          title=f"Figure 12: Action {a0.name}, key poses without clustering (error "
-                                f"{np.mean(t5['without_clustering']):.2f} deg) and with it "
-                                f"({np.mean(t5['with_clustering']):.2f} deg)")
-    figs.append(Figure("fig12", "Figure 12: key poses without and with clustering", p,
-                       "Blue: the key poses as the library replays them. Red: the same key poses replaced by the "
-                       "centre of their group, which is all the paper stores (a series of group IDs); the gap "
-                       "between red and the grey demonstration is the precision that storage gives up "
-                       "(per-joint numbers in the Table 5 analogue above)."))
+    p = F.plot_clustering(
+        a0.counts,
+        a0.times_s,
+        kp,
+        kt,
+        cen[g],
+        fig_dir / "fig12_clustering.png",
+        title=f"Figure 12: Action {a0.name}, key poses without clustering (error "
+        f"{np.mean(t5['without_clustering']):.2f} deg) and with it "
+        f"({np.mean(t5['with_clustering']):.2f} deg)",
+    )
+    figs.append(
+        Figure(
+            "fig12",
+            "Figure 12: key poses without and with clustering",
+            p,
+            "Blue: the key poses as the library replays them. Red: the same key poses replaced by the "
+            "centre of their group, which is all the paper stores (a series of group IDs); the gap "
+            "between red and the grey demonstration is the precision that storage gives up "
+            "(per-joint numbers in the Table 5 analogue above).",
+        )
+    )
     # Figure 3: the groups.
     all_kp, all_g = [], []
     for act in actions:
@@ -128,28 +171,56 @@ def make_figures(cfg: DemoConfig, actions: list[ActionData], lib, replays: dict,
             all_g.append(g)
     cen, tol = codebook_arrays(lib)
     if all_kp:
-        p = F.plot_groups(np.vstack(all_kp), np.concatenate(all_g), cen, fig_dir / "fig3_groups.png",
-                          tolerance_deg=tol, title=f"Figure 3: {len(cen)} groups of key poses in the library")
-        figs.append(Figure("fig3", "Figure 3: the groups", p,
-                           "Left: every stored key pose (six joint angles squeezed onto the two directions in "
-                           "which they vary most), coloured by group; red dots are the group centres, each standing "
-                           "for all the poses of its group. Right: the clustering tree that joins the most similar "
-                           "key poses first; the branches below the red line (the tolerance) become one group."))
+        p = F.plot_groups(
+            np.vstack(all_kp),
+            np.concatenate(all_g),
+            cen,
+            fig_dir / "fig3_groups.png",
+            tolerance_deg=tol,
+            title=f"Figure 3: {len(cen)} groups of key poses in the library",
+        )
+        figs.append(
+            Figure(
+                "fig3",
+                "Figure 3: the groups",
+                p,
+                "Left: every stored key pose (six joint angles squeezed onto the two directions in "
+                "which they vary most), coloured by group; red dots are the group centres, each standing "
+                "for all the poses of its group. Right: the clustering tree that joins the most similar "
+                "key poses first; the branches below the red line (the tolerance) become one group.",
+            )
+        )
     # Figures 4 and 7: replay.
     progress.step("figures: replay with and without the continuous bit (Figures 4 and 7)")
     runs = {"without continuous bit": replays["no_continuous"], "with continuous bit": replays["continuous"]}
-    p = F.plot_replay(runs, fig_dir / "fig4_7_replay.png", reference=(a0.times_s, a0.counts),
-                      title=f"Figures 4 and 7: replay of Action {a0.name} on the simulated robot")
+    p = F.plot_replay(
+        runs,
+        fig_dir / "fig4_7_replay.png",
+        reference=(a0.times_s, a0.counts),
+        title=f"Figures 4 and 7: replay of Action {a0.name} on the simulated robot",
+    )
     nc, c = replays["no_continuous"], replays["continuous"]
-    figs.append(Figure("fig4_7", "Figures 4 and 7: replay without and with the continuous bit", p,
-                       f"Orange: the goal sent to each motor; blue: where the simulated motor actually was; grey: "
-                       f"the demonstration. Top row without the continuous bit: the motors halt at key poses "
-                       f"({nc['standstills']} standstills, red crosses). Bottom row with it: "
-                       f"{c['standstills']} standstills."))
+    figs.append(
+        Figure(
+            "fig4_7",
+            "Figures 4 and 7: replay without and with the continuous bit",
+            p,
+            f"Orange: the goal sent to each motor; blue: where the simulated motor actually was; grey: "
+            f"the demonstration. Top row without the continuous bit: the motors halt at key poses "
+            f"({nc['standstills']} standstills, red crosses). Bottom row with it: "
+            f"{c['standstills']} standstills.",
+        )
+    )
     p = F.plot_replay_zoom(runs, fig_dir / "fig4_7_zoom.png")
-    figs.append(Figure("fig4_7_zoom", "Figures 4 and 7, close up: one joint's position and speed", p,
-                       "The joint that moves most, both replays overlaid. Where the speed drops to zero in the "
-                       "middle of the motion, the robot stood still (vertical lines)."))
+    figs.append(
+        Figure(
+            "fig4_7_zoom",
+            "Figures 4 and 7, close up: one joint's position and speed",
+            p,
+            "The joint that moves most, both replays overlaid. Where the speed drops to zero in the "
+            "middle of the motion, the robot stood still (vertical lines).",
+        )
+    )
     return figs
 
 
@@ -169,9 +240,12 @@ def clustering_errors(lib, action_id, act: ActionData) -> dict:
     """Table 5 analogue: per-joint error of a stored action's replay, without and with clustering."""
     kp, kt, g = stored_action(lib, action_id)
     cen, tol = codebook_arrays(lib)
-    return {"joints": [j.paper_name for j in JOINTS], "tolerance_deg": tol,
-            "without_clustering": [round(float(x), 3) for x in motion_error_deg(kp, kt, act.counts, act.times_s)],
-            "with_clustering": [round(float(x), 3) for x in motion_error_deg(cen[g], kt, act.counts, act.times_s)]}
+    return {
+        "joints": [j.paper_name for j in JOINTS],
+        "tolerance_deg": tol,
+        "without_clustering": [round(float(x), 3) for x in motion_error_deg(kp, kt, act.counts, act.times_s)],
+        "with_clustering": [round(float(x), 3) for x in motion_error_deg(cen[g], kt, act.counts, act.times_s)],
+    }
 
 
 def make_video(cfg: DemoConfig, rep_act: ActionData, replay: dict, degraded: list[str]) -> Path | None:
@@ -180,7 +254,14 @@ def make_video(cfg: DemoConfig, rep_act: ActionData, replay: dict, degraded: lis
     frames = replay.get("frames")
     if not frames:
         degraded.append(f"robot view in the video (no MuJoCo render: {replay.get('render_error')}; stick figure)")
-        return side_by_side_video(rep_act.skeleton, replay["t_s"], replay["measured_counts"],
-                                  cfg.out_dir / "replay.mp4", fps=cfg.video_fps)
-    return side_by_side_video(rep_act.skeleton, replay["t_s"], replay["measured_counts"],
-                              cfg.out_dir / "replay.mp4", fps=cfg.video_fps, robot_frames=frames)
+        return side_by_side_video(
+            rep_act.skeleton, replay["t_s"], replay["measured_counts"], cfg.out_dir / "replay.mp4", fps=cfg.video_fps
+        )
+    return side_by_side_video(
+        rep_act.skeleton,
+        replay["t_s"],
+        replay["measured_counts"],
+        cfg.out_dir / "replay.mp4",
+        fps=cfg.video_fps,
+        robot_frames=frames,
+    )

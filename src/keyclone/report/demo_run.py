@@ -59,8 +59,10 @@ class DemoConfig:
             raise InputError(f"--pace must be one of {', '.join(PACES)}, got {self.pace!r}")
         for p in self.inputs:
             if not (str(p).startswith("demo:") or p.is_file()):
-                raise InputError("recording not found; give an existing file (e.g. an MSR *_skeleton3D.txt) "
-                                 "or demo:NAME", path=str(p))
+                raise InputError(
+                    "recording not found; give an existing file (e.g. an MSR *_skeleton3D.txt) or demo:NAME",
+                    path=str(p),
+                )
         if not self.inputs:
             bad = [n for n in self.names if n not in PAPER_NAMES]
             if bad or not self.names:
@@ -94,6 +96,7 @@ class Progress:
 
 
 # ---------------------------------------------------------------- subprocess helpers
+
 
 def _keyclone_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "keyclone.cli.main", *args]
@@ -129,6 +132,7 @@ def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
 
 # ---------------------------------------------------------------- PC-side data for the figures
 
+
 def load_actions(cfg: DemoConfig) -> list[ActionData]:
     """The demonstrations (skeleton -> counts) as the PC side computes them."""
     from ..kinematics import ik
@@ -150,6 +154,7 @@ def load_actions(cfg: DemoConfig) -> list[ActionData]:
 
 
 # ---------------------------------------------------------------- the two processes
+
 
 def _read_events(path: Path, kind: str = "action") -> list[dict]:
     """The robot's JSON-lines events of one kind ("ready", "action", "stats", ...)."""
@@ -183,14 +188,30 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
     robot_log = out / "robot.log"
     _run(["keygen", str(key)], "keyclone keygen")
     # port 0: the robot binds any free port and names it in its "ready" event (no race)
-    robot_args = ["robot", "--listen", f"127.0.0.1:{cfg.port}", "--key", str(key), "--backend", "sim",
-                  "--db", str(db), "--log-commands", str(commands), "--events", str(events_path)]
+    robot_args = [
+        "robot",
+        "--listen",
+        f"127.0.0.1:{cfg.port}",
+        "--key",
+        str(key),
+        "--backend",
+        "sim",
+        "--db",
+        str(db),
+        "--log-commands",
+        str(commands),
+        "--events",
+        str(events_path),
+    ]
     progress.step("robot side: keyclone robot --backend sim (simulated humanoid, fresh library)")
     log_f = open(robot_log, "w", encoding="utf-8")
-    robot = subprocess.Popen(_keyclone_cmd(*robot_args), stdout=log_f, stderr=subprocess.STDOUT,
-                             env=_child_env(), start_new_session=True)
-    facts = {"mode": "two processes, authenticated UDP on 127.0.0.1",
-             "robot_command": "keyclone " + " ".join(robot_args)}
+    robot = subprocess.Popen(
+        _keyclone_cmd(*robot_args), stdout=log_f, stderr=subprocess.STDOUT, env=_child_env(), start_new_session=True
+    )
+    facts = {
+        "mode": "two processes, authenticated UDP on 127.0.0.1",
+        "robot_command": "keyclone " + " ".join(robot_args),
+    }
     try:
         ready = _wait_ready(robot, events_path, robot_log, timeout_s=30.0)
         port = int(str(ready.get("listen", "")).rpartition(":")[2] or cfg.port)
@@ -198,12 +219,26 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
         progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
         # ONE stream process for all actions (one session; each input is one action), so the
         # robot sees the demonstrations back to back as from one PC.
-        stream_args = ["stream", *[a.source for a in actions], "--to", f"127.0.0.1:{port}", "--key", str(key),
-                       "--pace", cfg.pace]
+        stream_args = [
+            "stream",
+            *[a.source for a in actions],
+            "--to",
+            f"127.0.0.1:{port}",
+            "--key",
+            str(key),
+            "--pace",
+            cfg.pace,
+        ]
         facts["stream_command"] = "keyclone " + " ".join(stream_args)
         progress.step(f"PC side: keyclone stream ({len(actions)} actions, pace {cfg.pace}); robot emulates live")
-        stream = subprocess.Popen(_keyclone_cmd(*stream_args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=_child_env(), start_new_session=True)
+        stream = subprocess.Popen(
+            _keyclone_cmd(*stream_args),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=_child_env(),
+            start_new_session=True,
+        )
         deadline = time.monotonic() + cfg.action_timeout_s * len(actions)
         seen = 0
         try:
@@ -212,21 +247,28 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
                 for act, ev in zip(actions[seen:], evs[seen:]):
                     act.event = ev
                     sim = ev.get("similarity")
-                    progress.done(f"action {act.name}: {ev.get('decision')}"
-                                  + (f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else "")
-                                  + (f" (similarity {sim:.2f})" if isinstance(sim, float) else ""))
+                    progress.done(
+                        f"action {act.name}: {ev.get('decision')}"
+                        + (f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else "")
+                        + (f" (similarity {sim:.2f})" if isinstance(sim, float) else "")
+                    )
                 seen = max(seen, min(len(evs), len(actions)))
                 if seen >= len(actions):
                     break
                 if robot.poll() is not None:
-                    raise KeycloneError(f"keyclone robot exited ({robot.returncode}) before deciding on "
-                                        f"action {actions[seen].name}; see {robot_log}")
+                    raise KeycloneError(
+                        f"keyclone robot exited ({robot.returncode}) before deciding on "
+                        f"action {actions[seen].name}; see {robot_log}"
+                    )
                 if stream.poll() not in (None, 0):
-                    raise KeycloneError(f"keyclone stream failed (exit {stream.returncode}): "
-                                        f"{stream.stderr.read().strip()[-800:]}")
+                    raise KeycloneError(
+                        f"keyclone stream failed (exit {stream.returncode}): {stream.stderr.read().strip()[-800:]}"
+                    )
                 if time.monotonic() > deadline:
-                    raise KeycloneError(f"no memorization decision for action {actions[seen].name} in time; "
-                                        f"see {robot_log} and {events_path}")
+                    raise KeycloneError(
+                        f"no memorization decision for action {actions[seen].name} in time; "
+                        f"see {robot_log} and {events_path}"
+                    )
                 time.sleep(0.05)
             out_s, err_s = stream.communicate(timeout=30)
         finally:
@@ -241,8 +283,11 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
     facts["commands_logged"] = sum(1 for _ in open(commands, encoding="utf-8")) if commands.is_file() else 0
     stats = _read_events(events_path, "stats")
     if stats:
-        facts["robot_stats"] = {k: v for k, v in _flatten(stats[-1]).items() if isinstance(v, (int, float))
-                                and not isinstance(v, bool) and k not in ("t",)}
+        facts["robot_stats"] = {
+            k: v
+            for k, v in _flatten(stats[-1]).items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("t",)
+        }
     return facts
 
 
@@ -261,8 +306,9 @@ def _wait_ready(robot: subprocess.Popen, events: Path, log: Path, timeout_s: flo
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if robot.poll() is not None:
-            raise KeycloneError(f"keyclone robot exited ({robot.returncode}) at start: "
-                                f"{log.read_text(encoding='utf-8')[-800:]}")
+            raise KeycloneError(
+                f"keyclone robot exited ({robot.returncode}) at start: {log.read_text(encoding='utf-8')[-800:]}"
+            )
         ready = _read_events(events, "ready")
         if ready:
             return ready[0]
@@ -272,8 +318,18 @@ def _wait_ready(robot: subprocess.Popen, events: Path, log: Path, timeout_s: flo
 
 # ---------------------------------------------------------------- the run
 
-_OUTPUTS = ("library.sqlite", "library.sqlite-wal", "library.sqlite-shm", "robot-events.jsonl",
-            "robot-commands.jsonl", "robot.log", "demo.key", "summary.json", "report.html", "replay.mp4")
+_OUTPUTS = (
+    "library.sqlite",
+    "library.sqlite-wal",
+    "library.sqlite-shm",
+    "robot-events.jsonl",
+    "robot-commands.jsonl",
+    "robot.log",
+    "demo.key",
+    "summary.json",
+    "report.html",
+    "replay.mp4",
+)
 
 
 def _prepare_out(out: Path) -> None:
@@ -303,17 +359,24 @@ def summarize_actions(actions: list[ActionData]) -> list[dict]:
             id_to_name[ev["action_id"]] = act.name
         matched_id = ev.get("matched_id")
         dup = ev.get("decision") == "duplicate"
-        rows.append({
-            "name": act.name, "source": act.source, "frames": int(len(act.counts)),
-            "duration_s": _num(float(act.times_s[-1] - act.times_s[0])) if len(act.times_s) else 0.0,
-            "decision": ev.get("decision"), "action_id": ev.get("action_id"),
-            "matched": id_to_name.get(matched_id, None if matched_id is None else str(matched_id)) if dup else None,
-            "matched_id": matched_id if dup else None,
-            "best_match": id_to_name.get(matched_id) if not dup and matched_id is not None else None,
-            "similarity": _num(ev.get("similarity")), "keyposes": _num(ev.get("keyposes")),
-            "bytes": _num(ev.get("bytes")), "raw_bytes": int(len(act.counts)) * RAW_BYTES_PER_FRAME,
-            "reason": ev.get("reason") or "",
-        })
+        rows.append(
+            {
+                "name": act.name,
+                "source": act.source,
+                "frames": int(len(act.counts)),
+                "duration_s": _num(float(act.times_s[-1] - act.times_s[0])) if len(act.times_s) else 0.0,
+                "decision": ev.get("decision"),
+                "action_id": ev.get("action_id"),
+                "matched": id_to_name.get(matched_id, None if matched_id is None else str(matched_id)) if dup else None,
+                "matched_id": matched_id if dup else None,
+                "best_match": id_to_name.get(matched_id) if not dup and matched_id is not None else None,
+                "similarity": _num(ev.get("similarity")),
+                "keyposes": _num(ev.get("keyposes")),
+                "bytes": _num(ev.get("bytes")),
+                "raw_bytes": int(len(act.counts)) * RAW_BYTES_PER_FRAME,
+                "reason": ev.get("reason") or "",
+            }
+        )
     return rows
 
 
@@ -325,13 +388,17 @@ def paper_outcome(rows: list[dict]) -> tuple[bool | None, list[str]]:
     notes = []
     for n in ("I", "II", "IV"):
         if by[n]["decision"] != "stored":
-            notes.append(f"Action {n} was {by[n]['decision']}"
-                         + (f" as {by[n]['matched']}" if by[n].get("matched") else "")
-                         + f" (similarity {by[n]['similarity']}); the paper stores it.")
+            notes.append(
+                f"Action {n} was {by[n]['decision']}"
+                + (f" as {by[n]['matched']}" if by[n].get("matched") else "")
+                + f" (similarity {by[n]['similarity']}); the paper stores it."
+            )
     if by["III"]["decision"] != "duplicate" or by["III"]["matched"] != "I":
-        notes.append(f"Action III was {by['III']['decision']}"
-                     + (f" as {by['III']['matched']}" if by["III"].get("matched") else "")
-                     + f" (similarity {by['III']['similarity']}); the paper recognises it as Action I.")
+        notes.append(
+            f"Action III was {by['III']['decision']}"
+            + (f" as {by['III']['matched']}" if by["III"].get("matched") else "")
+            + f" (similarity {by['III']['similarity']}); the paper recognises it as Action I."
+        )
     return not notes, notes
 
 
@@ -351,8 +418,15 @@ def _standstill_starts(t_s, measured, ref_t_s, ref_counts, still_counts: int = 1
     return [float(t[k]) for k in starts]
 
 
-def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video_fps: float | None = None,
-                  size_px: tuple[int, int] = (480, 360)) -> dict:
+def replay_on_sim(
+    kp_counts,
+    kp_t_s,
+    ref: ActionData,
+    continuous: bool,
+    *,
+    video_fps: float | None = None,
+    size_px: tuple[int, int] = (480, 360),
+) -> dict:
     """Replay key poses on a fresh simulated robot (``robot.replay`` through the safety layer).
 
     Returns the replay report's fields plus the time series for the figures: ``t_s``,
@@ -396,11 +470,15 @@ def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video
             # Software EGL on a machine without a GPU: multisampling, shadows and reflections
             # cost ~10x the frame time and add little to a demo video.
             backend.model.vis.quality.offsamples = 0
-            rec = _Frames(backend.model, backend.data, width=size_px[0], height=size_px[1], camera="front",
-                          fps=video_fps)
-            scene = getattr(rec, "_r").scene
-            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
-                         mujoco.mjtRndFlag.mjRND_SKYBOX):
+            rec = _Frames(
+                backend.model, backend.data, width=size_px[0], height=size_px[1], camera="front", fps=video_fps
+            )
+            scene = rec._r.scene
+            for flag in (
+                mujoco.mjtRndFlag.mjRND_SHADOW,
+                mujoco.mjtRndFlag.mjRND_REFLECTION,
+                mujoco.mjtRndFlag.mjRND_SKYBOX,
+            ):
                 scene.flags[flag] = 0
             rec.kept = []
             backend.recorder = rec
@@ -411,9 +489,16 @@ def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video
     log = io.StringIO()
     try:
         plan = plan_replay(kp, kp_t_s, continuous=continuous)
-        report = run_replay(backend, safety, plan, ReplayConfig(continuous=continuous),
-                            reference_counts=ref.counts, reference_t_s=ref.times_s, log_positions=log,
-                            go_to_start=False)
+        report = run_replay(
+            backend,
+            safety,
+            plan,
+            ReplayConfig(continuous=continuous),
+            reference_counts=ref.counts,
+            reference_t_s=ref.times_s,
+            log_positions=log,
+            go_to_start=False,
+        )
         if backend.recorder is not None:
             frames = backend.recorder.kept
     finally:
@@ -426,9 +511,16 @@ def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video
     # the goal in force at each logged instant (commands are sent right after the reading)
     gi = np.clip(np.searchsorted(gt, t + 1e-9, side="right") - 1, 0, max(len(gt) - 1, 0))
     out = report.to_dict()
-    out.update({"t_s": t, "measured_counts": meas, "goal_counts": gc[gi] if len(gc) else None,
-                "standstill_t_s": _standstill_starts(t, meas, ref.times_s - ref.times_s[0], ref.counts),
-                "frames": frames, "render_error": render_error})
+    out.update(
+        {
+            "t_s": t,
+            "measured_counts": meas,
+            "goal_counts": gc[gi] if len(gc) else None,
+            "standstill_t_s": _standstill_starts(t, meas, ref.times_s - ref.times_s[0], ref.counts),
+            "frames": frames,
+            "render_error": render_error,
+        }
+    )
     return out
 
 
@@ -437,8 +529,10 @@ def replay_both(lib, action_id, ref: ActionData, cfg: DemoConfig) -> dict[str, d
     from .demo_figures import stored_action
 
     kp, kt, _ = stored_action(lib, action_id)
-    return {"continuous": replay_on_sim(kp, kt, ref, True, video_fps=cfg.video_fps if cfg.video else None),
-            "no_continuous": replay_on_sim(kp, kt, ref, False)}
+    return {
+        "continuous": replay_on_sim(kp, kt, ref, True, video_fps=cfg.video_fps if cfg.video else None),
+        "no_continuous": replay_on_sim(kp, kt, ref, False),
+    }
 
 
 def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
@@ -464,22 +558,37 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     as_paper, notes = paper_outcome(rows) if not cfg.inputs else (None, [])
     stored = [r for r in rows if r["decision"] == "stored"]
     summary: dict = {
-        "keyclone_version": __version__, "created": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "config": {"pace": cfg.pace, "seed": cfg.seed, "inputs": [str(p) for p in cfg.inputs],
-                   "names": [a.name for a in actions]},
-        "link": link, "actions": rows, "outcome_as_paper": as_paper, "outcome_notes": notes,
+        "keyclone_version": __version__,
+        "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "config": {
+            "pace": cfg.pace,
+            "seed": cfg.seed,
+            "inputs": [str(p) for p in cfg.inputs],
+            "names": [a.name for a in actions],
+        },
+        "link": link,
+        "actions": rows,
+        "outcome_as_paper": as_paper,
+        "outcome_notes": notes,
         "storage": {
-            "table2_group_id_bytes": TABLE2_GROUP_ID_BYTES, "table2_motor_counts_bytes": TABLE2_MOTOR_COUNTS_BYTES,
-            "bytes_per_action_mean": _num(float(np.mean([r["bytes"] for r in stored]))) if stored and all(
-                r["bytes"] is not None for r in stored) else None,
-            "raw_counts_bytes_per_action_mean": _num(float(np.mean([r["raw_bytes"] for r in stored]))) if stored else None,
+            "table2_group_id_bytes": TABLE2_GROUP_ID_BYTES,
+            "table2_motor_counts_bytes": TABLE2_MOTOR_COUNTS_BYTES,
+            "bytes_per_action_mean": _num(float(np.mean([r["bytes"] for r in stored])))
+            if stored and all(r["bytes"] is not None for r in stored)
+            else None,
+            "raw_counts_bytes_per_action_mean": _num(float(np.mean([r["raw_bytes"] for r in stored])))
+            if stored
+            else None,
         },
     }
     m = lib.config.match
-    summary["match"] = {"threshold": m.threshold, "series": m.series, "normaliser": m.normaliser,
-                        "match_tolerance_deg": m.match_tolerance_deg,
-                        "note": "similarity is the best stored match at or above the threshold; "
-                                "0.0 means no stored action reached it"}
+    summary["match"] = {
+        "threshold": m.threshold,
+        "series": m.series,
+        "normaliser": m.normaliser,
+        "match_tolerance_deg": m.match_tolerance_deg,
+        "note": "similarity is the best stored match at or above the threshold; 0.0 means no stored action reached it",
+    }
     st = lib.stats()
     summary["storage"].update({k: _num(v) for k, v in st.items() if isinstance(v, (int, float, np.number))})
     summary["storage"]["breakdown"] = st.get("breakdown", {})
@@ -492,24 +601,36 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
         t2 = time.monotonic()
         progress.step(f"replay Action {rep.name} from the library on sim, with and without the continuous bit")
         replays = replay_both(lib, rep.event["action_id"], rep, cfg)
-        again = (f"keyclone replay {rep.event['action_id']} --db {cfg.out_dir / 'library.sqlite'} --backend sim "
-                 f"--input {rep.source} --json [--no-continuous]")  # the same replay from the command line
-        summary["replay"] = {"action": rep.name, "action_id": rep.event["action_id"], "command": again, **{
-            k: {f: _num(v[f]) for f in ("standstills", "tracking_rms_deg", "duration_s", "commands") if f in v}
-            for k, v in replays.items()}}
-        progress.done("replay: standstills {} without / {} with the continuous bit".format(
-            replays["no_continuous"]["standstills"], replays["continuous"]["standstills"]))
+        again = (
+            f"keyclone replay {rep.event['action_id']} --db {cfg.out_dir / 'library.sqlite'} --backend sim "
+            f"--input {rep.source} --json [--no-continuous]"
+        )  # the same replay from the command line
+        summary["replay"] = {
+            "action": rep.name,
+            "action_id": rep.event["action_id"],
+            "command": again,
+            **{
+                k: {f: _num(v[f]) for f in ("standstills", "tracking_rms_deg", "duration_s", "commands") if f in v}
+                for k, v in replays.items()
+            },
+        }
+        progress.done(
+            "replay: standstills {} without / {} with the continuous bit".format(
+                replays["no_continuous"]["standstills"], replays["continuous"]["standstills"]
+            )
+        )
         timings["replay_s"] = time.monotonic() - t2
     if rep is not None:
         summary["table5"] = clustering_errors(lib, rep.event["action_id"], rep)
         comparison = keypose_comparison(rep, int(rep.event.get("keyposes") or 0))
-        summary["table3"] = [{"algorithm": algo, "keyposes": int(len(k.indices)), "error_deg": _num(k.error_deg)}
-                             for _, algo, _, k in comparison]
+        summary["table3"] = [
+            {"algorithm": algo, "keyposes": int(len(k.indices)), "error_deg": _num(k.error_deg)}
+            for _, algo, _, k in comparison
+        ]
     figs, video = [], None
     if cfg.report and rep is not None:
         t3 = time.monotonic()
-        figs = make_figures(cfg, actions, lib, replays, rep, rep.event["action_id"], comparison, degraded,
-                             progress)
+        figs = make_figures(cfg, actions, lib, replays, rep, rep.event["action_id"], comparison, degraded, progress)
         timings["figures_s"] = time.monotonic() - t3
     if cfg.video and rep is not None:
         t4 = time.monotonic()

@@ -42,8 +42,7 @@ def _joint_axes(plt, title: str, rows: int = 2, cols: int = 3, height: float = 5
     return fig, np.asarray(axes).reshape(-1)
 
 
-def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]], out_png, *,
-                          title: str = "") -> Path:
+def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]], out_png, *, title: str = "") -> Path:
     """The demonstrations side by side: one panel per action, the six joint angles over time.
 
     ``actions``: ``[(name, times_s (N,), counts (N, 6), verdict text)]``.
@@ -75,9 +74,7 @@ def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]]
     return _save(fig, out_png)
 
 
-def plot_clustering(
-    counts, times_s, kp_counts, kp_t_s, clustered_counts, out_png, *, title: str = ""
-) -> Path:
+def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_png, *, title: str = "") -> Path:
     """Figure 12: the key poses without clustering (exact counts) and with it (group centroids).
 
     ``kp_counts`` (K, 6) at ``kp_t_s`` (K,) are the key poses as the library replays them;
@@ -114,8 +111,7 @@ def _pca_2d(x: np.ndarray) -> np.ndarray:
 
 
 def plot_groups(
-    keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float | None = None,
-    title: str = ""
+    keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float | None = None, title: str = ""
 ) -> Path:
     """Figure 3: the groups.
 
@@ -140,12 +136,12 @@ def plot_groups(
         a0.scatter(p_kp[:, 0], p_kp[:, 1], c=gid % 20, cmap="tab20", s=14, alpha=0.75, label="key poses")
         if len(cen):
             p_c = (cen * DEG_PER_COUNT - mu) @ basis.T
-            a0.scatter(p_c[:, 0], p_c[:, 1], c="red", s=22, marker="o", edgecolors="k", lw=0.4,
-                       label="group centroids")
+            a0.scatter(p_c[:, 0], p_c[:, 1], c="red", s=22, marker="o", edgecolors="k", lw=0.4, label="group centroids")
     a0.set_xlabel("1st main direction (deg)")
     a0.set_ylabel("2nd main direction (deg)")
-    a0.set_title(f"{len(kp)} stored key poses use {len(np.unique(gid)) if len(gid) else 0} of the "
-                 f"{len(cen)} groups", fontsize=10)
+    a0.set_title(
+        f"{len(kp)} stored key poses use {len(np.unique(gid)) if len(gid) else 0} of the {len(cen)} groups", fontsize=10
+    )
     a0.legend(fontsize=8)
     a0.grid(alpha=0.3)
     if len(kp) >= 2:
@@ -157,21 +153,23 @@ def plot_groups(
             kw["color_threshold"] = float(tolerance_deg)
             a1.axhline(float(tolerance_deg), color="red", ls="--", lw=0.8)
         many = len(kp) > 60
-        dendrogram(z, ax=a1, truncate_mode="lastp" if many else None, p=60, no_labels=True,
-                   above_threshold_color="0.6", **kw)
+        dendrogram(
+            z, ax=a1, truncate_mode="lastp" if many else None, p=60, no_labels=True, above_threshold_color="0.6", **kw
+        )
         a1.set_ylabel("largest joint difference (deg)")
         a1.set_xlabel("key poses" + (" (small branches folded)" if many else ""))
-        a1.set_title("agglomerative clustering of the key poses" + (
-            f"; cut at {tolerance_deg:g} deg (red)" if tolerance_deg is not None else ""), fontsize=10)
+        a1.set_title(
+            "agglomerative clustering of the key poses"
+            + (f"; cut at {tolerance_deg:g} deg (red)" if tolerance_deg is not None else ""),
+            fontsize=10,
+        )
     else:
         a1.text(0.5, 0.5, "fewer than two key poses: no tree to draw", ha="center", va="center")
         a1.set_axis_off()
     return _save(fig, out_png)
 
 
-def plot_replay(
-    runs: dict, out_png, *, reference: tuple | None = None, title: str = ""
-) -> Path:
+def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: str = "") -> Path:
     """Figures 4 and 7: commanded and measured positions over time, with and without CB.
 
     ``runs`` maps a label (e.g. "without continuous bit") to a dict with ``t_s`` (M,),
@@ -195,8 +193,7 @@ def plot_replay(
         for j in range(N_JOINTS):
             ax = axes[r, j]
             if reference is not None:
-                ax.plot(reference[0], np.asarray(reference[1])[:, j], color="0.82", lw=2.5,
-                        label="demonstration")
+                ax.plot(reference[0], np.asarray(reference[1])[:, j], color="0.82", lw=2.5, label="demonstration")
             if goal is not None:
                 ax.step(t, goal[:, j], where="post", color="tab:orange", lw=0.8, label="commanded goal")
             ax.plot(t, meas[:, j], color="tab:blue", lw=1.1, label="measured")
@@ -216,8 +213,14 @@ def plot_replay(
     for r in range(rows):
         h, lb = axes[r, 0].get_legend_handles_labels()
         seen.update(zip(lb, h))
-    fig.legend(list(seen.values()), list(seen.keys()), loc="lower center", ncol=len(seen), fontsize=8,
-               bbox_to_anchor=(0.5, -0.02))
+    fig.legend(
+        list(seen.values()),
+        list(seen.keys()),
+        loc="lower center",
+        ncol=len(seen),
+        fontsize=8,
+        bbox_to_anchor=(0.5, -0.02),
+    )
     return _save(fig, out_png)
 
 
@@ -254,8 +257,9 @@ def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: st
     return _save(fig, out_png)
 
 
-def plot_stored_action(kp_t_s, kp_counts, out_png, *, reference: tuple[np.ndarray, np.ndarray] | None = None,
-                       title: str = "") -> Path:
+def plot_stored_action(
+    kp_t_s, kp_counts, out_png, *, reference: tuple[np.ndarray, np.ndarray] | None = None, title: str = ""
+) -> Path:
     """A stored action as a replay commands it: per joint, its key poses linear in time (dots at the
     key poses), over ``reference`` ``(times_s, counts)`` (the recording it came from) when given."""
     from ..kinematics.joints import counts_to_angles

@@ -11,8 +11,8 @@ This module only draws and encodes; it must never command a backend.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -21,17 +21,37 @@ from ..source.skeleton import Skeleton
 
 # Bones of the Kinect skeleton (names from source.skeleton.KINECT_JOINTS); missing joints are skipped.
 BONES: tuple[tuple[str, str], ...] = (
-    ("hip_center", "spine"), ("spine", "shoulder_center"), ("shoulder_center", "head"),
-    ("shoulder_center", "shoulder_left"), ("shoulder_left", "elbow_left"), ("elbow_left", "wrist_left"),
-    ("wrist_left", "hand_left"), ("shoulder_center", "shoulder_right"), ("shoulder_right", "elbow_right"),
-    ("elbow_right", "wrist_right"), ("wrist_right", "hand_right"), ("hip_center", "hip_left"),
-    ("hip_left", "knee_left"), ("knee_left", "ankle_left"), ("ankle_left", "foot_left"),
-    ("hip_center", "hip_right"), ("hip_right", "knee_right"), ("knee_right", "ankle_right"),
+    ("hip_center", "spine"),
+    ("spine", "shoulder_center"),
+    ("shoulder_center", "head"),
+    ("shoulder_center", "shoulder_left"),
+    ("shoulder_left", "elbow_left"),
+    ("elbow_left", "wrist_left"),
+    ("wrist_left", "hand_left"),
+    ("shoulder_center", "shoulder_right"),
+    ("shoulder_right", "elbow_right"),
+    ("elbow_right", "wrist_right"),
+    ("wrist_right", "hand_right"),
+    ("hip_center", "hip_left"),
+    ("hip_left", "knee_left"),
+    ("knee_left", "ankle_left"),
+    ("ankle_left", "foot_left"),
+    ("hip_center", "hip_right"),
+    ("hip_right", "knee_right"),
+    ("knee_right", "ankle_right"),
     ("ankle_right", "foot_right"),
 )
 
-_ARM_JOINTS = {"shoulder_left", "elbow_left", "wrist_left", "hand_left",
-               "shoulder_right", "elbow_right", "wrist_right", "hand_right"}
+_ARM_JOINTS = {
+    "shoulder_left",
+    "elbow_left",
+    "wrist_left",
+    "hand_left",
+    "shoulder_right",
+    "elbow_right",
+    "wrist_right",
+    "hand_right",
+}
 
 
 class _Canvas:
@@ -41,8 +61,8 @@ class _Canvas:
         import matplotlib
 
         matplotlib.use("Agg", force=True)
-        from matplotlib.figure import Figure
         from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
 
         self.fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
@@ -79,8 +99,9 @@ class SkeletonPainter:
         for a, b in BONES:
             if skel.has(a) and skel.has(b):
                 arm = a in _ARM_JOINTS and b in _ARM_JOINTS or b in ("shoulder_left", "shoulder_right")
-                (line,) = ax.plot([], [], "-", lw=4 if arm else 3, color="tab:orange" if arm else "0.35",
-                                  solid_capstyle="round")
+                (line,) = ax.plot(
+                    [], [], "-", lw=4 if arm else 3, color="tab:orange" if arm else "0.35", solid_capstyle="round"
+                )
                 self.bones.append((skel.joint_names.index(a), skel.joint_names.index(b), line))
         (self.dots,) = ax.plot([], [], "o", color="k", ms=4)
 
@@ -93,8 +114,15 @@ class SkeletonPainter:
         return self.cv.rgb()
 
 
-def _arm_points(shoulder: np.ndarray, pitch_deg: float, roll_deg: float, elbow_deg: float, side: float,
-                upper_m: float = 0.09, fore_m: float = 0.13) -> np.ndarray:
+def _arm_points(
+    shoulder: np.ndarray,
+    pitch_deg: float,
+    roll_deg: float,
+    elbow_deg: float,
+    side: float,
+    upper_m: float = 0.09,
+    fore_m: float = 0.13,
+) -> np.ndarray:
     """Shoulder, elbow, hand of a 2-DOF shoulder + elbow arm (x: robot's left, y: up, z: forward)."""
     p, r, e = np.radians([pitch_deg, roll_deg, elbow_deg])
     d = np.array([side * np.sin(r), -np.cos(r), 0.0])  # roll: sideways, away from the body
@@ -128,8 +156,13 @@ class StickRobotPainter:
         a = counts_to_angles(np.asarray(counts))
         # Robot faces the viewer: its left arm is on the image's right.
         for k, (side, pre) in enumerate(((+1.0, "l_"), (-1.0, "r_"))):
-            pts = _arm_points(np.array([side * 0.07, 0.05, 0.0]), a[joint_index(pre + "shoulder_pitch")],
-                              a[joint_index(pre + "shoulder_roll")], a[joint_index(pre + "elbow")], side)
+            pts = _arm_points(
+                np.array([side * 0.07, 0.05, 0.0]),
+                a[joint_index(pre + "shoulder_pitch")],
+                a[joint_index(pre + "shoulder_roll")],
+                a[joint_index(pre + "elbow")],
+                side,
+            )
             # oblique view so that forward motion shows: x' = x + 0.35 z, y' = y + 0.2 z
             self.arms[k].set_data(pts[:, 0] + 0.35 * pts[:, 2], pts[:, 1] + 0.2 * pts[:, 2])
         self.title.set_text(label)
@@ -143,7 +176,7 @@ def _fit(img: np.ndarray, h: int, w: int) -> np.ndarray:
     sh, sw = min(h, ih), min(w, iw)
     oy, ox = (h - sh) // 2, (w - sw) // 2
     iy, ix = (ih - sh) // 2, (iw - sw) // 2
-    out[oy:oy + sh, ox:ox + sw] = img[iy:iy + sh, ix:ix + sw, :3]
+    out[oy : oy + sh, ox : ox + sw] = img[iy : iy + sh, ix : ix + sw, :3]
     return out
 
 
@@ -166,8 +199,15 @@ def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
     first = next(it)
     h, w = first.shape[:2]
     writer = imageio_ffmpeg.write_frames(
-        str(out), (w, h), fps=fps, codec="libx264", quality=None, bitrate=None, macro_block_size=16,
-        pix_fmt_out="yuv420p", output_params=["-an", "-crf", "26", "-preset", "veryfast", "-movflags", "+faststart"],
+        str(out),
+        (w, h),
+        fps=fps,
+        codec="libx264",
+        quality=None,
+        bitrate=None,
+        macro_block_size=16,
+        pix_fmt_out="yuv420p",
+        output_params=["-an", "-crf", "26", "-preset", "veryfast", "-movflags", "+faststart"],
         ffmpeg_log_level="error",
     )
     writer.send(None)
@@ -181,10 +221,18 @@ def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
 
 
 def side_by_side_video(
-    skel: Skeleton, robot_t_s: np.ndarray, robot_counts: np.ndarray, out_path: str | Path, *,
-    fps: float = 15.0, panel_w: int = 480, panel_h: int = 400,
-    render_robot: Callable[[np.ndarray], np.ndarray] | None = None, robot_label: str = "simulated robot",
-    robot_frames: list | None = None, max_duration_s: float | None = None,
+    skel: Skeleton,
+    robot_t_s: np.ndarray,
+    robot_counts: np.ndarray,
+    out_path: str | Path,
+    *,
+    fps: float = 15.0,
+    panel_w: int = 480,
+    panel_h: int = 400,
+    render_robot: Callable[[np.ndarray], np.ndarray] | None = None,
+    robot_label: str = "simulated robot",
+    robot_frames: list | None = None,
+    max_duration_s: float | None = None,
 ) -> Path:
     """Write the side-by-side MP4: skeleton frame at time t (left), robot pose at time t (right).
 

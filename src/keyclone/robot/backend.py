@@ -59,10 +59,10 @@ class MotorBackend(ABC):
     def read_positions(self) -> np.ndarray:
         """The six measured positions, int64 counts."""
 
-    def update(self, dt_s: float) -> None:
+    def update(self, dt_s: float) -> None:  # noqa: B027 (a no-op unless the backend simulates)
         """Advance the backend by one control period (simulated backends step their model)."""
 
-    def __enter__(self) -> "MotorBackend":
+    def __enter__(self) -> MotorBackend:
         self.connect()
         return self
 

@@ -83,8 +83,11 @@ class ClosedAction:
     def summary(self) -> dict:
         span = self.seq_last - self.seq_first + 1
         return {
-            "session": f"{self.session_id:08x}", "action": self.action, "frames": self.n_frames,
-            "keyposes_received": int(self.kp.sum()), "seq_span": span,
+            "session": f"{self.session_id:08x}",
+            "action": self.action,
+            "frames": self.n_frames,
+            "keyposes_received": int(self.kp.sum()),
+            "seq_span": span,
             "duration_s": round(float(self.times_s[-1] - self.times_s[0]), 3) if self.n_frames else 0.0,
             "closed_by": self.reason,
         }
@@ -205,15 +208,20 @@ class Emulator:
         gids[gids == NO_GROUP] = -1
         seqs = seqs.tolist()
         self.stats.actions_closed += 1
-        return ClosedAction(b.session_id, b.action, counts, times, kp, gids,
-                            seqs[0] if seqs else 0, seqs[-1] if seqs else 0, reason)
+        return ClosedAction(
+            b.session_id, b.action, counts, times, kp, gids, seqs[0] if seqs else 0, seqs[-1] if seqs else 0, reason
+        )
 
     # --- time ------------------------------------------------------------------------
     def on_tick(self, now_s: float) -> list[ClosedAction]:
         """Watchdog and action timeouts; call often (every few ms)."""
         cfg = self.config
-        if (not self.held and self.last_seq is not None and self.last_rx_s is not None
-                and now_s - self.last_rx_s > cfg.watchdog_ms / 1000.0):
+        if (
+            not self.held
+            and self.last_seq is not None
+            and self.last_rx_s is not None
+            and now_s - self.last_rx_s > cfg.watchdog_ms / 1000.0
+        ):
             self.safety.hold(extra={"reason": "watchdog"}, speed_counts_per_s=cfg.hold_speed_counts_per_s)
             self.held = True
             self.stats.holds += 1

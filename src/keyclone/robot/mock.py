@@ -33,8 +33,9 @@ class MockBackend(MotorBackend):
     name = "mock"
     simulated = True
 
-    def __init__(self, initial_counts=None, *, max_speed_counts_per_s: float = 7000.0,
-                 max_records: int | None = 100_000) -> None:
+    def __init__(
+        self, initial_counts=None, *, max_speed_counts_per_s: float = 7000.0, max_records: int | None = 100_000
+    ) -> None:
         super().__init__()
         if not max_speed_counts_per_s > 0:
             raise ValueError(f"max_speed_counts_per_s must be > 0, got {max_speed_counts_per_s}")

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -51,8 +51,9 @@ class FrameRecorder:
 
     PROGRESS_EVERY_S = 3.0  # default wall-clock seconds between two ``progress`` calls
 
-    def __init__(self, model, data, width: int = 640, height: int = 480, camera: str = "oblique",
-                 fps: float = 30.0) -> None:
+    def __init__(
+        self, model, data, width: int = 640, height: int = 480, camera: str = "oblique", fps: float = 30.0
+    ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be finite and > 0, got {fps}")
         self.model, self.data = model, data
@@ -76,8 +77,9 @@ class FrameRecorder:
             raise InputError("the video file must end in .mp4", path=str(p))
         if not p.parent.exists():
             raise InputError(f"folder {p.parent} does not exist: create it first", path=str(p))
-        self._writer = imageio.get_writer(str(p), fps=self.fps, codec="libx264", quality=7,
-                                          macro_block_size=16, ffmpeg_log_level="error")
+        self._writer = imageio.get_writer(
+            str(p), fps=self.fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
+        )
         self.video_path = p
 
     def open_frames(self, folder: str | Path) -> None:
@@ -139,9 +141,17 @@ def save_png(backend, path: str | Path, *, width: int = 640, height: int = 480, 
     return p
 
 
-def attach_recorder(backend, *, video: str | Path | None = None, frames_dir: str | Path | None = None,
-                    fps: float = 30.0, width: int = 640, height: int = 480, camera: str = "oblique",
-                    progress: Callable[[int, float], None] | None = None) -> FrameRecorder:
+def attach_recorder(
+    backend,
+    *,
+    video: str | Path | None = None,
+    frames_dir: str | Path | None = None,
+    fps: float = 30.0,
+    width: int = 640,
+    height: int = 480,
+    camera: str = "oblique",
+    progress: Callable[[int, float], None] | None = None,
+) -> FrameRecorder:
     """Start recording a connected SimBackend (frames in simulated time); closed on disconnect.
     ``progress(frames, simulated_s)`` is called every few wall-clock seconds while it records."""
     if getattr(backend, "model", None) is None:

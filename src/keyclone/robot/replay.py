@@ -96,10 +96,16 @@ class ReplayConfig:
     track_speed: str = "arrive"  # track: "arrive" = reach the goal at its time, "max" = no-load speed
     track_anticipate: bool = True  # track: follow a 55 rpm-feasible version of the trajectory (uses foresight)
 
-    def plan(self, kp_counts, kp_t_s) -> "ReplayPlan":
+    def plan(self, kp_counts, kp_t_s) -> ReplayPlan:
         """``plan_replay`` with this config's continuous bit, speed factor and push settings."""
-        return plan_replay(kp_counts, kp_t_s, continuous=self.continuous, speed_factor=self.speed_factor,
-                           push_counts=self.push_counts, push_policy=self.push_policy)
+        return plan_replay(
+            kp_counts,
+            kp_t_s,
+            continuous=self.continuous,
+            speed_factor=self.speed_factor,
+            push_counts=self.push_counts,
+            push_policy=self.push_policy,
+        )
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.speed_factor) and 0.05 <= self.speed_factor <= 20.0):
@@ -220,16 +226,35 @@ def plan_replay(
         pushed &= cb[:, None].astype(bool)
     goal = np.clip(kpi[1:] + np.where(pushed, direction * int(push_counts), 0), MIN_COUNTS, MAX_COUNTS)
     return ReplayPlan(
-        keyposes_counts=kpi, keyposes_t_s=tt, target=kpi[1:], goal=goal.astype(np.int64),
-        speed_counts_per_s=speed, direction=direction, pushed=pushed, cb=cb,
-        continuous=bool(continuous), speed_factor=float(speed_factor),
+        keyposes_counts=kpi,
+        keyposes_t_s=tt,
+        target=kpi[1:],
+        goal=goal.astype(np.int64),
+        speed_counts_per_s=speed,
+        direction=direction,
+        pushed=pushed,
+        cb=cb,
+        continuous=bool(continuous),
+        speed_factor=float(speed_factor),
     )
 
 
 __all__ = [
-    "ADVANCE_MODES", "MX28_NO_LOAD_COUNTS_PER_S", "PUSH_POLICIES", "ReplayConfig", "ReplayPlan", "ReplayReport",
-    "count_standstills", "interpolate_counts", "plan_replay", "rate_limited", "run_replay", "speed_feasible",
-    "speed_feasible_reference", "tracking_rms_deg", "uniform_keyposes",
+    "ADVANCE_MODES",
+    "MX28_NO_LOAD_COUNTS_PER_S",
+    "PUSH_POLICIES",
+    "ReplayConfig",
+    "ReplayPlan",
+    "ReplayReport",
+    "count_standstills",
+    "interpolate_counts",
+    "plan_replay",
+    "rate_limited",
+    "run_replay",
+    "speed_feasible",
+    "speed_feasible_reference",
+    "tracking_rms_deg",
+    "uniform_keyposes",
 ]
 
 
@@ -312,8 +337,7 @@ def _track_reference(plan: ReplayPlan, cfg: ReplayConfig) -> tuple[np.ndarray, n
     return tg, interpolate_counts(plan.keyposes_t_s, kp, tg)
 
 
-def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_now, speed_now,
-                prev=None) -> None:
+def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_now, speed_now, prev=None) -> None:
     """advance="track": time-aligned goals. Each control step commands the trajectory
     ``track_lead_s`` ahead of now (leading the servo by its lag), at the speed that gets
     there on time (``track_speed="arrive"``) or flat out ("max"). With the continuous bit
@@ -385,8 +409,9 @@ def run_replay(
     """
     cfg = config or ReplayConfig(continuous=plan.continuous, speed_factor=plan.speed_factor)
     if cfg.continuous != plan.continuous or not np.isclose(cfg.speed_factor, plan.speed_factor):
-        raise ValueError("config and plan disagree on the continuous bit or the speed factor; "
-                         "make the plan with config.plan(...)")
+        raise ValueError(
+            "config and plan disagree on the continuous bit or the speed factor; make the plan with config.plan(...)"
+        )
     if cfg.advance == "auto":  # with CB time-aligned foresighted goals; without, the paper's pose by pose
         cfg = dataclasses.replace(cfg, advance="track" if plan.continuous else "taken")
     dt = cfg.control_period_s
@@ -492,11 +517,16 @@ def run_replay(
                 seg = seg + step
                 fresh |= step
         if np.all(seg >= K):
-            if (cfg.advance in ("timed", "track") and t + 1e-9 < plan.duration_s):
+            if cfg.advance in ("timed", "track") and t + 1e-9 < plan.duration_s:
                 pass
-            elif np.all(np.abs(pos - final) <= tol) or (t > plan.duration_s + cfg.max_wait_s) or (
-                np.all(np.abs(pos - prev) <= still_c) and np.all(np.abs(pos - final) <= cfg.droop_counts)
-                and t + 0.5 * dt >= plan.duration_s
+            elif (
+                np.all(np.abs(pos - final) <= tol)
+                or (t > plan.duration_s + cfg.max_wait_s)
+                or (
+                    np.all(np.abs(pos - prev) <= still_c)
+                    and np.all(np.abs(pos - final) <= cfg.droop_counts)
+                    and t + 0.5 * dt >= plan.duration_s
+                )
             ):
                 done_t = t
         # -- command -------------------------------------------------------------------------
@@ -530,12 +560,28 @@ def run_replay(
         late += 1
     t_arr, m_arr = np.asarray(ts), np.asarray(meas)
     rec_c, rec_t = plan.keyposes_counts, plan.keyposes_t_s
-    n_still, still_s = count_standstills(t_arr, m_arr, rec_t, rec_c,
-                                         cfg.still_counts, cfg.moving_counts, cfg.droop_counts,
-                                         reversal_exempt=True, settle_counts=cfg.settle_counts)
-    n_strict, _ = count_standstills(t_arr, m_arr, rec_t, rec_c,
-                                    cfg.still_counts, cfg.moving_counts, cfg.droop_counts,
-                                    reversal_exempt=False, settle_counts=0)
+    n_still, still_s = count_standstills(
+        t_arr,
+        m_arr,
+        rec_t,
+        rec_c,
+        cfg.still_counts,
+        cfg.moving_counts,
+        cfg.droop_counts,
+        reversal_exempt=True,
+        settle_counts=cfg.settle_counts,
+    )
+    n_strict, _ = count_standstills(
+        t_arr,
+        m_arr,
+        rec_t,
+        rec_c,
+        cfg.still_counts,
+        cfg.moving_counts,
+        cfg.droop_counts,
+        reversal_exempt=False,
+        settle_counts=0,
+    )
     kp_at = interpolate_counts(rec_t, rec_c, t_arr)
     ref_at = interpolate_counts(rt, rc, t_arr)
     err = (m_arr - ref_at) * DEG_PER_COUNT
@@ -548,10 +594,13 @@ def run_replay(
         tracking_max_deg=float(np.max(np.abs(err))) if err.size else 0.0,
         tracking_reference=ref_name,
         keypose_rms_deg=float(np.sqrt(np.mean((kp_at - ref_at) ** 2)) * DEG_PER_COUNT),
-        speed_limited_rms_deg=float(np.sqrt(np.mean((rate_limited(t_arr, rt, rc, MX28_NO_LOAD_COUNTS_PER_S)
-                                                     - ref_at) ** 2)) * DEG_PER_COUNT),
-        ideal_rms_deg=float(np.sqrt(np.mean((rate_limited(t_arr, rec_t, rec_c,
-                                                          MX28_NO_LOAD_COUNTS_PER_S) - ref_at) ** 2)) * DEG_PER_COUNT),
+        speed_limited_rms_deg=float(
+            np.sqrt(np.mean((rate_limited(t_arr, rt, rc, MX28_NO_LOAD_COUNTS_PER_S) - ref_at) ** 2)) * DEG_PER_COUNT
+        ),
+        ideal_rms_deg=float(
+            np.sqrt(np.mean((rate_limited(t_arr, rec_t, rec_c, MX28_NO_LOAD_COUNTS_PER_S) - ref_at) ** 2))
+            * DEG_PER_COUNT
+        ),
         duration_s=float(done_t),
         scheduled_s=plan.duration_s,
         commands=safety.stats.commands - commands0,

@@ -21,9 +21,17 @@ def interpolate_counts(ref_t_s, ref_counts, t_s) -> np.ndarray:
     return np.stack([np.interp(t, rt, rc[:, j]) for j in range(rc.shape[1])], axis=1)
 
 
-def count_standstills(t_s, measured, ref_t_s, ref_counts, still_counts: int = 1,
-                      moving_counts: int = 3, final_tol_counts: int = 3,
-                      reversal_exempt: bool = True, settle_counts: int = 0) -> tuple[int, float]:
+def count_standstills(
+    t_s,
+    measured,
+    ref_t_s,
+    ref_counts,
+    still_counts: int = 1,
+    moving_counts: int = 3,
+    final_tol_counts: int = 3,
+    reversal_exempt: bool = True,
+    settle_counts: int = 0,
+) -> tuple[int, float]:
     """Standstills: maximal runs of control periods in which every joint moved at most
     ``still_counts`` while the recorded motion (``ref``: the key poses at their recorded
     times, linear in between -- what the robot was told to do) moved more than
@@ -119,8 +127,9 @@ def speed_feasible_reference(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: f
     return out
 
 
-def speed_feasible(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float,
-                   margin_s: float = 1.5, max_window: int = 400) -> np.ndarray:
+def speed_feasible(
+    t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float, margin_s: float = 1.5, max_window: int = 400
+) -> np.ndarray:
     """The trajectory closest (least squares, at the instants ``t_s``) to the reference that
     never moves faster than ``max_speed_counts_per_s``: what a servo that knows the motion in
     advance (a replay does) can follow -- it starts a too-fast move early instead of only

@@ -21,8 +21,8 @@ from typing import IO
 
 import numpy as np
 
-from ..kinematics.joints import CENTER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from ..errors import HardwareError
+from ..kinematics.joints import CENTER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from .backend import MotorBackend
 
 COMMAND_SOURCES = ("emulate", "hold", "replay", "init")
@@ -51,8 +51,10 @@ class SafetyStats:
 
     def as_dict(self) -> dict:
         return {
-            "commands": self.commands, "clamped_values": self.clamped_values,
-            "nonfinite_values": self.nonfinite_values, "step_limited_values": self.step_limited_values,
+            "commands": self.commands,
+            "clamped_values": self.clamped_values,
+            "nonfinite_values": self.nonfinite_values,
+            "step_limited_values": self.step_limited_values,
             "by_source": dict(self.by_source),
         }
 
@@ -78,11 +80,13 @@ class CommandLog:
         t_s = (time.monotonic() - self._t0) if t is None else t
         # formatted by hand (3x faster than json.dumps; same JSON): this runs once per motor command
         c = [int(v) for v in counts]
-        line = '{"t": %s, "counts": [%s], "source": %s' % (
-            repr(round(float(t_s), 6)), ", ".join(map(str, c)), _json_value(source))
+        line = f'{{"t": {round(float(t_s), 6)!r}, "counts": [{", ".join(map(str, c))}], "source": {_json_value(source)}'
         if extra:
-            line += "".join(f", {_json_value(str(k))}: {_json_value(v)}" for k, v in extra.items()
-                            if k not in ("t", "counts", "source"))
+            line += "".join(
+                f", {_json_value(str(k))}: {_json_value(v)}"
+                for k, v in extra.items()
+                if k not in ("t", "counts", "source")
+            )
         line += "}"
         with self._lock:
             self._f.write(line + "\n")
@@ -146,8 +150,11 @@ def sanitize_fast(vals, ref, max_step_counts: int) -> tuple[list[int], int, int,
 def _as_six_floats(counts) -> list[float]:
     if isinstance(counts, np.ndarray):
         vals = counts.reshape(-1).tolist()
-    elif isinstance(counts, (list, tuple)) and len(counts) == N_JOINTS and all(
-            isinstance(v, (int, float)) for v in counts):
+    elif (
+        isinstance(counts, (list, tuple))
+        and len(counts) == N_JOINTS
+        and all(isinstance(v, (int, float)) for v in counts)
+    ):
         vals = list(counts)
     else:
         vals = np.asarray(counts, dtype=np.float64).reshape(-1).tolist()

@@ -54,7 +54,9 @@ class RobotConfig:
     work_samples: int = 2_000_000  # per-packet work samples kept for the stats
     realtime_priority: int = 0  # >0: ask for SCHED_FIFO at this priority (Linux, needs CAP_SYS_NICE); 0 = normal
     memorize_in: str = "process"  # "process": library in its own process (never stalls emulation); "thread"
-    health_check_ms: float = 200.0  # hardware backends: read positions this often so a servo error bit stops us (0 = off)
+    health_check_ms: float = (
+        200.0  # hardware backends: read positions this often so a servo error bit stops us (0 = off)
+    )
 
     def __post_init__(self) -> None:
         if self.on_stop not in ON_STOP:
@@ -80,15 +82,27 @@ class RobotConfig:
 # what an operator should do about each kind of rejected packet (link.packet.REJECT_REASONS)
 REJECT_HINTS = {
     "tag": ("authentication failed", "wrong key? the PC and robot must use the same key file"),
-    "clock": ("sent at a time too far from this robot's clock",
-              "synchronise the PC's and the robot's clocks (NTP, chrony) or raise --max-clock-skew-s"),
+    "clock": (
+        "sent at a time too far from this robot's clock",
+        "synchronise the PC's and the robot's clocks (NTP, chrony) or raise --max-clock-skew-s",
+    ),
     "version": ("of another packet version", "run the same keyclone version on the PC and the robot"),
-    "length": ("not keyclone packets (wrong size)", "is another program sending to this port? pick another --listen port"),
-    "magic": ("not keyclone packets (no KC magic)", "is another program sending to this port? pick another --listen port"),
-    "replay": ("already received (the same session and sequence number)",
-               "two senders share a session, or packets are being replayed: restart the sender"),
-    "stale": ("too old for the replay window of their session",
-              "packets arrive far out of order, or an old session resumed: restart the sender"),
+    "length": (
+        "not keyclone packets (wrong size)",
+        "is another program sending to this port? pick another --listen port",
+    ),
+    "magic": (
+        "not keyclone packets (no KC magic)",
+        "is another program sending to this port? pick another --listen port",
+    ),
+    "replay": (
+        "already received (the same session and sequence number)",
+        "two senders share a session, or packets are being replayed: restart the sender",
+    ),
+    "stale": (
+        "too old for the replay window of their session",
+        "packets arrive far out of order, or an old session resumed: restart the sender",
+    ),
     "flags": ("authentic but malformed (reserved flags)", "the sender is faulty: report it with its version"),
     "counts": ("authentic but with counts outside 0..4095", "the sender is faulty: report it with its version"),
 }
@@ -123,8 +137,10 @@ class RejectWarner:
             msg = f"{n} packet{'s' if n != 1 else ''} rejected ({self.what}): {self.hint}"
         else:
             new = n - self._last_n
-            msg = (f"{new} more packet{'s' if new != 1 else ''} rejected ({self.what}) in the last "
-                   f"{now_s - self._last_t:.0f} s, {n} in all: {self.hint}")
+            msg = (
+                f"{new} more packet{'s' if new != 1 else ''} rejected ({self.what}) in the last "
+                f"{now_s - self._last_t:.0f} s, {n} in all: {self.hint}"
+            )
         self._last_t, self._last_n = now_s, n
         self.warnings += 1
         return msg
@@ -196,8 +212,17 @@ def _jsonable(o):
 
 def _result_fields(res) -> dict:
     """An ``AddResult`` (library) as plain JSON fields."""
-    names = ("decision", "action_id", "matched_id", "similarity", "keyposes", "bytes", "reason", "error_deg",
-             "groups_opened")
+    names = (
+        "decision",
+        "action_id",
+        "matched_id",
+        "similarity",
+        "keyposes",
+        "bytes",
+        "reason",
+        "error_deg",
+        "groups_opened",
+    )
     out = {}
     for n in names:
         if not hasattr(res, n):
@@ -315,8 +340,12 @@ class Memorizer:
 
             ctx = mp.get_context("spawn")  # fork in a threaded process is unsafe
             self._in, self._out = ctx.Queue(), ctx.Queue()
-            self._proc = ctx.Process(target=_memorize_process_main, args=(db_path, self._in, self._out),
-                                     name="keyclone-memorize", daemon=True)
+            self._proc = ctx.Process(
+                target=_memorize_process_main,
+                args=(db_path, self._in, self._out),
+                name="keyclone-memorize",
+                daemon=True,
+            )
             self._proc.start()
             self._in.put((-1, None))  # starts the queue's feeder thread now, not on the first action
             self._stop_reader = threading.Event()
@@ -414,8 +443,9 @@ class Memorizer:
 class RobotServer:
     """The robot side as an object: ``start()``, ``run()`` (blocks), ``stop()`` (any thread)."""
 
-    def __init__(self, config: RobotConfig, backend: MotorBackend | None = None, library_opener=None,
-                 warn=None) -> None:
+    def __init__(
+        self, config: RobotConfig, backend: MotorBackend | None = None, library_opener=None, warn=None
+    ) -> None:
         """``backend``: an unconnected backend object to use instead of ``config.backend``;
         ``library_opener``: callable(db_path) -> library, instead of ``Library.open``;
         ``warn``: callable(message) for operator warnings (default: a line on stderr)."""
@@ -461,8 +491,9 @@ class RobotServer:
             except OSError as e:
                 raise InputError(f"cannot write the command log ({e})", path=cfg.log_commands) from e
         try:
-            self.receiver = PacketReceiver(cfg.key, cfg.listen, window=cfg.window,
-                                           max_clock_skew_s=cfg.max_clock_skew_s)
+            self.receiver = PacketReceiver(
+                cfg.key, cfg.listen, window=cfg.window, max_clock_skew_s=cfg.max_clock_skew_s
+            )
         except OSError as e:
             if log is not None:
                 log.close()
@@ -479,8 +510,14 @@ class RobotServer:
         self.memorizer = Memorizer(cfg.db_path, self.events, self._library_opener, cfg.memorize_in)
         host, port = self.address
         sched = set_realtime_priority(cfg.realtime_priority) if cfg.realtime_priority else "normal"
-        self.events.emit("ready", listen=f"{host}:{port}", backend=self.backend.name,
-                         db=cfg.db_path, log_commands=cfg.log_commands, scheduling=sched)
+        self.events.emit(
+            "ready",
+            listen=f"{host}:{port}",
+            backend=self.backend.name,
+            db=cfg.db_path,
+            log_commands=cfg.log_commands,
+            scheduling=sched,
+        )
         self.ready.set()
 
     def run(self) -> dict:
@@ -571,8 +608,7 @@ class RobotServer:
         try:
             # a backend that failed closed itself (safe state): holding again would only hide why
             if self.safety.last_command is not None and cfg.on_stop == "hold" and self.backend.connected:
-                self.safety.hold(extra={"reason": "stop"},
-                                 speed_counts_per_s=cfg.emulation.hold_speed_counts_per_s)
+                self.safety.hold(extra={"reason": "stop"}, speed_counts_per_s=cfg.emulation.hold_speed_counts_per_s)
         except HardwareError as e:
             hold_error = e
             self.stop(f"hardware error: {e}")

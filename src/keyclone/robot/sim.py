@@ -151,8 +151,9 @@ class SimBackend(MotorBackend):
         mujoco = import_mujoco()
 
         if not self.model_path.is_file():
-            raise InputError("MuJoCo model file not found; pass an MJCF path or reinstall keyclone",
-                             path=str(self.model_path))
+            raise InputError(
+                "MuJoCo model file not found; pass an MJCF path or reinstall keyclone", path=str(self.model_path)
+            )
         try:
             model = mujoco.MjModel.from_xml_path(str(self.model_path))
         except ValueError as e:
@@ -165,8 +166,10 @@ class SimBackend(MotorBackend):
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
             if jid < 0 or aid < 0:
-                raise InputError(f"model has no joint/actuator named {name!r} (expected {', '.join(JOINT_NAMES)})",
-                                 path=str(self.model_path))
+                raise InputError(
+                    f"model has no joint/actuator named {name!r} (expected {', '.join(JOINT_NAMES)})",
+                    path=str(self.model_path),
+                )
             qadr.append(model.jnt_qposadr[jid])
             dadr.append(model.jnt_dofadr[jid])
             act.append(aid)
@@ -186,7 +189,6 @@ class SimBackend(MotorBackend):
     def joint_range_rad(self, name: str) -> tuple[float, float]:
         """The model's range of one keyclone joint, by name."""
         self._require_model()
-        i = JOINT_NAMES.index(name)
         jid = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_JOINT, name)
         lo, hi = self.model.jnt_range[jid]
         return float(lo), float(hi)
@@ -294,4 +296,3 @@ class SimBackend(MotorBackend):
         """The servo profiles' current setpoints, in counts (float)."""
         self._require_connected()
         return radians_to_counts_float(self._sp)
-

@@ -8,7 +8,18 @@ from .csvsrc import write_csv
 from .loader import FORMATS, detect_format, load, parse_frames
 from .skeleton import IK_JOINTS, KINECT_JOINTS, Skeleton
 
-__all__ = ["DEMO_ACTIONS", "FORMATS", "IK_JOINTS", "KINECT_JOINTS", "Skeleton", "demo_action", "detect_format", "load", "parse_frames", "write_csv"]
+__all__ = [
+    "DEMO_ACTIONS",
+    "FORMATS",
+    "IK_JOINTS",
+    "KINECT_JOINTS",
+    "Skeleton",
+    "demo_action",
+    "detect_format",
+    "load",
+    "parse_frames",
+    "write_csv",
+]
 
 
 def __getattr__(name: str):

@@ -18,8 +18,8 @@ camera`` into ``.venv-camera``): this module imports them only through
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
@@ -93,7 +93,7 @@ class PoseEstimator:
     def close(self) -> None:
         self._pose.close()
 
-    def __enter__(self) -> "PoseEstimator":
+    def __enter__(self) -> PoseEstimator:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -129,8 +129,13 @@ class CameraConfig:
             raise ValueError("width, height, fps and max_seconds must be >= 0 (0 = default / no limit)")
 
     def pose_config(self) -> PoseConfig:
-        return PoseConfig(self.model_complexity, self.static_image_mode, self.smooth_landmarks,
-                          self.min_detection_confidence, self.min_tracking_confidence)
+        return PoseConfig(
+            self.model_complexity,
+            self.static_image_mode,
+            self.smooth_landmarks,
+            self.min_detection_confidence,
+            self.min_tracking_confidence,
+        )
 
 
 class CameraSource(LiveSource):
@@ -174,8 +179,9 @@ class CameraSource(LiveSource):
             cap = cv2.VideoCapture(self.source_spec.arg)
             if not cap.isOpened():
                 est.close()
-                raise InputError("OpenCV could not open this video (missing codec or not a video file)",
-                                 path=self.source_spec.arg)
+                raise InputError(
+                    "OpenCV could not open this video (missing codec or not a video file)", path=self.source_spec.arg
+                )
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         if 0 < fps < 1000:
             self.rate_hz = fps
@@ -199,8 +205,10 @@ class CameraSource(LiveSource):
             ok, bgr = cap.read()
             if not ok:
                 if is_video and self.n_read == 0:
-                    raise InputError("OpenCV decoded no frame from this video (corrupt, empty or an unknown codec)",
-                                     path=self.source_spec.arg)
+                    raise InputError(
+                        "OpenCV decoded no frame from this video (corrupt, empty or an unknown codec)",
+                        path=self.source_spec.arg,
+                    )
                 if is_video:
                     return  # end of file
                 raise HardwareError(f"camera {self.source_spec.arg} stopped delivering frames (unplugged?)")

@@ -31,7 +31,8 @@ def _header(fields: list[str], path: Path, line: int):
     if "time_s" not in names:
         raise InputError(
             "CSV header needs a time_s column (format: time_s,<joint>_x,<joint>_y,<joint>_z,...)",
-            path=str(path), line=line,
+            path=str(path),
+            line=line,
         )
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
@@ -45,7 +46,8 @@ def _header(fields: list[str], path: Path, line: int):
             raise InputError(
                 f"unknown CSV column {n!r}: expected time_s, frame_id or <joint>_x/_y/_z/_c "
                 f"with a joint in {', '.join(KINECT_JOINTS)}",
-                path=str(path), line=line,
+                path=str(path),
+                line=line,
             )
         cols.setdefault(joint, {})[axis] = k
     joints = {}
@@ -55,13 +57,19 @@ def _header(fields: list[str], path: Path, line: int):
         c = cols[j]
         lack = [a for a in _AXES if a not in c]
         if lack:
-            raise InputError(f"joint {j} lacks column(s) {', '.join(j + '_' + a for a in lack)}", path=str(path), line=line)
+            raise InputError(
+                f"joint {j} lacks column(s) {', '.join(j + '_' + a for a in lack)}", path=str(path), line=line
+            )
         joints[j] = (c["x"], c["y"], c["z"], c.get("c"))
     need = [j for j in NEEDED_JOINTS if j not in joints]
     if need:
-        raise InputError(f"CSV lacks the joints the inverse kinematics needs: {', '.join(need)}", path=str(path), line=line)
+        raise InputError(
+            f"CSV lacks the joints the inverse kinematics needs: {', '.join(need)}", path=str(path), line=line
+        )
     if not (("hip_left" in joints and "hip_right" in joints) or "hip_center" in joints or "spine" in joints):
-        raise InputError("CSV needs hip_left+hip_right, hip_center or spine for the torso axis", path=str(path), line=line)
+        raise InputError(
+            "CSV needs hip_left+hip_right, hip_center or spine for the torso axis", path=str(path), line=line
+        )
     fid = names.index("frame_id") if "frame_id" in names else None
     return names.index("time_s"), fid, joints
 
@@ -91,7 +99,8 @@ def read_csv(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
             raise InputError(
                 f"expected {nfield} comma-separated fields as in the header, found {len(f)}"
                 + (" (truncated row?)" if len(f) < nfield else ""),
-                path=str(path), line=i,
+                path=str(path),
+                line=i,
             )
         t = parse_float(f[ti], path, i, "time_s")
         if times and t <= times[-1]:
@@ -154,8 +163,9 @@ def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
     A skeleton without frames is an :class:`InputError` (nothing is written): ``load`` refuses such a file.
     """
     if skel.n_frames == 0:
-        raise InputError("the skeleton has no frames: a CSV without frames cannot be loaded back; nothing written",
-                         path=str(path))
+        raise InputError(
+            "the skeleton has no frames: a CSV without frames cannot be loaded back; nothing written", path=str(path)
+        )
     has_ids = skel.frame_ids is not None
     head = ["time_s"] + (["frame_id"] if has_ids else [])  # time_s first, as the format's header reads
     for j in skel.joint_names:

@@ -35,9 +35,12 @@ DEMO_RATE_HZ = 15.0
 
 # Short names for the script: joint -> index in JOINT_NAMES.
 _K = {
-    "le": JOINT_NAMES.index("l_elbow"), "lr": JOINT_NAMES.index("l_shoulder_roll"),
-    "lp": JOINT_NAMES.index("l_shoulder_pitch"), "re": JOINT_NAMES.index("r_elbow"),
-    "rr": JOINT_NAMES.index("r_shoulder_roll"), "rp": JOINT_NAMES.index("r_shoulder_pitch"),
+    "le": JOINT_NAMES.index("l_elbow"),
+    "lr": JOINT_NAMES.index("l_shoulder_roll"),
+    "lp": JOINT_NAMES.index("l_shoulder_pitch"),
+    "re": JOINT_NAMES.index("r_elbow"),
+    "rr": JOINT_NAMES.index("r_shoulder_roll"),
+    "rp": JOINT_NAMES.index("r_shoulder_pitch"),
 }
 # Script targets stay inside these (a little inside Table 6; roll 45 caps a moving pitch).
 _SAFE_DEG = dict(le=(2.0, 87.0), lr=(-30.0, 88.0), lp=(0.0, 175.0), re=(2.0, 87.0), rr=(-30.0, 88.0), rp=(0.0, 175.0))
@@ -53,7 +56,10 @@ _I_EARLY: list[Step] = [
     (0.4, {}),
     (1.2, dict(rp=160)),  # right arm up overhead
     (0.4, {}),
-    (0.6, dict(re=60)), (0.6, dict(re=20)), (0.6, dict(re=60)), (0.6, dict(re=20)),  # wave twice
+    (0.6, dict(re=60)),
+    (0.6, dict(re=20)),
+    (0.6, dict(re=60)),
+    (0.6, dict(re=20)),  # wave twice
 ]
 _I_LATE: list[Step] = [
     (1.2, dict(rp=90, le=80, re=80)),  # right arm back forward, both elbows bent
@@ -158,12 +164,20 @@ def script_angles(steps: list[Step], rate_hz: float) -> np.ndarray:
 # Body in the torso frame (forward, left, up), metres, relative to the hips midpoint;
 # proportions of a ~1.75 m adult, shoulder points where Kinect v1 puts them.
 _BODY = {
-    "hip_center": (0.0, 0.0, 0.05), "spine": (0.0, 0.0, 0.22), "shoulder_center": (0.0, 0.0, 0.50),
-    "head": (0.0, 0.0, 0.72), "shoulder_left": (0.0, 0.18, 0.46), "shoulder_right": (0.0, -0.18, 0.46),
-    "hip_left": (0.0, 0.10, 0.0), "hip_right": (0.0, -0.10, 0.0),
-    "knee_left": (0.02, 0.10, -0.45), "knee_right": (0.02, -0.10, -0.45),
-    "ankle_left": (0.0, 0.10, -0.86), "ankle_right": (0.0, -0.10, -0.86),
-    "foot_left": (0.10, 0.10, -0.92), "foot_right": (0.10, -0.10, -0.92),
+    "hip_center": (0.0, 0.0, 0.05),
+    "spine": (0.0, 0.0, 0.22),
+    "shoulder_center": (0.0, 0.0, 0.50),
+    "head": (0.0, 0.0, 0.72),
+    "shoulder_left": (0.0, 0.18, 0.46),
+    "shoulder_right": (0.0, -0.18, 0.46),
+    "hip_left": (0.0, 0.10, 0.0),
+    "hip_right": (0.0, -0.10, 0.0),
+    "knee_left": (0.02, 0.10, -0.45),
+    "knee_right": (0.02, -0.10, -0.45),
+    "ankle_left": (0.0, 0.10, -0.86),
+    "ankle_right": (0.0, -0.10, -0.86),
+    "foot_left": (0.10, 0.10, -0.92),
+    "foot_right": (0.10, -0.10, -0.92),
 }
 UPPER_ARM_M = 0.28
 FOREARM_M = 0.25
@@ -301,5 +315,6 @@ def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
     out = sk.slice(a, b + 1)
     meta = dict(sk.meta)
     meta["angles_deg"] = sk.meta["angles_deg"][a : b + 1]
-    return Skeleton(out.positions_m, out.joint_names, out.times_s, out.confidence, out.source,
-                    out.rate_hz, out.frame_ids, meta)
+    return Skeleton(
+        out.positions_m, out.joint_names, out.times_s, out.confidence, out.source, out.rate_hz, out.frame_ids, meta
+    )

@@ -159,7 +159,9 @@ def lift_landmarks(
     for k in range(n):
         z[k], support[k] = robust_depth_m(depth, uv[k, 0], uv[k, 1], cfg)
     have = np.isfinite(z)
-    out_conf = np.where(have, np.clip(conf, 0.0, 1.0) * np.minimum(1.0, support / max(cfg.min_valid_fraction, 0.5)), 0.0)
+    out_conf = np.where(
+        have, np.clip(conf, 0.0, 1.0) * np.minimum(1.0, support / max(cfg.min_valid_fraction, 0.5)), 0.0
+    )
     if not have.any():
         return np.full((n, 3), np.nan), np.zeros(n)
     z = np.where(have, z + cfg.depth_offset_m, float(np.median(z[have])) + cfg.depth_offset_m)

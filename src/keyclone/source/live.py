@@ -27,10 +27,10 @@ from __future__ import annotations
 import importlib
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
 from types import ModuleType
-from typing import Iterator
 
 import numpy as np
 
@@ -78,7 +78,7 @@ class LiveSource(ABC):
     joint_names: tuple[str, ...] = ()
     rate_hz: float = 0.0
 
-    def __enter__(self) -> "LiveSource":
+    def __enter__(self) -> LiveSource:
         self.open()
         return self
 
@@ -118,7 +118,9 @@ def parse_spec(spec: str) -> SourceSpec:
         return SourceSpec("camera", arg)
     if kind in ("video", "file"):
         if not arg:
-            raise InputError(f"--source {s!r}: give a path, as in {kind}:recording.{'mp4' if kind == 'video' else 'csv'}")
+            raise InputError(
+                f"--source {s!r}: give a path, as in {kind}:recording.{'mp4' if kind == 'video' else 'csv'}"
+            )
         return SourceSpec(kind, arg)
     if kind == "demo":
         if not arg:
@@ -220,5 +222,12 @@ def frames_to_skeleton(
         t = t - t[0]
     if not rate_hz and n > 1:
         rate_hz = float((n - 1) / (t[-1] - t[0]))
-    return Skeleton(positions_m=pos, joint_names=tuple(joint_names), times_s=t, confidence=conf,
-                    source=source, rate_hz=float(rate_hz), frame_ids=np.arange(n))
+    return Skeleton(
+        positions_m=pos,
+        joint_names=tuple(joint_names),
+        times_s=t,
+        confidence=conf,
+        source=source,
+        rate_hz=float(rate_hz),
+        frame_ids=np.arange(n),
+    )

@@ -27,7 +27,12 @@ FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
 # Joints the inverse kinematics reads (plus a pelvis: hips, hip_center or spine). Long
 # tracking gaps in these reject the recording; other joints are always filled.
 NEEDED_JOINTS: tuple[str, ...] = (
-    "shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "wrist_left", "wrist_right",
+    "shoulder_left",
+    "shoulder_right",
+    "elbow_left",
+    "elbow_right",
+    "wrist_left",
+    "wrist_right",
 )
 GAP_CHECKED_JOINTS: tuple[str, ...] = NEEDED_JOINTS + ("hip_left", "hip_right")
 
@@ -62,8 +67,8 @@ def detect_format(path: str | os.PathLike) -> str:
     if not p.is_file():
         raise InputError("no such file (expected a skeleton recording or demo:NAME)", path=s)
     try:
-        with open(p, "r", encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
+        with open(p, encoding="utf-8", errors="replace") as fh:
+            for lineno, line in enumerate(fh, 1):  # noqa: B007 (the line number is reported after the loop)
                 if line.strip():
                     break
             else:
@@ -133,7 +138,7 @@ def load(
 def read_text(path: Path) -> list[str]:
     """The file's lines (for line-numbered errors); ``InputError`` when unreadable."""
     try:
-        with open(path, "r", encoding="utf-8", errors="strict") as fh:
+        with open(path, encoding="utf-8", errors="strict") as fh:
             return fh.read().splitlines()
     except UnicodeDecodeError as e:
         raise InputError("not a text file (cannot decode as UTF-8)", path=str(path)) from e
@@ -152,7 +157,6 @@ def parse_float(token: str, path: Path, line: int, what: str = "value") -> float
     return v
 
 
-
 def rows_to_array(rows: list[list[str]], linenos: list[int], path: Path, what: str = "value") -> np.ndarray:
     """Token rows -> a float array; a non-numeric or non-finite token -> ``InputError`` naming its line."""
     if not rows:
@@ -167,6 +171,7 @@ def rows_to_array(rows: list[list[str]], linenos: list[int], path: Path, what: s
                 parse_float(t, path, i, what)
         raise AssertionError("unreachable: a bad value was found but not located")
     return arr
+
 
 #: Largest coordinate magnitude a source may hold (metres; millimetre data still fits).
 MAX_ABS_COORD_M = 1e4
@@ -213,7 +218,8 @@ def finish(
         raise InputError(
             f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres "
             f"(|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line",
-            path=path, line=int(ln[f]),
+            path=path,
+            line=int(ln[f]),
         )
     if frames is not None:
         sel = (ids >= frames[0]) & (ids <= frames[1])
@@ -234,14 +240,18 @@ def finish(
     dt = np.diff(t)
     if dt.size and not np.all(dt > 0):  # (a Skeleton's times increase: say where, not a ValueError)
         k = int(np.argmax(~(dt > 0)))
-        raise InputError(f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); "
-                         "times must increase", path=path, line=int(ln[k + 1]))
+        raise InputError(
+            f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); times must increase",
+            path=path,
+            line=int(ln[k + 1]),
+        )
     if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
         k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
         raise InputError(
             f"{dt[k]:g} s pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s); "
             "cut the recording with --frames",
-            path=path, line=int(ln[k + 1]),
+            path=path,
+            line=int(ln[k + 1]),
         )
     for j, name in enumerate(joint_names):
         m = miss[:, j]

@@ -26,10 +26,26 @@ from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0
 MSR_JOINT_ORDER: tuple[str, ...] = (
-    "shoulder_left", "shoulder_right", "shoulder_center", "spine", "hip_left",
-    "hip_right", "hip_center", "elbow_left", "elbow_right", "wrist_left",
-    "wrist_right", "hand_left", "hand_right", "knee_left", "knee_right",
-    "ankle_left", "ankle_right", "foot_left", "foot_right", "head",
+    "shoulder_left",
+    "shoulder_right",
+    "shoulder_center",
+    "spine",
+    "hip_left",
+    "hip_right",
+    "hip_center",
+    "elbow_left",
+    "elbow_right",
+    "wrist_left",
+    "wrist_right",
+    "hand_left",
+    "hand_right",
+    "knee_left",
+    "knee_right",
+    "ankle_left",
+    "ankle_right",
+    "foot_left",
+    "foot_right",
+    "head",
 )
 N_MSR_JOINTS = len(MSR_JOINT_ORDER)
 # Row of each KINECT_JOINTS joint in an MSR frame (0-based).
@@ -83,7 +99,7 @@ def read_msr(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
         missing=missing,
         frame_ids=ids,
         times_s=ids / MSR_RATE_HZ,
-        lines=linenos[:: N_MSR_JOINTS],
+        lines=linenos[::N_MSR_JOINTS],
         rate_hz=MSR_RATE_HZ,
         frames=frames,
         max_gap_frames=max_gap_frames,

@@ -16,8 +16,8 @@ pyrealsense2 and mediapipe are optional and imported only through ``live.require
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
@@ -54,12 +54,19 @@ class RealSenseConfig:
         self.lift_config(0.001)  # validates the depth fields
 
     def lift_config(self, depth_scale_m: float) -> LiftConfig:
-        return LiftConfig(window_px=self.window_px, depth_scale_m=depth_scale_m, min_depth_m=self.min_depth_m,
-                          max_depth_m=self.max_depth_m, outlier_m=self.outlier_m, depth_offset_m=self.depth_offset_m)
+        return LiftConfig(
+            window_px=self.window_px,
+            depth_scale_m=depth_scale_m,
+            min_depth_m=self.min_depth_m,
+            max_depth_m=self.max_depth_m,
+            outlier_m=self.outlier_m,
+            depth_offset_m=self.depth_offset_m,
+        )
 
 
-def rgbd_to_joints(pixels33: np.ndarray, visibility33: np.ndarray, depth: np.ndarray, intr: Intrinsics,
-                   cfg: LiftConfig) -> tuple[np.ndarray, np.ndarray]:
+def rgbd_to_joints(
+    pixels33: np.ndarray, visibility33: np.ndarray, depth: np.ndarray, intr: Intrinsics, cfg: LiftConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Pure: 33 landmark pixels + visibility, aligned depth, intrinsics -> (LIVE_JOINTS, 3), (LIVE_JOINTS,)."""
     pts, conf = lift_landmarks(pixels33, visibility33, depth, intr, cfg)
     return to_kinect_joints(pts, conf)
@@ -67,8 +74,14 @@ def rgbd_to_joints(pixels33: np.ndarray, visibility33: np.ndarray, depth: np.nda
 
 def intrinsics_from_rs(rs_intr) -> Intrinsics:
     """``rs.intrinsics`` (width, height, fx, fy, ppx, ppy) -> :class:`Intrinsics`."""
-    return Intrinsics(width=int(rs_intr.width), height=int(rs_intr.height), fx=float(rs_intr.fx),
-                      fy=float(rs_intr.fy), cx=float(rs_intr.ppx), cy=float(rs_intr.ppy))
+    return Intrinsics(
+        width=int(rs_intr.width),
+        height=int(rs_intr.height),
+        fx=float(rs_intr.fx),
+        fy=float(rs_intr.fy),
+        cx=float(rs_intr.ppx),
+        cy=float(rs_intr.ppy),
+    )
 
 
 class RealSenseSource(LiveSource):
@@ -94,15 +107,20 @@ class RealSenseSource(LiveSource):
         if self._estimator is None:
             from .camera import PoseConfig, PoseEstimator
 
-            self._estimator = PoseEstimator(PoseConfig(
-                min_detection_confidence=self.cfg.min_detection_confidence,
-                min_tracking_confidence=self.cfg.min_tracking_confidence))
+            self._estimator = PoseEstimator(
+                PoseConfig(
+                    min_detection_confidence=self.cfg.min_detection_confidence,
+                    min_tracking_confidence=self.cfg.min_tracking_confidence,
+                )
+            )
         c = self.cfg
         ctx = self._context if self._context is not None else rs.context()
         serials = [d.get_info(rs.camera_info.serial_number) for d in ctx.query_devices()]
         if not serials:
-            raise HardwareError("no RealSense camera found: check the USB 3 cable and port, and that "
-                                "rs-enumerate-devices (librealsense tools) lists it")
+            raise HardwareError(
+                "no RealSense camera found: check the USB 3 cable and port, and that "
+                "rs-enumerate-devices (librealsense tools) lists it"
+            )
         if c.serial and c.serial not in serials:
             raise HardwareError(f"no RealSense with serial {c.serial}; connected: {', '.join(serials)}")
         config = rs.config()
@@ -142,8 +160,10 @@ class RealSenseSource(LiveSource):
             try:
                 frameset = self._pipeline.wait_for_frames(self.cfg.timeout_ms)
             except RuntimeError as e:
-                raise HardwareError(f"{self.spec}: no frames for {self.cfg.timeout_ms} ms ({e}); "
-                                    "check the cable and that no other program holds the camera") from e
+                raise HardwareError(
+                    f"{self.spec}: no frames for {self.cfg.timeout_ms} ms ({e}); "
+                    "check the cable and that no other program holds the camera"
+                ) from e
             aligned = self._align.process(frameset)
             depth_f, color_f = aligned.get_depth_frame(), aligned.get_color_frame()
             if not depth_f or not color_f:

@@ -14,17 +14,37 @@ import numpy as np
 
 # Kinect SDK order (also UTKinect's column order).
 KINECT_JOINTS: tuple[str, ...] = (
-    "hip_center", "spine", "shoulder_center", "head",
-    "shoulder_left", "elbow_left", "wrist_left", "hand_left",
-    "shoulder_right", "elbow_right", "wrist_right", "hand_right",
-    "hip_left", "knee_left", "ankle_left", "foot_left",
-    "hip_right", "knee_right", "ankle_right", "foot_right",
+    "hip_center",
+    "spine",
+    "shoulder_center",
+    "head",
+    "shoulder_left",
+    "elbow_left",
+    "wrist_left",
+    "hand_left",
+    "shoulder_right",
+    "elbow_right",
+    "wrist_right",
+    "hand_right",
+    "hip_left",
+    "knee_left",
+    "ankle_left",
+    "foot_left",
+    "hip_right",
+    "knee_right",
+    "ankle_right",
+    "foot_right",
 )
 
 # The joints the inverse kinematics needs (spine or hip_center for the torso axis).
 IK_JOINTS: tuple[str, ...] = (
-    "shoulder_left", "shoulder_right", "shoulder_center",
-    "elbow_left", "elbow_right", "wrist_left", "wrist_right",
+    "shoulder_left",
+    "shoulder_right",
+    "shoulder_center",
+    "elbow_left",
+    "elbow_right",
+    "wrist_left",
+    "wrist_right",
 )
 
 # The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
@@ -38,9 +58,11 @@ def inferred_warning(fraction: float) -> str | None:
     """What to tell the person when the sensor only inferred an arm in ``fraction`` of the frames (None: nothing)."""
     if not fraction > INFERRED_WARN_FRACTION:
         return None
-    return (f"the sensor only inferred an elbow or wrist in {fraction:.0%} of the frames: the motion read may not be "
-            "what was shown, and repetitions of it may go unrecognised; demonstrate it again facing the sensor, "
-            "arms clear of the body")
+    return (
+        f"the sensor only inferred an elbow or wrist in {fraction:.0%} of the frames: the motion read may not be "
+        "what was shown, and repetitions of it may go unrecognised; demonstrate it again facing the sensor, "
+        "arms clear of the body"
+    )
 
 
 class InferredMonitor:
@@ -98,8 +120,10 @@ class Skeleton:
         step = np.diff(self.times_s)
         if step.size and not np.all(step > 0):  # (NaN fails too)
             k = int(np.flatnonzero(~(step > 0))[0]) + 1
-            raise ValueError(f"times_s must increase: frame {k} at t={float(self.times_s[k])!r} s is not after "
-                             f"frame {k - 1} at t={float(self.times_s[k - 1])!r} s")
+            raise ValueError(
+                f"times_s must increase: frame {k} at t={float(self.times_s[k])!r} s is not after "
+                f"frame {k - 1} at t={float(self.times_s[k - 1])!r} s"
+            )
         if self.confidence.shape != p.shape[:2]:
             raise ValueError(f"confidence must be {p.shape[:2]}, got {self.confidence.shape}")
 
@@ -129,7 +153,7 @@ class Skeleton:
             return 0.0
         return float((self.confidence[:, ks] <= 0.0).any(axis=1).mean())
 
-    def slice(self, start: int, stop: int) -> "Skeleton":
+    def slice(self, start: int, stop: int) -> Skeleton:
         """Frames ``start:stop`` with times re-based to the first kept frame."""
         t = self.times_s[start:stop]
         return Skeleton(

@@ -26,9 +26,9 @@ from ..backend import MotorBackend
 from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
 from .tables import (
     MODEL_NAMES,
-    P2_POSITION_MODE,
     P2_ALERT,
     P2_ERROR_NUMBERS,
+    P2_POSITION_MODE,
     SHUTDOWN_ERRORS,
     TABLES,
     ControlTable,
@@ -62,8 +62,10 @@ def make_port(name: str, latency_timer_ms: float):
 
 def open_port(name: str, baud: int, latency_timer_ms: float):
     port = make_port(name, latency_timer_ms)
-    hint = ("check the U2D2/USB2Dynamixel is plugged in, the device name (ls /dev/ttyUSB*), "
-            "and that you may open it (group 'dialout')")
+    hint = (
+        "check the U2D2/USB2Dynamixel is plugged in, the device name (ls /dev/ttyUSB*), "
+        "and that you may open it (group 'dialout')"
+    )
     try:
         ok = port.openPort()
     except Exception as e:  # serial.SerialException, OSError
@@ -84,8 +86,15 @@ class DynamixelBackend(MotorBackend):
     name = "dynamixel"
     simulated = False
 
-    def __init__(self, config_path: str | Path | None = None, *, config: DynamixelConfig | None = None,
-                 port: str | None = None, baud: int | None = None, protocol: int | None = None) -> None:
+    def __init__(
+        self,
+        config_path: str | Path | None = None,
+        *,
+        config: DynamixelConfig | None = None,
+        port: str | None = None,
+        baud: int | None = None,
+        protocol: int | None = None,
+    ) -> None:
         super().__init__()
         cfg = config if config is not None else (load_config(config_path) if config_path else DynamixelConfig())
         over = {k: v for k, v in (("port", port), ("baud", baud), ("protocol", protocol)) if v is not None}
@@ -112,7 +121,8 @@ class DynamixelBackend(MotorBackend):
             text = self._ph.getTxRxResult(result)
             raise HardwareError(
                 f"{self._where(js)}: no valid answer to {what} ({text.strip()}); check the servo has power "
-                "(12 V), the cable daisy chain, its ID and baud rate (run `keyclone servos scan`)")
+                "(12 V), the cable daisy chain, its ID and baud rate (run `keyclone servos scan`)"
+            )
         if error:
             problems = self._describe_error(js, error)
             names = ", ".join(p for p, _ in problems) or f"error 0x{error:02x}"
@@ -160,8 +170,10 @@ class DynamixelBackend(MotorBackend):
                 raise HardwareError(f"sync write: could not add servo ID {js.servo_id} ({js.name})")
         result = group.txPacket()
         if result != COMM_SUCCESS:
-            raise HardwareError(f"sync write of the six goals failed on {self.config.port}: "
-                                f"{self._ph.getTxRxResult(result).strip()}; check the port and cable")
+            raise HardwareError(
+                f"sync write of the six goals failed on {self.config.port}: "
+                f"{self._ph.getTxRxResult(result).strip()}; check the port and cable"
+            )
 
     # -- safe state ----------------------------------------------------------------------------
     def _torque_all(self, on: bool) -> None:
@@ -221,7 +233,8 @@ class DynamixelBackend(MotorBackend):
                 raise HardwareError(
                     f"{self._where(js)}: model number {model} ({MODEL_NAMES.get(model, 'unknown model')}), "
                     f"expected {t.model_number} ({t.model_name}); check the ID map in the config and the "
-                    f"protocol (MX-28 firmware 1.0 = 29, 2.0 = 30)")
+                    f"protocol (MX-28 firmware 1.0 = 29, 2.0 = 30)"
+                )
         for js in self.config.joints:
             self._check_mode(js)
         raw = np.array([self._read(js, t.present_position_addr, "read present position") for js in self.config.joints])
@@ -238,13 +251,17 @@ class DynamixelBackend(MotorBackend):
             cw = self._read(js, t.mode_addrs[0], "read CW angle limit")
             ccw = self._read(js, t.mode_addrs[1], "read CCW angle limit")
             if cw == 0 and ccw == 0:
-                raise HardwareError(f"{self._where(js)}: is in wheel mode (CW and CCW angle limits both 0); "
-                                    "set joint mode limits (e.g. 0 and 4095) with Dynamixel Wizard, torque off")
+                raise HardwareError(
+                    f"{self._where(js)}: is in wheel mode (CW and CCW angle limits both 0); "
+                    "set joint mode limits (e.g. 0 and 4095) with Dynamixel Wizard, torque off"
+                )
         else:
             mode = self._read(js, t.mode_addrs[0], "read operating mode")
             if mode != P2_POSITION_MODE:
-                raise HardwareError(f"{self._where(js)}: operating mode {mode}, expected {P2_POSITION_MODE} "
-                                    "(position control); set it with Dynamixel Wizard, torque off")
+                raise HardwareError(
+                    f"{self._where(js)}: operating mode {mode}, expected {P2_POSITION_MODE} "
+                    "(position control); set it with Dynamixel Wizard, torque off"
+                )
 
     def disconnect(self, *, torque_off: bool = False) -> None:
         if self._port is None:
@@ -270,8 +287,9 @@ class DynamixelBackend(MotorBackend):
             sp = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
         else:
             sp = np.asarray(speeds_counts_per_s, dtype=np.float64).reshape(-1)
-        raw_sp = np.array([self.table.counts_per_s_to_raw(s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S)
-                           for s in sp])
+        raw_sp = np.array(
+            [self.table.counts_per_s_to_raw(s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S) for s in sp]
+        )
         self._guard(self._sync_write, raw.astype(np.int64), raw_sp)
 
     def read_positions(self) -> np.ndarray:
@@ -283,8 +301,9 @@ class DynamixelBackend(MotorBackend):
         t = self.table
         raw = self._bulk_read_present() if self.config.read_mode == "bulk" else None
         if raw is None:  # single reads: also what names the servo when a bulk read fails
-            raw = np.array([self._read(js, t.present_position_addr, "read present position")
-                            for js in self.config.joints])
+            raw = np.array(
+                [self._read(js, t.present_position_addr, "read present position") for js in self.config.joints]
+            )
         self._last_good = raw
         return raw
 
@@ -323,8 +342,9 @@ class ScanResult:
     error: int  # status error byte of the ping (0 = fine)
 
 
-def scan(port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253),
-         latency_timer_ms: float = 16.0, progress=None) -> list[ScanResult]:
+def scan(
+    port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253), latency_timer_ms: float = 16.0, progress=None
+) -> list[ScanResult]:
     """Ping every ID in ``ids``; list what answers with its model and firmware.
 
     ``progress(done, total, found)``, when given, is called after each ping (``found``: the
@@ -349,8 +369,15 @@ def scan(port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253),
             model, result, error = ph.ping(p, i)
             if result == COMM_SUCCESS:
                 fw, res, _ = ph.read1ByteTxRx(p, i, t.firmware_addr[0])
-                found.append(ScanResult(i, int(model), MODEL_NAMES.get(int(model), "unknown"),
-                                        int(fw) if res == COMM_SUCCESS else None, int(error)))
+                found.append(
+                    ScanResult(
+                        i,
+                        int(model),
+                        MODEL_NAMES.get(int(model), "unknown"),
+                        int(fw) if res == COMM_SUCCESS else None,
+                        int(error),
+                    )
+                )
             if progress is not None:
                 progress(n, len(ids), found)
     finally:
@@ -374,8 +401,16 @@ def read_present(config: DynamixelConfig) -> list[dict]:
             model, result, error = b._ph.ping(b._port, js.servo_id)
             b._check_status(js, result, error, "ping")
             raw = b._read(js, b.table.present_position_addr, "read present position")
-            out.append({"joint": js.name, "servo_id": js.servo_id, "model_number": int(model),
-                        "raw": int(raw), "counts": js.from_raw(raw), "offset_if_reference_pose": int(raw) - 2048})
+            out.append(
+                {
+                    "joint": js.name,
+                    "servo_id": js.servo_id,
+                    "model_number": int(model),
+                    "raw": int(raw),
+                    "counts": js.from_raw(raw),
+                    "offset_if_reference_pose": int(raw) - 2048,
+                }
+            )
     finally:
         b._port.closePort()
     return out

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ...errors import InputError
-from ...kinematics.joints import CENTER_COUNT, JOINTS, JOINT_NAMES, MAX_COUNT, joint_index
+from ...kinematics.joints import CENTER_COUNT, JOINT_NAMES, JOINTS, MAX_COUNT, joint_index
 
 BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
 SAFE_STATES = ("hold", "torque_off")
@@ -30,8 +30,16 @@ SERVO_RAW_RANGE = (0, MAX_COUNT)  # what an MX-28 goal position register takes
 
 # the type each setting of a file must have (key -> kind) and how a message words each kind
 _TYPES = {"int": "an integer", "number": "a number", "bool": "true or false (a boolean)", "str": "a string"}
-TOP_KINDS = {"port": "str", "baud": "int", "protocol": "int", "latency_timer_ms": "number", "check_model": "bool",
-             "safe_state": "str", "retries": "int", "read_mode": "str"}
+TOP_KINDS = {
+    "port": "str",
+    "baud": "int",
+    "protocol": "int",
+    "latency_timer_ms": "number",
+    "check_model": "bool",
+    "safe_state": "str",
+    "retries": "int",
+    "read_mode": "str",
+}
 JOINT_KINDS = {"id": "int", "direction": "int", "offset_counts": "int"}
 
 
@@ -48,8 +56,14 @@ def _is_kind(value, kind: str) -> bool:
 
 
 def _type_name(value) -> str:
-    for t, name in ((bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"),
-                    (list, "an array"), (dict, "a table/object")):
+    for t, name in (
+        (bool, "a boolean"),
+        (int, "an integer"),
+        (float, "a number"),
+        (str, "a string"),
+        (list, "an array"),
+        (dict, "a table/object"),
+    ):
         if isinstance(value, t):
             return name
     return type(value).__name__
@@ -100,13 +114,17 @@ def offset_problem(name: str, direction: int, offset_counts: int) -> str | None:
         return None
     j = JOINTS[joint_index(name)]
     r = sorted(CENTER_COUNT + direction * (c - CENTER_COUNT) + offset_counts for c in (j.min_count, j.max_count))
-    where = (f"would send its Table 6 range {j.min_count}..{j.max_count} to servo positions {r[0]}..{r[1]}, "
-             f"outside the servo's {SERVO_RAW_RANGE[0]}..{SERVO_RAW_RANGE[1]}"
-             if r[0] < SERVO_RAW_RANGE[0] or r[1] > SERVO_RAW_RANGE[1] else
-             f"is beyond +-{OFFSET_LIMIT_COUNTS} (a quarter turn: is the horn on the right spline?)")
-    return (f"joints.{name}: offset_counts = {offset_counts} with direction = {direction} {where}; "
-            f"with direction = {direction}, offset_counts for {name} must be within {lo}..{hi} "
-            "(docs/hardware.md, section 3)")
+    where = (
+        f"would send its Table 6 range {j.min_count}..{j.max_count} to servo positions {r[0]}..{r[1]}, "
+        f"outside the servo's {SERVO_RAW_RANGE[0]}..{SERVO_RAW_RANGE[1]}"
+        if r[0] < SERVO_RAW_RANGE[0] or r[1] > SERVO_RAW_RANGE[1]
+        else f"is beyond +-{OFFSET_LIMIT_COUNTS} (a quarter turn: is the horn on the right spline?)"
+    )
+    return (
+        f"joints.{name}: offset_counts = {offset_counts} with direction = {direction} {where}; "
+        f"with direction = {direction}, offset_counts for {name} must be within {lo}..{hi} "
+        "(docs/hardware.md, section 3)"
+    )
 
 
 @dataclass(frozen=True)
@@ -193,12 +211,22 @@ def config_from_dict(d: dict, *, source: str = "<dict>") -> DynamixelConfig:
     maps a joint name to ``{id, direction, offset_counts}`` (missing joints keep defaults)."""
     if not isinstance(d, dict):
         raise InputError("expected a table/object at the top level", path=source)
-    known = {"port", "baud", "protocol", "joints", "latency_timer_ms", "check_model", "safe_state", "retries",
-             "read_mode"}
+    known = {
+        "port",
+        "baud",
+        "protocol",
+        "joints",
+        "latency_timer_ms",
+        "check_model",
+        "safe_state",
+        "retries",
+        "read_mode",
+    }
     unknown = set(d) - known
     if unknown:
-        raise InputError(f"unknown setting(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(known))}",
-                         path=source)
+        raise InputError(
+            f"unknown setting(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(known))}", path=source
+        )
     joints_in = d.get("joints", {}) or {}
     if not isinstance(joints_in, dict):
         raise InputError("'joints' must map joint names to {id, direction, offset_counts}", path=source)

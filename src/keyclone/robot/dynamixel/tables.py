@@ -44,21 +44,43 @@ class ControlTable:
 
 #: Protocol 1.0, MX-28 (firmware for protocol 1.0). Moving speed unit 0.114 rpm (0..1023).
 MX28_P1 = ControlTable(
-    protocol=1, model_name="MX-28", model_number=29,
-    model_number_addr=(0, 2), firmware_addr=(2, 1), torque_enable_addr=(24, 1),
-    goal_position_addr=(30, 2), speed_addr=(32, 2), present_position_addr=(36, 2),
-    hardware_error_addr=None, mode_addrs=((6, 2), (8, 2)), speed_unit_rpm=0.114, speed_max_raw=1023,
-    sync_start=30, sync_len=4, goal_first=True,
+    protocol=1,
+    model_name="MX-28",
+    model_number=29,
+    model_number_addr=(0, 2),
+    firmware_addr=(2, 1),
+    torque_enable_addr=(24, 1),
+    goal_position_addr=(30, 2),
+    speed_addr=(32, 2),
+    present_position_addr=(36, 2),
+    hardware_error_addr=None,
+    mode_addrs=((6, 2), (8, 2)),
+    speed_unit_rpm=0.114,
+    speed_max_raw=1023,
+    sync_start=30,
+    sync_len=4,
+    goal_first=True,
 )
 
 #: Protocol 2.0, MX-28 (2.0) firmware. Profile velocity unit 0.229 rpm; it sits right
 #: before goal position (112..115, 116..119), so one sync write of 8 bytes covers both.
 MX28_P2 = ControlTable(
-    protocol=2, model_name="MX-28(2.0)", model_number=30,
-    model_number_addr=(0, 2), firmware_addr=(6, 1), torque_enable_addr=(64, 1),
-    goal_position_addr=(116, 4), speed_addr=(112, 4), present_position_addr=(132, 4),
-    hardware_error_addr=(70, 1), mode_addrs=((11, 1),), speed_unit_rpm=0.229, speed_max_raw=1023,
-    sync_start=112, sync_len=8, goal_first=False,
+    protocol=2,
+    model_name="MX-28(2.0)",
+    model_number=30,
+    model_number_addr=(0, 2),
+    firmware_addr=(6, 1),
+    torque_enable_addr=(64, 1),
+    goal_position_addr=(116, 4),
+    speed_addr=(112, 4),
+    present_position_addr=(132, 4),
+    hardware_error_addr=(70, 1),
+    mode_addrs=((11, 1),),
+    speed_unit_rpm=0.229,
+    speed_max_raw=1023,
+    sync_start=112,
+    sync_len=8,
+    goal_first=False,
 )
 
 TABLES = {1: MX28_P1, 2: MX28_P2}
@@ -66,9 +88,21 @@ P2_POSITION_MODE = 3  # Operating Mode value of position control (MX-28 (2.0) de
 
 #: Model numbers a scan may meet, for naming what answered (ROBOTIS e-manual).
 MODEL_NAMES = {
-    12: "AX-12A", 18: "AX-18A", 24: "RX-24F", 28: "RX-28", 29: "MX-28", 30: "MX-28(2.0)",
-    310: "MX-64", 311: "MX-64(2.0)", 320: "MX-106", 321: "MX-106(2.0)",
-    1020: "XM430-W350", 1030: "XM430-W210", 1060: "XL430-W250", 1190: "XL330-M077", 1200: "XL330-M288",
+    12: "AX-12A",
+    18: "AX-18A",
+    24: "RX-24F",
+    28: "RX-28",
+    29: "MX-28",
+    30: "MX-28(2.0)",
+    310: "MX-64",
+    311: "MX-64(2.0)",
+    320: "MX-106",
+    321: "MX-106(2.0)",
+    1020: "XM430-W350",
+    1030: "XM430-W210",
+    1060: "XL430-W250",
+    1190: "XL330-M077",
+    1200: "XL330-M288",
 }
 
 #: Protocol 1.0 status-packet error byte.
@@ -84,8 +118,13 @@ P1_ERROR_BITS = {
 
 #: Protocol 2.0 status error byte: bit 7 = alert (see Hardware Error Status), bits 0-6 = number.
 P2_ERROR_NUMBERS = {
-    1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
-    5: "data length error", 6: "data limit error", 7: "access error",
+    1: "result fail",
+    2: "instruction error",
+    3: "CRC error",
+    4: "data range error",
+    5: "data length error",
+    6: "data limit error",
+    7: "access error",
 }
 P2_ALERT = 0x80
 
