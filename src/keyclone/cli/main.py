@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         mod.register(sub, bench_sub)
+    from ..bench.cli import register as register_bench
+
+    register_bench(bench_sub)
     return parser
 
 
