@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         rc = func(args)
+        sys.stdout.flush()  # a full disk under stdout is reported here, not at exit
     except InputError as e:
         print(f"keyclone: error: {e.one_line()}", file=sys.stderr)
         return 2
@@ -94,17 +95,29 @@ def main(argv: list[str] | None = None) -> int:
         print("keyclone: interrupted", file=sys.stderr)  # a library keeps every action finished before it
         return 130
     except BrokenPipeError:  # e.g. `keyclone keyposes --json ... | head`
-        import os
-
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout at exit
+        _silence_stdout()
         return 0
-    except OSError as e:  # a path the user gave that cannot be opened (missing folder, a directory, ...)
-        if e.filename is None:
-            raise
-        print(f"keyclone: error: {e.filename}: cannot open ({e.strerror or e})", file=sys.stderr)
+    except OSError as e:
+        if e.filename is not None:  # a path the user gave that cannot be opened (missing folder, a directory, ...)
+            print(f"keyclone: error: {e.filename}: cannot open ({e.strerror or e})", file=sys.stderr)
+        else:  # a write that failed: stdout or a log on a full disk, a device error
+            _silence_stdout()
+            print(
+                f"keyclone: error: cannot write ({e.strerror or e}): free space or choose another output",
+                file=sys.stderr,
+            )
         return 2
     return int(rc or 0)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so Python's flush at exit raises no second error."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout closed or not a file: nothing to flush into
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover
