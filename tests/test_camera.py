@@ -168,7 +168,7 @@ def test_record_a_video_to_csv(video_path, tmp_path):
 
 
 def test_record_preview_headless_is_skipped(video_path, tmp_path, monkeypatch):
-    from keyclone.cli.record import RecordConfig, run_record
+    from keyclone.source.record import RecordConfig, run_record
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -287,7 +287,7 @@ def virtual_display(monkeypatch):
 def test_record_preview_shows_frames_and_q_stops(video_path, tmp_path, virtual_display, monkeypatch):
     import cv2
 
-    from keyclone.cli.record import PREVIEW_WINDOW, RecordConfig, run_record
+    from keyclone.source.record import PREVIEW_WINDOW, RecordConfig, run_record
 
     shown = []
     real_imshow, real_waitkey = cv2.imshow, cv2.waitKey

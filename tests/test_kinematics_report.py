@@ -6,16 +6,16 @@ import json
 
 import numpy as np
 
-from keyclone.cli.ik import summarize
 from keyclone.cli.main import main
 from keyclone.kinematics import JOINT_NAMES
+from keyclone.kinematics.report import clamp_report
 
 
 def test_summarize_counts_clamps_and_excess():
     a = np.zeros((10, 6))
     a[:, JOINT_NAMES.index("l_shoulder_pitch")] = -4.0  # below the end stop on every frame
     a[2, JOINT_NAMES.index("r_elbow")] = 120.0  # 30 deg beyond 90
-    rep = summarize([{"angles_deg": a}], first_frames=3)
+    rep = clamp_report([{"angles_deg": a}], first_frames=3)
     rows = {r["joint"]: r for r in rep["per_joint"]}
     assert rows["l_shoulder_pitch"]["clamped_pct"] == 100.0 and rows["l_shoulder_pitch"]["below_pct"] == 100.0
     assert rows["l_shoulder_pitch"]["mean_excess_deg"] == 4.0

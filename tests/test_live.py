@@ -122,9 +122,9 @@ def test_camera_without_the_extra_names_it():
 
 def test_modules_import_without_optional_packages():
     # importing must not pull mediapipe / cv2 / pyrealsense2 (they are loaded only on open)
-    import keyclone.cli.record  # noqa: F401
     import keyclone.source.camera  # noqa: F401
     import keyclone.source.realsense  # noqa: F401
+    import keyclone.source.record  # noqa: F401
 
     for heavy in ("mediapipe", "pyrealsense2"):
         assert heavy not in sys.modules or HAVE_MEDIAPIPE
@@ -254,7 +254,7 @@ def read_back(path) -> Skeleton:
 
 
 def test_record_writes_a_csv_the_readers_load(tmp_path):
-    from keyclone.cli.record import RecordConfig, run_record
+    from keyclone.source.record import RecordConfig, run_record
 
     skel = small_skeleton(30)
     out = tmp_path / "sub" / "rec.csv"
@@ -285,7 +285,7 @@ def test_record_writes_a_csv_the_readers_load(tmp_path):
 
 
 def test_record_max_frames_and_no_frames(tmp_path):
-    from keyclone.cli.record import RecordConfig, run_record
+    from keyclone.source.record import RecordConfig, run_record
 
     skel = small_skeleton(30)
     out = tmp_path / "a.csv"
@@ -317,7 +317,7 @@ def test_record_cli_errors_exit_2(tmp_path, capsys):
 
 
 def test_preview_is_skipped_without_a_display(monkeypatch):
-    from keyclone.cli.record import Preview
+    from keyclone.source.record import Preview
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -329,7 +329,7 @@ def test_preview_is_skipped_without_a_display(monkeypatch):
 
 
 def test_record_turns_missing_joints_into_zero_confidence(tmp_path):
-    from keyclone.cli.record import RecordConfig, run_record
+    from keyclone.source.record import RecordConfig, run_record
 
     skel = small_skeleton(5)
     pos = skel.positions_m.copy()

@@ -16,6 +16,7 @@ BENCH_MODULES = (
     "keyclone.bench.codebook",  # bench codebook
     "keyclone.bench.link",  # bench link
     "keyclone.bench.replay",  # bench replay
+    "keyclone.bench.camera",  # bench camera
 )
 
 

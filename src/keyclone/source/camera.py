@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import HardwareError, InputError
-from .live import LiveFrame, LiveSource, SourceSpec, require
+from .livebase import LiveFrame, LiveSource, SourceSpec, require
 from .mediapipe_map import LIVE_JOINTS, N_MP, joint_pixels, normalized_to_pixels, to_kinect_joints, world_to_keyclone
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .loader import NEEDED_JOINTS, finish, parse_float, read_text
+from .reader import NEEDED_JOINTS, finish, parse_float, read_text
 from .skeleton import KINECT_JOINTS, Skeleton
 
 _AXES = ("x", "y", "z")

@@ -18,92 +18,23 @@ Positions follow ``skeleton.py`` (metres; x towards the sensor's left, y up, z f
 the sensor towards the person). Frames where no person was found are not yielded.
 
 The optional packages (mediapipe, opencv, pyrealsense2) are imported only through
-:func:`require`, so this module and the CLI import without them; it must never
-import them at module level.
+``livebase.require``, when a source opens.
 """
 
 from __future__ import annotations
 
-import importlib
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
-from ..errors import InputError, KeycloneError
+from ..errors import InputError
+from .livebase import LiveFrame, LiveSource, MissingExtraError, SourceSpec, require  # noqa: F401 (public here too)
 from .skeleton import Skeleton
 
 SPEC_FORMS = ("camera:INDEX", "video:PATH", "realsense[:SERIAL]", "file:PATH", "demo:NAME")
-
-_EXTRA_HINT = {
-    "camera": "pip install keyclone[camera] / make camera",
-    "realsense": "pip install keyclone[realsense] (and the camera extra: make camera)",
-}
-
-
-class MissingExtraError(KeycloneError):
-    """An optional dependency of a live source is not installed (names the extra)."""
-
-
-def require(module: str, extra: str) -> ModuleType:
-    """Import an optional dependency, or raise an error naming the extra that provides it."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as e:
-        raise MissingExtraError(
-            f"the live {extra} source needs the Python package '{module}', which is not installed here "
-            f"({type(e).__name__}: {e}); install the extra: {_EXTRA_HINT[extra]}"
-        ) from e
-
-
-@dataclass(frozen=True)
-class LiveFrame:
-    """One live skeleton frame."""
-
-    t_s: float  # seconds from the source's first captured frame
-    positions_m: np.ndarray  # (J, 3) metres, keyclone camera frame, J = len(source.joint_names)
-    confidence: np.ndarray  # (J,) in [0, 1]; 0 = no measurement (position inferred or NaN)
-    image_rgb: np.ndarray | None = None  # (H, W, 3) uint8 colour image, only when asked for (preview)
-    pixels: np.ndarray | None = None  # (J, 2) joint pixels on image_rgb (u right, v down), with the image
-
-
-class LiveSource(ABC):
-    """A context manager that yields :class:`LiveFrame`; ``frames()`` opens it if needed."""
-
-    spec: str = ""
-    joint_names: tuple[str, ...] = ()
-    rate_hz: float = 0.0
-
-    def __enter__(self) -> LiveSource:
-        self.open()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    @abstractmethod
-    def open(self) -> None:
-        """Acquire the device or file (idempotent)."""
-
-    @abstractmethod
-    def frames(self) -> Iterator[LiveFrame]:
-        """Frames in capture order, until the source ends or the caller stops iterating."""
-
-    @abstractmethod
-    def close(self) -> None:
-        """Release the device (idempotent)."""
-
-
-@dataclass(frozen=True)
-class SourceSpec:
-    """A parsed ``--source`` value."""
-
-    kind: str  # "camera" | "video" | "realsense" | "file" | "demo"
-    arg: str  # device index, path or serial ("" when absent)
 
 
 def parse_spec(spec: str) -> SourceSpec:
@@ -186,12 +117,6 @@ class SkeletonReplaySource(LiveSource):
         self.spec = spec or (skel.source or "replay")
         self.joint_names = skel.joint_names
         self.rate_hz = float(skel.rate_hz)
-
-    def open(self) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
 
     def frames(self) -> Iterator[LiveFrame]:
         t = self.skel.times_s - (self.skel.times_s[0] if self.skel.n_frames else 0.0)

@@ -1,16 +1,9 @@
-"""One entry point for every skeleton source: ``load(path, fmt="auto", ...) -> Skeleton``.
+"""One entry point for every skeleton source: ``load(path, fmt="auto", frames=None, max_gap_frames=3)``.
 
-For: choosing the reader (by name and content), and the rules every reader shares:
-``frames=(START, END)`` selection by frame id (inclusive), trimming leading/trailing
-empty frames, filling short tracking gaps and rejecting long ones, re-basing times.
-Must never: guess silently. Anything it cannot read is an ``InputError`` naming the
-file and, where it applies, the line.
-
-Frame ids (what ``frames`` selects, inclusive at both ends):
-- UTKinect: the file's own ``frame_id`` column (30 Hz camera frames);
-- MSR Action3D: the 0-based frame number in the file (20 rows a frame);
-- CSV: the 0-based data row (the header is not a row);
-- demo: the 0-based frame index.
+Picks the reader by name and content; anything it cannot read is an ``InputError`` naming the file and,
+where it applies, the line. Frame ids (what ``frames=(START, END)`` selects, inclusive): UTKinect's own
+``frame_id`` column (30 Hz camera frames); MSR's 0-based frame number; CSV's ``frame_id`` column, else
+the 0-based data row; demo: the 0-based frame index.
 """
 
 from __future__ import annotations
@@ -18,23 +11,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
+from .reader import finish  # noqa: F401 (the readers' shared rules, also importable from here)
 from .skeleton import Skeleton
 
 FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
-# Joints the inverse kinematics reads (plus a pelvis: hips, hip_center or spine). Long
-# tracking gaps in these reject the recording; other joints are always filled.
-NEEDED_JOINTS: tuple[str, ...] = (
-    "shoulder_left",
-    "shoulder_right",
-    "elbow_left",
-    "elbow_right",
-    "wrist_left",
-    "wrist_right",
-)
-GAP_CHECKED_JOINTS: tuple[str, ...] = NEEDED_JOINTS + ("hip_left", "hip_right")
 
 
 def parse_frames(text: str) -> tuple[int, int]:
@@ -49,6 +30,13 @@ def parse_frames(text: str) -> tuple[int, int]:
     return start, end
 
 
+def _check_file(p: Path, s: str) -> None:
+    if p.is_dir():
+        raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
+    if not p.is_file():
+        raise InputError("no such file (expected a skeleton recording or demo:NAME)", path=s)
+
+
 def detect_format(path: str | os.PathLike) -> str:
     """``msr``, ``utkinect``, ``csv`` or ``demo`` from the name, then from the first data line."""
     s = str(path)
@@ -61,28 +49,19 @@ def detect_format(path: str | os.PathLike) -> str:
         return "utkinect"
     if name.endswith(".csv"):
         return "csv"
-    p = Path(s)
-    if p.is_dir():
-        raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
-    if not p.is_file():
-        raise InputError("no such file (expected a skeleton recording or demo:NAME)", path=s)
+    _check_file(Path(s), s)
     try:
-        with open(p, encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):  # noqa: B007 (the line number is reported after the loop)
-                if line.strip():
-                    break
-            else:
-                raise InputError("empty file: no skeleton frames", path=s)
+        with open(s, encoding="utf-8", errors="replace") as fh:
+            lineno, head = next(((i, ln.strip()) for i, ln in enumerate(fh, 1) if ln.strip()), (0, ""))
     except OSError as e:
         raise InputError(f"cannot read file: {e.strerror}", path=s) from e
-    head = line.strip()
+    if not head:
+        raise InputError("empty file: no skeleton frames", path=s)
     if head.lower().startswith("time_s"):
         return "csv"
     tokens = head.replace(",", " ").split()
-    if len(tokens) == 4:
-        return "msr"
-    if len(tokens) == 61:
-        return "utkinect"
+    if len(tokens) in (4, 61):
+        return "msr" if len(tokens) == 4 else "utkinect"
     raise InputError(
         f"unknown skeleton format: first data line has {len(tokens)} fields "
         "(MSR has 4, UTKinect 61, CSV starts with a time_s header); pass --format msr|utkinect|csv",
@@ -92,210 +71,27 @@ def detect_format(path: str | os.PathLike) -> str:
 
 
 def load(
-    path: str | os.PathLike,
-    fmt: str = "auto",
-    frames: tuple[int, int] | None = None,
-    max_gap_frames: int = 3,
+    path: str | os.PathLike, fmt: str = "auto", frames: tuple[int, int] | None = None, max_gap_frames: int = 3
 ) -> Skeleton:
-    """Read a skeleton sequence.
-
-    ``fmt``: ``auto|msr|utkinect|csv|demo`` (``demo:NAME`` paths need no format).
-    ``frames``: ``(START, END)`` frame ids, inclusive (see the module docstring).
-    ``max_gap_frames``: longest run of lost-tracking frames inside the sequence that is
-    filled by interpolation; a longer one is an ``InputError``.
-    """
+    """Read a skeleton sequence. ``max_gap_frames``: the longest run of lost-tracking frames inside the
+    sequence that is filled by interpolation; a longer one is an ``InputError``."""
+    s = str(path)
     if fmt not in FORMATS:
-        raise InputError(f"unknown format {fmt!r}; expected one of {', '.join(FORMATS)}", path=str(path))
+        raise InputError(f"unknown format {fmt!r}; expected one of {', '.join(FORMATS)}", path=s)
     if max_gap_frames < 0:
-        raise InputError(f"max_gap_frames must be >= 0, got {max_gap_frames}", path=str(path))
-    if frames is not None:
-        if len(frames) != 2 or frames[0] < 0 or frames[1] < frames[0]:
-            raise InputError(f"frames must be (START, END) with 0 <= START <= END, got {frames}", path=str(path))
+        raise InputError(f"max_gap_frames must be >= 0, got {max_gap_frames}", path=s)
+    if frames is not None and (len(frames) != 2 or frames[0] < 0 or frames[1] < frames[0]):
+        raise InputError(f"frames must be (START, END) with 0 <= START <= END, got {frames}", path=s)
     kind = detect_format(path) if fmt == "auto" else fmt
     if kind == "demo":
         from .demonstrator import load_demo
 
-        s = str(path)
         return load_demo(s if s.startswith("demo:") else "demo:" + s, frames=frames)
-    p = Path(path)
-    if p.is_dir():
-        raise InputError("is a directory; expected a skeleton recording file", path=str(path))
-    if not p.is_file():
-        raise InputError("no such file (expected a skeleton recording)", path=str(path))
+    _check_file(Path(s), s)
     if kind == "msr":
-        from .msr import read_msr
-
-        return read_msr(p, frames=frames, max_gap_frames=max_gap_frames)
-    if kind == "utkinect":
-        from .utkinect import read_utkinect
-
-        return read_utkinect(p, frames=frames, max_gap_frames=max_gap_frames)
-    from .csvsrc import read_csv
-
-    return read_csv(p, frames=frames, max_gap_frames=max_gap_frames)
-
-
-def read_text(path: Path) -> list[str]:
-    """The file's lines (for line-numbered errors); ``InputError`` when unreadable."""
-    try:
-        with open(path, encoding="utf-8", errors="strict") as fh:
-            return fh.read().splitlines()
-    except UnicodeDecodeError as e:
-        raise InputError("not a text file (cannot decode as UTF-8)", path=str(path)) from e
-    except OSError as e:
-        raise InputError(f"cannot read file: {e.strerror}", path=str(path)) from e
-
-
-def parse_float(token: str, path: Path, line: int, what: str = "value") -> float:
-    """One finite float, or an ``InputError`` naming the line."""
-    try:
-        v = float(token)
-    except ValueError:
-        raise InputError(f"{what} {token!r} is not a number", path=str(path), line=line) from None
-    if not np.isfinite(v):
-        raise InputError(f"{what} is {token!r}; expected a finite number", path=str(path), line=line)
-    return v
-
-
-def rows_to_array(rows: list[list[str]], linenos: list[int], path: Path, what: str = "value") -> np.ndarray:
-    """Token rows -> a float array; a non-numeric or non-finite token -> ``InputError`` naming its line."""
-    if not rows:
-        raise InputError("empty file: no skeleton rows", path=str(path))
-    try:
-        arr = np.array(rows, dtype=np.float64)
-    except ValueError:
-        arr = None
-    if arr is None or not np.isfinite(arr).all():
-        for tok, i in zip(rows, linenos):  # find the first bad value to name its line
-            for t in tok:
-                parse_float(t, path, i, what)
-        raise AssertionError("unreachable: a bad value was found but not located")
-    return arr
-
-
-#: Largest coordinate magnitude a source may hold (metres; millimetre data still fits).
-MAX_ABS_COORD_M = 1e4
-#: Longest pause between two consecutive frames of one recording (seconds).
-MAX_FRAME_GAP_S = 60.0
-
-
-def finish(
-    *,
-    path: Path | str,
-    positions_m: np.ndarray,
-    joint_names: tuple[str, ...],
-    confidence: np.ndarray,
-    missing: np.ndarray,
-    frame_ids: np.ndarray,
-    times_s: np.ndarray,
-    lines: np.ndarray,
-    rate_hz: float,
-    frames: tuple[int, int] | None,
-    max_gap_frames: int,
-    meta: dict | None = None,
-) -> Skeleton:
-    """The rules every reader shares, applied to parsed arrays.
-
-    ``missing`` (frames, joints) marks joints not tracked (all-zero rows); a frame with
-    every joint missing is lost. ``lines`` holds each frame's first line (1-based) for
-    errors. Selection by ``frames`` (frame ids, inclusive) comes first; then leading and
-    trailing lost frames are trimmed; inner gaps up to ``max_gap_frames`` long are
-    interpolated in time (confidence 0) and longer gaps of the joints the inverse
-    kinematics reads (``GAP_CHECKED_JOINTS``) are rejected; other joints are always filled.
-    """
-    path = str(path)
-    pos = np.asarray(positions_m, dtype=np.float64)
-    conf = np.asarray(confidence, dtype=np.float64)
-    miss = np.asarray(missing, dtype=bool)
-    ids = np.asarray(frame_ids, dtype=np.int64)
-    t = np.asarray(times_s, dtype=np.float64)
-    ln = np.asarray(lines, dtype=np.int64)
-    if pos.shape[0] == 0:
-        raise InputError("no skeleton frames in the file", path=path)
-    far = ~(np.abs(pos) <= MAX_ABS_COORD_M)
-    if far.any():  # overflow in the IK's norms, a unit or exponent typo: not a person
-        f, j, k = (int(x[0]) for x in np.nonzero(far))
-        raise InputError(
-            f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres "
-            f"(|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line",
-            path=path,
-            line=int(ln[f]),
-        )
-    if frames is not None:
-        sel = (ids >= frames[0]) & (ids <= frames[1])
-        if not sel.any():
-            raise InputError(
-                f"no frames with ids {frames[0]}..{frames[1]} (the file has ids {ids[0]}..{ids[-1]})", path=path
-            )
-        pos, conf, miss, ids, t, ln = pos[sel], conf[sel], miss[sel], ids[sel], t[sel], ln[sel]
-    lost = miss.all(axis=1)
-    if lost.all():
-        what = "the selected frames are" if frames is not None else "the file is"
-        raise InputError(f"{what} all zeros: no tracked skeleton", path=path, line=int(ln[0]))
-    keep = np.flatnonzero(~lost)
-    a, b = int(keep[0]), int(keep[-1]) + 1
-    pos, conf, miss, ids, t, ln = pos[a:b].copy(), conf[a:b].copy(), miss[a:b], ids[a:b], t[a:b], ln[a:b]
-    lost = lost[a:b]
-    _check_runs(lost, max_gap_frames, ln, path, "frames lost (all zeros)")
-    dt = np.diff(t)
-    if dt.size and not np.all(dt > 0):  # (a Skeleton's times increase: say where, not a ValueError)
-        k = int(np.argmax(~(dt > 0)))
-        raise InputError(
-            f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); times must increase",
-            path=path,
-            line=int(ln[k + 1]),
-        )
-    if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
-        k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
-        raise InputError(
-            f"{dt[k]:g} s pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s); "
-            "cut the recording with --frames",
-            path=path,
-            line=int(ln[k + 1]),
-        )
-    for j, name in enumerate(joint_names):
-        m = miss[:, j]
-        if not m.any():
-            continue
-        if m.all():
-            if name in NEEDED_JOINTS:
-                raise InputError(f"joint {name} is never tracked (always zero)", path=path, line=int(ln[0]))
-            pos[:, j] = 0.0
-            conf[:, j] = 0.0
-            continue
-        if name in GAP_CHECKED_JOINTS:
-            _check_runs(m & ~lost, max_gap_frames, ln, path, f"frames without {name}")
-        good = ~m
-        for k in range(3):
-            pos[m, j, k] = np.interp(t[m], t[good], pos[good, j, k])
-        conf[m, j] = 0.0
-    np.clip(conf, 0.0, 1.0, out=conf)
-    return Skeleton(
-        positions_m=pos,
-        joint_names=tuple(joint_names),
-        times_s=t - t[0],
-        confidence=conf,
-        source=path,
-        rate_hz=float(rate_hz),
-        frame_ids=ids,
-        meta=dict(meta or {}),
-    )
-
-
-def _check_runs(mask: np.ndarray, max_gap: int, lines: np.ndarray, path: str, what: str) -> None:
-    """``InputError`` at the first run of True longer than ``max_gap``."""
-    if not mask.any():
-        return
-    m = np.concatenate([[False], mask, [False]])
-    d = np.diff(m.astype(np.int8))
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1)
-    for s, e in zip(starts, ends):
-        if e - s > max_gap:
-            raise InputError(
-                f"{e - s} consecutive {what} from here (at most {max_gap} are filled by interpolation; "
-                "cut the recording around it with --frames A:B; in Python, load(..., max_gap_frames=N) "
-                "fills longer gaps)",
-                path=path,
-                line=int(lines[s]),
-            )
+        from .msr import read_msr as read
+    elif kind == "utkinect":
+        from .utkinect import read_utkinect as read
+    else:
+        from .csvsrc import read_csv as read
+    return read(Path(s), frames=frames, max_gap_frames=max_gap_frames)

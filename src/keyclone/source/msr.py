@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .loader import finish, read_text, rows_to_array
+from .reader import finish, read_text, rows_to_array
 from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import HardwareError
 from .lifting import Intrinsics, LiftConfig, lift_landmarks
-from .live import LiveFrame, LiveSource, require
+from .livebase import LiveFrame, LiveSource, require
 from .mediapipe_map import LIVE_JOINTS, joint_pixels, to_kinect_joints
 
 

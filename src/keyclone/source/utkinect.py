@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .loader import finish, parse_float, read_text, rows_to_array
+from .reader import finish, parse_float, read_text, rows_to_array
 from .skeleton import KINECT_JOINTS
 
 UTK_CAMERA_HZ = 30.0
