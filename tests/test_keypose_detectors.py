@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from keyclone.keypose import ALGORITHMS, KeyPoses, detect, get_detector, run_stream
 from keyclone.keypose.error import keypose_error_deg
-from keyclone.keypose.lookahead import LookaheadConfig, LookaheadStream, lookahead_indices, lookahead_reference
+from keyclone.keypose.lookahead import LookaheadConfig, LookaheadStream, lookahead_indices
 from keyclone.keypose.optimal import optimal_error_deg
 from keyclone.keypose.paper import (
     Algorithm1Config,
@@ -17,6 +17,64 @@ from keyclone.keypose.paper import (
     condition_indices,
 )
 from keyclone.kinematics.joints import DEG_PER_COUNT
+
+
+def lookahead_reference(counts: np.ndarray, times_s: np.ndarray, cfg: LookaheadConfig) -> np.ndarray:
+    """The same decisions written plainly (no numba): the oracle for the tests."""
+    c = np.asarray(counts, dtype=np.float64)
+    t = np.asarray(times_s, dtype=np.float64)
+    n = c.shape[0]
+    lam, D, W = cfg.lam_counts, cfg.delay_frames, cfg.max_segment_frames
+    inf = float("inf")
+    F = [inf] * n
+    B = [-1] * n
+    alive = [False] * n
+    keep = [False] * n
+
+    def cost(a, b):
+        return float(np.sum(np.abs(c[a] + np.outer((t[a + 1 : b] - t[a]) / (t[b] - t[a]), c[b] - c[a]) - c[a + 1 : b])))
+
+    def relax(q, last):
+        cands = [(F[a] + cost(a, q) + lam, a) for a in range(max(last, q - W), q) if alive[a] and F[a] < inf]
+        F[q], B[q] = min(cands, key=lambda x: x[0]) if cands else (inf, -1)
+
+    last = 0
+    for b in range(n):
+        if b == 0:
+            F[0], alive[0], keep[0] = 0.0, True, True
+            continue
+        alive[b] = True
+        relax(b, last)
+        f = b - D
+        if f <= last:
+            continue
+        path = []
+        p = b
+        while p != last and p != -1:
+            if p <= f:
+                path.append(p)
+            p = B[p]
+        path.reverse()
+        if not path and b - last >= W:
+            path = [f]
+        if path:
+            for p in path:
+                keep[p] = True
+            for a in range(last + 1, f + 1):
+                if not keep[a]:
+                    alive[a] = False
+            last = path[-1]
+            for q in range(f + 1, b + 1):
+                relax(q, last)
+        else:
+            alive[f] = False
+            for q in range(f + 1, b + 1):
+                relax(q, last)
+    p = n - 1
+    while p != last and p != -1:
+        keep[p] = True
+        p = B[p]
+    return np.flatnonzero(keep).astype(np.int64)
 
 
 def _motion(n, seed, step=30):
@@ -163,7 +221,7 @@ def test_deadband_hides_jitter_from_the_direction_rule():
     assert len(jittery) >= len(calm)
 
 
-def test_state_rule_key_where_state_changes_and_literal_line_8():
+def test_state_rule_key_where_state_changes():
     c, _ = _motion(60, 11)
     cfg = Algorithm1Config(threshold=0.2, deadband_deg=1e9)  # direction rule off
     from keyclone.keypose.paper import algorithm1_scores
@@ -173,9 +231,6 @@ def test_state_rule_key_where_state_changes_and_literal_line_8():
     change = np.flatnonzero(state[1:] != state[:-1]) + 1
     expect = sorted({0, 59, *[int(i) for i in change if i < 59]})
     assert algorithm1_indices(c, cfg).tolist() == expect
-    same = algorithm1_indices(c, Algorithm1Config(threshold=0.2, deadband_deg=1e9, key_rule="same"))
-    interior = set(range(1, 59))
-    assert set(same.tolist()) - {0, 59} == interior - (set(expect) - {0, 59})
 
 
 def test_eq2_score_is_in_unit_interval_and_zero_for_proportional_changes():

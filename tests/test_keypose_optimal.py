@@ -8,15 +8,50 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from keyclone.keypose import ALGORITHMS, detect
-from keyclone.keypose.error import keypose_error_deg
-from keyclone.keypose.optimal import (
-    optimal_error_deg,
-    optimal_indices,
-    optimal_indices_reference,
-    optimal_many,
-    segment_costs,
-    segment_costs_reference,
-)
+from keyclone.keypose.error import check_inputs, keypose_error_deg
+from keyclone.keypose.optimal import optimal_error_deg, optimal_indices, optimal_many, segment_costs
+
+
+def segment_costs_reference(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """(n, n) cost matrix, plain loops: cost[a, b] for a < b, +inf elsewhere."""
+    c, t = check_inputs(counts, times_s)
+    n, m = c.shape
+    cost = np.full((n, n), np.inf)
+    for a in range(n):
+        for b in range(a + 1, n):
+            s = 0.0
+            for i in range(a + 1, b):
+                w = (t[i] - t[a]) / (t[b] - t[a])
+                for j in range(m):
+                    s += abs(c[a, j] + w * (c[b, j] - c[a, j]) - c[i, j])
+            cost[a, b] = s
+    return cost
+
+
+def optimal_indices_reference(counts: np.ndarray, times_s: np.ndarray, k: int) -> np.ndarray:
+    """Exact minimum-error set of ``k`` key poses by the plain DP recurrence."""
+    c, t = check_inputs(counts, times_s)
+    n = c.shape[0]
+    if k == n:
+        return np.arange(n, dtype=np.int64)
+    cost = segment_costs_reference(c, t)
+    inf = float("inf")
+    best = [[inf] * n for _ in range(k + 1)]
+    back = [[-1] * n for _ in range(k + 1)]
+    best[1][0] = 0.0
+    for kk in range(2, k + 1):
+        for b in range(1, n):
+            for a in range(b):
+                v = best[kk - 1][a] + cost[a, b]
+                if v < best[kk][b]:
+                    best[kk][b] = v
+                    back[kk][b] = a
+    out = [n - 1]
+    b = n - 1
+    for kk in range(k, 1, -1):
+        b = back[kk][b]
+        out.append(b)
+    return np.array(out[::-1], dtype=np.int64)
 
 
 def _motion(n, seed, joints=6):

@@ -1,36 +1,13 @@
-"""keyclone's own streaming key-pose detector: a Lagrangian DP with a fixed decision delay.
+"""keyclone's own streaming key-pose detector: a Lagrangian DP with a fixed decision delay (docs/keypose.md).
 
-Idea. The optimal key-pose set for a budget (``optimal.py``) minimises the equation-4
-error. Its Lagrangian form, minimise ``sum |error| + lam * (number of key poses)``, is a
-shortest path over frames that can be run *online*, like a Viterbi decoder with a
-truncated traceback:
-
-    F(b) = min over live a in [max(last, b - W), b) of F(a) + cost(a, b) + lam
-
-``F(b)`` is the best cost of the action up to frame b given that b is a key pose and the
-path goes through ``last``, the latest key pose already decided. When frame b arrives
-the detector computes F(b), traces the best path that ends at b back to ``last``, and
-**finalises frame b - D**: every key pose of that path at or before b - D is committed
-(``push`` returns it), every other frame at or before b - D is final as "not a key pose"
-and can no longer be a predecessor. So each frame is decided exactly ``D`` frames after
-it arrives (``delay_frames = D``, default 3: 200 ms at 15 Hz). Frames the decision made
-unreachable are dropped and F is recomputed from ``last`` over the D undecided frames.
-A segment never grows beyond ``W`` frames (``max_segment_frames``): when it would, frame
-b - D is forced to be a key pose. Cost per frame is O(W^2 * joints) worst case, O(W * D)
-typically; the numba kernel does it in a few microseconds.
-
-``cost(a, b)`` is the sum over interior frames and joints of |linear-in-time
-interpolation - original| in counts, exactly the equation-4 numerator, so with D and W
-unbounded the detector returns the exact optimum for its own number of key poses (a
-point on the lower convex hull of error versus K).
-
-Threshold mode: ``lam`` = ``threshold`` given in degrees (summed over joints and frames):
-a key pose is kept when it saves at least that much summed error. Budget mode: the
-shared bisection in ``budget.py`` searches ``lam`` so the count is K.
-
-Two implementations of the same decisions: ``_run_nb`` (numba, used offline and by the
-streaming class through ``_step_nb``) and ``lookahead_reference`` (plain Python).
-Pure computation; never reads files or prints.
+Minimise ``sum |error| + lam * (number of key poses)`` online, like a Viterbi decoder with a truncated
+traceback: ``F(b) = min over live a in [max(last, b - W), b) of F(a) + cost(a, b) + lam``. When frame b
+arrives the best path ending at b is traced back to ``last`` (the latest committed key pose) and frame
+``b - D`` is finalised: the path's key poses at or before it are committed (``push`` returns them), every
+other frame up to it stops being a predecessor. A segment never grows beyond ``W`` frames (frame b - D
+is then forced). ``cost`` is the equation-4 numerator, so with D and W unbounded the result is the exact
+optimum for its own number of key poses. Threshold mode: ``lam`` = the threshold in degrees summed over
+joints and frames. The numba kernel serves both the offline run and the streaming class. Pure.
 """
 
 from __future__ import annotations
@@ -195,18 +172,13 @@ class LookaheadStream:
         self._last_t = 0.0  # time of the last frame pushed (check_frame)
 
     def _alloc(self, cap: int) -> None:
-        old = getattr(self, "_c", None)
         n = getattr(self, "_n", 0)
-        c = np.zeros((cap, self._m))
-        t = np.zeros(cap)
-        F = np.full(cap, np.inf)
-        B = np.full(cap, -1, dtype=np.int64)
-        alive = np.zeros(cap, dtype=np.bool_)
-        keep = np.zeros(cap, dtype=np.bool_)
-        if old is not None:
-            c[:n], t[:n], F[:n], B[:n] = self._c[:n], self._t[:n], self._F[:n], self._B[:n]
-            alive[:n], keep[:n] = self._alive[:n], self._keep[:n]
-        self._c, self._t, self._F, self._B, self._alive, self._keep = c, t, F, B, alive, keep
+        new = [np.zeros((cap, self._m)), np.zeros(cap), np.full(cap, np.inf), np.full(cap, -1, dtype=np.int64)]
+        new += [np.zeros(cap, dtype=np.bool_), np.zeros(cap, dtype=np.bool_)]
+        for a, old in zip(new, getattr(self, "_arrays", ())):
+            a[:n] = old[:n]
+        self._arrays = new
+        self._c, self._t, self._F, self._B, self._alive, self._keep = new
         self._out = np.zeros(cap + 1, dtype=np.int64)
 
     def push(self, counts: np.ndarray, t_s: float) -> list[int]:
@@ -219,20 +191,8 @@ class LookaheadStream:
         self._c[b] = counts
         self._t[b] = t
         self._n = b + 1
-        k = _step_nb(
-            self._c,
-            self._t,
-            self._F,
-            self._B,
-            self._alive,
-            self._keep,
-            self._st,
-            b,
-            self._lam,
-            self.cfg.delay_frames,
-            self.cfg.max_segment_frames,
-            self._out,
-        )
+        cfg = self.cfg
+        k = _step_nb(*self._arrays, self._st, b, self._lam, cfg.delay_frames, cfg.max_segment_frames, self._out)
         return self._out[:k].tolist()
 
     def finish(self) -> list[int]:
@@ -242,64 +202,3 @@ class LookaheadStream:
         self._done = True
         k = _finish_nb(self._F, self._B, self._keep, self._st, self._n, self._out)
         return self._out[:k].tolist()
-
-
-# ---------------------------------------------------------------- plain reference
-def lookahead_reference(
-    counts: np.ndarray, times_s: np.ndarray, cfg: LookaheadConfig = LookaheadConfig()
-) -> np.ndarray:
-    """The same decisions written plainly (no numba): the oracle for the tests."""
-    c = np.asarray(counts, dtype=np.float64)
-    t = np.asarray(times_s, dtype=np.float64)
-    n = c.shape[0]
-    lam, D, W = cfg.lam_counts, cfg.delay_frames, cfg.max_segment_frames
-    inf = float("inf")
-    F = [inf] * n
-    B = [-1] * n
-    alive = [False] * n
-    keep = [False] * n
-
-    def cost(a, b):
-        return float(np.sum(np.abs(c[a] + np.outer((t[a + 1 : b] - t[a]) / (t[b] - t[a]), c[b] - c[a]) - c[a + 1 : b])))
-
-    def relax(q, last):
-        cands = [(F[a] + cost(a, q) + lam, a) for a in range(max(last, q - W), q) if alive[a] and F[a] < inf]
-        F[q], B[q] = min(cands, key=lambda x: x[0]) if cands else (inf, -1)
-
-    last = 0
-    for b in range(n):
-        if b == 0:
-            F[0], alive[0], keep[0] = 0.0, True, True
-            continue
-        alive[b] = True
-        relax(b, last)
-        f = b - D
-        if f <= last:
-            continue
-        path = []
-        p = b
-        while p != last and p != -1:
-            if p <= f:
-                path.append(p)
-            p = B[p]
-        path.reverse()
-        if not path and b - last >= W:
-            path = [f]
-        if path:
-            for p in path:
-                keep[p] = True
-            for a in range(last + 1, f + 1):
-                if not keep[a]:
-                    alive[a] = False
-            last = path[-1]
-            for q in range(f + 1, b + 1):
-                relax(q, last)
-        else:
-            alive[f] = False
-            for q in range(f + 1, b + 1):
-                relax(q, last)
-    p = n - 1
-    while p != last and p != -1:
-        keep[p] = True
-        p = B[p]
-    return np.flatnonzero(keep).astype(np.int64)

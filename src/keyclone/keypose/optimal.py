@@ -7,12 +7,8 @@ the minimum equation-4 error (linear interpolation in time, ``error.py``) is fou
     E(1, 0) = 0;   E(k, b) = min_{a < b} E(k-1, a) + cost(a, b)
     error = E(K, n-1) / (n * joints) * DEG_PER_COUNT
 
-It is the yardstick every detector is measured against. Two implementations:
-``segment_costs_reference`` / ``optimal_indices_reference`` (plain Python loops, the
-oracle) and ``segment_costs`` (numba) / ``optimal_indices`` (numpy-vectorised DP);
-the tests compare them, and both against brute force on tiny inputs.
-
-Pure functions on arrays; never reads files or prints.
+It is the yardstick every detector is measured against: the cost matrix in numba, the DP in numpy
+(tests hold both to plain loops and to brute force). Pure.
 """
 
 from __future__ import annotations
@@ -24,51 +20,6 @@ from ..kinematics.joints import DEG_PER_COUNT
 from .error import check_inputs
 
 
-# ---------------------------------------------------------------- reference (plain Python)
-def segment_costs_reference(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """(n, n) cost matrix, plain loops: cost[a, b] for a < b, +inf elsewhere."""
-    c, t = check_inputs(counts, times_s)
-    n, m = c.shape
-    cost = np.full((n, n), np.inf)
-    for a in range(n):
-        for b in range(a + 1, n):
-            s = 0.0
-            for i in range(a + 1, b):
-                w = (t[i] - t[a]) / (t[b] - t[a])
-                for j in range(m):
-                    s += abs(c[a, j] + w * (c[b, j] - c[a, j]) - c[i, j])
-            cost[a, b] = s
-    return cost
-
-
-def optimal_indices_reference(counts: np.ndarray, times_s: np.ndarray, k: int) -> np.ndarray:
-    """Exact minimum-error set of ``k`` key poses by the plain DP recurrence."""
-    c, t = check_inputs(counts, times_s)
-    n = c.shape[0]
-    k = _check_k(k, n)
-    if k == n:
-        return np.arange(n, dtype=np.int64)
-    cost = segment_costs_reference(c, t)
-    inf = float("inf")
-    best = [[inf] * n for _ in range(k + 1)]
-    back = [[-1] * n for _ in range(k + 1)]
-    best[1][0] = 0.0
-    for kk in range(2, k + 1):
-        for b in range(1, n):
-            for a in range(b):
-                v = best[kk - 1][a] + cost[a, b]
-                if v < best[kk][b]:
-                    best[kk][b] = v
-                    back[kk][b] = a
-    out = [n - 1]
-    b = n - 1
-    for kk in range(k, 1, -1):
-        b = back[kk][b]
-        out.append(b)
-    return np.array(out[::-1], dtype=np.int64)
-
-
-# ---------------------------------------------------------------- fast
 @njit(cache=True)
 def segment_cost_nb(c, t, a, b):
     """Sum of |error| (counts) of frames a+1..b-1 against key poses a and b linear in time (numba;

@@ -1,37 +1,12 @@
-"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or equation 1
-(``original``, ref [18]), and the speed / direction ``condition`` detector (ref [17]).
+"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or equation 1 (``original``,
+ref [18]), the speed / direction ``condition`` detector (ref [17]) and ``uniform`` sampling.
 
-Angles are taken from the motor counts (``counts x DEG_PER_COUNT``; the joint signs do
-not matter to any rule below). ``d[s] = a[s+1] - a[s]`` is the change of step s (from
-frame s to s+1), in degrees per joint.
-
-Algorithm 1 (``revised`` / ``original``), for each interior frame i = 1 .. n-2:
-- dissimilarity rho_i:
-  * eq. 2: ``x = |d[i-1] - mu_d|``, ``y = |d[i] - mu_d|`` (per joint),
-    ``sigma(v) = sqrt(mean_j (v_j)^2)`` of the deviations, and
-    ``rho_i = 1 - sum_j x_j y_j / (N sigma_x sigma_y)``; with sigma read this way the
-    score is one minus a cosine, in [0, 1]. ``mu_d`` = mean change of each joint over
-    the action (offline) or over the changes seen so far (running, streaming).
-  * eq. 1: ``x = a[i-1] - mu_a``, ``y = a[i] - mu_a``, ``rho_i = |1 - sum_j x_j y_j /
-    ((N-1) s_x s_y)|`` with ``s = sqrt(sum_j v_j^2 / (N-1))``: one minus the correlation
-    of consecutive pose vectors (the printed ``n`` is read as the number of joints N;
-    with n = number of poses the score would not be scale free). ``mu_a`` = mean pose.
-  * when a norm is 0 the score is 0 (nothing to compare).
-- state rule: ``S_i = ACTION if rho_i >= threshold else STATIC`` (S_0 = STATIC);
-  frame i is a key pose when ``S_i != S_{i-1}`` (the text; NOTES.md). The printed
-  line 8 (key pose when the state is the SAME) is available as ``key_rule="same"``.
-- direction rule (else branch): per joint ``dir = sign(d[s])`` when ``|d[s]| >
-  deadband_deg``, else 0; frame i is a key pose when some joint's ``dir`` of step i is
-  non-zero and opposite to that joint's last non-zero ``dir`` before step i.
-Both rules need step i (frame i+1), so streaming decides frame i one frame late
-(``delay_frames = 1``).
-
-``condition`` (ref [17], not given in the paper; this is the exact rule used here):
-per joint speed ``v[s] = d[s] / (t[s+1] - t[s])`` in deg/s, ``moving[s] = |v[s]| >=
-threshold``; frame i is a key pose when for some joint ``moving[i-1] != moving[i]``
-(starts or stops) or both are moving with opposite signs (reverses). Delay 1.
-
-Pure; never reads files or prints.
+Angles are ``counts x DEG_PER_COUNT``; ``d[s] = a[s+1] - a[s]`` is step s's change. For each interior
+frame i, Algorithm 1 scores a dissimilarity rho_i (eq. 2 on the changes, eq. 1 on the poses; the exact
+readings are in docs/keypose.md), sets ``S_i = ACTION if rho_i >= threshold else STATIC`` (S_0 = STATIC)
+and keeps frame i where the state changes or where some joint's direction (``sign(d)`` beyond
+``deadband_deg``) reverses. ``condition`` keeps frame i where some joint starts, stops or reverses at
+``threshold`` deg/s. Both need frame i+1: streaming decides frame i one frame late. Pure.
 """
 
 from __future__ import annotations
@@ -53,7 +28,6 @@ class Algorithm1Config:
     deadband_deg: float = 0.0  # direction rule ignores per-step joint changes of at most this (deg)
     formula: str = "eq2"  # "eq2" (revised) or "eq1" (original, ref [18])
     stats: str = "offline"  # "offline": means over the whole action; "running": over frames seen so far
-    key_rule: str = "change"  # "change": key where the state changes (text); "same": printed line 8
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.threshold):
@@ -63,7 +37,6 @@ class Algorithm1Config:
         for name, val, ok in (
             ("formula", self.formula, ("eq1", "eq2")),
             ("stats", self.stats, ("offline", "running")),
-            ("key_rule", self.key_rule, ("change", "same")),
         ):
             if val not in ok:
                 raise ValueError(f"{name} must be one of {', '.join(ok)}, got {val!r}")
@@ -134,9 +107,7 @@ def direction_changes(counts: np.ndarray, deadband_deg: float) -> np.ndarray:
     return out
 
 
-def algorithm1_from_parts(
-    rho: np.ndarray, dir_keys: np.ndarray, threshold: float, key_rule: str = "change"
-) -> np.ndarray:
+def algorithm1_from_parts(rho: np.ndarray, dir_keys: np.ndarray, threshold: float) -> np.ndarray:
     """Algorithm 1 given the scores and the direction rule (both threshold-independent)."""
     n = rho.shape[0]
     keep = np.zeros(n, dtype=bool)
@@ -145,14 +116,14 @@ def algorithm1_from_parts(
         state = np.zeros(n, dtype=bool)
         state[1:-1] = rho[1:-1] >= threshold
         same = state[1:-1] == state[:-2]  # S_i vs S_{i-1}, S_0 = static
-        keep[1:-1] |= (same if key_rule == "same" else ~same) | dir_keys[1:-1]
+        keep[1:-1] |= ~same | dir_keys[1:-1]
     return np.flatnonzero(keep).astype(np.int64)
 
 
 def algorithm1_indices(counts: np.ndarray, cfg: Algorithm1Config) -> np.ndarray:
     """Offline Algorithm 1 (with ``stats="running"`` it equals the streaming result)."""
     return algorithm1_from_parts(
-        algorithm1_scores(counts, cfg), direction_changes(counts, cfg.deadband_deg), cfg.threshold, cfg.key_rule
+        algorithm1_scores(counts, cfg), direction_changes(counts, cfg.deadband_deg), cfg.threshold
     )
 
 
@@ -172,7 +143,7 @@ class Algorithm1Stream:
 
     def __init__(self, cfg: Algorithm1Config):
         if cfg.stats != "running":
-            cfg = Algorithm1Config(cfg.threshold, cfg.deadband_deg, cfg.formula, "running", cfg.key_rule)
+            cfg = Algorithm1Config(cfg.threshold, cfg.deadband_deg, cfg.formula, "running")
         self.cfg = cfg
         self._n = 0
         self._first: list[float] = []
@@ -225,8 +196,7 @@ class Algorithm1Stream:
         if b >= 2:
             i = b - 1
             st = self._rho(a, i) >= self.cfg.threshold
-            same = st == self._state
-            key = same if self.cfg.key_rule == "same" else not same
+            key = st != self._state
             self._state = st
             if any(dv != 0 and h != 0 and dv != h for dv, h in zip(dirs, self._hold)):
                 key = True

@@ -1,19 +1,11 @@
-"""The detector registry: one name -> one detector with a threshold mode, a budget mode
-and (where the algorithm allows) a streaming form.
+"""The detector registry: one name -> one detector with a threshold mode, a budget mode and (where the
+algorithm allows) a streaming form (docs/keypose.md).
 
-``get_detector(name)`` returns a :class:`Detector`; ``detect(counts, times_s,
-algorithm=..., count=K | budget=F | threshold=T)`` runs it and returns ``KeyPoses`` with
-the equation-4 error. With none of count / budget / threshold the detector's default
-threshold is used (tuned on MSR subjects s01-s03 only, see docs/benchmarks/keypose.md).
-
-Budget mode: ``uniform`` and ``optimal`` are exact by construction; every other
-detector uses ``budget.search_threshold`` (threshold search on its own grid, then a
-fix-up by its own per-frame score, reported as ``params["fixup_frames"]``). The
-Algorithm-1 detectors keep their tuned direction deadband in budget mode; the variant
-``revised:search_deadband=1`` also searches the deadband (the rules alone then reach K,
-the fix-up is a last resort), which shows what Algorithm 1 gives without the ranking.
-
-Pure; never reads files or prints.
+``detect(counts, times_s, algorithm=..., count=K | budget=F | threshold=T)`` returns ``KeyPoses`` with the
+equation-4 error; with none of them the detector's default threshold is used. Budget mode: ``uniform``
+and ``optimal`` are exact by construction; every other detector searches its own threshold and fixes up
+by its own score (``budget.search_threshold``; ``params["fixup_frames"]``). The Algorithm-1 detectors keep
+their tuned deadband in budget mode; ``revised:search_deadband=1`` also searches it. Pure.
 """
 
 from __future__ import annotations
@@ -43,31 +35,38 @@ from .paper import (
 from .types import KeyPoses, StreamingDetector
 
 DEFAULT_ALGORITHM = "keyclone"
-
 # Tuned on MSR Action3D subjects s01-s03 only (docs/benchmarks/keypose.md, "Tuning").
 REVISED_DEADBAND_DEG = 3.0
 ORIGINAL_DEADBAND_DEG = 5.0
+# Budget mode with search_deadband=1: the deadbands tried (deg), the rules alone then reach K.
+DEADBAND_GRID_DEG = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 50.0, 1e9)
 
 
 def local_deviation(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
     """Per frame, sum over joints of |c_i - interpolation of c_{i-1}, c_{i+1}| (0 at the ends)."""
     c, t = check_inputs(counts, times_s)
-    n = c.shape[0]
-    s = np.zeros(n)
-    if n >= 3:
+    s = np.zeros(c.shape[0])
+    if c.shape[0] >= 3:
         w = ((t[1:-1] - t[:-2]) / (t[2:] - t[:-2]))[:, None]
         s[1:-1] = np.sum(np.abs(c[:-2] + w * (c[2:] - c[:-2]) - c[1:-1]), axis=1)
     return s
 
 
+def _quantile_grid(values: np.ndarray, n: int = 48) -> np.ndarray:
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return np.array([0.0, 1.0])
+    return np.unique(np.concatenate([[v.min() - 1e-9], np.quantile(v, np.linspace(0.0, 1.0, n)), [v.max() + 1e-9]]))
+
+
 class Detector:
-    """Base: a named detector. Subclasses define ``run``, ``grid``, ``score``, ``stream``."""
+    """Base: a named detector. Subclasses define ``run``, ``grid`` and, where they have them, ``score``
+    (the budget fix-up's ranking) and ``stream``."""
 
     name = ""
-    description = ""
     delay_frames: int | None = None  # None: offline only
     default_threshold = 0.0
-    threshold_unit = ""
 
     @property
     def streaming(self) -> bool:
@@ -86,40 +85,24 @@ class Detector:
         raise NotImplementedError(f"{self.name} has no streaming form (it needs the whole action)")
 
     def budget(self, counts: np.ndarray, times_s: np.ndarray, k: int) -> tuple[np.ndarray, dict]:
-        idx, th, fix = search_threshold(
-            lambda th: self.run(counts, times_s, th), k, self.grid(counts, times_s), self.score(counts, times_s)
-        )
+        run = lambda th: self.run(counts, times_s, th)  # noqa: E731
+        idx, th, fix = search_threshold(run, k, self.grid(counts, times_s), self.score(counts, times_s))
         return idx, {"threshold": th, "fixup_frames": fix}
 
-
-def _quantile_grid(values: np.ndarray, n: int = 48) -> np.ndarray:
-    v = np.asarray(values, dtype=np.float64)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return np.array([0.0, 1.0])
-    q = np.quantile(v, np.linspace(0.0, 1.0, n))
-    return np.unique(np.concatenate([[v.min() - 1e-9], q, [v.max() + 1e-9]]))
-
-
-# Budget mode with search_deadband=1: the deadbands tried (deg), the rules alone then reach K.
-DEADBAND_GRID_DEG = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 50.0, 1e9)
+    def _threshold(self, threshold: float | None) -> float:
+        return self.default_threshold if threshold is None else threshold
 
 
 class _Algorithm1(Detector):
-    def __init__(
-        self, name: str, formula: str, stats: str, deadband_deg: float, description: str, search_deadband: bool = False
-    ):
+    default_threshold = 0.35
+
+    def __init__(self, name: str, formula: str, stats: str, deadband_deg: float, search_deadband: bool = False):
         self.name, self.formula, self.stats, self.deadband_deg = name, formula, stats, deadband_deg
         self.search_deadband = search_deadband
-        self.description = description
         self.delay_frames = 1 if stats == "running" else None
-        self.default_threshold = 0.35
-        self.threshold_unit = "dissimilarity rho (eq. 2)" if formula == "eq2" else "dissimilarity rho (eq. 1)"
 
     def cfg(self, threshold: float) -> Algorithm1Config:
-        return Algorithm1Config(
-            threshold=threshold, deadband_deg=self.deadband_deg, formula=self.formula, stats=self.stats
-        )
+        return Algorithm1Config(threshold, self.deadband_deg, self.formula, self.stats)
 
     def run(self, counts, times_s, threshold):
         return algorithm1_indices(counts, self.cfg(threshold))
@@ -133,9 +116,8 @@ class _Algorithm1(Detector):
     def budget(self, counts, times_s, k):
         rho = self.score(counts, times_s)  # rho and the direction rule do not depend on the threshold
         grid = _quantile_grid(rho[1:-1])
-        deadbands = DEADBAND_GRID_DEG if self.search_deadband else (self.deadband_deg,)
         best = None
-        for db in deadbands:
+        for db in DEADBAND_GRID_DEG if self.search_deadband else (self.deadband_deg,):
             dirs = direction_changes(counts, db)
             idx, th, fix = search_threshold(lambda th: algorithm1_from_parts(rho, dirs, th), k, grid, rho)
             # least fix-up first, then the deadband nearest the tuned one (the error is never consulted)
@@ -146,15 +128,13 @@ class _Algorithm1(Detector):
         return idx, {"threshold": th, "deadband_deg": db, "fixup_frames": fix}
 
     def stream(self, threshold=None):
-        return Algorithm1Stream(self.cfg(self.default_threshold if threshold is None else threshold))
+        return Algorithm1Stream(self.cfg(self._threshold(threshold)))
 
 
 class _Condition(Detector):
     name = "condition"
-    description = "speed / direction condition per joint (ref [17], rule in docs/keypose.md)"
     delay_frames = 1
     default_threshold = ConditionConfig().threshold
-    threshold_unit = "deg/s"
 
     def run(self, counts, times_s, threshold):
         return condition_indices(counts, times_s, ConditionConfig(max(0.0, threshold)))
@@ -166,15 +146,13 @@ class _Condition(Detector):
         return np.maximum(0.0, _quantile_grid(np.abs(joint_speeds_deg_s(counts, times_s)).ravel(), 64))
 
     def stream(self, threshold=None):
-        return ConditionStream(ConditionConfig(self.default_threshold if threshold is None else threshold))
+        return ConditionStream(ConditionConfig(self._threshold(threshold)))
 
 
 class _Uniform(Detector):
     name = "uniform"
-    description = "evenly spaced frames"
     delay_frames = 0
-    default_threshold = 3.0
-    threshold_unit = "frames between key poses"
+    default_threshold = 3.0  # frames between key poses
 
     def run(self, counts, times_s, threshold):
         return uniform_step_indices(np.asarray(counts).shape[0], int(round(threshold)))
@@ -183,15 +161,12 @@ class _Uniform(Detector):
         return uniform_indices(np.asarray(counts).shape[0], k), {}
 
     def stream(self, threshold=None):
-        return UniformStream(int(round(self.default_threshold if threshold is None else threshold)))
+        return UniformStream(int(round(self._threshold(threshold))))
 
 
 class _Optimal(Detector):
     name = "optimal"
-    description = "exact DP: minimum equation-4 error for the budget (offline yardstick)"
-    delay_frames = None
-    default_threshold = 1.0
-    threshold_unit = "max equation-4 error (deg): fewest key poses reaching it"
+    default_threshold = 1.0  # the largest equation-4 error (deg): the fewest key poses reaching it
 
     def run(self, counts, times_s, threshold):
         c, t = check_inputs(counts, times_s)
@@ -201,8 +176,7 @@ class _Optimal(Detector):
         lo, hi = 2, n  # the optimal error falls as K grows: bisect on K
         while lo < hi:
             mid = (lo + hi) // 2
-            res = optimal_many(c, t, [mid])[mid]
-            if res[1] <= threshold:
+            if optimal_many(c, t, [mid])[mid][1] <= threshold:
                 hi = mid
             else:
                 lo = mid + 1
@@ -213,23 +187,13 @@ class _Optimal(Detector):
 
 
 class _Keyclone(Detector):
-    name = "keyclone"
-    description = "keyclone: streaming Lagrangian DP, decision delay 3 frames (docs/keypose.md)"
-    delay_frames = LookaheadConfig().delay_frames
     default_threshold = LookaheadConfig().threshold
-    threshold_unit = "deg of summed |error| a key pose must save"
 
     def __init__(self, name: str = "keyclone", delay_frames: int = 3, max_segment_frames: int = 48):
-        self.name = name
-        self.delay_frames = delay_frames
-        self.max_segment_frames = max_segment_frames
-        if name != "keyclone":
-            self.description = f"keyclone detector with decision delay {delay_frames}"
+        self.name, self.delay_frames, self.max_segment_frames = name, delay_frames, max_segment_frames
 
     def cfg(self, threshold: float) -> LookaheadConfig:
-        return LookaheadConfig(
-            threshold=max(0.0, threshold), delay_frames=self.delay_frames, max_segment_frames=self.max_segment_frames
-        )
+        return LookaheadConfig(max(0.0, threshold), self.delay_frames, self.max_segment_frames)
 
     def run(self, counts, times_s, threshold):
         return lookahead_indices(counts, times_s, self.cfg(threshold))
@@ -238,74 +202,31 @@ class _Keyclone(Detector):
         return np.concatenate([[0.0], np.geomspace(0.02, 20000.0, 28)])
 
     def stream(self, threshold=None):
-        return LookaheadStream(self.cfg(self.default_threshold if threshold is None else threshold), n_joints=6)
+        return LookaheadStream(self.cfg(self._threshold(threshold)), n_joints=6)
 
 
-_DETECTORS: dict[str, Detector] = {}
-
-
-def _register(d: Detector) -> None:
-    _DETECTORS[d.name] = d
-
-
-_register(_Keyclone())
-_register(_Keyclone("keyclone-d1", delay_frames=1))
-_register(
-    _Algorithm1(
-        "revised",
-        "eq2",
-        "offline",
-        REVISED_DEADBAND_DEG,
-        "the paper's Algorithm 1 + eq. 2, means over the whole action (offline)",
+_DETECTORS: dict[str, Detector] = {
+    d.name: d
+    for d in (
+        _Keyclone(),
+        _Keyclone("keyclone-d1", delay_frames=1),
+        _Algorithm1("revised", "eq2", "offline", REVISED_DEADBAND_DEG),
+        _Algorithm1("revised-live", "eq2", "running", REVISED_DEADBAND_DEG),
+        _Algorithm1("original", "eq1", "offline", ORIGINAL_DEADBAND_DEG),
+        _Algorithm1("original-live", "eq1", "running", ORIGINAL_DEADBAND_DEG),
+        _Condition(),
+        _Uniform(),
+        _Optimal(),
     )
-)
-_register(
-    _Algorithm1(
-        "revised-live",
-        "eq2",
-        "running",
-        REVISED_DEADBAND_DEG,
-        "Algorithm 1 + eq. 2 with running means (streaming, delay 1)",
-    )
-)
-_register(
-    _Algorithm1(
-        "original",
-        "eq1",
-        "offline",
-        ORIGINAL_DEADBAND_DEG,
-        "Algorithm 1 + eq. 1 (ref [18]), means over the whole action (offline)",
-    )
-)
-_register(
-    _Algorithm1(
-        "original-live",
-        "eq1",
-        "running",
-        ORIGINAL_DEADBAND_DEG,
-        "Algorithm 1 + eq. 1 with running means (streaming, delay 1)",
-    )
-)
-_register(_Condition())
-_register(_Uniform())
-_register(_Optimal())
-
-ALGORITHMS: tuple[str, ...] = tuple(_DETECTORS)
-
-
-# Parameters a variant may set: ``get_detector("revised:deadband_deg=3")``.
-_VARIANT_PARAMS = {
-    _Algorithm1: ("deadband_deg", "search_deadband"),
-    _Keyclone: ("delay_frames", "max_segment_frames"),
 }
+ALGORITHMS: tuple[str, ...] = tuple(_DETECTORS)
+# Parameters a variant may set: ``get_detector("revised:deadband_deg=3")``.
+_VARIANT_PARAMS = {_Algorithm1: ("deadband_deg", "search_deadband"), _Keyclone: ("delay_frames", "max_segment_frames")}
 
 
 def get_detector(name: str) -> Detector:
-    """The detector called ``name``, or a variant ``NAME:key=value,key=value``.
-
-    Variants exist for tuning and ablations (``revised:deadband_deg=3``,
-    ``keyclone:delay_frames=1``). ``KeyError`` lists the known names otherwise.
-    """
+    """The detector called ``name``, or a variant ``NAME:key=value,key=value`` for tuning and ablations
+    (``revised:deadband_deg=3``, ``keyclone:delay_frames=1``). ``KeyError`` lists the known names otherwise."""
     base_name, _, spec = str(name).partition(":")
     try:
         base = _DETECTORS[base_name]
@@ -314,7 +235,7 @@ def get_detector(name: str) -> Detector:
     if not spec:
         return base
     allowed = _VARIANT_PARAMS.get(type(base), ())
-    params: dict[str, float] = {}
+    p: dict[str, float] = {}
     for item in spec.split(","):
         key, eq, val = item.partition("=")
         key = key.strip()
@@ -324,34 +245,18 @@ def get_detector(name: str) -> Detector:
                 f"allowed: {', '.join(k + '=VALUE' for k in allowed) or 'none'}"
             )
         try:
-            params[key] = float(val)
+            p[key] = float(val)
         except ValueError:
             raise KeyError(f"{base_name} variant parameter {key} needs a number, got {val!r}") from None
     if isinstance(base, _Algorithm1):
-        det: Detector = _Algorithm1(
-            name,
-            base.formula,
-            base.stats,
-            params.get("deadband_deg", base.deadband_deg),
-            base.description,
-            bool(params.get("search_deadband", base.search_deadband)),
-        )
-    else:
-        assert isinstance(base, _Keyclone)
-        try:
-            LookaheadConfig(
-                delay_frames=int(params.get("delay_frames", base.delay_frames)),
-                max_segment_frames=int(params.get("max_segment_frames", base.max_segment_frames)),
-            )
-        except ValueError as e:
-            raise KeyError(f"{name}: {e}") from None
-        det = _Keyclone(
-            name,
-            int(params.get("delay_frames", base.delay_frames)),
-            int(params.get("max_segment_frames", base.max_segment_frames)),
-        )
-        det.default_threshold = base.default_threshold
-    return det
+        db, search = p.get("deadband_deg", base.deadband_deg), bool(p.get("search_deadband", base.search_deadband))
+        return _Algorithm1(name, base.formula, base.stats, db, search)
+    d, w = int(p.get("delay_frames", base.delay_frames)), int(p.get("max_segment_frames", base.max_segment_frames))
+    try:
+        LookaheadConfig(delay_frames=d, max_segment_frames=w)
+    except ValueError as e:
+        raise KeyError(f"{name}: {e}") from None
+    return _Keyclone(name, d, w)
 
 
 def detect(
@@ -363,19 +268,17 @@ def detect(
     budget: float | None = None,
     threshold: float | None = None,
 ) -> KeyPoses:
-    """Run one detector offline on a whole action: exactly one of count / budget / threshold (or none)."""
+    """Run one detector offline on a whole action: at most one of count / budget / threshold."""
     c, t = check_inputs(counts, times_s)
     det = get_detector(algorithm)
-    given = sum(x is not None for x in (count, budget, threshold))
-    if given > 1:
+    if sum(x is not None for x in (count, budget, threshold)) > 1:
         raise ValueError("give at most one of count=, budget=, threshold=")
-    n = c.shape[0]
     if count is not None or budget is not None:
-        k = k_from_budget(n, count=count, budget=budget)
+        k = k_from_budget(c.shape[0], count=count, budget=budget)
         idx, params = det.budget(c, t, k)
         params = {"mode": "budget", "count": k, **({"budget": float(budget)} if budget is not None else {}), **params}
     else:
-        th = det.default_threshold if threshold is None else float(threshold)
+        th = det._threshold(None if threshold is None else float(threshold))
         if not np.isfinite(th):
             raise ValueError(f"threshold must be finite, got {threshold}")
         idx = det.run(c, t, th)

@@ -1,34 +1,10 @@
-"""Inverse kinematics: a human skeleton -> the six robot joint angles and MX-28 counts.
-
-For: turning ``Skeleton`` joint positions (any camera pose) into L/R shoulder pitch,
-L/R shoulder roll and L/R elbow in the convention of ``joints.py``, then into motor
-counts through the joint table (every clamp counted, NaN/inf never passes).
-Must never: do I/O, know about files, sockets or motors, or index joints by number.
-
-Geometry (all of it is in docs/kinematics.md):
-
-- Torso frame from the body only, so the camera's pose does not matter:
-  ``up`` = pelvis -> shoulder midpoint (pelvis = midpoint of hip_left/hip_right, else
-  hip_center, else spine), ``left`` = shoulder_right -> shoulder_left made orthogonal
-  to ``up``, ``forward = left x up`` (right-handed: forward, left, up).
-- Robot shoulder chain: pitch about the torso's left axis, then roll about the
-  (pitched) forward axis. An upper-arm direction ``d = (f, l, u)`` in torso
-  coordinates is ``(sin p cos r, s sin r, -cos p cos r)`` with ``s = +1`` for the
-  left arm, ``-1`` for the right (roll > 0 is abduction on both sides).
-- Every direction has two solutions ``(p, r)`` and ``(p +- 180, 180 - r)``; the one
-  closest to the previous pitch is kept (continuity) unless the other is clearly
-  better inside the Table 6 limits. The roll is always the best roll for the chosen
-  pitch, ``r = atan2(s l, f sin p - u cos p)``, exact whenever the pitch is.
-- Singular pose: when the upper arm points along the left axis (arm straight out
-  sideways) the pitch is undefined; within ``hold_band_deg`` of it the previous pitch
-  is held, and up to ``blend_band_deg`` it is blended towards the measured one.
-- Elbow = the angle between upper arm and forearm (shoulder->elbow, elbow->wrist).
-  The upper-arm twist (humeral rotation) that would orient the forearm is lost: the
-  robot has no joint for it; only the elbow's bend is reproduced.
-
-Two implementations: ``solve_frame`` (plain per-frame reference, usable live) and
-``solve_angles`` (whole sequence, vectorised geometry + a light sequential pass for
-branch choice and singular hold); tests check they agree.
+"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, L/R shoulder roll and L/R elbow (the
+convention of ``joints.py``), then MX-28 counts through the joint table (every clamp counted, NaN/inf never
+passes). The geometry is in docs/kinematics.md: a torso frame from the body alone (so the camera's pose
+does not matter), the robot's pitch-then-roll shoulder chain with its two solutions per direction (the one
+nearest the previous pitch unless the other is clearly better inside Table 6), a held / blended pitch near
+the singular arm-out-sideways pose, and the elbow as the angle between upper arm and forearm.
+``solve_angles`` does a whole sequence, ``solve_frame`` / ``FrameSolver`` one live frame. Pure.
 """
 
 from __future__ import annotations
@@ -79,13 +55,10 @@ LIMITS_HIGH_DEG = np.maximum(_LIM_A, _LIM_B)
 class IKConfig:
     hold_band_deg: float = 10.0  # upper arm within this angle of the left axis: pitch held at its previous value
     blend_band_deg: float = 30.0  # from hold_band_deg to this: pitch blends linearly from previous to measured
-    branch_hysteresis_deg: float = (
-        25.0  # take the other (p +- 180, 180 - r) solution only if it is this much less out of limits
-    )
-    roll_offset_deg: float = (
-        10.0  # subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm inside the
-    )
-    # anatomical ones, so hanging arms read ~10 deg abducted (median of the first frames, MSR s01-s03; docs/kinematics.md)
+    branch_hysteresis_deg: float = 25.0  # take the other (p +- 180, 180 - r) solution only if this much less out
+    # of limits. roll_offset_deg, subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm
+    # inside the anatomical ones, so hanging arms read ~10 deg abducted (MSR s01-s03; docs/kinematics.md)
+    roll_offset_deg: float = 10.0
     elbow_offset_deg: float = 0.0  # subtracted from both elbows (a sensor's resting-elbow bias)
     up_from: str = "auto"  # pelvis point: "auto" (hips midpoint, else hip_center, else spine) or one of them
 
@@ -135,30 +108,21 @@ def _check_joints(joint_names) -> None:
 
 
 def torso_frames(positions_m: np.ndarray, joint_names, up_from: str = "auto") -> np.ndarray:
-    """Torso rotation (frames, 3, 3): rows are the forward, left and up axes in camera coordinates.
-
-    ``R @ v_camera`` gives ``(forward, left, up)`` components. NaN where the torso is degenerate.
-    """
+    """Torso rotation (frames, 3, 3): rows are the forward, left and up axes in camera coordinates
+    (``R @ v_camera`` gives ``(forward, left, up)``). NaN where the torso is degenerate."""
     names = tuple(joint_names)
     _check_joints(names)
     p = np.asarray(positions_m, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        return _torso_frames(p, names, up_from)
-
-
-def _torso_frames(p: np.ndarray, names: tuple[str, ...], up_from: str) -> np.ndarray:
-    sl = p[:, names.index("shoulder_left")]
-    sr = p[:, names.index("shoulder_right")]
-    pel = np.mean([p[:, names.index(n)] for n in _pelvis_names(names, up_from)], axis=0)
-    up = 0.5 * (sl + sr) - pel
-    with np.errstate(invalid="ignore", divide="ignore"):
+        sl, sr = p[:, names.index("shoulder_left")], p[:, names.index("shoulder_right")]
+        pel = np.mean([p[:, names.index(n)] for n in _pelvis_names(names, up_from)], axis=0)
+        up = 0.5 * (sl + sr) - pel
         up = up / np.linalg.norm(up, axis=-1, keepdims=True)
         lat = sl - sr
         lat = lat - np.sum(lat * up, axis=-1, keepdims=True) * up
         nl = np.linalg.norm(lat, axis=-1, keepdims=True)
         lat = np.where(nl > 1e-9, lat / nl, np.nan)
-    fwd = np.cross(lat, up)
-    return np.stack([fwd, lat, up], axis=-2)
+        return np.stack([np.cross(lat, up), lat, up], axis=-2)
 
 
 def _arm_vectors(positions_m: np.ndarray, joint_names, R: np.ndarray):
@@ -181,13 +145,6 @@ def _arm_vectors(positions_m: np.ndarray, joint_names, R: np.ndarray):
             elbow = np.where(bad, np.nan, elbow)
         out.append((d, elbow))
     return out
-
-
-def _wrap_pitch(p_deg):
-    """Pitch into (-90, 270]: a swing a little backwards stays near 0, one over the top near 180."""
-    return np.where(
-        np.asarray(p_deg) <= -90.0, p_deg + 360.0, np.where(np.asarray(p_deg) > 270.0, p_deg - 360.0, p_deg)
-    )
 
 
 def _wrap180(x):
@@ -238,47 +195,16 @@ def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int
     return p, _roll_for_pitch(f, a, u, p)
 
 
-# --------------------------------------------------------------------------- reference (per frame)
-
-
 def solve_frame(
-    positions_m: np.ndarray,
-    joint_names,
-    *,
-    prev_angles_deg: np.ndarray | None = None,
-    config: IKConfig | None = None,
+    positions_m: np.ndarray, joint_names, *, prev_angles_deg: np.ndarray | None = None, config: IKConfig | None = None
 ) -> np.ndarray:
-    """Six angles (JOINT_NAMES order, degrees, before limits) for one frame (joints, 3).
-
-    ``prev_angles_deg`` is the previous frame's answer (for continuity and the singular
-    hold); ``None`` on the first frame. NaN where the frame is degenerate or missing;
-    ``solve``/``FrameSolver`` turn those into held values.
-    """
-    cfg = config or DEFAULT_CONFIG
-    p = np.asarray(positions_m, dtype=np.float64)
-    names = tuple(joint_names)
-    R = torso_frames(p[None], names, cfg.up_from)[0]
-    out = np.full(N_JOINTS, np.nan)
-    for s, ip, ir, ie, sh, el, wr in ARMS:
-        with np.errstate(invalid="ignore", over="ignore"):
-            ua = p[names.index(el)] - p[names.index(sh)]
-            fa = p[names.index(wr)] - p[names.index(el)]
-            c = np.cross(ua, fa)
-            nu, nf = float(np.sqrt(ua @ ua)), float(np.sqrt(fa @ fa))
-            d = R @ ua
-            n = float(np.sqrt(d @ d))  # inf on overflow: rejected below like NaN
-            if math.isfinite(nu) and math.isfinite(nf) and nu > 1e-9 and nf > 1e-9:
-                out[ie] = math.degrees(math.atan2(float(np.sqrt(c @ c)), float(ua @ fa))) - cfg.elbow_offset_deg
-        if not (math.isfinite(n) and n > 1e-9):
-            continue
-        f, a, u = d[0] / n, s * d[1] / n, d[2] / n
-        prev = None
-        if prev_angles_deg is not None and math.isfinite(prev_angles_deg[ip]):
-            prev = float(prev_angles_deg[ip])
-        pitch, roll = _select(f, a, u, prev, ip, ir, cfg)
-        out[ip] = pitch
-        out[ir] = roll - cfg.roll_offset_deg
-    return out
+    """Six angles (JOINT_NAMES order, degrees, before limits) for one frame (joints, 3); ``prev_angles_deg``
+    is the previous frame's answer (continuity, the singular hold), None on the first frame. NaN where the
+    frame is degenerate or missing (``FrameSolver`` holds those)."""
+    prev = None if prev_angles_deg is None else np.asarray(prev_angles_deg, dtype=np.float64)[None]
+    return _solve(np.asarray(positions_m, dtype=np.float64)[None], tuple(joint_names), config or DEFAULT_CONFIG, prev)[
+        0
+    ]
 
 
 class FrameSolver:
@@ -304,38 +230,21 @@ class FrameSolver:
         return np.where(np.isfinite(self._last), self._last, 0.0)
 
 
-# --------------------------------------------------------------------------- vectorised (sequence)
-
-
 def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None = None) -> np.ndarray:
     """Angles (frames, 6) for a whole sequence (frames, joints, 3); NaN where a frame is degenerate.
+    The same as ``solve_frame`` frame by frame, feeding back the previous finite answer per joint."""
+    return _solve(np.asarray(positions_m, dtype=np.float64), tuple(joint_names), config or DEFAULT_CONFIG, None)
 
-    Same answer as calling ``solve_frame`` frame by frame, feeding back the previous
-    finite answer per joint.
-    """
-    cfg = config or DEFAULT_CONFIG
-    p = np.asarray(positions_m, dtype=np.float64)
-    names = tuple(joint_names)
-    nf = p.shape[0]
-    R = torso_frames(p, names, cfg.up_from)
-    out = np.full((nf, N_JOINTS), np.nan)
-    for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, _arm_vectors(p, names, R)):
+
+def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.ndarray | None) -> np.ndarray:
+    out = np.full((p.shape[0], N_JOINTS), np.nan)
+    for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, _arm_vectors(p, names, torso_frames(p, names, cfg.up_from))):
         out[:, ie] = elbow - cfg.elbow_offset_deg
-        f, a, u = d[:, 0], s * d[:, 1], d[:, 2]
-        # Vectorised first guess: the principal solution; valid wherever the sequential pass agrees.
-        p_a = _wrap_pitch(np.degrees(np.arctan2(f, -u)))
-        ok = np.isfinite(p_a)
-        fl, al, ul = f.tolist(), a.tolist(), u.tolist()
-        prev = None
-        pitch = np.full(nf, np.nan)
-        roll = np.full(nf, np.nan)
-        for k in np.flatnonzero(ok).tolist():
-            pk, rk = _select(fl[k], al[k], ul[k], prev, ip, ir, cfg)
-            pitch[k] = pk
-            roll[k] = rk
-            prev = pk
-        out[:, ip] = pitch
-        out[:, ir] = roll - cfg.roll_offset_deg
+        f, a, u = d[:, 0].tolist(), (s * d[:, 1]).tolist(), d[:, 2].tolist()
+        prev = None if prev_deg is None or not np.isfinite(prev_deg[0, ip]) else float(prev_deg[0, ip])
+        for k in np.flatnonzero(np.isfinite(np.arctan2(d[:, 0], -d[:, 2]))).tolist():
+            prev, roll = _select(f[k], a[k], u[k], prev, ip, ir, cfg)
+            out[k, ip], out[k, ir] = prev, roll - cfg.roll_offset_deg
     return out
 
 
