@@ -2,21 +2,54 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from keyclone.kinematics.filters import (
+    MIN_DT_S,
     NoFilter,
     OneEuroConfig,
     OneEuroFilter,
-    OneEuroScalar,
     filter_counts,
     jitter_rms,
     lag_ms,
     make_filter,
 )
+
+
+def alpha(cutoff_hz, dt_s):
+    return 1.0 / (1.0 + 1.0 / (2.0 * math.pi * cutoff_hz) / dt_s)
+
+
+class OneEuroScalar:
+    """Reference: the One Euro filter on one value, written out plainly."""
+
+    def __init__(self, config: OneEuroConfig) -> None:
+        self.cfg = config
+        self.x_hat: float | None = None
+        self.dx_hat = 0.0
+        self.t_prev: float | None = None
+
+    def push(self, x: float, t_s: float) -> float:
+        cfg = self.cfg
+        if self.x_hat is None:
+            self.x_hat, self.t_prev = float(x), float(t_s)
+            return self.x_hat
+        dt = t_s - self.t_prev
+        if not dt >= MIN_DT_S:  # same (or absurdly close) time stamps: assume the nominal rate
+            dt = 1.0 / cfg.default_rate_hz
+        self.t_prev = t_s
+        dx = (x - self.x_hat) / dt
+        a_d = alpha(cfg.d_cutoff_hz, dt)
+        self.dx_hat = a_d * dx + (1 - a_d) * self.dx_hat
+        cutoff = cfg.min_cutoff_hz + cfg.beta * abs(self.dx_hat)
+        a = alpha(cutoff, dt)
+        self.x_hat = a * x + (1 - a) * self.x_hat
+        return self.x_hat
 
 
 @settings(max_examples=100, deadline=None)

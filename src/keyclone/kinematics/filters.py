@@ -1,14 +1,10 @@
 """Jitter filters for commanded motor counts (PC side, before the key-pose detector).
 
-The One Euro filter (Casiez, Roussel, Vogel, CHI 2012): an exponential low-pass whose
-cutoff rises with the speed of the signal, so a still arm stops trembling while a fast
-one is followed with little lag. ``OneEuroFilter`` filters the six joints of a stream
-frame by frame (numpy over joints); ``OneEuroScalar`` is the plain one-value reference
-the tests compare it with. Also the two measures used in docs/benchmarks/link.md:
-``jitter_rms`` (RMS of the second difference) and ``lag_ms`` (best time shift).
-
-Pure core: no I/O. Its output is a convex combination of inputs, so it never leaves
-the range of what it was given (the Table 6 limits stay enforced by the robot side).
+The One Euro filter (Casiez, Roussel, Vogel, CHI 2012): an exponential low-pass whose cutoff rises
+with the speed of the signal, so a still arm stops trembling while a fast one is followed with little
+lag; ``OneEuroFilter`` runs it on the six joints frame by frame. Its output is a convex combination of
+its inputs, so it never leaves their range. Also the two measures of docs/benchmarks/link.md:
+``jitter_rms`` (RMS of the second difference) and ``lag_ms`` (best time shift). Pure.
 """
 
 from __future__ import annotations
@@ -43,33 +39,6 @@ class OneEuroConfig:
 def _alpha(cutoff_hz, dt_s):
     tau = 1.0 / (2.0 * math.pi * cutoff_hz)
     return 1.0 / (1.0 + tau / dt_s)
-
-
-class OneEuroScalar:
-    """Reference: the One Euro filter on one value, written out plainly."""
-
-    def __init__(self, config: OneEuroConfig = OneEuroConfig()) -> None:
-        self.cfg = config
-        self.x_hat: float | None = None
-        self.dx_hat = 0.0
-        self.t_prev: float | None = None
-
-    def push(self, x: float, t_s: float) -> float:
-        cfg = self.cfg
-        if self.x_hat is None:
-            self.x_hat, self.t_prev = float(x), float(t_s)
-            return self.x_hat
-        dt = t_s - self.t_prev
-        if not dt >= MIN_DT_S:  # same (or absurdly close) time stamps: assume the nominal rate
-            dt = 1.0 / cfg.default_rate_hz
-        self.t_prev = t_s
-        dx = (x - self.x_hat) / dt
-        a_d = _alpha(cfg.d_cutoff_hz, dt)
-        self.dx_hat = a_d * dx + (1 - a_d) * self.dx_hat
-        cutoff = cfg.min_cutoff_hz + cfg.beta * abs(self.dx_hat)
-        a = _alpha(cutoff, dt)
-        self.x_hat = a * x + (1 - a) * self.x_hat
-        return self.x_hat
 
 
 class OneEuroFilter:

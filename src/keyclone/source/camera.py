@@ -1,18 +1,10 @@
-"""RGB camera and video-file sources: MediaPipe Pose world landmarks as a live skeleton.
+"""RGB camera (``camera:INDEX``) and video-file (``video:PATH``) sources: MediaPipe Pose world landmarks
+(metres, hip-centred) as a live skeleton, mapped onto keyclone's joints and axes by ``mediapipe_map``.
 
-``camera:INDEX`` reads an OpenCV capture device, ``video:PATH`` a video file. Each
-colour frame goes through MediaPipe Pose (``model_complexity=1``, the only model that
-mediapipe 0.10.21 ships inside its wheel; the others are downloaded at run time,
-which a robot without internet cannot do). Its world landmarks (metres, hip-centred)
-are mapped onto keyclone's joints and axes by ``mediapipe_map``.
-
-Timestamps come from the capture: a video file's frame index / its frame rate (or
-the decoder's position when the file reports no rate); a live camera's monotonic
-clock at each grab, from the first frame.
-
-mediapipe and OpenCV are optional (the ``camera`` extra, installed by ``make
-camera`` into ``.venv-camera``): this module imports them only through
-``live.require``, and must never import them at module level.
+Only ``model_complexity=1`` ships inside mediapipe 0.10.21's wheel (the others are downloaded at run time,
+which a robot without internet cannot do). Timestamps: a video's frame index / its frame rate (or the
+decoder's position when the file reports none); a camera's monotonic clock at each grab, from the first
+frame. mediapipe and OpenCV (the ``camera`` extra) are imported only through ``livebase.require``.
 """
 
 from __future__ import annotations
@@ -45,9 +37,8 @@ class PoseConfig:
                 "only model_complexity=1 ships inside mediapipe 0.10.21 (use 1)"
             )
         for name in ("min_detection_confidence", "min_tracking_confidence"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {v}")
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -106,14 +97,10 @@ def pose_to_joints(res: PoseResult, nominal_depth_m: float) -> tuple[np.ndarray,
 
 
 @dataclass(frozen=True)
-class CameraConfig:
-    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``)."""
+class CameraConfig(PoseConfig):
+    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``): the pose
+    settings and these."""
 
-    model_complexity: int = 1  # see PoseConfig; only 1 works offline
-    static_image_mode: bool = False  # detect on every frame instead of tracking
-    smooth_landmarks: bool = True  # MediaPipe's temporal filter
-    min_detection_confidence: float = 0.5  # person detector threshold
-    min_tracking_confidence: float = 0.5  # tracker threshold
     nominal_depth_m: float = 2.0  # hips' distance from the camera (world landmarks are hip-centred)
     width: int = 0  # requested capture width in pixels (0 = device default; cameras only)
     height: int = 0  # requested capture height in pixels (0 = device default; cameras only)
@@ -122,20 +109,11 @@ class CameraConfig:
     keep_images: bool = False  # attach the RGB image and joint pixels to each frame (preview)
 
     def __post_init__(self) -> None:
-        self.pose_config()  # validates the pose fields
+        super().__post_init__()
         if not self.nominal_depth_m > 0:
             raise ValueError(f"nominal_depth_m must be > 0, got {self.nominal_depth_m}")
         if self.width < 0 or self.height < 0 or self.fps < 0 or self.max_seconds < 0:
             raise ValueError("width, height, fps and max_seconds must be >= 0 (0 = default / no limit)")
-
-    def pose_config(self) -> PoseConfig:
-        return PoseConfig(
-            self.model_complexity,
-            self.static_image_mode,
-            self.smooth_landmarks,
-            self.min_detection_confidence,
-            self.min_tracking_confidence,
-        )
 
 
 class CameraSource(LiveSource):
@@ -146,12 +124,9 @@ class CameraSource(LiveSource):
     def __init__(self, spec: SourceSpec, cfg: CameraConfig = CameraConfig()):
         if spec.kind not in ("camera", "video"):
             raise ValueError(f"CameraSource takes camera: or video: specs, got {spec.kind}:")
-        self.source_spec = spec
-        self.spec = f"{spec.kind}:{spec.arg}"
-        self.cfg = cfg
+        self.source_spec, self.spec, self.cfg = spec, f"{spec.kind}:{spec.arg}", cfg
         self.rate_hz = float(cfg.fps) or 30.0
-        self._cap = None
-        self._est: PoseEstimator | None = None
+        self._cap = self._est = None
         self.n_read = 0  # frames read from the capture
         self.n_detected = 0  # frames in which a person was found
 
@@ -159,14 +134,13 @@ class CameraSource(LiveSource):
         if self._cap is not None:
             return
         cv2 = require("cv2", "camera")
-        est = PoseEstimator(self.cfg.pose_config())
+        est = PoseEstimator(self.cfg)
         if self.source_spec.kind == "camera":
             index = int(self.source_spec.arg)
             cap = cv2.VideoCapture(index)
-            if self.cfg.width:
-                cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width)
-            if self.cfg.height:
-                cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height)
+            for prop, v in ((cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width), (cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height)):
+                if v:
+                    cap.set(prop, v)
             if self.cfg.fps:
                 cap.set(cv2.CAP_PROP_FPS, self.cfg.fps)
             if not cap.isOpened():
@@ -227,7 +201,5 @@ class CameraSource(LiveSource):
                 continue
             self.n_detected += 1
             pos, conf = pose_to_joints(res, self.cfg.nominal_depth_m)
-            if self.cfg.keep_images:
-                yield LiveFrame(float(t), pos, conf, image_rgb=rgb, pixels=joint_pixels(res.pixels))
-            else:
-                yield LiveFrame(float(t), pos, conf)
+            extra = dict(image_rgb=rgb, pixels=joint_pixels(res.pixels)) if self.cfg.keep_images else {}
+            yield LiveFrame(float(t), pos, conf, **extra)

@@ -25,27 +25,10 @@ from .reader import finish, read_text, rows_to_array
 from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0
-MSR_JOINT_ORDER: tuple[str, ...] = (
-    "shoulder_left",
-    "shoulder_right",
-    "shoulder_center",
-    "spine",
-    "hip_left",
-    "hip_right",
-    "hip_center",
-    "elbow_left",
-    "elbow_right",
-    "wrist_left",
-    "wrist_right",
-    "hand_left",
-    "hand_right",
-    "knee_left",
-    "knee_right",
-    "ankle_left",
-    "ankle_right",
-    "foot_left",
-    "foot_right",
-    "head",
+MSR_JOINT_ORDER: tuple[str, ...] = tuple(
+    "shoulder_left shoulder_right shoulder_center spine hip_left hip_right hip_center elbow_left elbow_right "
+    "wrist_left wrist_right hand_left hand_right knee_left knee_right ankle_left ankle_right foot_left foot_right "
+    "head".split()
 )
 N_MSR_JOINTS = len(MSR_JOINT_ORDER)
 # Row of each KINECT_JOINTS joint in an MSR frame (0-based).

@@ -12,13 +12,8 @@ from .skeleton import Skeleton
 
 # Joints the inverse kinematics reads (plus a pelvis: hips, hip_center or spine). Long
 # tracking gaps in these reject the recording; other joints are always filled.
-NEEDED_JOINTS: tuple[str, ...] = (
-    "shoulder_left",
-    "shoulder_right",
-    "elbow_left",
-    "elbow_right",
-    "wrist_left",
-    "wrist_right",
+NEEDED_JOINTS: tuple[str, ...] = tuple(
+    "shoulder_left shoulder_right elbow_left elbow_right wrist_left wrist_right".split()
 )
 GAP_CHECKED_JOINTS: tuple[str, ...] = NEEDED_JOINTS + ("hip_left", "hip_right")
 

@@ -1,17 +1,8 @@
-"""Intel RealSense source: MediaPipe 2D landmarks on the colour image, lifted with aligned depth.
-
-``realsense[:SERIAL]`` starts a pyrealsense2 pipeline with a colour (rgb8) and a depth
-(z16) stream, aligns depth to colour (``rs.align(rs.stream.color)``), runs the pose
-estimator on the colour image and lifts each landmark pixel with the depth around it
-and the colour stream's intrinsics (``lifting.lift_landmarks``: median in a small
-window, zeros and outliers rejected, confidence 0 where no depth). Timestamps are the
-frameset's device timestamps (ms) from the first frame.
-
-NOT RUN AGAINST A CAMERA: written against the pyrealsense2 API and tested with a
-fake SDK module (tests/test_live_realsense.py); see docs/camera.md.
-
-pyrealsense2 and mediapipe are optional and imported only through ``live.require``
-(or handed in, for tests); this module must never import them at module level.
+"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe 2D landmarks on the colour image, lifted
+with the depth aligned to it (``lifting.lift_landmarks``) and the colour stream's intrinsics; timestamps
+are the framesets' device timestamps from the first frame. Not run against a camera: written against the
+pyrealsense2 API and tested with a fake SDK and the real SDK's software device (docs/camera.md).
+pyrealsense2 and mediapipe are imported only through ``livebase.require`` (or handed in, for tests).
 """
 
 from __future__ import annotations
@@ -54,14 +45,8 @@ class RealSenseConfig:
         self.lift_config(0.001)  # validates the depth fields
 
     def lift_config(self, depth_scale_m: float) -> LiftConfig:
-        return LiftConfig(
-            window_px=self.window_px,
-            depth_scale_m=depth_scale_m,
-            min_depth_m=self.min_depth_m,
-            max_depth_m=self.max_depth_m,
-            outlier_m=self.outlier_m,
-            depth_offset_m=self.depth_offset_m,
-        )
+        keys = ("window_px", "min_depth_m", "max_depth_m", "outlier_m", "depth_offset_m")
+        return LiftConfig(depth_scale_m=depth_scale_m, **{k: getattr(self, k) for k in keys})
 
 
 def rgbd_to_joints(
@@ -72,16 +57,9 @@ def rgbd_to_joints(
     return to_kinect_joints(pts, conf)
 
 
-def intrinsics_from_rs(rs_intr) -> Intrinsics:
+def intrinsics_from_rs(i) -> Intrinsics:
     """``rs.intrinsics`` (width, height, fx, fy, ppx, ppy) -> :class:`Intrinsics`."""
-    return Intrinsics(
-        width=int(rs_intr.width),
-        height=int(rs_intr.height),
-        fx=float(rs_intr.fx),
-        fy=float(rs_intr.fy),
-        cx=float(rs_intr.ppx),
-        cy=float(rs_intr.ppy),
-    )
+    return Intrinsics(int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy))
 
 
 class RealSenseSource(LiveSource):
@@ -185,7 +163,5 @@ class RealSenseSource(LiveSource):
             if not (conf > 0).any():
                 continue  # a person but no depth on any joint (too near, too far, or in the sun)
             self.n_detected += 1
-            if self.cfg.keep_images:
-                yield LiveFrame(t, pos, conf, image_rgb=rgb, pixels=joint_pixels(res.pixels))
-            else:
-                yield LiveFrame(t, pos, conf)
+            extra = dict(image_rgb=rgb, pixels=joint_pixels(res.pixels)) if self.cfg.keep_images else {}
+            yield LiveFrame(t, pos, conf, **extra)

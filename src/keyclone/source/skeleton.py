@@ -13,38 +13,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 # Kinect SDK order (also UTKinect's column order).
-KINECT_JOINTS: tuple[str, ...] = (
-    "hip_center",
-    "spine",
-    "shoulder_center",
-    "head",
-    "shoulder_left",
-    "elbow_left",
-    "wrist_left",
-    "hand_left",
-    "shoulder_right",
-    "elbow_right",
-    "wrist_right",
-    "hand_right",
-    "hip_left",
-    "knee_left",
-    "ankle_left",
-    "foot_left",
-    "hip_right",
-    "knee_right",
-    "ankle_right",
-    "foot_right",
+KINECT_JOINTS: tuple[str, ...] = tuple(
+    "hip_center spine shoulder_center head shoulder_left elbow_left wrist_left hand_left shoulder_right elbow_right "
+    "wrist_right hand_right hip_left knee_left ankle_left foot_left hip_right knee_right ankle_right foot_right".split()
 )
 
 # The joints the inverse kinematics needs (spine or hip_center for the torso axis).
-IK_JOINTS: tuple[str, ...] = (
-    "shoulder_left",
-    "shoulder_right",
-    "shoulder_center",
-    "elbow_left",
-    "elbow_right",
-    "wrist_left",
-    "wrist_right",
+IK_JOINTS: tuple[str, ...] = tuple(
+    "shoulder_left shoulder_right shoulder_center elbow_left elbow_right wrist_left wrist_right".split()
 )
 
 # The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
