@@ -1,25 +1,10 @@
-"""Budget mode shared by the threshold detectors: keep exactly K key poses.
+"""Budget mode of the threshold detectors: exactly K key poses (docs/keypose.md, "Budget mode").
 
-Rule (the same for every detector that has a native threshold):
-
-1. **Search the threshold.** Run the detector at every value of a grid of thresholds
-   (the detector supplies the grid: quantiles of its own score, or a log grid). When a
-   grid value gives exactly K, stop. Otherwise, between each pair of neighbouring grid
-   values whose counts bracket K, bisect (at most ``refine_steps`` runs per pair,
-   bounded overall). Keep the run whose count is closest to K (ties: the one with more
-   key poses, so step 2 removes rather than invents).
-2. **Fix up to exactly K** with the detector's own per-frame score (never the error,
-   which would hand the paper's detectors the optimum's knowledge): too many ->
-   drop the interior key poses with the lowest score; too few -> add the non-kept
-   frames with the highest score. The number of frames added or dropped is reported
-   as ``params["fixup_frames"]`` so a reader sees how much of the result is the
-   detector's own and how much the fix-up.
-
-The count of the paper's detectors is not monotone in their threshold (a key pose is
-a *state change*, so both a very low and a very high threshold give few), which is why
-step 1 scans a grid instead of bisecting once.
-
-Pure; never reads files or prints.
+1. Run the detector over a grid of its own thresholds; between neighbouring values whose counts bracket
+   K, bisect; keep the run whose count is closest to K (ties: the larger). The count of the paper's
+   detectors is not monotone in their threshold, hence the grid before the bisection.
+2. Fix up to exactly K with the detector's own per-frame score (never the error): drop the lowest-scoring
+   interior key poses or add the highest-scoring frames; how many is ``params["fixup_frames"]``. Pure.
 """
 
 from __future__ import annotations

@@ -1,12 +1,8 @@
 """Equation 4 of the paper: the error of a key-pose set, in degrees.
 
-The motion the robot makes from key poses is the linear interpolation IN TIME between
-consecutive kept frames (so irregular frame times, as in UTKinect, are honoured). The
-error is the mean over the 6 joints and over ALL frames (kept frames contribute 0) of
-``|reconstructed - original|`` in motor counts, times ``DEG_PER_COUNT``. The
-reconstruction is not rounded to whole counts.
-
-Pure functions on arrays; this module never reads files or prints.
+The robot's motion from key poses is the linear interpolation in time between consecutive kept frames (so
+irregular frame times, as in UTKinect, are honoured); the error is the mean over the joints and over all
+frames (kept ones count 0) of ``|reconstructed - original|`` counts, times ``DEG_PER_COUNT``. Pure.
 """
 
 from __future__ import annotations
@@ -17,11 +13,8 @@ from ..kinematics.joints import DEG_PER_COUNT
 
 
 def check_inputs(counts: np.ndarray, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate ``counts`` (frames, joints) and ``times_s`` (frames,); return float64 copies.
-
-    Raises ``ValueError`` with what was expected when shapes, finiteness or time order
-    are wrong (the CLI turns its own input checks into ``InputError`` earlier).
-    """
+    """``counts`` (frames, joints) and ``times_s`` (frames,) as float64, or a ``ValueError`` saying what
+    was expected (shapes, finiteness, increasing times)."""
     c = np.asarray(counts, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
     if c.ndim != 2 or c.shape[0] < 1:
@@ -50,10 +43,7 @@ def check_indices(indices, n_frames: int) -> np.ndarray:
 
 
 def reconstruct(counts: np.ndarray, times_s: np.ndarray, indices) -> np.ndarray:
-    """The motion rebuilt from the key poses: (frames, joints) float64 counts.
-
-    Each joint is interpolated linearly in time between consecutive key poses.
-    """
+    """The motion rebuilt from the key poses, linear in time between them: (frames, joints) float64 counts."""
     c, t = check_inputs(counts, times_s)
     idx = check_indices(indices, c.shape[0])
     if idx.size == 1:

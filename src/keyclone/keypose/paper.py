@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics.joints import DEG_PER_COUNT
-from .types import check_frame
+from .types import FrameStream, check_frame
 
 _EPS = 1e-12
 
@@ -42,26 +42,11 @@ class Algorithm1Config:
                 raise ValueError(f"{name} must be one of {', '.join(ok)}, got {val!r}")
 
 
-def _rho_eq2(dp: np.ndarray, dn: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    x = np.abs(dp - mu)
-    y = np.abs(dn - mu)
-    n = x.shape[-1]
-    sx = np.sqrt(np.sum(x * x, axis=-1) / n)
-    sy = np.sqrt(np.sum(y * y, axis=-1) / n)
-    den = n * sx * sy
-    num = np.sum(x * y, axis=-1)
-    return np.where(den > _EPS, 1.0 - num / np.where(den > _EPS, den, 1.0), 0.0)
-
-
-def _rho_eq1(ap: np.ndarray, an: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    x = ap - mu
-    y = an - mu
-    n1 = x.shape[-1] - 1
-    sx = np.sqrt(np.sum(x * x, axis=-1) / n1)
-    sy = np.sqrt(np.sum(y * y, axis=-1) / n1)
-    den = n1 * sx * sy
-    num = np.sum(x * y, axis=-1)
-    return np.where(den > _EPS, np.abs(1.0 - num / np.where(den > _EPS, den, 1.0)), 0.0)
+def _rho(x: np.ndarray, y: np.ndarray, n: int, absolute: bool) -> np.ndarray:
+    """``1 - sum x y / (n sigma_x sigma_y)`` with ``sigma(v) = sqrt(sum v^2 / n)`` (0 where a norm is 0)."""
+    den = n * np.sqrt(np.sum(x * x, axis=-1) / n) * np.sqrt(np.sum(y * y, axis=-1) / n)
+    r = np.where(den > _EPS, 1.0 - np.sum(x * y, axis=-1) / np.where(den > _EPS, den, 1.0), 0.0)
+    return np.abs(r) if absolute else r
 
 
 def algorithm1_scores(counts: np.ndarray, cfg: Algorithm1Config) -> np.ndarray:
@@ -78,13 +63,13 @@ def algorithm1_scores(counts: np.ndarray, cfg: Algorithm1Config) -> np.ndarray:
             mu = np.broadcast_to(d.mean(axis=0), (n - 2, a.shape[1]))
         else:  # mean of d[0..i] = (a[i+1] - a[0]) / (i+1): what was seen when frame i+1 arrived
             mu = (a[i + 1] - a[0]) / (i + 1)[:, None]
-        rho[1:-1] = _rho_eq2(d[i - 1], d[i], mu)
+        rho[1:-1] = _rho(np.abs(d[i - 1] - mu), np.abs(d[i] - mu), a.shape[1], False)
     else:
         if cfg.stats == "offline":
             mu = np.broadcast_to(a.mean(axis=0), (n - 2, a.shape[1]))
         else:
             mu = np.cumsum(a, axis=0)[i + 1] / (i + 2)[:, None]  # mean of a[0..i+1]
-        rho[1:-1] = _rho_eq1(a[i - 1], a[i], mu)
+        rho[1:-1] = _rho(a[i - 1] - mu, a[i] - mu, a.shape[1] - 1, True)
     return rho
 
 
@@ -131,29 +116,16 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
-class Algorithm1Stream:
-    """Streaming Algorithm 1 with running statistics; decides frame i when frame i+1 arrives.
-
-    Plain Python floats on the six joints (numpy's per-call overhead dominates arrays
-    this small); the operations are those of the vectorised offline code, in the same
-    order, so the results are identical to ``algorithm1_indices(stats="running")``.
-    """
-
-    delay_frames = 1
+class Algorithm1Stream(FrameStream):
+    """Streaming Algorithm 1 with running statistics; decides frame i when frame i+1 arrives. Plain
+    Python floats on the six joints (numpy's per-call overhead dominates arrays this small), the offline
+    code's operations in its order: the result is ``algorithm1_indices(stats="running")``'s exactly."""
 
     def __init__(self, cfg: Algorithm1Config):
-        if cfg.stats != "running":
-            cfg = Algorithm1Config(cfg.threshold, cfg.deadband_deg, cfg.formula, "running")
-        self.cfg = cfg
-        self._n = 0
-        self._first: list[float] = []
-        self._prev2: list[float] = []  # a[i-1]
-        self._prev: list[float] = []  # a[i]
-        self._sum: list[float] = []  # sum of a[0..b] (eq. 1)
-        self._hold: list[float] = []
+        super().__init__()
+        self.cfg = Algorithm1Config(cfg.threshold, cfg.deadband_deg, cfg.formula, "running")
+        self._first = self._prev2 = self._prev = self._sum = self._hold = []  # a[0], a[i-1], a[i], sum a[0..b]
         self._state = False
-        self._done = False
-        self._t = 0.0  # time of the last frame (check_frame)
 
     def _rho(self, a: list[float], i: int) -> float:
         m = len(a)
@@ -177,41 +149,25 @@ class Algorithm1Stream:
         r = 1.0 - sxy / den
         return r if self.cfg.formula == "eq2" else abs(r)
 
-    def push(self, counts: np.ndarray, t_s: float) -> list[int]:
-        if self._done:
-            raise RuntimeError("push() after finish(): start a new detector for a new action")
-        self._t = check_frame(counts, t_s, self._n, self._t)
-        a = [float(v) * DEG_PER_COUNT for v in counts]
-        b = self._n
-        self._n += 1
-        db = self.cfg.deadband_deg
+    def _step(self, a: list[float], t: float, b: int) -> list[int]:
         if b == 0:
             self._first, self._sum, self._prev = a, list(a), a
             self._hold = [0.0] * len(a)
             return [0]
         self._sum = [s + v for s, v in zip(self._sum, a)]
-        d = [v - p for v, p in zip(a, self._prev)]
-        dirs = [_sign(x) if abs(x) > db else 0.0 for x in d]
+        db = self.cfg.deadband_deg
+        dirs = [_sign(v - p) if abs(v - p) > db else 0.0 for v, p in zip(a, self._prev)]
         out: list[int] = []
         if b >= 2:
-            i = b - 1
-            st = self._rho(a, i) >= self.cfg.threshold
-            key = st != self._state
+            st = self._rho(a, b - 1) >= self.cfg.threshold
+            if st != self._state or any(dv != 0 and h != 0 and dv != h for dv, h in zip(dirs, self._hold)):
+                out.append(b - 1)
             self._state = st
-            if any(dv != 0 and h != 0 and dv != h for dv, h in zip(dirs, self._hold)):
-                key = True
-            if key:
-                out.append(i)
         self._hold = [dv if dv != 0 else h for dv, h in zip(dirs, self._hold)]
         self._prev2, self._prev = self._prev, a
         return out
 
-    def finish(self) -> list[int]:
-        n, self._done = self._n, True
-        return [n - 1] if n > 1 else []
 
-
-# ---------------------------------------------------------------- condition (ref [17])
 @dataclass(frozen=True)
 class ConditionConfig:
     threshold: float = 240.0  # deg/s: a joint faster than this is "moving"
@@ -230,16 +186,10 @@ def joint_speeds_deg_s(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
 def condition_scores(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
     """Per frame max_j |v[i] - v[i-1]| (deg/s), the ranking used by the budget fix-up."""
     v = joint_speeds_deg_s(counts, times_s)
-    n = v.shape[0] + 1
-    s = np.zeros(n)
-    if n >= 3:
+    s = np.zeros(v.shape[0] + 1)
+    if len(s) >= 3:
         s[1:-1] = np.max(np.abs(v[1:] - v[:-1]), axis=1)
     return s
-
-
-def _condition_key(vp: np.ndarray, vn: np.ndarray, th: float) -> np.ndarray:
-    mp, mn = np.abs(vp) >= th, np.abs(vn) >= th
-    return np.any((mp != mn) | (mp & mn & (np.sign(vp) != np.sign(vn))), axis=-1)
 
 
 def condition_indices(counts: np.ndarray, times_s: np.ndarray, cfg: ConditionConfig) -> np.ndarray:
@@ -248,53 +198,34 @@ def condition_indices(counts: np.ndarray, times_s: np.ndarray, cfg: ConditionCon
     keep[0] = keep[n - 1] = True
     if n >= 3:
         v = joint_speeds_deg_s(counts, times_s)
-        keep[1:-1] |= _condition_key(v[:-1], v[1:], cfg.threshold)
+        vp, vn = v[:-1], v[1:]
+        mp, mn = np.abs(vp) >= cfg.threshold, np.abs(vn) >= cfg.threshold
+        keep[1:-1] |= np.any((mp != mn) | (mp & mn & (np.sign(vp) != np.sign(vn))), axis=-1)
     return np.flatnonzero(keep).astype(np.int64)
 
 
-class ConditionStream:
+class ConditionStream(FrameStream):
     """Streaming condition detector; decides frame i when frame i+1 arrives (plain floats)."""
 
-    delay_frames = 1
-
     def __init__(self, cfg: ConditionConfig):
-        self.cfg = cfg
-        self._n = 0
-        self._prev: list[float] = []
-        self._t = 0.0
-        self._v: list[float] | None = None
-        self._done = False
+        super().__init__()
+        self.cfg, self._prev, self._v = cfg, [], None
 
-    def push(self, counts: np.ndarray, t_s: float) -> list[int]:
-        if self._done:
-            raise RuntimeError("push() after finish(): start a new detector for a new action")
-        t = check_frame(counts, t_s, self._n, self._t)
-        a = [float(v) * DEG_PER_COUNT for v in counts]
-        b = self._n
-        self._n += 1
-        out: list[int] = []
+    def _step(self, a: list[float], t: float, b: int) -> list[int]:
+        out = [0] if b == 0 else []
         if b >= 1:
-            dt = t - self._t
-            v = [(x - p) / dt for x, p in zip(a, self._prev)]
-            if self._v is not None:
-                th = self.cfg.threshold
-                for vp, vn in zip(self._v, v):
-                    mp, mn = abs(vp) >= th, abs(vn) >= th
-                    if mp != mn or (mp and mn and _sign(vp) != _sign(vn)):
-                        out.append(b - 1)
-                        break
+            v = [(x - p) / (t - self._t) for x, p in zip(a, self._prev)]
+            th = self.cfg.threshold
+            for vp, vn in zip(self._v or (), v):
+                mp, mn = abs(vp) >= th, abs(vn) >= th
+                if mp != mn or (mp and mn and _sign(vp) != _sign(vn)):
+                    out.append(b - 1)
+                    break
             self._v = v
-        else:
-            out.append(0)
-        self._prev, self._t = a, t
+        self._prev = a
         return out
 
-    def finish(self) -> list[int]:
-        n, self._done = self._n, True
-        return [n - 1] if n > 1 else []
 
-
-# ---------------------------------------------------------------- uniform
 def uniform_indices(n: int, k: int) -> np.ndarray:
     """Exactly ``k`` frames evenly spaced over 0..n-1 (first and last included)."""
     if n == 1:
@@ -308,7 +239,7 @@ def uniform_step_indices(n: int, step: int) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-class UniformStream:
+class UniformStream(FrameStream):
     """Keeps every ``step``-th frame as it arrives (delay 0); ``finish`` adds the last frame."""
 
     delay_frames = 0
@@ -316,20 +247,15 @@ class UniformStream:
     def __init__(self, step: int):
         if int(step) < 1:
             raise ValueError(f"step must be >= 1 frame, got {step}")
+        super().__init__()
         self.step = int(step)
-        self._n = 0
-        self._last_kept = -1
-        self._t = 0.0  # time of the last frame (check_frame)
 
-    def push(self, counts: np.ndarray, t_s: float) -> list[int]:
+    def push(self, counts, t_s: float) -> list[int]:  # (no angles needed: the baseline of bench keyposes)
         self._t = check_frame(counts, t_s, self._n, self._t)
-        b = self._n
-        self._n += 1
-        if b % self.step == 0:
-            self._last_kept = b
-            return [b]
-        return []
+        b, self._n = self._n, self._n + 1
+        return [b] if b % self.step == 0 else []
 
     def finish(self) -> list[int]:
         n = self._n
-        return [n - 1] if n > 0 and self._last_kept != n - 1 else []
+        self._done = True
+        return [n - 1] if n > 0 and (n - 1) % self.step != 0 else []

@@ -7,6 +7,8 @@ from typing import Protocol
 
 import numpy as np
 
+from ..kinematics.joints import DEG_PER_COUNT
+
 
 @dataclass(frozen=True)
 class KeyPoses:
@@ -17,11 +19,7 @@ class KeyPoses:
 
 
 class StreamingDetector(Protocol):
-    """A detector fed one frame at a time.
-
-    ``delay_frames`` says how many frames after frame i it must see before it decides
-    on frame i (the revised detector needs i+1, so 1).
-    """
+    """A detector fed one frame at a time; it decides frame i once it has seen frame i + ``delay_frames``."""
 
     delay_frames: int
 
@@ -35,12 +33,8 @@ class StreamingDetector(Protocol):
 
 
 def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) -> float:
-    """The checks every stream's ``push`` makes on frame ``n`` (a couple of comparisons: it runs per frame).
-
-    ``counts`` must hold ``n_joints`` values in one axis and ``t_s`` be finite and after ``last_t_s`` (the
-    previous frame's time; unused for frame 0); else a ValueError saying what was expected. Returns
-    ``float(t_s)``.
-    """
+    """``float(t_s)`` once frame ``n`` passes the checks every stream makes (``n_joints`` counts in one axis,
+    a finite time after ``last_t_s``, the previous frame's); else a ValueError saying what was expected."""
     try:
         ok = len(counts) == n_joints and getattr(counts, "ndim", 1) == 1
     except TypeError:
@@ -56,3 +50,26 @@ def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) 
     if n and not t > last_t_s:
         raise ValueError(f"times must increase: frame {n} at t={t!r} s after frame {n - 1} at t={last_t_s!r} s")
     return t
+
+
+class FrameStream:
+    """Base of the streaming detectors on angles: the frame checks, the frame counter, ``finish`` (the last
+    frame is a key pose). Subclasses define ``_step(angles_deg list, t_s, frame index) -> decided indices``."""
+
+    delay_frames = 1
+
+    def __init__(self) -> None:
+        self._n, self._t, self._done = 0, 0.0, False
+
+    def push(self, counts, t_s: float) -> list[int]:
+        if self._done:
+            raise RuntimeError("push() after finish(): start a new detector for a new action")
+        t = check_frame(counts, t_s, self._n, self._t)
+        b, self._n = self._n, self._n + 1
+        out = self._step([float(v) * DEG_PER_COUNT for v in counts], t, b)
+        self._t = t
+        return out
+
+    def finish(self) -> list[int]:
+        n, self._done = self._n, True
+        return [n - 1] if n > 1 else []

@@ -17,7 +17,6 @@ import numpy as np
 from ..errors import InputError
 from ..source.skeleton import Skeleton
 from .joints import (
-    JOINT_NAMES,
     MAX_COUNTS,
     MIN_COUNTS,
     N_JOINTS,
@@ -30,18 +29,11 @@ from .trajectory import JointTrajectory
 
 _UP_FROM = ("auto", "hips", "hip_center", "spine")
 
-# Index of each angle in JOINT_NAMES (the output order).
-I_L_ELBOW = joint_index("l_elbow")
-I_L_ROLL = joint_index("l_shoulder_roll")
-I_L_PITCH = joint_index("l_shoulder_pitch")
-I_R_ELBOW = joint_index("r_elbow")
-I_R_ROLL = joint_index("r_shoulder_roll")
-I_R_PITCH = joint_index("r_shoulder_pitch")
-
-# Per arm: (side sign, pitch index, roll index, elbow index, shoulder, elbow, wrist).
-ARMS: tuple[tuple[int, int, int, int, str, str, str], ...] = (
-    (+1, I_L_PITCH, I_L_ROLL, I_L_ELBOW, "shoulder_left", "elbow_left", "wrist_left"),
-    (-1, I_R_PITCH, I_R_ROLL, I_R_ELBOW, "shoulder_right", "elbow_right", "wrist_right"),
+# Per arm: (side sign, pitch index, roll index, elbow index in JOINT_NAMES, shoulder, elbow, wrist).
+ARMS: tuple[tuple[int, int, int, int, str, str, str], ...] = tuple(
+    (sign, joint_index(f"{s}_shoulder_pitch"), joint_index(f"{s}_shoulder_roll"), joint_index(f"{s}_elbow"))
+    + (f"shoulder_{side}", f"elbow_{side}", f"wrist_{side}")
+    for sign, s, side in ((+1, "l", "left"), (-1, "r", "right"))
 )
 
 # Table 6 limits in degrees (low, high) per joint, in JOINT_NAMES order.
@@ -80,38 +72,25 @@ class IKConfig:
 DEFAULT_CONFIG = IKConfig()
 
 
-# --------------------------------------------------------------------------- geometry
+_PELVIS = {"hips": ("hip_left", "hip_right"), "hip_center": ("hip_center",), "spine": ("spine",)}
 
 
-def _pelvis_names(joint_names: tuple[str, ...] | list[str], up_from: str) -> tuple[str, ...]:
-    names = set(joint_names)
-    options = {
-        "hips": ("hip_left", "hip_right"),
-        "hip_center": ("hip_center",),
-        "spine": ("spine",),
-    }
-    order = ("hips", "hip_center", "spine") if up_from == "auto" else (up_from,)
-    for key in order:
-        if all(n in names for n in options[key]):
-            return options[key]
+def _pelvis_names(names: tuple[str, ...], up_from: str) -> tuple[str, ...]:
+    for key in ("hips", "hip_center", "spine") if up_from == "auto" else (up_from,):
+        if all(n in names for n in _PELVIS[key]):
+            return _PELVIS[key]
     raise KeyError(
-        "the skeleton needs hip_left+hip_right, hip_center or spine for the torso axis; "
-        f"it has {', '.join(joint_names)}"
+        f"the skeleton needs hip_left+hip_right, hip_center or spine for the torso axis; it has {', '.join(names)}"
     )
-
-
-def _check_joints(joint_names) -> None:
-    needed = [n for arm in ARMS for n in arm[4:]]
-    missing = [n for n in needed if n not in joint_names]
-    if missing:
-        raise KeyError(f"the skeleton lacks {', '.join(missing)} needed by the inverse kinematics")
 
 
 def torso_frames(positions_m: np.ndarray, joint_names, up_from: str = "auto") -> np.ndarray:
     """Torso rotation (frames, 3, 3): rows are the forward, left and up axes in camera coordinates
     (``R @ v_camera`` gives ``(forward, left, up)``). NaN where the torso is degenerate."""
     names = tuple(joint_names)
-    _check_joints(names)
+    missing = [n for arm in ARMS for n in arm[4:] if n not in names]
+    if missing:
+        raise KeyError(f"the skeleton lacks {', '.join(missing)} needed by the inverse kinematics")
     p = np.asarray(positions_m, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         sl, sr = p[:, names.index("shoulder_left")], p[:, names.index("shoulder_right")]
@@ -249,10 +228,7 @@ def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.nd
 
 
 def hold_invalid(angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Replace non-finite angles by the last finite value of the joint (0 before any).
-
-    Returns ``(finite angles, mask of replaced values)``.
-    """
+    """``(angles with each non-finite one replaced by the joint's last finite value (0 before any), mask)``."""
     a = np.array(angles_deg, dtype=np.float64, copy=True)
     bad = ~np.isfinite(a)
     if bad.any():
@@ -271,11 +247,8 @@ def limit_excess_deg(angles_deg: np.ndarray) -> np.ndarray:
 
 
 def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajectory:
-    """Angles (frames, 6) -> ``JointTrajectory`` with counts after Table 6 limits.
-
-    Non-finite angles are held at the joint's last finite value and counted as clamped
-    (``clamp_counts`` would also catch them); ``angles_deg`` in the result is finite.
-    """
+    """Angles (frames, 6) -> ``JointTrajectory`` with counts after Table 6 limits; a non-finite angle is
+    held at the joint's last finite value and counted as clamped."""
     a = np.asarray(angles_deg, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != N_JOINTS:
         raise ValueError(f"angles_deg must be (frames, {N_JOINTS}), got {a.shape}")
@@ -284,29 +257,16 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
         raise ValueError(f"times_s must be ({len(a)},) -- one time per frame of angles_deg {a.shape} -- got {t.shape}")
     held, bad = hold_invalid(a)
     counts, clamped = clamp_counts(angles_to_counts_float(held))
-    return JointTrajectory(
-        angles_deg=held,
-        counts=counts,
-        times_s=t.copy(),
-        clamped=clamped | bad,
-        joint_names=JOINT_NAMES,
-    )
+    return JointTrajectory(angles_deg=held, counts=counts, times_s=t.copy(), clamped=clamped | bad)
 
 
 def forward_arms(
-    angles_deg: np.ndarray,
-    upper_arm_m: float = 0.28,
-    forearm_m: float = 0.26,
-    roll_offset_deg: float | None = None,
+    angles_deg: np.ndarray, upper_arm_m: float = 0.28, forearm_m: float = 0.26, roll_offset_deg: float | None = None
 ) -> dict[str, np.ndarray]:
-    """Forward kinematics consistent with the IK: angles (frames, 6) -> points in torso coordinates.
-
-    Returns ``{"elbow_left": (frames, 3), "wrist_left": ..., "elbow_right": ..., "wrist_right": ...}``
-    as offsets (forward, left, up) in metres from the matching shoulder. Chain per arm:
-    roll about forward (by ``roll + roll_offset_deg``, towards the arm's side), then pitch
-    about left; the elbow bends the forearm towards the upper arm's forward side with no
-    upper-arm twist (the twist the robot lacks). ``roll_offset_deg`` defaults to the IK's.
-    """
+    """Forward kinematics consistent with the IK: angles (frames, 6) -> ``{"elbow_left": (frames, 3),
+    "wrist_left", "elbow_right", "wrist_right"}``, offsets (forward, left, up) in metres from the shoulder.
+    Per arm: roll about forward (by ``roll + roll_offset_deg``, the IK's by default), then pitch about left;
+    the elbow bends the forearm towards the upper arm's forward side, with no upper-arm twist."""
     a = np.asarray(angles_deg, dtype=np.float64)
     off = DEFAULT_CONFIG.roll_offset_deg if roll_offset_deg is None else roll_offset_deg
     out: dict[str, np.ndarray] = {}
@@ -332,12 +292,9 @@ def forward_arms(
 
 
 def config_for(skel: Skeleton) -> IKConfig:
-    """The default config, with the source's own shoulder-roll bias if it declares one.
-
-    A source whose shoulder joints are not Kinect v1's (a camera pose model, another
-    tracker) sets ``skel.meta["ik_roll_offset_deg"]`` (0 = anatomical shoulders).
-    """
-    off = skel.meta.get("ik_roll_offset_deg") if isinstance(skel.meta, dict) else None
+    """The default config, with the source's own shoulder-roll bias if it declares one: a source whose
+    shoulder joints are not Kinect v1's sets ``skel.meta["ik_roll_offset_deg"]`` (0 = anatomical)."""
+    off = skel.meta.get("ik_roll_offset_deg")
     if off is None:
         return DEFAULT_CONFIG
     try:

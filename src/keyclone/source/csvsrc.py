@@ -1,12 +1,7 @@
-"""Generic CSV skeleton reader and writer (the format anyone can record into).
-
-For: ``time_s,<joint>_x,<joint>_y,<joint>_z,...`` files with optional ``<joint>_c``
-confidence columns and an optional ``frame_id`` column (format: docs/csv-format.md).
-Metres, camera frame: y up, z away from the camera towards the person, x towards the
-camera's left. Joint names are ``KINECT_JOINTS``. ``frames=(START, END)`` selects by
-``frame_id`` when the column exists, else by 0-based data row, inclusive.
-Must never: accept an unknown column, a short row, NaN/inf text or time going
-backwards silently (``InputError`` naming the file and line).
+"""Generic CSV skeleton reader and writer (the format anyone can record into; docs/csv-format.md):
+``time_s,<joint>_x,<joint>_y,<joint>_z,...`` with optional ``<joint>_c`` confidence and ``frame_id``
+columns, metres, the ``Skeleton`` axes, ``KINECT_JOINTS`` names. An unknown column, a short row, NaN/inf
+text or time going backwards is an ``InputError`` naming the file and line.
 """
 
 from __future__ import annotations

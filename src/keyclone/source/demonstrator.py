@@ -1,24 +1,11 @@
 """The built-in demonstrator: a scripted person doing upper-body actions, with ground truth.
 
-For: skeleton sequences (``Skeleton``, Kinect camera frame, 15 Hz by default) made
-from known joint-angle trajectories through a human-proportioned body and the same arm
-chain the IK inverts (``kinematics.forward_arms``), plus Kinect-like noise: white
-noise (larger in depth), slow per-joint wobble, a slightly swaying body, and short
-bursts of inferred joints (confidence 0, a few cm off). The ground-truth angles
-(frames, 6) in ``JOINT_NAMES`` order are in ``skel.meta["angles_deg"]``.
-Must never: read files or depend on the real datasets; everything is seeded.
-
-The paper's experiment (section 3): Action I; Action II unlike it; Action III that
-repeats I with natural variation in timing and amplitude (seeded); Action IV
-"partially similar to Action I": a first part of its own (longer and busier than I's,
-none of I's poses; Table 7 gives IV about a third more key poses than I) and then I's
-later part exactly (the same script from the join on, 0.6 s later than in I: whole
-frames at 15 and 30 Hz). About 250 frames at 15 Hz (~16.6-17.2 s), with rests (arms
-down) at start and end.
-
-Scripts keep the angles inside the Table 6 ranges and keep the shoulder roll at or
-below 45 deg while the pitch moves (the singular arm-out-sideways pose is reached only
-with a constant pitch), so noise-free IK returns the script to well under 1 deg.
+Known joint-angle scripts (minimum-jerk moves, inside Table 6, shoulder roll at most 45 deg while the pitch
+moves) through a human-proportioned body and the arm chain the IK inverts (``kinematics.forward_arms``),
+plus seeded Kinect-like noise: white noise (larger in depth), a slow per-joint wobble, a swaying body and
+short bursts of inferred joints. ``meta["angles_deg"]`` holds the truth (frames, 6). The paper's experiment
+(section 3): Action I; II unlike it; III repeating I with natural variation; IV with a longer, busier part
+of its own and then I's later part exactly. About 250 frames at 15 Hz, rests at start and end.
 """
 
 from __future__ import annotations

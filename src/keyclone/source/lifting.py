@@ -1,14 +1,6 @@
-"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics.
-
-Used by the RGB-D source (``realsense``): a pose estimator gives pixel positions on
-the colour image; the depth image aligned to that colour image gives each landmark's
-distance; the intrinsics turn (u, v, depth) into a point. The result is converted
-from the optical camera axes (x right, y down, z forward: RealSense / OpenCV) to
-keyclone's camera frame (x towards the sensor's left, y up, z from the sensor towards
-the person; see ``skeleton.py``), which is a 180 degree turn about z.
-
-Pure numpy: this module must never open a device, read a file or import an SDK, so
-it is tested on synthetic depth images with known geometry.
+"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics (the ``realsense`` source),
+then turn the optical axes (x right, y down, z forward) into keyclone's camera frame (a 180 degree turn
+about z). Pure numpy: tested on synthetic depth images with known geometry.
 """
 
 from __future__ import annotations

@@ -1,24 +1,8 @@
-"""Live skeleton sources behind one interface: ``open_live_source(SPEC, **opts)``.
-
-Specs:
-  ``camera:INDEX``      MediaPipe Pose on an RGB webcam (OpenCV device INDEX, default 0)
-  ``video:PATH``        the same on a video file (timestamps from the file)
-  ``realsense[:SERIAL]`` Intel RealSense: MediaPipe 2D landmarks lifted with aligned depth
-  ``file:PATH``         a recording read by ``keyclone.source.load``, replayed as if live
-  ``demo:NAME``         the built-in demonstrator, replayed as if live
-
-Usage::
-
-    with open_live_source("camera:0") as src:
-        src.joint_names, src.rate_hz
-        for frame in src.frames():   # LiveFrame(t_s, positions_m (J, 3), confidence (J,))
-            ...
-
-Positions follow ``skeleton.py`` (metres; x towards the sensor's left, y up, z from
-the sensor towards the person). Frames where no person was found are not yielded.
-
-The optional packages (mediapipe, opencv, pyrealsense2) are imported only through
-``livebase.require``, when a source opens.
+"""Live skeleton sources behind one interface: ``with open_live_source(SPEC, **opts) as src:
+for frame in src.frames(): ...`` (``LiveFrame``: t_s, positions_m (J, 3), confidence (J,) for
+``src.joint_names``). Specs: ``camera:INDEX``, ``video:PATH`` (MediaPipe Pose), ``realsense[:SERIAL]``
+(landmarks lifted with depth), ``file:PATH`` and ``demo:NAME`` (a recording replayed as if live). Frames
+without a person are not yielded.
 """
 
 from __future__ import annotations

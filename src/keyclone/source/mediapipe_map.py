@@ -1,21 +1,9 @@
-"""Map MediaPipe Pose's 33 landmarks onto keyclone's (Kinect-named) joints and axes.
+"""Map MediaPipe Pose's 33 landmarks onto keyclone's (Kinect-named) joints and axes (docs/camera.md).
 
-MediaPipe Pose gives 33 landmarks, each as image coordinates (x, y normalised to the
-image width and height) and as "world" coordinates: metres, origin at the midpoint of
-the hips, x towards the image's right, y DOWN, z away from the camera (smaller is
-nearer). Those are the optical camera axes, so the same 180 degree turn about z that
-the depth lifting uses (``lifting.optical_to_keyclone``) brings them to keyclone's
-frame (x towards the sensor's left, y up, z from the sensor towards the person). As
-world landmarks are hip-centred, a nominal camera distance is added to z.
-
-The person's left shoulder is MediaPipe's LEFT_SHOULDER (the person's own left, on
-the image's right when they face the camera) and becomes ``shoulder_left``; derived
-joints are means of landmarks (``shoulder_center`` = mid-shoulders, ``hip_center`` =
-mid-hips, ``spine`` = between the two) with the smallest member visibility as
-confidence.
-
-Pure numpy and no mediapipe import: the landmark indices are written out here and a
-camera test checks them against mediapipe's own enum.
+World landmarks (metres, hip-centred, optical axes) take the depth lifting's 180 degree turn about z and a
+nominal camera distance. MediaPipe's LEFT_* (the person's own left) become ``*_left``; derived joints are
+means of landmarks with the smallest member visibility as confidence. No mediapipe import: a camera test
+checks the landmark names against mediapipe's own enum.
 """
 
 from __future__ import annotations

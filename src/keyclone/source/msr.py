@@ -1,17 +1,7 @@
-"""MSR Action3D ``*_skeleton3D.txt`` reader (real-world coordinates version).
-
-For: parsing the 4-numbers-a-row, 20-rows-a-frame format (``x y z c``, metres, Kinect
-camera frame, ``c`` = tracking confidence) into a ``Skeleton`` at 15 Hz, joints renamed
-to the Kinect SDK names and reordered into ``KINECT_JOINTS`` order.
-Must never: accept a non-numeric, NaN, short or truncated row silently; every such
-row is an ``InputError`` naming the file and the line.
-
-Joint rows within a frame (1-based), per the dataset README:
-1 shoulder_left, 2 shoulder_right, 3 shoulder_center, 4 spine, 5 hip_left,
-6 hip_right, 7 hip_center, 8 elbow_left, 9 elbow_right, 10 wrist_left,
-11 wrist_right, 12 hand_left, 13 hand_right, 14 knee_left, 15 knee_right,
-16 ankle_left, 17 ankle_right, 18 foot_left, 19 foot_right, 20 head.
-``frame_ids`` are the 0-based frame numbers in the file.
+"""MSR Action3D ``*_skeleton3D.txt`` reader (real-world coordinates version): 4 numbers a row (``x y z
+c``, metres, Kinect camera frame, ``c`` = tracking confidence), 20 rows a frame in ``MSR_JOINT_ORDER`` (the
+dataset README's), 15 Hz; ``frame_ids`` are the 0-based frame numbers. A non-numeric, NaN, short or
+truncated row is an ``InputError`` naming the file and the line.
 """
 
 from __future__ import annotations

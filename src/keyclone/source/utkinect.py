@@ -1,14 +1,7 @@
-"""UTKinect-Action3D ``joints_sXX_eYY.txt`` reader.
-
-For: one row a frame, ``frame_id`` then 20 joints ``x y z`` in Kinect SDK order
-(``KINECT_JOINTS``), metres, Kinect skeleton space (y up, z away from the sensor, x to
-the sensor's left: the same axes as ``Skeleton``). Frame ids count 30 Hz camera
-frames but rows arrive irregularly (2-8 ids apart): timestamps are
-``(id - first_id) / 30``, never the row index. A repeated id keeps its first row; rows
-whose id goes backwards are put back in id order (first row of each id wins).
-``frames=(START, END)`` selects by frame id, inclusive. No confidence column: tracked
-joints get confidence 1, all-zero (untracked) joints 0 after gap filling.
-Must never: accept a short, non-numeric or NaN row silently (``InputError`` with line).
+"""UTKinect-Action3D ``joints_sXX_eYY.txt`` reader: one row a frame, ``frame_id`` then 20 joints ``x y
+z`` in ``KINECT_JOINTS`` order, metres, the ``Skeleton`` axes. Ids count 30 Hz camera frames but rows arrive
+2-8 ids apart: times are ``(id - first_id) / 30``. A repeated id keeps its first row; rows are put in id
+order. No confidence column: tracked joints get 1, untracked (all-zero) ones 0.
 """
 
 from __future__ import annotations
