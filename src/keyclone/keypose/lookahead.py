@@ -78,20 +78,7 @@ def _step_nb(c, t, F, B, alive, keep, st, b, lam, D, W, out):
     f = b - D  # the frame finalised now
     if f <= last:
         return 0
-    # keys of the best path ending at b that are <= f, in increasing order
-    p = b
-    n_path = 0
-    while p != last and p != -1:
-        if p <= f:
-            out[n_path] = p
-            n_path += 1
-        p = B[p]
-    # out[0:n_path] is decreasing; reverse it
-    for i in range(n_path // 2):
-        tmp = out[i]
-        out[i] = out[n_path - 1 - i]
-        out[n_path - 1 - i] = tmp
-    n_out = n_path
+    n_out = _trace_nb(B, b, last, f, out)
     if n_out == 0 and b - last >= W:
         out[0] = f  # forced: the segment may not grow longer
         n_out = 1
@@ -115,19 +102,23 @@ def _step_nb(c, t, F, B, alive, keep, st, b, lam, D, W, out):
 
 
 @njit(cache=True)
+def _trace_nb(B, b, last, f, out):
+    """The key poses <= f of the best path ending at b, back to ``last``, in increasing order in out."""
+    n = 0
+    p = b
+    while p != last and p != -1:
+        if p <= f:
+            out[n] = p
+            n += 1
+        p = B[p]
+    out[:n] = out[:n][::-1].copy()
+    return n
+
+
+@njit(cache=True)
 def _finish_nb(F, B, keep, st, n, out):
     """End of the action: the last frame is a key pose; commit the best path to it."""
-    last = st[0]
-    n_out = 0
-    p = n - 1
-    while p != last and p != -1:
-        out[n_out] = p
-        n_out += 1
-        p = B[p]
-    for i in range(n_out // 2):
-        tmp = out[i]
-        out[i] = out[n_out - 1 - i]
-        out[n_out - 1 - i] = tmp
+    n_out = _trace_nb(B, n - 1, st[0], n - 1, out)
     for i in range(n_out):
         keep[out[i]] = True
     if n_out > 0:

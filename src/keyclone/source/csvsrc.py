@@ -12,66 +12,52 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .reader import NEEDED_JOINTS, finish, parse_float, read_text
+from .reader import NEEDED_JOINTS, Parsed, parse_float, read_text
 from .skeleton import KINECT_JOINTS, Skeleton
 
-_AXES = ("x", "y", "z")
 # Settings a CSV may carry as "# key = value" comment lines (kept in Skeleton.meta).
 _META_KEYS = ("ik_roll_offset_deg",)
 
 
 def _header(fields: list[str], path: Path, line: int):
     """Header -> (time column, frame_id column or None, {joint: (ix, iy, iz, ic or None)})."""
+
+    def bad(msg: str) -> InputError:
+        return InputError(msg, path=str(path), line=line)
+
     names = [f.strip() for f in fields]
     if "time_s" not in names:
-        raise InputError(
-            "CSV header needs a time_s column (format: time_s,<joint>_x,<joint>_y,<joint>_z,...)",
-            path=str(path),
-            line=line,
-        )
+        raise bad("CSV header needs a time_s column (format: time_s,<joint>_x,<joint>_y,<joint>_z,...)")
     if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise InputError(f"duplicate CSV columns: {', '.join(dup)}", path=str(path), line=line)
+        raise bad(f"duplicate CSV columns: {', '.join(sorted({n for n in names if names.count(n) > 1}))}")
     cols: dict[str, dict[str, int]] = {}
     for k, n in enumerate(names):
         if n in ("time_s", "frame_id"):
             continue
         joint, _, axis = n.rpartition("_")
         if joint not in KINECT_JOINTS or axis not in ("x", "y", "z", "c"):
-            raise InputError(
+            raise bad(
                 f"unknown CSV column {n!r}: expected time_s, frame_id or <joint>_x/_y/_z/_c "
-                f"with a joint in {', '.join(KINECT_JOINTS)}",
-                path=str(path),
-                line=line,
+                f"with a joint in {', '.join(KINECT_JOINTS)}"
             )
         cols.setdefault(joint, {})[axis] = k
     joints = {}
-    for j in KINECT_JOINTS:
-        if j not in cols:
-            continue
+    for j in (j for j in KINECT_JOINTS if j in cols):
         c = cols[j]
-        lack = [a for a in _AXES if a not in c]
+        lack = [a for a in ("x", "y", "z") if a not in c]
         if lack:
-            raise InputError(
-                f"joint {j} lacks column(s) {', '.join(j + '_' + a for a in lack)}", path=str(path), line=line
-            )
+            raise bad(f"joint {j} lacks column(s) {', '.join(j + '_' + a for a in lack)}")
         joints[j] = (c["x"], c["y"], c["z"], c.get("c"))
     need = [j for j in NEEDED_JOINTS if j not in joints]
     if need:
-        raise InputError(
-            f"CSV lacks the joints the inverse kinematics needs: {', '.join(need)}", path=str(path), line=line
-        )
+        raise bad(f"CSV lacks the joints the inverse kinematics needs: {', '.join(need)}")
     if not (("hip_left" in joints and "hip_right" in joints) or "hip_center" in joints or "spine" in joints):
-        raise InputError(
-            "CSV needs hip_left+hip_right, hip_center or spine for the torso axis", path=str(path), line=line
-        )
-    fid = names.index("frame_id") if "frame_id" in names else None
-    return names.index("time_s"), fid, joints
+        raise bad("CSV needs hip_left+hip_right, hip_center or spine for the torso axis")
+    return names.index("time_s"), names.index("frame_id") if "frame_id" in names else None, joints
 
 
-def read_csv(path: Path | str, frames: tuple[int, int] | None = None, max_gap_frames: int = 3) -> Skeleton:
-    """Read a generic skeleton CSV (see the module docstring and ``loader.finish``)."""
-    path = Path(path)
+def read_csv(path: Path) -> Parsed:
+    """Read a generic skeleton CSV (see the module docstring)."""
     lines = read_text(path)
     meta: dict = {"format": "csv"}
     for i, l in enumerate(lines, 1):  # "# key = value" comments: the settings a recording may carry
@@ -91,12 +77,8 @@ def read_csv(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
     for i, line in it:
         f = line.split(",")
         if len(f) != nfield:
-            raise InputError(
-                f"expected {nfield} comma-separated fields as in the header, found {len(f)}"
-                + (" (truncated row?)" if len(f) < nfield else ""),
-                path=str(path),
-                line=i,
-            )
+            msg = f"expected {nfield} comma-separated fields as in the header, found {len(f)}"
+            raise InputError(msg + (" (truncated row?)" if len(f) < nfield else ""), path=str(path), line=i)
         t = parse_float(f[ti], path, i, "time_s")
         if times and t <= times[-1]:
             raise InputError(f"time_s {t} does not increase (previous row {times[-1]})", path=str(path), line=i)
@@ -136,20 +118,8 @@ def read_csv(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
         k = int(np.flatnonzero(np.diff(ids) <= 0)[0]) + 1
         raise InputError("frame_id does not increase", path=str(path), line=lnos[k])
     rate = float(1.0 / np.median(np.diff(t))) if len(t) > 1 else 0.0
-    return finish(
-        path=path,
-        positions_m=np.asarray(pos_rows),
-        joint_names=names,
-        confidence=np.asarray(conf_rows),
-        missing=np.asarray(miss_rows),
-        frame_ids=np.asarray(ids if fi is not None else range(len(t)), dtype=np.int64),
-        times_s=t,
-        lines=np.asarray(lnos),
-        rate_hz=rate,
-        frames=frames,
-        max_gap_frames=max_gap_frames,
-        meta=meta,
-    )
+    fids = np.asarray(ids if fi is not None else range(len(t)), dtype=np.int64)
+    return Parsed(np.asarray(pos_rows), names, np.asarray(conf_rows), np.asarray(miss_rows), fids, t, lnos, rate, meta)
 
 
 def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:

@@ -20,15 +20,8 @@ from .skeleton import KINECT_JOINTS, Skeleton
 DEMO_ACTIONS: tuple[str, ...] = ("I", "II", "III", "IV")
 DEMO_RATE_HZ = 15.0
 
-# Short names for the script: joint -> index in JOINT_NAMES.
-_K = {
-    "le": JOINT_NAMES.index("l_elbow"),
-    "lr": JOINT_NAMES.index("l_shoulder_roll"),
-    "lp": JOINT_NAMES.index("l_shoulder_pitch"),
-    "re": JOINT_NAMES.index("r_elbow"),
-    "rr": JOINT_NAMES.index("r_shoulder_roll"),
-    "rp": JOINT_NAMES.index("r_shoulder_pitch"),
-}
+# Short names for the script: joint -> index in JOINT_NAMES (l_elbow -> le, r_shoulder_pitch -> rp, ...).
+_K = {f"{n[0]}{n.rsplit('_', 1)[1][0]}": i for i, n in enumerate(JOINT_NAMES)}
 # Script targets stay inside these (a little inside Table 6; roll 45 caps a moving pitch).
 _SAFE_DEG = dict(le=(2.0, 87.0), lr=(-30.0, 88.0), lp=(0.0, 175.0), re=(2.0, 87.0), rr=(-30.0, 88.0), rp=(0.0, 175.0))
 REST_DEG = dict(le=12.0, lr=0.0, lp=0.0, re=12.0, rr=0.0, rp=0.0)  # relaxed arms: elbows a little bent

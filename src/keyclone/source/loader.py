@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
-from .reader import finish  # noqa: F401 (the readers' shared rules, also importable from here)
+from .reader import finish
 from .skeleton import Skeleton
 
 FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
@@ -94,4 +94,4 @@ def load(
         from .utkinect import read_utkinect as read
     else:
         from .csvsrc import read_csv as read
-    return read(Path(s), frames=frames, max_gap_frames=max_gap_frames)
+    return finish(path=Path(s), frames=frames, max_gap_frames=max_gap_frames, **read(Path(s))._asdict())

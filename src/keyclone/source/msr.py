@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .reader import finish, read_text, rows_to_array
+from .reader import Parsed, read_text, rows_to_array
 from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0
@@ -27,7 +27,6 @@ _TO_KINECT = np.array([MSR_JOINT_ORDER.index(n) for n in KINECT_JOINTS])
 
 def parse_msr_lines(lines: list[str], path: Path | str) -> tuple[np.ndarray, np.ndarray]:
     """Lines -> ``(rows (n, 4) float64, line number of each row)``; blank lines are skipped."""
-    path = Path(path)
     rows: list[list[str]] = []
     linenos: list[int] = []
     for i, line in enumerate(lines, 1):
@@ -46,8 +45,8 @@ def parse_msr_lines(lines: list[str], path: Path | str) -> tuple[np.ndarray, np.
     return arr, np.asarray(linenos, dtype=np.int64)
 
 
-def read_msr(path: Path | str, frames: tuple[int, int] | None = None, max_gap_frames: int = 3):
-    """Read one MSR Action3D skeleton file (see the module docstring and ``loader.finish``)."""
+def read_msr(path: Path) -> Parsed:
+    """Read one MSR Action3D skeleton file (see the module docstring)."""
     path = Path(path)
     arr, linenos = parse_msr_lines(read_text(path), path)
     n = arr.shape[0]
@@ -64,17 +63,7 @@ def read_msr(path: Path | str, frames: tuple[int, int] | None = None, max_gap_fr
     pos = a[:, :, :3]
     missing = np.all(pos == 0.0, axis=2)
     ids = np.arange(nf, dtype=np.int64)
-    return finish(
-        path=path,
-        positions_m=pos,
-        joint_names=KINECT_JOINTS,
-        confidence=a[:, :, 3],
-        missing=missing,
-        frame_ids=ids,
-        times_s=ids / MSR_RATE_HZ,
-        lines=linenos[::N_MSR_JOINTS],
-        rate_hz=MSR_RATE_HZ,
-        frames=frames,
-        max_gap_frames=max_gap_frames,
-        meta={"format": "msr"},
+    lines = linenos[::N_MSR_JOINTS]  # each frame's first line
+    return Parsed(
+        pos, KINECT_JOINTS, a[:, :, 3], missing, ids, ids / MSR_RATE_HZ, lines, MSR_RATE_HZ, {"format": "msr"}
     )

@@ -4,6 +4,7 @@ the rules applied to the parsed arrays (selection, trimming, gap filling, re-bas
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -16,6 +17,20 @@ NEEDED_JOINTS: tuple[str, ...] = tuple(
     "shoulder_left shoulder_right elbow_left elbow_right wrist_left wrist_right".split()
 )
 GAP_CHECKED_JOINTS: tuple[str, ...] = NEEDED_JOINTS + ("hip_left", "hip_right")
+
+
+class Parsed(NamedTuple):
+    """What a reader parses from a file, before ``finish`` (see there)."""
+
+    positions_m: np.ndarray
+    joint_names: tuple[str, ...]
+    confidence: np.ndarray
+    missing: np.ndarray
+    frame_ids: np.ndarray
+    times_s: np.ndarray
+    lines: np.ndarray
+    rate_hz: float
+    meta: dict
 
 
 def read_text(path: Path) -> list[str]:

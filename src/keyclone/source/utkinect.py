@@ -11,16 +11,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .reader import finish, parse_float, read_text, rows_to_array
+from .reader import Parsed, parse_float, read_text, rows_to_array
 from .skeleton import KINECT_JOINTS
 
 UTK_CAMERA_HZ = 30.0
 N_FIELDS = 1 + 3 * len(KINECT_JOINTS)
 
 
-def read_utkinect(path: Path | str, frames: tuple[int, int] | None = None, max_gap_frames: int = 3):
-    """Read one UTKinect skeleton file (see the module docstring and ``loader.finish``)."""
-    path = Path(path)
+def read_utkinect(path: Path) -> Parsed:
+    """Read one UTKinect skeleton file (see the module docstring)."""
     ids: list[int] = []
     rows: list[list[str]] = []
     linenos: list[int] = []
@@ -50,17 +49,6 @@ def read_utkinect(path: Path | str, frames: tuple[int, int] | None = None, max_g
     reordered = bool(np.any(np.diff(id_arr) < 0))
     pos = arr[first].reshape(len(uniq), len(KINECT_JOINTS), 3)
     missing = np.all(pos == 0.0, axis=2)
-    return finish(
-        path=path,
-        positions_m=pos,
-        joint_names=KINECT_JOINTS,
-        confidence=np.where(missing, 0.0, 1.0),
-        missing=missing,
-        frame_ids=uniq,
-        times_s=(uniq - uniq[0]) / UTK_CAMERA_HZ,
-        lines=ln[first],
-        rate_hz=UTK_CAMERA_HZ,
-        frames=frames,
-        max_gap_frames=max_gap_frames,
-        meta={"format": "utkinect", "duplicate_ids_dropped": int(n_dupes), "reordered": reordered},
-    )
+    meta = {"format": "utkinect", "duplicate_ids_dropped": int(n_dupes), "reordered": reordered}
+    conf, t = np.where(missing, 0.0, 1.0), (uniq - uniq[0]) / UTK_CAMERA_HZ
+    return Parsed(pos, KINECT_JOINTS, conf, missing, uniq, t, ln[first], UTK_CAMERA_HZ, meta)
