@@ -10,6 +10,8 @@ of its own and then I's later part exactly. About 250 frames at 15 Hz, rests at 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..errors import InputError
@@ -292,9 +294,4 @@ def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
     if a >= sk.n_frames:
         raise InputError(f"no frames {a}..{b}: the demo has frames 0..{sk.n_frames - 1}", path=path)
     b = min(b, sk.n_frames - 1)
-    out = sk.slice(a, b + 1)
-    meta = dict(sk.meta)
-    meta["angles_deg"] = sk.meta["angles_deg"][a : b + 1]
-    return Skeleton(
-        out.positions_m, out.joint_names, out.times_s, out.confidence, out.source, out.rate_hz, out.frame_ids, meta
-    )
+    return replace(sk.slice(a, b + 1), meta={**sk.meta, "angles_deg": sk.meta["angles_deg"][a : b + 1]})

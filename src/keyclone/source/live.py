@@ -33,9 +33,8 @@ def parse_spec(spec: str) -> SourceSpec:
         return SourceSpec("camera", arg)
     if kind in ("video", "file"):
         if not arg:
-            raise InputError(
-                f"--source {s!r}: give a path, as in {kind}:recording.{'mp4' if kind == 'video' else 'csv'}"
-            )
+            ext = "mp4" if kind == "video" else "csv"
+            raise InputError(f"--source {s!r}: give a path, as in {kind}:recording.{ext}")
         return SourceSpec(kind, arg)
     if kind == "demo":
         if not arg:
@@ -70,8 +69,7 @@ def open_live_source(spec: str, **opts) -> LiveSource:
     if s.kind == "realsense":
         from .realsense import RealSenseConfig, RealSenseSource
 
-        cfg = build_config(RealSenseConfig, {"serial": s.arg, **opts}, spec)
-        return RealSenseSource(cfg)
+        return RealSenseSource(build_config(RealSenseConfig, {"serial": s.arg, **opts}, spec))
     # file: / demo: replay a recording (or the demonstrator) through the readers
     cfg = build_config(ReplayConfig, opts, spec)
     from .loader import load
@@ -96,11 +94,8 @@ class SkeletonReplaySource(LiveSource):
     """A recorded :class:`Skeleton` served frame by frame, paced on absolute deadlines."""
 
     def __init__(self, skel: Skeleton, cfg: ReplayConfig = ReplayConfig(), spec: str = ""):
-        self.skel = skel
-        self.cfg = cfg
-        self.spec = spec or (skel.source or "replay")
-        self.joint_names = skel.joint_names
-        self.rate_hz = float(skel.rate_hz)
+        self.skel, self.cfg, self.spec = skel, cfg, spec or (skel.source or "replay")
+        self.joint_names, self.rate_hz = skel.joint_names, float(skel.rate_hz)
 
     def frames(self) -> Iterator[LiveFrame]:
         t = self.skel.times_s - (self.skel.times_s[0] if self.skel.n_frames else 0.0)
@@ -126,17 +121,7 @@ def frames_to_skeleton(
     n, j = len(kept), len(joint_names)
     pos = np.array([f.positions_m for f in kept], dtype=np.float64).reshape(n, j, 3)
     conf = np.array([f.confidence for f in kept], dtype=np.float64).reshape(n, j)
-    t = np.array([f.t_s for f in kept], dtype=np.float64)
-    if n:
-        t = t - t[0]
+    t = np.array([f.t_s - kept[0].t_s for f in kept], dtype=np.float64)
     if not rate_hz and n > 1:
         rate_hz = float((n - 1) / (t[-1] - t[0]))
-    return Skeleton(
-        positions_m=pos,
-        joint_names=tuple(joint_names),
-        times_s=t,
-        confidence=conf,
-        source=source,
-        rate_hz=float(rate_hz),
-        frame_ids=np.arange(n),
-    )
+    return Skeleton(pos, tuple(joint_names), t, conf, source, float(rate_hz), np.arange(n))

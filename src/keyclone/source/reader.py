@@ -92,15 +92,11 @@ def finish(
     max_gap_frames: int,
     meta: dict | None = None,
 ) -> Skeleton:
-    """The rules every reader shares, applied to parsed arrays.
-
-    ``missing`` (frames, joints) marks joints not tracked (all-zero rows); a frame with
-    every joint missing is lost. ``lines`` holds each frame's first line (1-based) for
-    errors. Selection by ``frames`` (frame ids, inclusive) comes first; then leading and
-    trailing lost frames are trimmed; inner gaps up to ``max_gap_frames`` long are
-    interpolated in time (confidence 0) and longer gaps of the joints the inverse
-    kinematics reads (``GAP_CHECKED_JOINTS``) are rejected; other joints are always filled.
-    """
+    """The rules every reader shares, applied to parsed arrays (``Parsed``'s fields). ``missing`` (frames,
+    joints) marks joints not tracked; a frame with every joint missing is lost; ``lines`` holds each frame's
+    first line for errors. Selection by ``frames`` (ids, inclusive) comes first; then leading and trailing
+    lost frames are trimmed; inner gaps up to ``max_gap_frames`` are interpolated in time (confidence 0) and
+    longer ones of ``GAP_CHECKED_JOINTS`` are rejected; other joints are always filled."""
     path = str(path)
     pos = np.asarray(positions_m, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
@@ -108,28 +104,26 @@ def finish(
     ids = np.asarray(frame_ids, dtype=np.int64)
     t = np.asarray(times_s, dtype=np.float64)
     ln = np.asarray(lines, dtype=np.int64)
+
+    def bad(msg: str, frame: int | None = None) -> InputError:  # on the first line of that frame
+        return InputError(msg, path=path, line=None if frame is None else int(ln[frame]))
+
     if pos.shape[0] == 0:
         raise InputError("no skeleton frames in the file", path=path)
     far = ~(np.abs(pos) <= MAX_ABS_COORD_M)
     if far.any():  # overflow in the IK's norms, a unit or exponent typo: not a person
         f, j, k = (int(x[0]) for x in np.nonzero(far))
-        raise InputError(
-            f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres "
-            f"(|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line",
-            path=path,
-            line=int(ln[f]),
-        )
+        what = f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres"
+        raise bad(f"{what} (|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line", f)
     if frames is not None:
         sel = (ids >= frames[0]) & (ids <= frames[1])
         if not sel.any():
-            raise InputError(
-                f"no frames with ids {frames[0]}..{frames[1]} (the file has ids {ids[0]}..{ids[-1]})", path=path
-            )
+            raise bad(f"no frames with ids {frames[0]}..{frames[1]} (the file has ids {ids[0]}..{ids[-1]})")
         pos, conf, miss, ids, t, ln = pos[sel], conf[sel], miss[sel], ids[sel], t[sel], ln[sel]
     lost = miss.all(axis=1)
     if lost.all():
         what = "the selected frames are" if frames is not None else "the file is"
-        raise InputError(f"{what} all zeros: no tracked skeleton", path=path, line=int(ln[0]))
+        raise bad(f"{what} all zeros: no tracked skeleton", 0)
     keep = np.flatnonzero(~lost)
     a, b = int(keep[0]), int(keep[-1]) + 1
     pos, conf, miss, ids, t, ln = pos[a:b].copy(), conf[a:b].copy(), miss[a:b], ids[a:b], t[a:b], ln[a:b]
@@ -138,28 +132,21 @@ def finish(
     dt = np.diff(t)
     if dt.size and not np.all(dt > 0):  # (a Skeleton's times increase: say where, not a ValueError)
         k = int(np.argmax(~(dt > 0)))
-        raise InputError(
-            f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); times must increase",
-            path=path,
-            line=int(ln[k + 1]),
+        raise bad(
+            f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); times must increase", k + 1
         )
     if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
         k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
-        raise InputError(
-            f"{dt[k]:g} s pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s); "
-            "cut the recording with --frames",
-            path=path,
-            line=int(ln[k + 1]),
-        )
+        what = f"{dt[k]:g} s pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s)"
+        raise bad(f"{what}; cut the recording with --frames", k + 1)
     for j, name in enumerate(joint_names):
         m = miss[:, j]
         if not m.any():
             continue
         if m.all():
             if name in NEEDED_JOINTS:
-                raise InputError(f"joint {name} is never tracked (always zero)", path=path, line=int(ln[0]))
-            pos[:, j] = 0.0
-            conf[:, j] = 0.0
+                raise bad(f"joint {name} is never tracked (always zero)", 0)
+            pos[:, j], conf[:, j] = 0.0, 0.0
             continue
         if name in GAP_CHECKED_JOINTS:
             _check_runs(m & ~lost, max_gap_frames, ln, path, f"frames without {name}")
@@ -168,16 +155,7 @@ def finish(
             pos[m, j, k] = np.interp(t[m], t[good], pos[good, j, k])
         conf[m, j] = 0.0
     np.clip(conf, 0.0, 1.0, out=conf)
-    return Skeleton(
-        positions_m=pos,
-        joint_names=tuple(joint_names),
-        times_s=t - t[0],
-        confidence=conf,
-        source=path,
-        rate_hz=float(rate_hz),
-        frame_ids=ids,
-        meta=dict(meta or {}),
-    )
+    return Skeleton(pos, tuple(joint_names), t - t[0], conf, path, float(rate_hz), ids, dict(meta or {}))
 
 
 def _check_runs(mask: np.ndarray, max_gap: int, lines: np.ndarray, path: str, what: str) -> None:

@@ -8,7 +8,7 @@ Kinect SDK names below; a source may carry a subset (at least what the IK needs)
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -61,15 +61,9 @@ class InferredMonitor:
             self._seen.popleft()
         if self._seen[-1][0] - self._seen[0][0] < 0.5 * self.window_s:
             return None  # not a window's worth yet
-        frac = sum(b for _, b in self._seen) / len(self._seen)
-        msg = inferred_warning(frac)
-        if msg is None:
-            self._armed = True
-            return None
-        if not self._armed:
-            return None
-        self._armed = False
-        return msg
+        msg = inferred_warning(sum(b for _, b in self._seen) / len(self._seen))
+        armed, self._armed = self._armed, msg is None
+        return msg if armed else None
 
 
 @dataclass(frozen=True)
@@ -119,11 +113,8 @@ class Skeleton:
         return self.positions_m[:, k, :]
 
     def inferred_fraction(self, joints: tuple[str, ...] = ARM_TRACKING_JOINTS) -> float:
-        """Fraction of frames in which any of ``joints`` the skeleton has is inferred (confidence 0).
-
-        Gap-filled frames count (the loader gives them confidence 0): the sensor did not
-        see those joints there. 0.0 for an empty skeleton or when it has none of them.
-        """
+        """Fraction of frames in which any of ``joints`` the skeleton has is inferred (confidence 0, gap-filled
+        frames too); 0.0 for an empty skeleton or when it has none of them."""
         ks = [self.joint_names.index(n) for n in joints if n in self.joint_names]
         if not ks or self.n_frames == 0:
             return 0.0
@@ -131,14 +122,6 @@ class Skeleton:
 
     def slice(self, start: int, stop: int) -> Skeleton:
         """Frames ``start:stop`` with times re-based to the first kept frame."""
-        t = self.times_s[start:stop]
-        return Skeleton(
-            positions_m=self.positions_m[start:stop],
-            joint_names=self.joint_names,
-            times_s=t - (t[0] if len(t) else 0.0),
-            confidence=self.confidence[start:stop],
-            source=self.source,
-            rate_hz=self.rate_hz,
-            frame_ids=None if self.frame_ids is None else self.frame_ids[start:stop],
-            meta=self.meta,
-        )
+        t, ids = self.times_s[start:stop], None if self.frame_ids is None else self.frame_ids[start:stop]
+        pos, conf = self.positions_m[start:stop], self.confidence[start:stop]
+        return replace(self, positions_m=pos, times_s=t - (t[0] if len(t) else 0.0), confidence=conf, frame_ids=ids)
