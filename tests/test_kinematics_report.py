@@ -50,3 +50,17 @@ def test_bench_ik_runs(capsys):
     out = capsys.readouterr().out
     assert "solve_angles" in out and "FrameSolver.step" in out
     assert main(["bench", "ik", "--repeats", "0"]) == 2
+
+
+def test_bench_ik_branches_on_recordings(tmp_path, capsys):
+    from keyclone.bench.ik import HYSTERESIS_DEG, branch_rows
+    from keyclone.source import demo_action, write_csv
+
+    rows = branch_rows([demo_action("I", noise=False)])
+    assert [r["hysteresis_deg"] for r in rows] == list(HYSTERESIS_DEG)
+    assert all(r["median_deg"] < 1.0 for r in rows)  # noise-free: the robot's arm points where the person's does
+    for name in ("I", "II"):
+        write_csv(demo_action(name), tmp_path / f"{name}.csv")
+    assert main(["bench", "ik", "--branches", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "2 recordings" and len(out) == 3 + len(HYSTERESIS_DEG)

@@ -104,7 +104,7 @@ def torso_frames(positions_m: np.ndarray, joint_names, up_from: str = "auto") ->
         return np.stack([np.cross(lat, up), lat, up], axis=-2)
 
 
-def _arm_vectors(positions_m: np.ndarray, joint_names, R: np.ndarray):
+def arm_vectors(positions_m: np.ndarray, joint_names, R: np.ndarray):
     """Per arm: unit upper-arm direction (frames, 3) in torso coordinates and elbow angle (frames,)."""
     names = tuple(joint_names)
     p = np.asarray(positions_m, dtype=np.float64)
@@ -180,18 +180,13 @@ def solve_frame(
     """Six angles (JOINT_NAMES order, degrees, before limits) for one frame (joints, 3); ``prev_angles_deg``
     is the previous frame's answer (continuity, the singular hold), None on the first frame. NaN where the
     frame is degenerate or missing (``FrameSolver`` holds those)."""
-    prev = None if prev_angles_deg is None else np.asarray(prev_angles_deg, dtype=np.float64)[None]
-    return _solve(np.asarray(positions_m, dtype=np.float64)[None], tuple(joint_names), config or DEFAULT_CONFIG, prev)[
-        0
-    ]
+    p = np.asarray(positions_m, dtype=np.float64)[None]
+    return _solve(p, tuple(joint_names), config or DEFAULT_CONFIG, prev_angles_deg)[0]
 
 
 class FrameSolver:
-    """Stateful live IK: ``step(positions (joints, 3), names) -> angles (6,)``, always finite.
-
-    A frame that cannot be solved (NaN, missing, degenerate) holds the last good angles
-    (arms hanging, all 0, before the first good frame) and reports it in ``last_held``.
-    """
+    """Stateful live IK: ``step(positions (joints, 3), names) -> angles (6,)``, always finite: a frame that
+    cannot be solved holds the last good angles (0 before any) and says so in ``last_held``."""
 
     def __init__(self, config: IKConfig | None = None):
         self.config = config or DEFAULT_CONFIG
@@ -217,10 +212,10 @@ def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None =
 
 def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.ndarray | None) -> np.ndarray:
     out = np.full((p.shape[0], N_JOINTS), np.nan)
-    for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, _arm_vectors(p, names, torso_frames(p, names, cfg.up_from))):
+    for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, arm_vectors(p, names, torso_frames(p, names, cfg.up_from))):
         out[:, ie] = elbow - cfg.elbow_offset_deg
         f, a, u = d[:, 0].tolist(), (s * d[:, 1]).tolist(), d[:, 2].tolist()
-        prev = None if prev_deg is None or not np.isfinite(prev_deg[0, ip]) else float(prev_deg[0, ip])
+        prev = None if prev_deg is None or not np.isfinite(prev_deg[ip]) else float(prev_deg[ip])
         for k in np.flatnonzero(np.isfinite(np.arctan2(d[:, 0], -d[:, 2]))).tolist():
             prev, roll = _select(f[k], a[k], u[k], prev, ip, ir, cfg)
             out[k, ip], out[k, ir] = prev, roll - cfg.roll_offset_deg

@@ -245,11 +245,8 @@ def body_positions(angles_deg: np.ndarray, rng: np.random.Generator, noise: bool
 
 
 def demo_action(name: str, *, seed: int = 0, noise: bool = True, rate_hz: float = DEMO_RATE_HZ) -> Skeleton:
-    """One scripted action (``"I"``, ``"II"``, ``"III"`` or ``"IV"``) as a ``Skeleton``.
-
-    ``meta["angles_deg"]`` holds the ground truth (frames, 6) in ``JOINT_NAMES`` order.
-    The same ``(name, seed, noise, rate_hz)`` always gives the same sequence.
-    """
+    """One scripted action (``"I"``, ``"II"``, ``"III"`` or ``"IV"``) as a ``Skeleton``, the ground truth in
+    ``meta["angles_deg"]``; the same ``(name, seed, noise, rate_hz)`` always gives the same sequence."""
     if name not in DEMO_ACTIONS:
         raise InputError(f"unknown demo action {name!r}; expected one of {', '.join(DEMO_ACTIONS)}")
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
@@ -258,17 +255,9 @@ def demo_action(name: str, *, seed: int = 0, noise: bool = True, rate_hz: float 
     script_rng = np.random.default_rng([seed, base])
     angles = script_angles(_script(name, script_rng), rate_hz)
     pos, conf = body_positions(angles, np.random.default_rng([seed, base, 7]), noise, rate_hz)
-    n = angles.shape[0]
-    return Skeleton(
-        positions_m=pos,
-        joint_names=KINECT_JOINTS,
-        times_s=np.arange(n) / rate_hz,
-        confidence=conf,
-        source=f"demo:{name}",
-        rate_hz=float(rate_hz),
-        frame_ids=np.arange(n, dtype=np.int64),
-        meta={"angles_deg": angles, "action": name, "seed": seed, "noise": noise, "format": "demo"},
-    )
+    n, meta = angles.shape[0], {"angles_deg": angles, "action": name, "seed": seed, "noise": noise, "format": "demo"}
+    t, ids = np.arange(n) / rate_hz, np.arange(n, dtype=np.int64)
+    return Skeleton(pos, KINECT_JOINTS, t, conf, f"demo:{name}", float(rate_hz), ids, meta)
 
 
 def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
