@@ -112,9 +112,7 @@ def test_photo_upper_arms_hang_down(photo_joints):
 
 
 def test_photo_angles_through_the_ik(photo_joints):
-    kin = pytest.importorskip("keyclone.kinematics")
-    if not hasattr(kin, "solve"):
-        pytest.skip("keyclone.kinematics.solve not written yet")
+    import keyclone.kinematics as kin
     from keyclone.kinematics.joints import joint_index
     from keyclone.source.skeleton import Skeleton
 
@@ -182,9 +180,7 @@ def test_record_preview_headless_is_skipped(video_path, tmp_path, monkeypatch):
 
 
 def test_video_frames_drive_the_streaming_ik(video_path):
-    kin = pytest.importorskip("keyclone.kinematics")
-    if not hasattr(kin, "FrameSolver"):
-        pytest.skip("keyclone.kinematics.FrameSolver not written yet")
+    import keyclone.kinematics as kin
     from keyclone.kinematics.joints import joint_index
     from keyclone.source.live import open_live_source
 

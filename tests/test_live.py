@@ -194,9 +194,7 @@ def test_joint_pixels_are_means():
 
 
 def test_ik_reads_a_raised_arm_as_raised():
-    solve = pytest.importorskip("keyclone.kinematics").__dict__.get("solve")
-    if solve is None:
-        pytest.skip("keyclone.kinematics.solve not written yet")
+    from keyclone.kinematics import solve
     from keyclone.kinematics.joints import joint_index
 
     frames = [mp_person(), mp_person(left_arm="side"), mp_person(right_arm="forward")]
