@@ -48,14 +48,12 @@ def fix_count(indices: np.ndarray, k: int, score: np.ndarray) -> np.ndarray:
     return np.flatnonzero(keep).astype(np.int64)
 
 
+REFINE_STEPS = 12  # bisection runs per bracketing pair of grid values
+MAX_RUNS = 200  # detector runs per search, the grid included
+
+
 def search_threshold(
-    run: Callable[[float], np.ndarray],
-    k: int,
-    grid: np.ndarray,
-    score: np.ndarray,
-    *,
-    refine_steps: int = 12,
-    max_runs: int = 200,
+    run: Callable[[float], np.ndarray], k: int, grid: np.ndarray, score: np.ndarray
 ) -> tuple[np.ndarray, float, int]:
     """Steps 1 and 2 above. Returns ``(indices, threshold_used, fixup_frames)``."""
     grid = np.unique(np.asarray(grid, dtype=np.float64))
@@ -69,29 +67,24 @@ def search_threshold(
         return len(idx)
 
     counts = [go(g) for g in grid]
-    exact = any(c == k for c in counts)
-    runs = len(counts)
-    if not exact:
-        for i in range(len(grid) - 1):
-            c0, c1 = counts[i], counts[i + 1]
-            if (c0 - k) * (c1 - k) >= 0:
-                continue
-            lo, hi, clo = grid[i], grid[i + 1], c0
-            for _ in range(refine_steps):
-                if runs >= max_runs:
-                    break
-                mid = 0.5 * (lo + hi)
-                cm = go(mid)
-                runs += 1
-                if cm == k:
-                    exact = True
-                    break
-                if (cm - k) * (clo - k) > 0:
-                    lo, clo = mid, cm
-                else:
-                    hi = mid
-            if exact or runs >= max_runs:
+    exact = k in counts
+    for i in range(len(grid) - 1):
+        if exact or len(tried) >= MAX_RUNS:
+            break
+        if (counts[i] - k) * (counts[i + 1] - k) >= 0:
+            continue
+        lo, hi, clo = grid[i], grid[i + 1], counts[i]
+        for _ in range(REFINE_STEPS):
+            if len(tried) >= MAX_RUNS:
                 break
+            mid = 0.5 * (lo + hi)
+            cm = go(mid)
+            if cm == k:
+                exact = True
+                break
+            if (cm - k) * (clo - k) > 0:
+                lo, clo = mid, cm
+            else:
+                hi = mid
     n_best, th_best, idx_best = min(tried, key=lambda r: (abs(r[0] - k), -r[0]))
-    fixed = fix_count(idx_best, k, score)
-    return fixed, th_best, abs(n_best - k)
+    return fix_count(idx_best, k, score), th_best, abs(n_best - k)

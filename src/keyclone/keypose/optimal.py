@@ -81,17 +81,9 @@ def _trace(back: np.ndarray, k: int, n: int) -> np.ndarray:
     return out
 
 
-def optimal_indices(counts: np.ndarray, times_s: np.ndarray, k: int, cost: np.ndarray | None = None) -> np.ndarray:
+def optimal_indices(counts: np.ndarray, times_s: np.ndarray, k: int) -> np.ndarray:
     """Exact minimum-error set of ``k`` key poses (sorted indices, first and last included)."""
-    c, t = check_inputs(counts, times_s)
-    n = c.shape[0]
-    k = _check_k(k, n)
-    if k == n:
-        return np.arange(n, dtype=np.int64)
-    if cost is None:
-        cost = segment_costs(c, t)
-    _, back = _dp_tables(cost, k)
-    return _trace(back, k, n)
+    return optimal_many(counts, times_s, [k])[int(k)][0]
 
 
 def optimal_many(counts: np.ndarray, times_s: np.ndarray, ks) -> dict[int, tuple[np.ndarray, float]]:

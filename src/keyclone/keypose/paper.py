@@ -34,12 +34,9 @@ class Algorithm1Config:
             raise ValueError(f"threshold must be finite, got {self.threshold}")
         if not (np.isfinite(self.deadband_deg) and self.deadband_deg >= 0):
             raise ValueError(f"deadband_deg must be >= 0, got {self.deadband_deg}")
-        for name, val, ok in (
-            ("formula", self.formula, ("eq1", "eq2")),
-            ("stats", self.stats, ("offline", "running")),
-        ):
-            if val not in ok:
-                raise ValueError(f"{name} must be one of {', '.join(ok)}, got {val!r}")
+        for name, ok in (("formula", ("eq1", "eq2")), ("stats", ("offline", "running"))):
+            if getattr(self, name) not in ok:
+                raise ValueError(f"{name} must be one of {', '.join(ok)}, got {getattr(self, name)!r}")
 
 
 def _rho(x: np.ndarray, y: np.ndarray, n: int, absolute: bool) -> np.ndarray:

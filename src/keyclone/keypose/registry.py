@@ -171,16 +171,8 @@ class _Optimal(Detector):
     def run(self, counts, times_s, threshold):
         c, t = check_inputs(counts, times_s)
         n = c.shape[0]
-        if n <= 2:
-            return np.arange(n, dtype=np.int64)
-        lo, hi = 2, n  # the optimal error falls as K grows: bisect on K
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if optimal_many(c, t, [mid])[mid][1] <= threshold:
-                hi = mid
-            else:
-                lo = mid + 1
-        return optimal_indices(c, t, lo)
+        opt = optimal_many(c, t, range(min(2, n), n + 1))  # the optimal error falls as K grows
+        return next((opt[k][0] for k in sorted(opt) if opt[k][1] <= threshold), np.arange(n, dtype=np.int64))
 
     def budget(self, counts, times_s, k):
         return optimal_indices(counts, times_s, k), {}

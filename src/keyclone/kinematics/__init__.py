@@ -6,6 +6,7 @@ from .ik import (
     LIMITS_LOW_DEG,
     FrameSolver,
     IKConfig,
+    JointTrajectory,
     config_for,
     forward_arms,
     limit_excess_deg,
@@ -26,7 +27,6 @@ from .joints import (
     counts_to_angles,
     joint_index,
 )
-from .trajectory import JointTrajectory
 
 __all__ = [
     "CENTER_COUNT",

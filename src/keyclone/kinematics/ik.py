@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ..source.skeleton import Skeleton
 from .joints import (
+    JOINT_NAMES,
     MAX_COUNTS,
     MIN_COUNTS,
     N_JOINTS,
@@ -25,7 +26,6 @@ from .joints import (
     counts_to_angles,
     joint_index,
 )
-from .trajectory import JointTrajectory
 
 _UP_FROM = ("auto", "hips", "hip_center", "spine")
 
@@ -41,6 +41,25 @@ _LIM_A = counts_to_angles(MIN_COUNTS)
 _LIM_B = counts_to_angles(MAX_COUNTS)
 LIMITS_LOW_DEG = np.minimum(_LIM_A, _LIM_B)
 LIMITS_HIGH_DEG = np.maximum(_LIM_A, _LIM_B)
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """The six joint angles and motor counts of a sequence."""
+
+    angles_deg: np.ndarray  # (frames, 6) float64, keyclone convention (joints.py), before limits
+    counts: np.ndarray  # (frames, 6) int64 motor counts after Table 6 limits
+    times_s: np.ndarray  # (frames,) float64 seconds
+    clamped: np.ndarray  # (frames, 6) bool, True where a limit (or a NaN guard) changed the value
+    joint_names: tuple[str, ...] = JOINT_NAMES
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.counts.shape[0])
+
+    @property
+    def n_clamped(self) -> int:
+        return int(self.clamped.sum())
 
 
 @dataclass(frozen=True)
