@@ -68,9 +68,7 @@ class RealSenseSource(LiveSource):
     joint_names = LIVE_JOINTS
 
     def __init__(self, cfg: RealSenseConfig = RealSenseConfig(), *, estimator=None, rs_module=None, context=None):
-        self.cfg = cfg
-        self.spec = "realsense" + (f":{cfg.serial}" if cfg.serial else "")
-        self.rate_hz = float(cfg.fps)
+        self.cfg, self.spec, self.rate_hz = cfg, "realsense" + (f":{cfg.serial}" if cfg.serial else ""), float(cfg.fps)
         self._estimator = estimator  # anything with process(rgb) -> PoseResult | None
         self._rs = rs_module  # the pyrealsense2 module (tests hand in a fake)
         self._context = context  # an rs.context (tests hand in one holding a software device)
@@ -82,16 +80,12 @@ class RealSenseSource(LiveSource):
         if self._pipeline is not None:
             return
         rs = self._rs or require("pyrealsense2", "realsense")
+        c = self.cfg
         if self._estimator is None:
             from .camera import PoseConfig, PoseEstimator
 
-            self._estimator = PoseEstimator(
-                PoseConfig(
-                    min_detection_confidence=self.cfg.min_detection_confidence,
-                    min_tracking_confidence=self.cfg.min_tracking_confidence,
-                )
-            )
-        c = self.cfg
+            keys = ("min_detection_confidence", "min_tracking_confidence")  # MediaPipe's thresholds
+            self._estimator = PoseEstimator(PoseConfig(**{k: getattr(c, k) for k in keys}))
         ctx = self._context if self._context is not None else rs.context()
         serials = [d.get_info(rs.camera_info.serial_number) for d in ctx.query_devices()]
         if not serials:
@@ -116,9 +110,11 @@ class RealSenseSource(LiveSource):
                 "check the USB 3 connection, the serial (rs-enumerate-devices) and the stream size"
             ) from e
         self._depth_scale_m = float(profile.get_device().first_depth_sensor().get_depth_scale())
-        self._align = rs.align(rs.stream.color)
-        self._pipeline = pipeline
-        self._lift = c.lift_config(self._depth_scale_m)
+        self._align, self._pipeline, self._lift = (
+            rs.align(rs.stream.color),
+            pipeline,
+            c.lift_config(self._depth_scale_m),
+        )
         self._intr: Intrinsics | None = None
 
     def close(self) -> None:
@@ -154,8 +150,7 @@ class RealSenseSource(LiveSource):
             self.n_read += 1
             if self._intr is None:  # depth is aligned to colour: the colour intrinsics hold for both
                 self._intr = intrinsics_from_rs(color_f.profile.as_video_stream_profile().intrinsics)
-            rgb = np.asanyarray(color_f.get_data())
-            depth = np.asanyarray(depth_f.get_data())
+            rgb, depth = np.asanyarray(color_f.get_data()), np.asanyarray(depth_f.get_data())
             res = self._estimator.process(rgb)
             if res is None:
                 continue
