@@ -1,16 +1,8 @@
-"""The one joint table: names, order, signs, limits and servo IDs of the six active joints.
-
-Everything else asks this table by name. The order of the six joints in every JSON
-field, packet and array in keyclone is ``JOINT_NAMES``.
-
-Conventions (see docs/kinematics.md):
-- angle 0 deg for every joint = arm hanging straight down at the side, elbow straight;
-- shoulder pitch > 0: arm raised forward (flexion); shoulder roll > 0: arm raised
-  sideways, away from the body (abduction); elbow > 0: elbow bent (flexion);
-- MX-28: 4096 counts a turn, 2048 = centre; ``counts = 2048 + sign * angle_deg / DEG_PER_COUNT``.
-  Signs mirror left and right so that the Table 6 limits of the paper hold the arm's
-  working range (e.g. shoulder pitch 0 = 2048 sits at the end stop that forbids
-  swinging the arm backwards).
+"""The one joint table: names, order, signs, limits and servo IDs of the six active joints; every JSON
+field, packet and array in keyclone holds the joints in ``JOINT_NAMES`` order. Conventions (docs/kinematics.md):
+0 deg = arm hanging, elbow straight; pitch > 0 raises the arm forward, roll > 0 sideways, elbow > 0 bends it;
+MX-28 ``counts = 2048 + sign * angle_deg / DEG_PER_COUNT``, signs mirrored left / right so that the paper's
+Table 6 limits hold the arm's working range.
 """
 
 from __future__ import annotations
@@ -82,12 +74,8 @@ def counts_to_angles(counts: np.ndarray) -> np.ndarray:
 
 
 def clamp_counts(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Round and clamp counts (..., 6) to the Table 6 limits.
-
-    NaN or inf never passes: a non-finite value is replaced by the joint's centre
-    clamped into its range and reported as clamped. Returns ``(int64 counts, clamped mask)``.
-    Any other shape than (..., 6) is a ValueError (it would broadcast against the limits).
-    """
+    """``(int64 counts, clamped mask)``: counts (..., 6) rounded and clamped to the Table 6 limits; NaN or
+    inf becomes the joint's centre clamped into its range, reported as clamped."""
     c = _check_joint_axis(np.asarray(counts, dtype=np.float64), "clamp_counts")
     bad = ~np.isfinite(c)
     safe_center = np.clip(CENTER_COUNT, MIN_COUNTS, MAX_COUNTS).astype(np.float64)

@@ -122,8 +122,6 @@ class CameraSource(LiveSource):
     joint_names = LIVE_JOINTS
 
     def __init__(self, spec: SourceSpec, cfg: CameraConfig = CameraConfig()):
-        if spec.kind not in ("camera", "video"):
-            raise ValueError(f"CameraSource takes camera: or video: specs, got {spec.kind}:")
         self.source_spec, self.spec, self.cfg = spec, f"{spec.kind}:{spec.arg}", cfg
         self.rate_hz = float(cfg.fps) or 30.0
         self._cap = self._est = None

@@ -70,13 +70,9 @@ class LiftConfig:
 
 
 def robust_depth_m(depth: np.ndarray, u: float, v: float, cfg: LiftConfig = LiftConfig()) -> tuple[float, float]:
-    """Depth in metres at pixel (u, v) and the share of the window that supported it.
-
-    The window is clipped to the image; zeros (no reading) and readings outside
-    [min_depth_m, max_depth_m] are rejected, then samples farther than ``outlier_m``
-    from the median (an edge straddling the person and the wall) are dropped and the
-    median of the rest is returned. Returns (nan, 0.0) when there is no usable depth.
-    """
+    """Depth in metres at pixel (u, v) and the share of the window that supported it, (nan, 0.0) when none:
+    the median of the window (clipped to the image) once zeros, readings outside [min_depth_m, max_depth_m]
+    and samples farther than ``outlier_m`` from the median (an edge straddling person and wall) are gone."""
     h, w = depth.shape
     if not (np.isfinite(u) and np.isfinite(v)):
         return float("nan"), 0.0
@@ -101,11 +97,8 @@ def robust_depth_m(depth: np.ndarray, u: float, v: float, cfg: LiftConfig = Lift
 
 
 def deproject_optical(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """Pixels and depths -> points (..., 3) in optical axes (x right, y down, z forward), metres.
-
-    Lens distortion is not modelled (RealSense colour streams report zero or
-    inverse-Brown-Conrady coefficients whose effect at body scale is a few mm).
-    """
+    """Pixels and depths -> points (..., 3) in optical axes (x right, y down, z forward), metres; lens
+    distortion is not modelled (a few mm at body scale for RealSense colour streams)."""
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     z = np.asarray(z_m, dtype=np.float64)
@@ -129,13 +122,10 @@ def lift_landmarks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """2D landmarks (N, 2) pixels + their confidence (N,) -> keyclone points (N, 3) and confidence (N,).
 
-    ``depth`` is (height, width) in depth units (``cfg.depth_scale_m`` metres each),
-    aligned to the image the landmarks were found on. A landmark's confidence is its
-    2D confidence, scaled down when fewer than half of its depth window (or
-    ``min_valid_fraction``, if higher) agreed; it is 0 where no depth could be read. Such a landmark keeps its pixel ray at the median depth of
-    the landmarks that did get one (an "inferred" joint, like Kinect's); when none
-    did, every point is NaN and every confidence 0.
-    """
+    ``depth`` (height, width) is in ``cfg.depth_scale_m`` units, aligned to the landmarks' image. The 2D
+    confidence is scaled down when fewer than half of the depth window (or ``min_valid_fraction``, if
+    higher) agreed, and is 0 without depth: such a landmark stays on its pixel ray at the median depth of
+    the others (an "inferred" joint, like Kinect's); when none got depth, every point is NaN."""
     uv = np.asarray(uv_px, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2:
