@@ -27,7 +27,8 @@ from .joints import (
     joint_index,
 )
 
-_UP_FROM = ("auto", "hips", "hip_center", "spine")
+_PELVIS = {"hips": ("hip_left", "hip_right"), "hip_center": ("hip_center",), "spine": ("spine",)}
+_UP_FROM = ("auto", *_PELVIS)
 
 # Per arm: (side sign, pitch index, roll index, elbow index in JOINT_NAMES, shoulder, elbow, wrist).
 ARMS: tuple[tuple[int, int, int, int, str, str, str], ...] = tuple(
@@ -89,9 +90,6 @@ class IKConfig:
 
 
 DEFAULT_CONFIG = IKConfig()
-
-
-_PELVIS = {"hips": ("hip_left", "hip_right"), "hip_center": ("hip_center",), "spine": ("spine",)}
 
 
 def _pelvis_names(names: tuple[str, ...], up_from: str) -> tuple[str, ...]:
