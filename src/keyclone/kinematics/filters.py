@@ -68,9 +68,7 @@ class OneEuroFilter:
         dx = (x - self.x_hat) / dt
         a_d = _alpha(cfg.d_cutoff_hz, dt)
         self.dx_hat = a_d * dx + (1 - a_d) * self.dx_hat
-        cutoff = cfg.min_cutoff_hz + cfg.beta * np.abs(self.dx_hat)
-        tau = 1.0 / (2.0 * np.pi * cutoff)
-        a = 1.0 / (1.0 + tau / dt)
+        a = _alpha(cfg.min_cutoff_hz + cfg.beta * np.abs(self.dx_hat), dt)
         self.x_hat = a * x + (1 - a) * self.x_hat
         return self.x_hat.copy()
 
