@@ -41,7 +41,8 @@ def _algorithm_name(text: str) -> str:
     return text
 
 
-def _add_common(p, *, repeat: bool = False) -> None:
+def _add_common(p, *, one_detector: bool = True) -> None:
+    """--format, --frames and (``one_detector``) --algorithm with --budget | --count | --threshold."""
     p.add_argument(
         "--format", default="auto", help="auto | msr | utkinect | csv | demo (default: auto, by name and content)"
     )
@@ -51,7 +52,7 @@ def _add_common(p, *, repeat: bool = False) -> None:
         metavar="A:B",
         help="frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)",
     )
-    if repeat:
+    if not one_detector:
         return
     p.add_argument(
         "--algorithm",
@@ -82,7 +83,7 @@ def register(subparsers, bench_subparsers) -> None:
         "evaluate", help="Table 3 (equal budgets, ratio to optimal) or Table 4 (--sweep-threshold)"
     )
     e.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
-    _add_common(e, repeat=True)
+    _add_common(e, one_detector=False)
     e.add_argument(
         "--budget",
         type=_fraction,
