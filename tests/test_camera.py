@@ -112,9 +112,7 @@ def test_photo_upper_arms_hang_down(photo_joints):
 
 
 def test_photo_angles_through_the_ik(photo_joints):
-    kin = pytest.importorskip("keyclone.kinematics")
-    if not hasattr(kin, "solve"):
-        pytest.skip("keyclone.kinematics.solve not written yet")
+    import keyclone.kinematics as kin
     from keyclone.kinematics.joints import joint_index
     from keyclone.source.skeleton import Skeleton
 
@@ -168,7 +166,7 @@ def test_record_a_video_to_csv(video_path, tmp_path):
 
 
 def test_record_preview_headless_is_skipped(video_path, tmp_path, monkeypatch):
-    from keyclone.cli.record import RecordConfig, run_record
+    from keyclone.source.record import RecordConfig, run_record
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -182,9 +180,7 @@ def test_record_preview_headless_is_skipped(video_path, tmp_path, monkeypatch):
 
 
 def test_video_frames_drive_the_streaming_ik(video_path):
-    kin = pytest.importorskip("keyclone.kinematics")
-    if not hasattr(kin, "FrameSolver"):
-        pytest.skip("keyclone.kinematics.FrameSolver not written yet")
+    import keyclone.kinematics as kin
     from keyclone.kinematics.joints import joint_index
     from keyclone.source.live import open_live_source
 
@@ -287,7 +283,7 @@ def virtual_display(monkeypatch):
 def test_record_preview_shows_frames_and_q_stops(video_path, tmp_path, virtual_display, monkeypatch):
     import cv2
 
-    from keyclone.cli.record import PREVIEW_WINDOW, RecordConfig, run_record
+    from keyclone.source.record import PREVIEW_WINDOW, RecordConfig, run_record
 
     shown = []
     real_imshow, real_waitkey = cv2.imshow, cv2.waitKey

@@ -6,16 +6,16 @@ import json
 
 import numpy as np
 
-from keyclone.cli.ik import summarize
 from keyclone.cli.main import main
 from keyclone.kinematics import JOINT_NAMES
+from keyclone.kinematics.report import clamp_report
 
 
 def test_summarize_counts_clamps_and_excess():
     a = np.zeros((10, 6))
     a[:, JOINT_NAMES.index("l_shoulder_pitch")] = -4.0  # below the end stop on every frame
     a[2, JOINT_NAMES.index("r_elbow")] = 120.0  # 30 deg beyond 90
-    rep = summarize([{"angles_deg": a}], first_frames=3)
+    rep = clamp_report([{"angles_deg": a}], first_frames=3)
     rows = {r["joint"]: r for r in rep["per_joint"]}
     assert rows["l_shoulder_pitch"]["clamped_pct"] == 100.0 and rows["l_shoulder_pitch"]["below_pct"] == 100.0
     assert rows["l_shoulder_pitch"]["mean_excess_deg"] == 4.0
@@ -50,3 +50,17 @@ def test_bench_ik_runs(capsys):
     out = capsys.readouterr().out
     assert "solve_angles" in out and "FrameSolver.step" in out
     assert main(["bench", "ik", "--repeats", "0"]) == 2
+
+
+def test_bench_ik_branches_on_recordings(tmp_path, capsys):
+    from keyclone.bench.ik import HYSTERESIS_DEG, branch_rows
+    from keyclone.source import demo_action, write_csv
+
+    rows = branch_rows([demo_action("I", noise=False)])
+    assert [r["hysteresis_deg"] for r in rows] == list(HYSTERESIS_DEG)
+    assert all(r["median_deg"] < 1.0 for r in rows)  # noise-free: the robot's arm points where the person's does
+    for name in ("I", "II"):
+        write_csv(demo_action(name), tmp_path / f"{name}.csv")
+    assert main(["bench", "ik", "--branches", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "2 recordings" and len(out) == 3 + len(HYSTERESIS_DEG)

@@ -1,25 +1,10 @@
-"""Budget mode shared by the threshold detectors: keep exactly K key poses.
+"""Budget mode of the threshold detectors: exactly K key poses (docs/keypose.md, "Budget mode").
 
-Rule (the same for every detector that has a native threshold):
-
-1. **Search the threshold.** Run the detector at every value of a grid of thresholds
-   (the detector supplies the grid: quantiles of its own score, or a log grid). When a
-   grid value gives exactly K, stop. Otherwise, between each pair of neighbouring grid
-   values whose counts bracket K, bisect (at most ``refine_steps`` runs per pair,
-   bounded overall). Keep the run whose count is closest to K (ties: the one with more
-   key poses, so step 2 removes rather than invents).
-2. **Fix up to exactly K** with the detector's own per-frame score (never the error,
-   which would hand the paper's detectors the optimum's knowledge): too many ->
-   drop the interior key poses with the lowest score; too few -> add the non-kept
-   frames with the highest score. The number of frames added or dropped is reported
-   as ``params["fixup_frames"]`` so a reader sees how much of the result is the
-   detector's own and how much the fix-up.
-
-The count of the paper's detectors is not monotone in their threshold (a key pose is
-a *state change*, so both a very low and a very high threshold give few), which is why
-step 1 scans a grid instead of bisecting once.
-
-Pure; never reads files or prints.
+1. Run the detector over a grid of its own thresholds; between neighbouring values whose counts bracket
+   K, bisect; keep the run whose count is closest to K (ties: the larger). The count of the paper's
+   detectors is not monotone in their threshold, hence the grid before the bisection.
+2. Fix up to exactly K with the detector's own per-frame score (never the error): drop the lowest-scoring
+   interior key poses or add the highest-scoring frames; how many is ``params["fixup_frames"]``. Pure.
 """
 
 from __future__ import annotations
@@ -63,14 +48,12 @@ def fix_count(indices: np.ndarray, k: int, score: np.ndarray) -> np.ndarray:
     return np.flatnonzero(keep).astype(np.int64)
 
 
+REFINE_STEPS = 12  # bisection runs per bracketing pair of grid values
+MAX_RUNS = 200  # detector runs per search, the grid included
+
+
 def search_threshold(
-    run: Callable[[float], np.ndarray],
-    k: int,
-    grid: np.ndarray,
-    score: np.ndarray,
-    *,
-    refine_steps: int = 12,
-    max_runs: int = 200,
+    run: Callable[[float], np.ndarray], k: int, grid: np.ndarray, score: np.ndarray
 ) -> tuple[np.ndarray, float, int]:
     """Steps 1 and 2 above. Returns ``(indices, threshold_used, fixup_frames)``."""
     grid = np.unique(np.asarray(grid, dtype=np.float64))
@@ -84,29 +67,24 @@ def search_threshold(
         return len(idx)
 
     counts = [go(g) for g in grid]
-    exact = any(c == k for c in counts)
-    runs = len(counts)
-    if not exact:
-        for i in range(len(grid) - 1):
-            c0, c1 = counts[i], counts[i + 1]
-            if (c0 - k) * (c1 - k) >= 0:
-                continue
-            lo, hi, clo = grid[i], grid[i + 1], c0
-            for _ in range(refine_steps):
-                if runs >= max_runs:
-                    break
-                mid = 0.5 * (lo + hi)
-                cm = go(mid)
-                runs += 1
-                if cm == k:
-                    exact = True
-                    break
-                if (cm - k) * (clo - k) > 0:
-                    lo, clo = mid, cm
-                else:
-                    hi = mid
-            if exact or runs >= max_runs:
+    exact = k in counts
+    for i in range(len(grid) - 1):
+        if exact or len(tried) >= MAX_RUNS:
+            break
+        if (counts[i] - k) * (counts[i + 1] - k) >= 0:
+            continue
+        lo, hi, clo = grid[i], grid[i + 1], counts[i]
+        for _ in range(REFINE_STEPS):
+            if len(tried) >= MAX_RUNS:
                 break
+            mid = 0.5 * (lo + hi)
+            cm = go(mid)
+            if cm == k:
+                exact = True
+                break
+            if (cm - k) * (clo - k) > 0:
+                lo, clo = mid, cm
+            else:
+                hi = mid
     n_best, th_best, idx_best = min(tried, key=lambda r: (abs(r[0] - k), -r[0]))
-    fixed = fix_count(idx_best, k, score)
-    return fixed, th_best, abs(n_best - k)
+    return fix_count(idx_best, k, score), th_best, abs(n_best - k)

@@ -1,27 +1,16 @@
 """The built-in demonstrator: a scripted person doing upper-body actions, with ground truth.
 
-For: skeleton sequences (``Skeleton``, Kinect camera frame, 15 Hz by default) made
-from known joint-angle trajectories through a human-proportioned body and the same arm
-chain the IK inverts (``kinematics.forward_arms``), plus Kinect-like noise: white
-noise (larger in depth), slow per-joint wobble, a slightly swaying body, and short
-bursts of inferred joints (confidence 0, a few cm off). The ground-truth angles
-(frames, 6) in ``JOINT_NAMES`` order are in ``skel.meta["angles_deg"]``.
-Must never: read files or depend on the real datasets; everything is seeded.
-
-The paper's experiment (section 3): Action I; Action II unlike it; Action III that
-repeats I with natural variation in timing and amplitude (seeded); Action IV
-"partially similar to Action I": a first part of its own (longer and busier than I's,
-none of I's poses; Table 7 gives IV about a third more key poses than I) and then I's
-later part exactly (the same script from the join on, 0.6 s later than in I: whole
-frames at 15 and 30 Hz). About 250 frames at 15 Hz (~16.6-17.2 s), with rests (arms
-down) at start and end.
-
-Scripts keep the angles inside the Table 6 ranges and keep the shoulder roll at or
-below 45 deg while the pitch moves (the singular arm-out-sideways pose is reached only
-with a constant pitch), so noise-free IK returns the script to well under 1 deg.
+Known joint-angle scripts (minimum-jerk moves, inside Table 6, shoulder roll at most 45 deg while the pitch
+moves) through a human-proportioned body and the arm chain the IK inverts (``kinematics.forward_arms``),
+plus seeded Kinect-like noise: white noise (larger in depth), a slow per-joint wobble, a swaying body and
+short bursts of inferred joints. ``meta["angles_deg"]`` holds the truth (frames, 6). The paper's experiment
+(section 3): Action I; II unlike it; III repeating I with natural variation; IV with a longer, busier part
+of its own and then I's later part exactly. About 250 frames at 15 Hz, rests at start and end.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -33,15 +22,8 @@ from .skeleton import KINECT_JOINTS, Skeleton
 DEMO_ACTIONS: tuple[str, ...] = ("I", "II", "III", "IV")
 DEMO_RATE_HZ = 15.0
 
-# Short names for the script: joint -> index in JOINT_NAMES.
-_K = {
-    "le": JOINT_NAMES.index("l_elbow"),
-    "lr": JOINT_NAMES.index("l_shoulder_roll"),
-    "lp": JOINT_NAMES.index("l_shoulder_pitch"),
-    "re": JOINT_NAMES.index("r_elbow"),
-    "rr": JOINT_NAMES.index("r_shoulder_roll"),
-    "rp": JOINT_NAMES.index("r_shoulder_pitch"),
-}
+# Short names for the script: joint -> index in JOINT_NAMES (l_elbow -> le, r_shoulder_pitch -> rp, ...).
+_K = {f"{n[0]}{n.rsplit('_', 1)[1][0]}": i for i, n in enumerate(JOINT_NAMES)}
 # Script targets stay inside these (a little inside Table 6; roll 45 caps a moving pitch).
 _SAFE_DEG = dict(le=(2.0, 87.0), lr=(-30.0, 88.0), lp=(0.0, 175.0), re=(2.0, 87.0), rr=(-30.0, 88.0), rp=(0.0, 175.0))
 REST_DEG = dict(le=12.0, lr=0.0, lp=0.0, re=12.0, rr=0.0, rp=0.0)  # relaxed arms: elbows a little bent
@@ -263,11 +245,8 @@ def body_positions(angles_deg: np.ndarray, rng: np.random.Generator, noise: bool
 
 
 def demo_action(name: str, *, seed: int = 0, noise: bool = True, rate_hz: float = DEMO_RATE_HZ) -> Skeleton:
-    """One scripted action (``"I"``, ``"II"``, ``"III"`` or ``"IV"``) as a ``Skeleton``.
-
-    ``meta["angles_deg"]`` holds the ground truth (frames, 6) in ``JOINT_NAMES`` order.
-    The same ``(name, seed, noise, rate_hz)`` always gives the same sequence.
-    """
+    """One scripted action (``"I"``, ``"II"``, ``"III"`` or ``"IV"``) as a ``Skeleton``, the ground truth in
+    ``meta["angles_deg"]``; the same ``(name, seed, noise, rate_hz)`` always gives the same sequence."""
     if name not in DEMO_ACTIONS:
         raise InputError(f"unknown demo action {name!r}; expected one of {', '.join(DEMO_ACTIONS)}")
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
@@ -276,17 +255,9 @@ def demo_action(name: str, *, seed: int = 0, noise: bool = True, rate_hz: float 
     script_rng = np.random.default_rng([seed, base])
     angles = script_angles(_script(name, script_rng), rate_hz)
     pos, conf = body_positions(angles, np.random.default_rng([seed, base, 7]), noise, rate_hz)
-    n = angles.shape[0]
-    return Skeleton(
-        positions_m=pos,
-        joint_names=KINECT_JOINTS,
-        times_s=np.arange(n) / rate_hz,
-        confidence=conf,
-        source=f"demo:{name}",
-        rate_hz=float(rate_hz),
-        frame_ids=np.arange(n, dtype=np.int64),
-        meta={"angles_deg": angles, "action": name, "seed": seed, "noise": noise, "format": "demo"},
-    )
+    n, meta = angles.shape[0], {"angles_deg": angles, "action": name, "seed": seed, "noise": noise, "format": "demo"}
+    t, ids = np.arange(n) / rate_hz, np.arange(n, dtype=np.int64)
+    return Skeleton(pos, KINECT_JOINTS, t, conf, f"demo:{name}", float(rate_hz), ids, meta)
 
 
 def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
@@ -312,9 +283,4 @@ def load_demo(path: str, frames: tuple[int, int] | None = None) -> Skeleton:
     if a >= sk.n_frames:
         raise InputError(f"no frames {a}..{b}: the demo has frames 0..{sk.n_frames - 1}", path=path)
     b = min(b, sk.n_frames - 1)
-    out = sk.slice(a, b + 1)
-    meta = dict(sk.meta)
-    meta["angles_deg"] = sk.meta["angles_deg"][a : b + 1]
-    return Skeleton(
-        out.positions_m, out.joint_names, out.times_s, out.confidence, out.source, out.rate_hz, out.frame_ids, meta
-    )
+    return replace(sk.slice(a, b + 1), meta={**sk.meta, "angles_deg": sk.meta["angles_deg"][a : b + 1]})

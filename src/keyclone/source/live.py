@@ -1,109 +1,24 @@
-"""Live skeleton sources behind one interface: ``open_live_source(SPEC, **opts)``.
-
-Specs:
-  ``camera:INDEX``      MediaPipe Pose on an RGB webcam (OpenCV device INDEX, default 0)
-  ``video:PATH``        the same on a video file (timestamps from the file)
-  ``realsense[:SERIAL]`` Intel RealSense: MediaPipe 2D landmarks lifted with aligned depth
-  ``file:PATH``         a recording read by ``keyclone.source.load``, replayed as if live
-  ``demo:NAME``         the built-in demonstrator, replayed as if live
-
-Usage::
-
-    with open_live_source("camera:0") as src:
-        src.joint_names, src.rate_hz
-        for frame in src.frames():   # LiveFrame(t_s, positions_m (J, 3), confidence (J,))
-            ...
-
-Positions follow ``skeleton.py`` (metres; x towards the sensor's left, y up, z from
-the sensor towards the person). Frames where no person was found are not yielded.
-
-The optional packages (mediapipe, opencv, pyrealsense2) are imported only through
-:func:`require`, so this module and the CLI import without them; it must never
-import them at module level.
+"""Live skeleton sources behind one interface: ``with open_live_source(SPEC, **opts) as src:
+for frame in src.frames(): ...`` (``LiveFrame``: t_s, positions_m (J, 3), confidence (J,) for
+``src.joint_names``). Specs: ``camera:INDEX``, ``video:PATH`` (MediaPipe Pose), ``realsense[:SERIAL]``
+(landmarks lifted with depth), ``file:PATH`` and ``demo:NAME`` (a recording replayed as if live). Frames
+without a person are not yielded.
 """
 
 from __future__ import annotations
 
-import importlib
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
-from ..errors import InputError, KeycloneError
+from ..errors import InputError
+from .livebase import LiveFrame, LiveSource, MissingExtraError, SourceSpec, require  # noqa: F401 (public here too)
 from .skeleton import Skeleton
 
 SPEC_FORMS = ("camera:INDEX", "video:PATH", "realsense[:SERIAL]", "file:PATH", "demo:NAME")
-
-_EXTRA_HINT = {
-    "camera": "pip install keyclone[camera] / make camera",
-    "realsense": "pip install keyclone[realsense] (and the camera extra: make camera)",
-}
-
-
-class MissingExtraError(KeycloneError):
-    """An optional dependency of a live source is not installed (names the extra)."""
-
-
-def require(module: str, extra: str) -> ModuleType:
-    """Import an optional dependency, or raise an error naming the extra that provides it."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as e:
-        raise MissingExtraError(
-            f"the live {extra} source needs the Python package '{module}', which is not installed here "
-            f"({type(e).__name__}: {e}); install the extra: {_EXTRA_HINT[extra]}"
-        ) from e
-
-
-@dataclass(frozen=True)
-class LiveFrame:
-    """One live skeleton frame."""
-
-    t_s: float  # seconds from the source's first captured frame
-    positions_m: np.ndarray  # (J, 3) metres, keyclone camera frame, J = len(source.joint_names)
-    confidence: np.ndarray  # (J,) in [0, 1]; 0 = no measurement (position inferred or NaN)
-    image_rgb: np.ndarray | None = None  # (H, W, 3) uint8 colour image, only when asked for (preview)
-    pixels: np.ndarray | None = None  # (J, 2) joint pixels on image_rgb (u right, v down), with the image
-
-
-class LiveSource(ABC):
-    """A context manager that yields :class:`LiveFrame`; ``frames()`` opens it if needed."""
-
-    spec: str = ""
-    joint_names: tuple[str, ...] = ()
-    rate_hz: float = 0.0
-
-    def __enter__(self) -> LiveSource:
-        self.open()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    @abstractmethod
-    def open(self) -> None:
-        """Acquire the device or file (idempotent)."""
-
-    @abstractmethod
-    def frames(self) -> Iterator[LiveFrame]:
-        """Frames in capture order, until the source ends or the caller stops iterating."""
-
-    @abstractmethod
-    def close(self) -> None:
-        """Release the device (idempotent)."""
-
-
-@dataclass(frozen=True)
-class SourceSpec:
-    """A parsed ``--source`` value."""
-
-    kind: str  # "camera" | "video" | "realsense" | "file" | "demo"
-    arg: str  # device index, path or serial ("" when absent)
 
 
 def parse_spec(spec: str) -> SourceSpec:
@@ -118,9 +33,8 @@ def parse_spec(spec: str) -> SourceSpec:
         return SourceSpec("camera", arg)
     if kind in ("video", "file"):
         if not arg:
-            raise InputError(
-                f"--source {s!r}: give a path, as in {kind}:recording.{'mp4' if kind == 'video' else 'csv'}"
-            )
+            ext = "mp4" if kind == "video" else "csv"
+            raise InputError(f"--source {s!r}: give a path, as in {kind}:recording.{ext}")
         return SourceSpec(kind, arg)
     if kind == "demo":
         if not arg:
@@ -155,8 +69,7 @@ def open_live_source(spec: str, **opts) -> LiveSource:
     if s.kind == "realsense":
         from .realsense import RealSenseConfig, RealSenseSource
 
-        cfg = build_config(RealSenseConfig, {"serial": s.arg, **opts}, spec)
-        return RealSenseSource(cfg)
+        return RealSenseSource(build_config(RealSenseConfig, {"serial": s.arg, **opts}, spec))
     # file: / demo: replay a recording (or the demonstrator) through the readers
     cfg = build_config(ReplayConfig, opts, spec)
     from .loader import load
@@ -181,17 +94,8 @@ class SkeletonReplaySource(LiveSource):
     """A recorded :class:`Skeleton` served frame by frame, paced on absolute deadlines."""
 
     def __init__(self, skel: Skeleton, cfg: ReplayConfig = ReplayConfig(), spec: str = ""):
-        self.skel = skel
-        self.cfg = cfg
-        self.spec = spec or (skel.source or "replay")
-        self.joint_names = skel.joint_names
-        self.rate_hz = float(skel.rate_hz)
-
-    def open(self) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
+        self.skel, self.cfg, self.spec = skel, cfg, spec or (skel.source or "replay")
+        self.joint_names, self.rate_hz = skel.joint_names, float(skel.rate_hz)
 
     def frames(self) -> Iterator[LiveFrame]:
         t = self.skel.times_s - (self.skel.times_s[0] if self.skel.n_frames else 0.0)
@@ -217,17 +121,7 @@ def frames_to_skeleton(
     n, j = len(kept), len(joint_names)
     pos = np.array([f.positions_m for f in kept], dtype=np.float64).reshape(n, j, 3)
     conf = np.array([f.confidence for f in kept], dtype=np.float64).reshape(n, j)
-    t = np.array([f.t_s for f in kept], dtype=np.float64)
-    if n:
-        t = t - t[0]
+    t = np.array([f.t_s - kept[0].t_s for f in kept], dtype=np.float64)
     if not rate_hz and n > 1:
         rate_hz = float((n - 1) / (t[-1] - t[0]))
-    return Skeleton(
-        positions_m=pos,
-        joint_names=tuple(joint_names),
-        times_s=t,
-        confidence=conf,
-        source=source,
-        rate_hz=float(rate_hz),
-        frame_ids=np.arange(n),
-    )
+    return Skeleton(pos, tuple(joint_names), t, conf, source, float(rate_hz), np.arange(n))

@@ -1,17 +1,8 @@
-"""Intel RealSense source: MediaPipe 2D landmarks on the colour image, lifted with aligned depth.
-
-``realsense[:SERIAL]`` starts a pyrealsense2 pipeline with a colour (rgb8) and a depth
-(z16) stream, aligns depth to colour (``rs.align(rs.stream.color)``), runs the pose
-estimator on the colour image and lifts each landmark pixel with the depth around it
-and the colour stream's intrinsics (``lifting.lift_landmarks``: median in a small
-window, zeros and outliers rejected, confidence 0 where no depth). Timestamps are the
-frameset's device timestamps (ms) from the first frame.
-
-NOT RUN AGAINST A CAMERA: written against the pyrealsense2 API and tested with a
-fake SDK module (tests/test_live_realsense.py); see docs/camera.md.
-
-pyrealsense2 and mediapipe are optional and imported only through ``live.require``
-(or handed in, for tests); this module must never import them at module level.
+"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe 2D landmarks on the colour image, lifted
+with the depth aligned to it (``lifting.lift_landmarks``) and the colour stream's intrinsics; timestamps
+are the framesets' device timestamps from the first frame. Not run against a camera: written against the
+pyrealsense2 API and tested with a fake SDK and the real SDK's software device (docs/camera.md).
+pyrealsense2 and mediapipe are imported only through ``livebase.require`` (or handed in, for tests).
 """
 
 from __future__ import annotations
@@ -23,7 +14,7 @@ import numpy as np
 
 from ..errors import HardwareError
 from .lifting import Intrinsics, LiftConfig, lift_landmarks
-from .live import LiveFrame, LiveSource, require
+from .livebase import LiveFrame, LiveSource, require
 from .mediapipe_map import LIVE_JOINTS, joint_pixels, to_kinect_joints
 
 
@@ -54,14 +45,8 @@ class RealSenseConfig:
         self.lift_config(0.001)  # validates the depth fields
 
     def lift_config(self, depth_scale_m: float) -> LiftConfig:
-        return LiftConfig(
-            window_px=self.window_px,
-            depth_scale_m=depth_scale_m,
-            min_depth_m=self.min_depth_m,
-            max_depth_m=self.max_depth_m,
-            outlier_m=self.outlier_m,
-            depth_offset_m=self.depth_offset_m,
-        )
+        keys = ("window_px", "min_depth_m", "max_depth_m", "outlier_m", "depth_offset_m")
+        return LiftConfig(depth_scale_m=depth_scale_m, **{k: getattr(self, k) for k in keys})
 
 
 def rgbd_to_joints(
@@ -72,16 +57,9 @@ def rgbd_to_joints(
     return to_kinect_joints(pts, conf)
 
 
-def intrinsics_from_rs(rs_intr) -> Intrinsics:
+def intrinsics_from_rs(i) -> Intrinsics:
     """``rs.intrinsics`` (width, height, fx, fy, ppx, ppy) -> :class:`Intrinsics`."""
-    return Intrinsics(
-        width=int(rs_intr.width),
-        height=int(rs_intr.height),
-        fx=float(rs_intr.fx),
-        fy=float(rs_intr.fy),
-        cx=float(rs_intr.ppx),
-        cy=float(rs_intr.ppy),
-    )
+    return Intrinsics(int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy))
 
 
 class RealSenseSource(LiveSource):
@@ -90,9 +68,7 @@ class RealSenseSource(LiveSource):
     joint_names = LIVE_JOINTS
 
     def __init__(self, cfg: RealSenseConfig = RealSenseConfig(), *, estimator=None, rs_module=None, context=None):
-        self.cfg = cfg
-        self.spec = "realsense" + (f":{cfg.serial}" if cfg.serial else "")
-        self.rate_hz = float(cfg.fps)
+        self.cfg, self.spec, self.rate_hz = cfg, "realsense" + (f":{cfg.serial}" if cfg.serial else ""), float(cfg.fps)
         self._estimator = estimator  # anything with process(rgb) -> PoseResult | None
         self._rs = rs_module  # the pyrealsense2 module (tests hand in a fake)
         self._context = context  # an rs.context (tests hand in one holding a software device)
@@ -104,16 +80,12 @@ class RealSenseSource(LiveSource):
         if self._pipeline is not None:
             return
         rs = self._rs or require("pyrealsense2", "realsense")
+        c = self.cfg
         if self._estimator is None:
             from .camera import PoseConfig, PoseEstimator
 
-            self._estimator = PoseEstimator(
-                PoseConfig(
-                    min_detection_confidence=self.cfg.min_detection_confidence,
-                    min_tracking_confidence=self.cfg.min_tracking_confidence,
-                )
-            )
-        c = self.cfg
+            keys = ("min_detection_confidence", "min_tracking_confidence")  # MediaPipe's thresholds
+            self._estimator = PoseEstimator(PoseConfig(**{k: getattr(c, k) for k in keys}))
         ctx = self._context if self._context is not None else rs.context()
         serials = [d.get_info(rs.camera_info.serial_number) for d in ctx.query_devices()]
         if not serials:
@@ -138,9 +110,11 @@ class RealSenseSource(LiveSource):
                 "check the USB 3 connection, the serial (rs-enumerate-devices) and the stream size"
             ) from e
         self._depth_scale_m = float(profile.get_device().first_depth_sensor().get_depth_scale())
-        self._align = rs.align(rs.stream.color)
-        self._pipeline = pipeline
-        self._lift = c.lift_config(self._depth_scale_m)
+        self._align, self._pipeline, self._lift = (
+            rs.align(rs.stream.color),
+            pipeline,
+            c.lift_config(self._depth_scale_m),
+        )
         self._intr: Intrinsics | None = None
 
     def close(self) -> None:
@@ -176,8 +150,7 @@ class RealSenseSource(LiveSource):
             self.n_read += 1
             if self._intr is None:  # depth is aligned to colour: the colour intrinsics hold for both
                 self._intr = intrinsics_from_rs(color_f.profile.as_video_stream_profile().intrinsics)
-            rgb = np.asanyarray(color_f.get_data())
-            depth = np.asanyarray(depth_f.get_data())
+            rgb, depth = np.asanyarray(color_f.get_data()), np.asanyarray(depth_f.get_data())
             res = self._estimator.process(rgb)
             if res is None:
                 continue
@@ -185,7 +158,5 @@ class RealSenseSource(LiveSource):
             if not (conf > 0).any():
                 continue  # a person but no depth on any joint (too near, too far, or in the sun)
             self.n_detected += 1
-            if self.cfg.keep_images:
-                yield LiveFrame(t, pos, conf, image_rgb=rgb, pixels=joint_pixels(res.pixels))
-            else:
-                yield LiveFrame(t, pos, conf)
+            extra = dict(image_rgb=rgb, pixels=joint_pixels(res.pixels)) if self.cfg.keep_images else {}
+            yield LiveFrame(t, pos, conf, **extra)
