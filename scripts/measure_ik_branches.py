@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from keyclone.bench.dedupe import DEFAULT_DATA
 from keyclone.errors import InputError
 from keyclone.kinematics.ik import ARMS, DEFAULT_CONFIG, _arm_vectors, forward_arms, solve, torso_frames
 from keyclone.kinematics.joints import JOINT_NAMES, counts_to_angles
-from keyclone.library.evaluate import DEFAULT_DATA
 from keyclone.source import load
 
 SHOULDERS = [i for i, n in enumerate(JOINT_NAMES) if "shoulder" in n]

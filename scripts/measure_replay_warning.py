@@ -10,8 +10,8 @@ import sys
 
 import numpy as np
 
+from keyclone.bench import dedupe as ev
 from keyclone.cli.replay import KEYPOSE_WARN_DEG, duration_mismatch, keypose_distance_deg
-from keyclone.library import evaluate as ev
 from keyclone.library.dedupe import label_action
 
 

@@ -1,15 +1,40 @@
-"""The arm-position duplicate reference (``keyclone.library.arm_positions``) and its bench method."""
+"""The arm-position duplicate reference (``keyclone.bench.arm_positions``) and its bench method."""
 
 import numpy as np
 import pytest
 
+from keyclone.bench import arm_positions as ap
+from keyclone.bench import dedupe as ev
 from keyclone.errors import InputError
-from keyclone.library import arm_positions as ap
-from keyclone.library import evaluate as ev
 from keyclone.source import load
+from similarity_reference import in_band
 
 QUIET = dict(log=lambda *a: None)
 CFG = ap.PositionMatch()
+
+
+def similarity_reference(a, b, config=CFG) -> float:
+    """Per arm, LCSS of the arm's points (every point within its arm's tolerance, in phase); the smaller of
+    the two arms' LCSS, divided by the longer length. Plain DP."""
+    a, b = ap.checked_points(a, b)
+    n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        return 0.0
+    tol = ap.tolerances_sq(a, b, config)
+    out = []
+    for arm in (0, 1):
+        prev = [0] * (m + 1)
+        for i in range(n):
+            cur = [0] * (m + 1)
+            for j in range(m):
+                hit = in_band(i, n, j, m, config.window) and all(
+                    sum((int(a[i, 2 * arm + k, c]) - int(b[j, 2 * arm + k, c])) ** 2 for c in range(3)) <= tol[arm]
+                    for k in range(2)
+                )
+                cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
+            prev = cur
+        out.append(prev[-1])
+    return min(out) / max(n, m)
 
 
 def _points(rng, n, scale=12):
@@ -30,7 +55,7 @@ def test_fast_similarity_equals_the_plain_dp(seed):
         other_arm_torso=float(rng.choice([0.3, 1.2])),
         window=float(rng.choice([0.0, 0.1, 0.2, 1.0])),
     )
-    assert ap.similarity(a, b, cfg) == ap.similarity_reference(a, b, cfg)
+    assert ap.similarity(a, b, cfg) == similarity_reference(a, b, cfg)
 
 
 def test_identical_motions_score_one_and_the_tight_arm_is_the_one_that_moves():
@@ -41,7 +66,7 @@ def test_identical_motions_score_one_and_the_tight_arm_is_the_one_that_moves():
     assert ap.similarity(a, a) == 1.0
     b = a.copy()
     b[:, 2:, 1] += 8  # the right arm 8 quanta (0.4 torso) off: beyond the tight 0.30 tolerance
-    assert ap.similarity(a, b) == 0.0 == ap.similarity_reference(a, b)
+    assert ap.similarity(a, b) == 0.0 == similarity_reference(a, b)
     c = a.copy()
     c[:, :2, 1] += 8  # the idle left arm as far off: inside the loose 1.20 tolerance
     assert ap.similarity(a, c) == 1.0

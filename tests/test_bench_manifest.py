@@ -4,9 +4,9 @@ import json
 
 import pytest
 
+from keyclone.bench import dedupe as ev
 from keyclone.cli.main import main
 from keyclone.errors import InputError
-from keyclone.library import evaluate as ev
 from keyclone.source import load, write_csv
 
 QUIET = dict(log=lambda *a: None)
@@ -117,31 +117,18 @@ def test_cli_manifest_storage_untuned(tmp_path, capsys):
     res = ev.storage_figures(ev.load_manifest(m, **QUIET), configs=[TrackConfig()], train=(), **QUIET)
     rows = res["curve"]
     assert "held_out_record_bytes_per_frame" in rows[0] and "train_s01_s03_record_bytes_per_frame" not in rows[0]
-    assert list(res["jitter_deg_by_subject"]) == ["s04"] and 0 < res["jitter_deg_by_subject"]["s04"] < 10
+    assert rows[0]["error_deg"] < 2.0 and 0 < rows[0]["record_bytes_per_frame"] < rows[0]["bytes_per_frame"]
     assert (
-        main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "none", "--what", "codebook", "--json"]) == 0
+        main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "none", "--what", "storage", "--json"]) == 0
     )
     out = json.loads(capsys.readouterr().out)
-    assert out["train_subjects"] == [] and out["subjects"] == [4] and out["table5"] == {}
+    assert out["train_subjects"] == [] and out["subjects"] == [4] and "dedupe" not in out
+    assert [r["max_error_deg"] for r in out["storage"]["curve"]] == [1.0, 1.4, 1.97]
 
 
 def test_cli_rejects_data_and_manifest_together_and_bad_subjects(tmp_path, capsys):
     m = _manifest(tmp_path, _demo_rows(1))
-    assert main(["bench", "dedupe", "--manifest", str(m), "--data", str(tmp_path), "--what", "codebook"]) == 2
+    assert main(["bench", "dedupe", "--manifest", str(m), "--data", str(tmp_path), "--what", "storage"]) == 2
     assert "not both" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["bench", "dedupe", "--manifest", str(m), "--train-subjects", "1,x"])
-
-
-def test_jitter_is_the_distance_from_a_local_quadratic_fit():
-    import numpy as np
-
-    from keyclone.kinematics.joints import DEG_PER_COUNT
-
-    t = np.arange(200)[:, None]
-    smooth = 2048 + 0.01 * (t - 100) ** 2 + 3 * t * np.arange(1, 7)[None, :]  # quadratics: fitted exactly
-    assert ev.jitter_deg(smooth) == pytest.approx(0.0, abs=1e-9)
-    noise = np.random.default_rng(0).normal(0, 2.0 / DEG_PER_COUNT, smooth.shape)  # 2 deg of white noise
-    j = ev.jitter_deg(smooth + noise)
-    assert 0.8 < j < 1.6  # a 5-frame fit keeps part of the noise: well under 2 * 0.8, well over nothing
-    assert ev.jitter_deg(smooth[:4]) != ev.jitter_deg(smooth[:4])  # too short: NaN

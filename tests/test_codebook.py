@@ -6,7 +6,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from keyclone.codebook import Codebook, CodebookConfig, build_codebook, chebyshev_deg
-from keyclone.errors import InputError
 from keyclone.kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, within_limits
 
 
@@ -44,20 +43,6 @@ def test_assign_clamps_new_centroids_into_table6():
     cb = Codebook(None, 5.0)
     g = cb.assign(np.array([99999, -5, 0, 4095, 0, 4095]))
     assert within_limits(cb.centroids[g])
-
-
-def test_round_trip_and_corruption():
-    rng = np.random.default_rng(1)
-    cb = build_codebook(_poses(rng, 50, np.array([2000, 1500, 2500, 1800, 2500, 1500]), 300), CodebookConfig(8.0))
-    data = cb.to_bytes()
-    cb2 = Codebook.from_bytes(data)
-    assert np.array_equal(cb2.centroids, cb.centroids) and cb2.tolerance_deg == pytest.approx(8.0)
-    with pytest.raises(InputError, match="truncated"):
-        Codebook.from_bytes(data[:-3])
-    with pytest.raises(InputError, match="magic"):
-        Codebook.from_bytes(b"XXXX" + data[4:])
-    with pytest.raises(InputError, match="newer"):
-        Codebook.from_bytes(data[:4] + bytes([9]) + data[5:])
 
 
 def test_match_relation_is_centroid_tolerance():

@@ -211,7 +211,7 @@ def test_integer_fast_path_clamps_like_clamp_counts(dtype):
         x[0], x[1] = info.min, info.max
     else:
         x = rng.uniform(-5000, 9000, size=(200, N_JOINTS)).astype(dtype)
-    assert np.array_equal(cbmod._clamped(x), clamp_counts(x.astype(np.float64))[0])
+    assert np.array_equal(cbmod.clamped_poses(x), clamp_counts(x.astype(np.float64))[0])
 
 
 # -- the compiled search against its plain twin ---------------------------------------------

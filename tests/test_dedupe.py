@@ -1,15 +1,14 @@
-"""The duplicate decision: library == evaluation simulation; MSR figures (shared data)."""
+"""The duplicate decision: library == the bench's simulation; MSR figures (shared data)."""
 
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from keyclone.bench import dedupe as ev
 from keyclone.library import Library, LibraryConfig, MatchConfig
-from keyclone.library import evaluate as ev
 from keyclone.library.dedupe import (
     ARM_JOINTS,
-    PER_ARM_MATCH,
     decision_motion,
     find_duplicate,
     match_series,
@@ -17,7 +16,8 @@ from keyclone.library.dedupe import (
     verify_similarity,
     verify_tolerances_deg,
 )
-from keyclone.library.similarity import SearchIndex, lcss_reference
+from keyclone.library.similarity import SearchIndex
+from similarity_reference import lcss_reference
 from test_library_store import demo_motion
 
 
@@ -146,20 +146,20 @@ def _arm_motion(n=12, right_amp=900, left=2048, seed=0):
 def test_per_arm_stage_two_holds_the_moving_arm_and_loosens_the_other():
     a = _arm_motion(left=2048, seed=1)
     b = _arm_motion(left=2048 + 280, seed=2)  # the hanging arm ~25 deg elsewhere (an unstable IK roll)
-    tol = verify_tolerances_deg(a, b, PER_ARM_MATCH)
+    tol = verify_tolerances_deg(a, b, MatchConfig())
     assert list(tol[ARM_JOINTS[1]]) == [18.0] * 3 and list(tol[ARM_JOINTS[0]]) == [30.0] * 3
-    assert verify_similarity(a, b, PER_ARM_MATCH) == 1.0
+    assert verify_similarity(a, b, MatchConfig()) == 1.0
     every_joint = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=0.0)
     assert verify_similarity(a, b, every_joint) == 0.0
     # mirrored (a left-handed person): the left arm is now held tight
     am, bm = a[:, [3, 4, 5, 0, 1, 2]], b[:, [3, 4, 5, 0, 1, 2]]
-    tol_m = verify_tolerances_deg(am, bm, PER_ARM_MATCH)
+    tol_m = verify_tolerances_deg(am, bm, MatchConfig())
     assert list(tol_m[ARM_JOINTS[0]]) == [18.0] * 3 and list(tol_m[ARM_JOINTS[1]]) == [30.0] * 3
-    assert verify_similarity(am, bm, PER_ARM_MATCH) == 1.0
+    assert verify_similarity(am, bm, MatchConfig()) == 1.0
     # the moving arm off by ~25 deg is not a repetition, whatever the other arm does
     c = b.copy()
     c[:, ARM_JOINTS[1][0]] += 280
-    assert verify_similarity(a, c, PER_ARM_MATCH) < 0.5
+    assert verify_similarity(a, c, MatchConfig()) < 0.5
 
 
 def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
@@ -175,7 +175,7 @@ def test_per_arm_stage_two_is_symmetric_and_a_tie_keeps_both_arms_tight():
         want = lcss_reference(a, b, verify_tolerances_deg(a, b, cfg) / (360 / 4096), cfg.verify_window)
         assert verify_similarity(a, b, cfg) == want / max(len(a), len(b))
     still = np.full((5, 6), 2048)
-    assert list(verify_tolerances_deg(still, still, PER_ARM_MATCH)) == [18.0] * 6
+    assert list(verify_tolerances_deg(still, still, MatchConfig())) == [18.0] * 6
     off = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=0.0)
     assert list(verify_tolerances_deg(_arm_motion(), _arm_motion(seed=3), off)) == [18.0] * 6
 
@@ -191,34 +191,9 @@ def test_match_config_validates_stage_two():
             MatchConfig(**bad)
 
 
-def test_two_stage_timing_runs_the_library_decision():
-    r = ev.two_stage_timing(actions=3000, queries=4)
-    assert r["actions"] == 3000 and r["config"]["verify_candidates"] == 5
-    assert r["decision_ms_median"] > 0 and r["candidates_max"] >= r["candidates_median"] >= 0
-
-
-def test_per_arm_is_the_default_and_old_libraries_keep_their_decision():
-    import json
-
-    from keyclone.library.dedupe import ALL_JOINTS_MATCH
+def test_per_arm_is_the_default_and_a_config_round_trips():
     from keyclone.library.store import LibraryConfig
 
-    assert MatchConfig() == PER_ARM_MATCH and MatchConfig().verify_other_arm_deg > 0
-    # a library written before the per-arm stage 2 stored no verify_other_arm_deg: every joint alike
-    d = json.loads(LibraryConfig(match=ALL_JOINTS_MATCH).to_json())
-    del d["match"]["verify_other_arm_deg"]
-    old = LibraryConfig.from_json(json.dumps(d))
-    assert old.match == ALL_JOINTS_MATCH and old.match.verify_other_arm_deg == 0.0
-
-
-def test_libraries_from_before_the_rate_chooser_keep_storing_as_they_did():
-    import json
-
-    from keyclone.library.store import LibraryConfig
-    from keyclone.library.tracks import TrackConfig
-
-    d = json.loads(LibraryConfig(tracks=TrackConfig(1.9, 4.0, chooser="count")).to_json())
-    del d["tracks"]["chooser"], d["tracks"]["rate_kind"]  # what a library written before them holds
-    old = LibraryConfig.from_json(json.dumps(d))
-    assert old.tracks == TrackConfig(1.9, 4.0, chooser="count") != TrackConfig()
-    assert LibraryConfig.from_json(LibraryConfig().to_json()).tracks == TrackConfig()  # new ones: as written
+    assert MatchConfig().verify_other_arm_deg == 30.0 and MatchConfig().verify_tolerance_deg == 18.0
+    for cfg in (LibraryConfig(), LibraryConfig(match=ev.ALL_JOINTS_MATCH), LibraryConfig.paper()):
+        assert LibraryConfig.from_json(cfg.to_json()) == cfg

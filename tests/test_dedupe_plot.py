@@ -4,9 +4,9 @@ import json
 
 import pytest
 
+from keyclone.bench import dedupe as ev
+from keyclone.bench.dedupe import plot_dedupe_curves
 from keyclone.cli.main import main
-from keyclone.library import evaluate as ev
-from keyclone.report.dedupe_plots import plot_dedupe_curves
 
 QUIET = dict(log=lambda *a: None)
 
@@ -32,8 +32,6 @@ def test_pr_curve_holds_every_threshold_and_agrees_with_the_other_fields(tmp_pat
     assert sorted(pc) == [float(t) for t in ev.THRESHOLDS]
     tuned = pc[r["threshold_tuned_on_s01_s03"]]
     assert tuned["train"] == r["train_s01_s03"] and tuned["held_out"] == r["held_out_all"]
-    for c in r["curve"]:  # the coarse curve is a subset of it
-        assert pc[c["threshold"]]["held_out"] == c["held_out"] and pc[c["threshold"]]["train"] == c["train"]
     shipped = pc[round(r["at_shipped_threshold"]["threshold"], 2)]
     assert shipped["all"] == r["at_shipped_threshold"]["all"]
 

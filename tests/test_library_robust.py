@@ -455,9 +455,9 @@ def _help(args, capsys) -> str:
 
 
 def test_help_says_what_each_command_takes_and_gives(capsys):
+    from keyclone.bench.dedupe import DEFAULT_DATA
     from keyclone.cli.common import DEFAULT_MSR_DATA
     from keyclone.cli.library import SOURCE_FORMATS
-    from keyclone.library.evaluate import DEFAULT_DATA
     from keyclone.source import FORMATS
 
     assert SOURCE_FORMATS == FORMATS and DEFAULT_MSR_DATA == DEFAULT_DATA

@@ -161,15 +161,31 @@ def test_list_rename_delete_stats_export_import(lib, tmp_path):
     other.close()
 
 
-def test_schema_newer_and_not_a_library(tmp_path):
-    p = tmp_path / "n.db"
+@pytest.mark.parametrize("version", ["0", "2", "3", "99"])
+def test_a_library_of_another_schema_is_refused_in_one_line(tmp_path, capsys, version):
+    from keyclone.cli.main import main
+
+    p = tmp_path / "v.db"
     Library.open(p).close()
     con = sqlite3.connect(p)
-    con.execute("UPDATE meta SET value='99' WHERE key='schema_version'")
+    con.execute("UPDATE meta SET value=? WHERE key='schema_version'", (version,))
     con.commit()
     con.close()
-    with pytest.raises(InputError, match="newer"):
-        Library.open(p)
+    for read_only in (False, True):
+        with pytest.raises(InputError) as e:
+            Library.open(p, read_only=read_only)
+        line = e.value.one_line()
+        assert "\n" not in line and f"library schema {version} is not the one this keyclone reads (1)" in line
+        assert "`keyclone library export`" in line and "`import`" in line
+    assert main(["library", "--db", str(p), "list"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"library schema {version}" in err and "Traceback" not in err
+    con = sqlite3.connect(p)  # and the file is left as it was
+    assert con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] == version
+    con.close()
+
+
+def test_not_a_library(tmp_path):
     q = tmp_path / "x.db"
     q.write_bytes(b"hello world, not sqlite at all" * 10)
     with pytest.raises(InputError, match="not a keyclone library"):
@@ -279,8 +295,7 @@ def test_kill9_mid_batch_leaves_whole_actions(tmp_path):
         groups_rows = lb._conn.execute("SELECT count(*), coalesce(max(id), -1) FROM groups").fetchone()
         assert groups_rows[0] == groups_rows[1] + 1 == len(lb.codebook)
         lb.close()
-        rep = Library.reindex(p, write=False)  # the records alone still give back the whole codebook
-        assert rep["replay_checked"] and rep["index_was_valid"] and rep["groups"] == groups_rows[0]
+        assert Library.reindex(p) == dict(actions=n, groups=groups_rows[0])  # every row checks out
     assert n > 0
 
 

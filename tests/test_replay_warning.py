@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from keyclone.bench import dedupe as ev
 from keyclone.cli.replay import KEYPOSE_WARN_DEG, duration_mismatch, keypose_distance_deg
 from keyclone.kinematics.joints import DEG_PER_COUNT
-from keyclone.library import evaluate as ev
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -9,15 +9,12 @@ from keyclone.codebook import Codebook
 from keyclone.library.similarity import (
     NORMALISERS,
     SearchIndex,
-    candidates_reference,
     lcs_bitparallel,
-    lcs_reference,
     lcss,
-    lcss_reference,
     required_lcs,
-    search_reference,
     similarity_rate,
 )
+from similarity_reference import candidates_reference, in_band, lcs_reference, lcss_reference, search_reference
 
 
 def test_reference_known_values():
@@ -185,7 +182,7 @@ def test_lcss_band_and_tolerance():
 
 
 def test_lcss_of_hits_is_the_plain_dp_over_any_match_matrix_and_band():
-    from keyclone.library.similarity import in_band, lcss_of_hits
+    from keyclone.library.similarity import lcss_of_hits
 
     rng = np.random.default_rng(7)
     for _ in range(200):

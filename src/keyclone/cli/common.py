@@ -11,7 +11,7 @@ from ..errors import InputError
 
 # What a directory given as INPUT expands to.
 RECORDING_PATTERNS = ("*_skeleton3D.txt", "joints_*.txt", "*.csv")
-# keyclone.library.evaluate.DEFAULT_DATA: the MSR folder beside the checkout (not imported here: the CLI imports
+# keyclone.bench.dedupe.DEFAULT_DATA: the MSR folder beside the checkout (not imported here: the CLI imports
 # numpy only in handlers; a test keeps them equal)
 DEFAULT_MSR_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
 

@@ -1,4 +1,4 @@
-"""``keyclone library ...``, ``keyclone bench library`` and ``keyclone bench dedupe``.
+"""``keyclone library ...`` (the benches of the library live in ``keyclone.bench``).
 
 Thin: parse arguments, call :mod:`keyclone.library`, print JSON or text. Heavy imports
 happen inside the handlers.
@@ -8,22 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-
-from .common import DEFAULT_MSR_DATA, int_in
 
 # keyclone.source.FORMATS (not imported here: the CLI imports numpy only in handlers; a test keeps them equal)
 SOURCE_FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
-
-
-def _parse_subjects(text: str) -> tuple[int, ...]:
-    if text.strip().lower() in ("none", ""):
-        return ()
-    try:
-        return tuple(int(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected subject numbers like 1,2,3 or 'none', got {text!r}") from None
 
 
 def _parse_frames(text):
@@ -100,7 +88,7 @@ def register(subparsers, bench_subparsers) -> None:
         action="store_true",
         help="one JSON object: actions, groups, frames, bytes_per_action, bytes_per_frame and "
         "db_bytes_per_frame (null when no demonstration frames are known, e.g. only key poses or "
-        "imports), db_bytes, breakdown (bytes by part), codebook_store, config, ...",
+        "imports), db_bytes, breakdown (bytes by part), config, ...",
     )
     s.set_defaults(func=cmd_stats)
 
@@ -185,133 +173,13 @@ def register(subparsers, bench_subparsers) -> None:
 
     ri = sub.add_parser(
         "reindex",
-        help="rebuild the derived tables (centroid index) from the records and check them",
-        description="Rebuild the centroid index from the records and check every derived table. In a "
-        "tracks library (schema 3) the codebook is replayed from the records and must equal "
-        "the stored series and references; an inconsistent record is named and nothing is "
-        "written. Use it when opening says the centroid index fails its check.",
+        help="check every record and series against the codebook (writes nothing)",
+        description="Check every action of the library: its CRC, its record, its key-pose and match series "
+        "against the codebook. Writes nothing; the first action that fails is named (exit 2).",
     )
-    ri.add_argument(
-        "--check", action="store_true", help="only check: report, write nothing (exit 1 if the index is stale)"
-    )
-    ri.add_argument(
-        "--json",
-        action="store_true",
-        help="one JSON object: groups, referenced, literal, index_was_valid, written, codebook_store, replay_checked",
-    )
+    ri.add_argument("--check", action="store_true", help="(accepted: reindex only ever checks)")
+    ri.add_argument("--json", action="store_true", help="one JSON object: actions, groups")
     ri.set_defaults(func=cmd_reindex)
-
-    b = bench_subparsers.add_parser(
-        "library",
-        help="search speed and memory on a synthetic library",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="""\
-Search speed, open time and memory of a library of --actions synthetic actions (issue #3;
-docs/benchmarks/library.md section 1).
-
-The library is shaped like MSR Action3D under the default configuration: match series of
-about 20 symbols (log-normal), 3,000 groups spread like the MSR codebook, real encoded
-records. It is built in a child process (build_s), then opened (open_s: the index into
-memory) and searched with --queries queries, half perturbed copies of stored actions,
-half new (query_ms_median / query_ms_p95: stage 1, the exact LCS search). rss_mb is the
-peak memory of the opening and searching process, db_bytes the file.
-
-Checks and baselines in the same process: --check queries also go through the plain
-dynamic programme on a 2,000-action slice (exactness_mismatches must be 0), and 300
-stored records are decoded by the compiled coder and by the Python reference
-(record_decode_ms_median, record_decode_ms_median_reference, record_decode_speedup,
-record_decode_mismatches must be 0).""",
-        epilog="""\
-examples:
-  keyclone bench library --actions 450000 --json     # the issue's figure: about 25 s, 2 cores
-  keyclone bench library --actions 3000 --queries 20  # a quick look""",
-    )
-    b.add_argument(
-        "--actions", type=int_in(1), default=450_000, help="actions in the synthetic library (default 450000)"
-    )
-    b.add_argument("--queries", type=int_in(1), default=200, help="timed queries (default 200)")
-    b.add_argument("--db", default=None, help="keep the synthetic library here (default: a temporary file)")
-    b.add_argument("--seed", type=int, default=0, help="seed of the synthetic library and queries (default 0)")
-    b.add_argument(
-        "--check",
-        type=int_in(0),
-        default=20,
-        help="queries also run through the reference search to check exactness (default 20; 0 = none)",
-    )
-    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    b.set_defaults(func=cmd_bench_library)
-
-    dd = bench_subparsers.add_parser(
-        "dedupe",
-        help="duplicate detection and storage figures on real recordings (MSR Action3D or a manifest)",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="""\
-Figures of the action library on real people (issue #3; docs/benchmarks/library.md).
-
-  dedupe    per subject, their actions in a fixed random order (seeded by the subject
-            number) go into an empty library; a skip is right when the library already
-            holds that subject's same action. Precision / recall / F1 of the skips for
-            keyclone's decision, two variants and the paper's LCS: at the threshold tuned
-            on the training subjects (best F1 at precision >= 0.90), at the threshold each
-            method ships with (at_shipped_threshold: what a user gets, untuned), and
-            leave-one-subject-out. Last, a reference the library cannot use: the
-            person's 3D elbows and wrists (which the robot's six joints do not hold),
-            with stored_bytes_per_frame, what keeping them would cost.
-  storage   every action stored (forced); bytes per demonstration frame and the eq.-4
-            error of the decoded replay against the raw IK, for the storage options
-            (the default: count chooser, 1.97 deg); split training / held out; and
-            each subject's sensor jitter (jitter_deg_by_subject), which the bytes follow.
-  codebook  the Table 5 analogue: per-joint error with and without the paper's codebook.
-
-Training subjects (default 1,2,3: those keyclone was tuned on) are the ones the
-thresholds are re-tuned on; every other subject is held out. With another dataset
-pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
-        epilog="""\
-examples:
-  keyclone bench dedupe --what dedupe --json          # MSR in the default --data (about 30 s)
-  keyclone bench dedupe --what dedupe --plot pr.png   # and the precision-recall curves
-  keyclone bench dedupe --data ~/MSRAction3D --what storage
-  keyclone bench dedupe --manifest utk.csv --train-subjects none
-
-manifest (CSV, header first; paths relative to the manifest):
-  path,subject,action,execution,frames,format
-  joints_s01_e01.txt,1,walk,1,252:390,utkinect
-  execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""",
-    )
-    dd.add_argument(
-        "--data",
-        "--msr",
-        "--msr-dir",
-        dest="data",
-        metavar="DIR",
-        default=None,
-        help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files (default: $KEYCLONE_MSR_DIR or "
-        f"{DEFAULT_MSR_DATA}, found from where keyclone is installed, not "
-        "from the working directory)",
-    )
-    dd.add_argument(
-        "--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)"
-    )
-    dd.add_argument(
-        "--train-subjects",
-        default="1,2,3",
-        type=_parse_subjects,
-        help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)",
-    )
-    dd.add_argument(
-        "--what",
-        default="all",
-        choices=["all", "dedupe", "storage", "codebook"],
-        help="which figures (default all; dedupe alone takes about 30 s on 2 cores)",
-    )
-    dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
-    dd.add_argument(
-        "--plot",
-        default=None,
-        metavar="PNG",
-        help="also write the methods' precision-recall curves (training and held-out people) to PNG",
-    )
-    dd.set_defaults(func=cmd_bench_dedupe)
 
 
 def _open(args, create=False, write=""):
@@ -443,13 +311,6 @@ def cmd_stats(args) -> int:
             f"whole file {st['db_bytes_per_frame']:.1f}"
         )
     print("breakdown: " + ", ".join(f"{k} {v}" for k, v in b.items()))
-    if st["codebook_store"] == "replay":
-        print(
-            f"codebook: replayed from the records ({b['codebook_reference_bytes']} bytes of references kept as a "
-            f"derived index, not counted); {b['codebook_literal_bytes']} bytes of literal centroids counted"
-        )
-    else:
-        print(f"codebook: stored as references and literal centroids ({b['codebook_bytes']} bytes, counted)")
     print("paper Table 2: about 3,000 bytes an action (group IDs), 100,000 (motor counts)")
     return 0
 
@@ -601,103 +462,8 @@ def cmd_delete(args) -> int:
 def cmd_reindex(args) -> int:
     from ..library import Library
 
-    rep = Library.reindex(args.db, write=not args.check)
-    if args.json:
-        print(json.dumps(rep))
-    else:
-        state = (
-            "was valid"
-            if rep["index_was_valid"]
-            else (
-                f"rebuilt ({rep['index_rows_differing']} rows differed)"
-                if rep["written"]
-                else f"is NOT valid ({rep['index_rows_differing']} rows differ; run without --check to rebuild)"
-            )
-        )
-        how = (
-            "replayed from the records and found equal to the stored series and references"
-            if rep["replay_checked"]
-            else "from the stored references"
-        )
-        print(
-            f"{rep['actions']} actions, {rep['groups']} groups ({rep['referenced']} given back by records, "
-            f"{rep['literal']} literal; codebook {how}): every record and series checks out; the centroid index {state}"
-        )
-    return 0 if rep["index_was_valid"] or rep["written"] else 1
-
-
-def cmd_bench_library(args) -> int:
-    from ..library.bench import bench_library
-
-    res = bench_library(
-        actions=args.actions,
-        queries=args.queries,
-        db=args.db,
-        seed=args.seed,
-        check=args.check,
-        progress=lambda text: print(f"bench library: {text}", file=sys.stderr, flush=True),
+    rep = Library.reindex(args.db)
+    print(
+        json.dumps(rep) if args.json else f"{rep['actions']} actions, {rep['groups']} groups: every record checks out"
     )
-    if args.json:
-        print(json.dumps(res))
-    else:
-        for k, v in res.items():
-            print(f"{k}: {v}")
     return 0
-
-
-def cmd_bench_dedupe(args) -> int:
-    from ..errors import InputError
-    from ..library.evaluate import run_figures
-    from .common import check_parent
-
-    log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else (lambda *a: print(*a, flush=True))
-    if args.data and args.manifest:
-        raise InputError("give --data or --manifest, not both")
-    if args.plot and args.what not in ("all", "dedupe"):
-        raise InputError(f"--plot draws the duplicate figures; --what {args.what} computes none (use --what dedupe)")
-    if args.plot:
-        check_parent(args.plot, "--plot")
-    data = args.data or (None if args.manifest else os.environ.get("KEYCLONE_MSR_DIR"))
-    res = run_figures(data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
-    if args.plot:
-        from ..report.dedupe_plots import plot_dedupe_curves
-
-        log(f"wrote {plot_dedupe_curves(res['dedupe'], args.plot)}")
-    if args.json:
-        print(json.dumps(res))
-    elif res.get("dedupe"):
-        print(dedupe_table(res["dedupe"]))
-    return 0
-
-
-def dedupe_table(methods: list[dict]) -> str:
-    """The duplicate figures as a plain table (P / R / F1 of the skips), one row a method."""
-
-    def prf(d):
-        return f"{d['precision']:.2f} / {d['recall']:.2f} / {d['f1']:.2f}" if d else "-"
-
-    head = ("method", "tuned at", "training", "held out", "leave-one-out", "shipped at", "everyone, shipped")
-    from ..library.evaluate import short_name
-
-    rows = [
-        (
-            short_name(m["method"])[:44],
-            f"{m['threshold_tuned_on_s01_s03']:.2f}" if "threshold_tuned_on_s01_s03" in m else "-",
-            prf(m.get("train_s01_s03")),
-            prf(m.get("held_out_all")),
-            prf(m.get("leave_one_subject_out")),
-            f"{m['at_shipped_threshold']['threshold']:.2f}",
-            prf(m["at_shipped_threshold"]["all"]),
-        )
-        for m in methods
-    ]
-    w = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
-    line = lambda r: "  ".join(x.ljust(w[k]) for k, x in enumerate(r)).rstrip()  # noqa: E731
-    return "\n".join(
-        [
-            "duplicate skips, precision / recall / F1 (goal: F1 >= 0.85 at precision >= 0.90):",
-            line(head),
-            line(tuple("-" * n for n in w)),
-            *map(line, rows),
-        ]
-    )

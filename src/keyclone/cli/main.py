@@ -16,8 +16,7 @@ from ..errors import InputError, KeycloneError
 
 COMMAND_MODULES = (
     "keyclone.cli.keyposes",  # keyposes, evaluate, plot, bench keyposes
-    "keyclone.cli.library",  # library ..., bench library
-    "keyclone.cli.codebook",  # bench codebook
+    "keyclone.cli.library",  # library ...
     "keyclone.cli.link",  # keygen, stream, robot, bench link
     "keyclone.cli.replay",  # replay, servos, render
     "keyclone.cli.demo",  # demo

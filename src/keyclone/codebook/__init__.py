@@ -6,7 +6,7 @@ within the tolerance or opens a new group. Groups are never renumbered and their
 centroids never move once stored actions refer to them.
 
 This package is a pure core: it never opens files or databases (the library
-persists a codebook through :meth:`Codebook.to_bytes` / :meth:`Codebook.from_bytes`).
+stores the centroids in its ``groups`` table).
 """
 
 from .codebook import (

@@ -14,7 +14,6 @@ Never does I/O and never renumbers or moves an existing group.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,9 +24,6 @@ from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS,
 from .index import CentroidGrid, assign_indexed, tolerance_counts
 
 LINKAGES = ("complete", "average", "single", "ward")
-_MAGIC = b"KCCB"
-_VERSION = 1
-_HEADER = struct.Struct("<4sBfI")  # magic, version, tolerance_deg, n_groups
 MAX_GROUPS = 65535  # group IDs are stored as uint16
 SEARCHES = ("index", "linear")
 MAX_ABS_COUNT = 1e6  # |value| beyond this is not a motor count (Table 6 spans 0..4095): refused, never clamped
@@ -92,7 +88,7 @@ class CodebookConfig:
             raise ValueError(f"linkage must be one of {', '.join(LINKAGES)}, got {self.linkage!r}")
 
 
-def _clamped(poses_counts) -> np.ndarray:
+def clamped_poses(poses_counts) -> np.ndarray:
     """(k, 6) int64 poses rounded and clamped to Table 6: ``clamp_counts``, without its float round trip for integers."""
     a = np.asarray(poses_counts)
     if a.dtype.kind == "i" or (
@@ -139,6 +135,11 @@ class Codebook:
         return (k * st).astype(np.int64)
 
     # -- queries -------------------------------------------------------------------
+    @property
+    def grid(self):
+        """The grid index of the centroids (its ``n_cells`` and ``width``)."""
+        return self._grid
+
     def __len__(self) -> int:
         return self._n
 
@@ -209,7 +210,7 @@ class Codebook:
             if self.search not in SEARCHES:
                 raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
             return self._assign_many_linear(poses_counts)
-        p = _clamped(poses_counts)
+        p = clamped_poses(poses_counts)
         if len(p) == 0:
             return np.zeros(0, dtype=np.int64)
         snapped = self._on_grid(p)
@@ -311,33 +312,6 @@ class Codebook:
             return None
         c = self._c[: self._n]
         return (np.abs(c[:, None, :] - c[None, :, :]).max(axis=2) * DEG_PER_COUNT) <= tolerance_deg + 1e-9
-
-    # -- persistence -------------------------------------------------------------------
-    def to_bytes(self) -> bytes:
-        """Header (magic ``KCCB``, version u8, tolerance_deg f32, n u32) then n x 6 uint16 LE counts."""
-        head = _HEADER.pack(_MAGIC, _VERSION, self.tolerance_deg, self._n)
-        return head + self._c[: self._n].astype("<u2").tobytes()
-
-    @classmethod
-    def from_bytes(cls, data: bytes, *, where: str = "codebook") -> Codebook:
-        if len(data) < _HEADER.size:
-            raise InputError(f"codebook is truncated ({len(data)} bytes, header needs {_HEADER.size})", path=where)
-        magic, ver, tol, n = _HEADER.unpack_from(data)
-        if magic != _MAGIC:
-            raise InputError(f"not a keyclone codebook (magic {magic!r}, expected {_MAGIC!r})", path=where)
-        if ver > _VERSION:
-            raise InputError(
-                f"codebook format {ver} is newer than this keyclone ({_VERSION}); upgrade keyclone", path=where
-            )
-        need = _HEADER.size + n * N_JOINTS * 2
-        if len(data) != need:
-            raise InputError(f"codebook is truncated or corrupt ({len(data)} bytes, expected {need})", path=where)
-        c = np.frombuffer(data, dtype="<u2", offset=_HEADER.size).reshape(n, N_JOINTS).astype(np.int64)
-        if n and not np.array_equal(clamp_counts(c)[0], c):
-            raise InputError("codebook centroid outside the Table 6 limits: the codebook is corrupt", path=where)
-        if not (np.isfinite(tol) and tol > 0):
-            raise InputError(f"codebook tolerance {tol!r} is not a positive number: corrupt", path=where)
-        return cls(c, float(tol))
 
 
 class CentroidMatch:

@@ -33,10 +33,8 @@ CREATE TABLE IF NOT EXISTS actions (
     data BLOB NOT NULL,
     groups BLOB NOT NULL,
     match BLOB NOT NULL,
-    crc INTEGER NOT NULL,
-    opened BLOB NOT NULL DEFAULT x''
+    crc INTEGER NOT NULL
 );
-CREATE TABLE IF NOT EXISTS literal_groups (id INTEGER PRIMARY KEY, centroid BLOB NOT NULL);
 """
 
 
@@ -160,7 +158,7 @@ def connect(path: str, create: bool, read_only: bool = False) -> tuple[sqlite3.C
 def create_tables(
     conn: sqlite3.Connection, path: str, meta: list[tuple[str, str]], groups: list[tuple[int, bytes]]
 ) -> bool:
-    """A new library's tables with these ``meta`` rows and centroids (``groups`` and ``literal_groups``).
+    """A new library's tables with these ``meta`` rows and centroids (``groups``).
 
     Race-safe: under the write lock (BEGIN IMMEDIATE) the tables are looked at again, and when
     another process created the library meanwhile nothing is written (returns False)."""
@@ -175,7 +173,6 @@ def create_tables(
                 conn.execute(stmt)
         conn.executemany("INSERT INTO meta VALUES (?, ?)", meta)
         conn.executemany("INSERT INTO groups VALUES (?, ?)", groups)
-        conn.executemany("INSERT INTO literal_groups VALUES (?, ?)", groups)  # no record gives them back
     return True
 
 

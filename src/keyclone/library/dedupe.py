@@ -55,34 +55,29 @@ class MatchConfig:
     verify_tolerance_deg: float = 18.0  # > 0: stage 2 checks candidates by LCSS of the motion, joints this close (deg)
     verify_window: float = 0.2  # stage 2: matched samples at most this fraction of the duration apart in phase
     verify_threshold: float = 0.64  # stage 2: LCSS / longer length at or above which a candidate is a duplicate
-    # (0.64: best F1 at precision >= 0.90 on s01-s03 for the per-arm default on the default storage, at 1.97 deg
-    # as at 1.9 before; `keyclone bench dedupe --what dedupe`)
+    # (0.64: best F1 at precision >= 0.90 on s01-s03 for the per-arm default on the default storage;
+    # `keyclone bench dedupe --what dedupe`)
     verify_candidates: int = 5  # stage 2 checks stage 1's best this many candidates (each is decoded: ~1 ms)
     verify_other_arm_deg: float = 30.0  # > 0: stage 2 holds only the arm moving more to verify_tolerance_deg,
     # the other arm to this (deg); 0 = every joint to verify_tolerance_deg (docs/benchmarks/library.md section 3;
     # 18 / 30 chosen on s01-s03 alone, by leave-one-subject-out within them)
 
     def __post_init__(self):
-        if self.series not in SERIES:
-            raise ValueError(f"series must be one of {', '.join(SERIES)}, got {self.series!r}")
-        if self.normaliser not in NORMALISERS:
-            raise ValueError(f"normaliser must be one of {', '.join(NORMALISERS)}, got {self.normaliser!r}")
-        if not 0.0 < self.threshold <= 1.0:
-            raise ValueError(f"threshold must be in (0, 1], got {self.threshold!r}")
-        if not self.sample_s > 0:
-            raise ValueError(f"sample_s must be > 0, got {self.sample_s!r}")
-        if not self.match_tolerance_deg >= 0:
-            raise ValueError(f"match_tolerance_deg must be >= 0, got {self.match_tolerance_deg!r}")
-        if not self.verify_tolerance_deg >= 0:
-            raise ValueError(f"verify_tolerance_deg must be >= 0, got {self.verify_tolerance_deg!r}")
-        if not 0.0 < self.verify_window <= 1.0:
-            raise ValueError(f"verify_window must be in (0, 1], got {self.verify_window!r}")
-        if not 0.0 < self.verify_threshold <= 1.0:
-            raise ValueError(f"verify_threshold must be in (0, 1], got {self.verify_threshold!r}")
-        if not self.verify_other_arm_deg >= 0:
-            raise ValueError(f"verify_other_arm_deg must be >= 0, got {self.verify_other_arm_deg!r}")
-        if not self.verify_candidates >= 1:
-            raise ValueError(f"verify_candidates must be >= 1, got {self.verify_candidates!r}")
+        rules = (
+            ("series", self.series in SERIES, f"one of {', '.join(SERIES)}"),
+            ("normaliser", self.normaliser in NORMALISERS, f"one of {', '.join(NORMALISERS)}"),
+            ("threshold", 0.0 < self.threshold <= 1.0, "in (0, 1]"),
+            ("sample_s", self.sample_s > 0, "> 0"),
+            ("match_tolerance_deg", self.match_tolerance_deg >= 0, ">= 0"),
+            ("verify_tolerance_deg", self.verify_tolerance_deg >= 0, ">= 0"),
+            ("verify_window", 0.0 < self.verify_window <= 1.0, "in (0, 1]"),
+            ("verify_threshold", 0.0 < self.verify_threshold <= 1.0, "in (0, 1]"),
+            ("verify_other_arm_deg", self.verify_other_arm_deg >= 0, ">= 0"),
+            ("verify_candidates", self.verify_candidates >= 1, ">= 1"),
+        )
+        for name, ok, what in rules:
+            if not ok:
+                raise ValueError(f"{name} must be {what}, got {getattr(self, name)!r}")
 
     @property
     def verifies(self) -> bool:
@@ -95,13 +90,6 @@ class MatchConfig:
 
 # the paper: plain LCS on the key poses' group IDs; threshold tuned on s01-s03 (docs/benchmarks/library.md)
 PAPER_MATCH = MatchConfig(series="keyposes", match_tolerance_deg=0.0, threshold=0.28, verify_tolerance_deg=0.0)
-# the one-stage time-aware fuzzy LCS (the default before the two-stage decision; tuned on s01-s03)
-ONE_STAGE_MATCH = MatchConfig(threshold=0.82, verify_tolerance_deg=0.0)
-# two stages, stage 2 per arm: the arm moving more within 18 deg, the other within 30 deg (tolerances chosen on
-# s01-s03 alone by leave-one-subject-out within them; threshold by the usual protocol) -- the default
-PER_ARM_MATCH = MatchConfig(verify_tolerance_deg=18.0, verify_other_arm_deg=30.0, verify_threshold=0.64)
-# two stages, every joint within 25 deg in stage 2 (the default before the per-arm rule; measured beside it)
-ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
 
 
 def resample_keyposes(kp_counts: np.ndarray, kp_times_s: np.ndarray, sample_s: float) -> np.ndarray:

@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import InputError
 from ..kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
 from . import encoding as enc
-from .entropy import MAX_LAST_FRAME
+from .encoding import MAX_LAST_FRAME
 
 MAX_DURATION_S = 3600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s: 1,000-5,000 "s")
 MAX_INTERVAL_S = 60.0  # longest gap between two key poses an import accepts
@@ -165,7 +165,7 @@ def record_keyposes(record: bytes, counts: np.ndarray, t_us: np.ndarray, where: 
     """``((K, 6) counts, (K,) seconds)`` as ``record`` decodes them when it is a track record giving exactly
     these key poses and times, else ``(None, why)``."""
     try:
-        if enc.blob_kind(record, where) not in enc.TRACK_KINDS:
+        if enc.blob_kind(record, where) != enc.KIND_TRACKS:
             return None, "its record is not a track record"
         kp, kt = enc.decode_tracks(record, where).keyposes()
     except InputError as e:

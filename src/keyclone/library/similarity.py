@@ -3,17 +3,16 @@
 Two group IDs match when the similarity table says so (their centroids are within a
 tolerance); an empty table (``match=None``) means plain LCS on equal IDs.
 
-Two implementations return the same numbers, and the tests hold them to it:
-- :func:`lcs_reference`: the plain dynamic programme, the standard recurrence
-  (NOTES.md: Algorithm 2 as printed overwrites len(i,j) after a match);
 - :class:`SearchIndex`: bit-parallel LCS (Allison-Dix / Hyyro: one machine word holds
   64 cells of a DP row, ``V' = (V + (V & M[b])) | (V & ~M[b])``) with a match mask per
   symbol, so any match relation works, compiled with numba and run over every
   stored action at once after length and match-count pruning; :meth:`SearchIndex.candidates`
   returns every action reaching the threshold, best first (the two-stage decision's
-  prefilter), held to :func:`candidates_reference`;
-- :func:`lcss` / :func:`lcss_reference`: LCSS of two pose series (joint tolerance and a
-  relative-time band), the two-stage decision's verification on decoded motion.
+  prefilter). tests/ and ``keyclone bench library`` hold it to the plain dynamic
+  programme (the standard recurrence: Algorithm 2 as printed overwrites len(i,j) after
+  a match);
+- :func:`lcss`: LCSS of two pose series (joint tolerance and a relative-time band), the
+  two-stage decision's verification on decoded motion.
 
 This module never touches the database or the disk.
 """
@@ -50,78 +49,9 @@ def similarity_rate(lcs_len: int, m: int, n: int, normaliser: str = "longer") ->
     return lcs_len / nn if nn > 0 else 0.0
 
 
-def lcs_reference(a, b, match: np.ndarray | None = None) -> int:
-    """Length of the longest common subsequence of ``a`` and ``b`` (plain DP, O(m n)).
-
-    ``match[x, y]`` True means group x matches group y; ``None`` means equality.
-    """
-    a = [int(x) for x in a]
-    b = [int(y) for y in b]
-    prev = [0] * (len(b) + 1)
-    for x in a:
-        cur = [0] * (len(b) + 1)
-        for j, y in enumerate(b):
-            hit = (x == y) if match is None else bool(match[x, y])
-            cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
-        prev = cur
-    return prev[-1]
-
-
-def search_reference(
-    query, stored: list[tuple[int, np.ndarray]], *, match=None, threshold: float = 0.8, normaliser: str = "longer"
-) -> tuple[int | None, float]:
-    """Best stored action (id, similarity) with similarity >= threshold, ties to the lowest id.
-
-    Returns ``(None, 0.0)`` when none reaches the threshold.
-    """
-    m = len(query)
-    best_id, best_l, best_nn = None, 0, 1
-    for aid, seq in sorted(stored, key=lambda t: t[0]):
-        n = len(seq)
-        nn = normaliser_length(m, n, normaliser)
-        if nn == 0:
-            continue
-        lcs = lcs_reference(query, seq, match)
-        if lcs < required_lcs(nn, threshold):
-            continue
-        if best_id is None or lcs * best_nn > best_l * nn:
-            best_id, best_l, best_nn = aid, lcs, nn
-    return (best_id, best_l / best_nn) if best_id is not None else (None, 0.0)
-
-
-def candidates_reference(
-    query,
-    stored: list[tuple[int, np.ndarray]],
-    *,
-    match=None,
-    threshold: float = 0.8,
-    normaliser: str = "longer",
-    limit: int | None = None,
-) -> list[tuple[int, float]]:
-    """Every stored action with similarity >= threshold as (id, similarity), best first, ties by id."""
-    from fractions import Fraction
-
-    m = len(query)
-    out = []
-    for aid, seq in stored:
-        nn = normaliser_length(m, len(seq), normaliser)
-        if nn == 0:
-            continue
-        lcs = lcs_reference(query, seq, match)
-        if lcs >= required_lcs(nn, threshold):
-            out.append((Fraction(lcs, nn), aid))
-    out.sort(key=lambda t: (-t[0], t[1]))
-    return [(aid, float(f)) for f, aid in out[:limit]]
-
-
 # --------------------------------------------------------------------------------------
 # verification on the motion itself: LCSS with a pose tolerance and a time band
 # --------------------------------------------------------------------------------------
-def in_band(i: int, n: int, j: int, m: int, window: float) -> bool:
-    """Sample i of n and sample j of m are close enough in relative time (|t_i/T - t_j/T'| <= window)."""
-    return abs((2 * i + 1) * m - (2 * j + 1) * n) <= 2 * window * n * m + 1e-9
-
-
 def joint_tolerances(tolerance_counts, n_joints: int) -> np.ndarray:
     """A tolerance per joint (counts, float64) from one number or one per joint."""
     tol = np.asarray(tolerance_counts, dtype=np.float64)
@@ -132,38 +62,12 @@ def joint_tolerances(tolerance_counts, n_joints: int) -> np.ndarray:
     return tol.copy()
 
 
-def lcss_reference(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
-    """Longest common subsequence of two pose series (rows of joint counts), plain DP.
-
-    Sample i of ``a`` matches sample j of ``b`` when every joint k is within
-    ``tolerance_counts`` (one number for every joint, or one per joint) and both lie at
-    about the same relative time (:func:`in_band`): a repetition is the same poses in
-    the same order at about the same phase, whatever its speed.
-    """
-    a = np.asarray(a, dtype=np.int64)
-    b = np.asarray(b, dtype=np.int64)
-    n, m = len(a), len(b)
-    if n == 0 or m == 0:
-        return 0
-    tol = joint_tolerances(tolerance_counts, a.shape[1])
-    prev = [0] * (m + 1)
-    for i in range(n):
-        cur = [0] * (m + 1)
-        for j in range(m):
-            hit = in_band(i, n, j, m, window) and all(
-                abs(int(a[i, k]) - int(b[j, k])) <= tol[k] for k in range(a.shape[1])
-            )
-            cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
-        prev = cur
-    return prev[-1]
-
-
 _LCSS_DP = None
 
 
 def lcss_of_hits(hits: np.ndarray, window: float) -> int:
     """LCSS length from a bool match matrix: sample i of ``a`` matches sample j of ``b`` where ``hits[i, j]``
-    and the two are :func:`in_band`. The numba DP both LCSS of keyclone share (this module's on joint counts,
+    and the two lie at about the same relative time (|t_i/T - t_j/T'| <= window). The numba DP both LCSS of keyclone share (this module's on joint counts,
     ``arm_positions``' on arm points); each builds its own ``hits``."""
     global _LCSS_DP
     if _LCSS_DP is None:
@@ -199,7 +103,10 @@ _POSE_HITS = None
 
 
 def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
-    """Same as :func:`lcss_reference` (numba: which samples are within tolerance, then :func:`lcss_of_hits`);
+    """Longest common subsequence of two pose series (rows of joint counts): sample i of ``a`` matches sample j
+    of ``b`` when every joint is within ``tolerance_counts`` (one number, or one per joint) and both lie at about
+    the same relative time -- a repetition is the same poses in the same order at about the same phase (numba:
+    which samples are within tolerance, then :func:`lcss_of_hits`);
     ``tolerance_counts`` one number or one per joint."""
     global _POSE_HITS
     if _POSE_HITS is None:
@@ -501,10 +408,6 @@ class SearchIndex:
         for r in np.nonzero(self._alive)[0]:
             yield int(self._ids[r]), self._seq[self._off[r] : self._off[r] + self._len[r]]
 
-    def nbytes(self) -> int:
-        self._flush()
-        return int(self._seq.nbytes + self._off.nbytes + self._len.nbytes + self._ids.nbytes + self._alive.nbytes)
-
     def prepare(self) -> None:
         """Build what the search needs now rather than at the first query."""
         self._flush()
@@ -575,7 +478,7 @@ class SearchIndex:
     ) -> list[tuple[int, float]]:
         """Every live action with similarity >= threshold as (id, similarity), best first, ties by id.
 
-        Exactly what :func:`candidates_reference` returns (the first one is :meth:`search`'s
+        Exactly what the plain programme gives (tests/similarity_reference.py) (the first one is :meth:`search`'s
         answer); ``limit`` keeps the first ``limit`` of them.
         """
         ids, lcs, nn, _ = self._scan_rows(query, match, n_symbols, threshold, normaliser)
@@ -592,7 +495,7 @@ class SearchIndex:
     def search(
         self, query, *, match=None, n_symbols: int | None = None, threshold: float = 0.8, normaliser: str = "longer"
     ) -> SearchResult:
-        """Exactly what :func:`search_reference` returns, over every live row."""
+        """The best action reaching the threshold over every live row (ties to the lowest id), exactly."""
         ids, l_g, nn_g, k = self._scan_rows(query, match, n_symbols, threshold, normaliser)
         if len(ids) == 0:
             return SearchResult(None, 0.0, 0, k, k)

@@ -1,19 +1,15 @@
 """The action library: one SQLite file (WAL), one transaction per action.
 
-Tables (docs/library-format.md): ``meta`` (schema version, configuration, the centroid
-index's digest), ``actions`` (name, tags, created, source, frame count, the encoded
-action, its key-pose group IDs, its match series, the codebook groups it opened as
-references into its decoded points, and a CRC-32 of the four blobs), ``literal_groups``
-(the centroids no record can give back: ID -> 6- or 12-byte centroid) and ``groups``
-(every centroid: a derived index, verified at open, rebuilt by :meth:`Library.reindex`;
-``derived.py``). In a tracks library (``meta codebook_store = replay``, schema 3) the
-codebook is a function of the records -- ``derived.replay`` gives back every group,
-series and reference -- so only literal centroids count as the codebook stored.
+Tables (docs/library-format.md): ``meta`` (schema version, configuration, the codebook's
+digest), ``groups`` (the codebook: group ID -> 6- or 12-byte centroid, written as groups
+are opened and never changed) and ``actions`` (name, tags, created, source, frame count,
+the encoded action, its key-pose group IDs, its match series and a CRC-32 of the three
+blobs).
 
 Guarantees: a crash at any point leaves whole actions only (SQLite's atomic commit);
 readers work while a writer adds (WAL; every call first picks up rows committed by
 others); processes creating one library together all succeed (``dbfile.create_tables``);
-a database from a newer schema, a corrupt row or a truncated file raises
+a database of another schema, a corrupt row or a truncated file raises
 :class:`InputError` naming the file and what to do -- never a wrong action; a read-only
 file, an unwritable or missing folder, a lock: :class:`LibraryAccessError` saying so.
 Import/export: ``exchange.py`` (checks; exact round trip).
@@ -37,14 +33,15 @@ import numpy as np
 from ..codebook import Codebook, CodebookConfig
 from ..errors import InputError
 from ..kinematics.joints import N_JOINTS, clamp_counts
-from . import dbfile, derived, exchange
+from . import dbfile, exchange
 from . import encoding as enc
 from .dbfile import LibraryAccessError, db_error
 from .dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
 from .similarity import SearchIndex
 from .tracks import TrackConfig, choose_tracks, replay_error_deg, tracks_from_keyposes
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 1
+CODEBOOK_KEY = "codebook"  # meta key: "<groups> <CRC-32 of the centroid blobs in id order>"
 REPRESENTATIONS = ("tracks", "groups")
 
 
@@ -56,14 +53,11 @@ class LibraryConfig:
     )  # groups: tolerance, centroid grid (16 = 6-byte centroids)
     tracks: TrackConfig = field(default_factory=TrackConfig)  # what memorize() keeps of a demonstration
     match: MatchConfig = field(default_factory=MatchConfig)  # the duplicate decision
-    keypose_quantum: int = 1  # value grid (counts) of add_keyposes() in "tracks" form; 1 = exact
-    keypose_algorithm: str = ""  # "groups" form: a keyclone.keypose detector for memorize(); "" = error-bounded tracks
+    keypose_algorithm: str = ""  # "groups" form: the keyclone.keypose detector memorize() uses ("" = "revised")
 
     def __post_init__(self):
         if self.representation not in REPRESENTATIONS:
             raise ValueError(f"representation must be one of {', '.join(REPRESENTATIONS)}, got {self.representation!r}")
-        if not 1 <= self.keypose_quantum <= 255:
-            raise ValueError("keypose_quantum must be 1..255 counts")
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -71,16 +65,12 @@ class LibraryConfig:
     @classmethod
     def from_json(cls, text: str) -> LibraryConfig:
         d = json.loads(text)
-        d["match"].setdefault("verify_tolerance_deg", 0.0)  # written before the two-stage decision: one stage
-        d["match"].setdefault("verify_other_arm_deg", 0.0)  # written before the per-arm stage 2: every joint alike
-        d["tracks"].setdefault("chooser", "count")  # written before the rate-aware chooser: it stores as it did
         return cls(
             representation=d["representation"],
             codebook=CodebookConfig(**d["codebook"]),
             tracks=TrackConfig(**d["tracks"]),
             match=MatchConfig(**d["match"]),
-            keypose_quantum=int(d.get("keypose_quantum", 1)),
-            keypose_algorithm=d.get("keypose_algorithm", ""),
+            keypose_algorithm=d["keypose_algorithm"],
         )
 
     @classmethod
@@ -126,13 +116,17 @@ class StoredAction:
         return np.rint(np.diff(self.keyposes_t_s) * 1000).astype(np.int64)
 
 
-_SCHEMA = dbfile.SCHEMA
-# MIGRATIONS[v](conn, config, path, snap) upgrades a schema-v database to v+1, inside one transaction
-MIGRATIONS = derived.MIGRATIONS
-_centroid_blob = derived.centroid_blob
-_centroid_from_blob = derived.centroid_from_blob
-_crc = derived.row_crc  # (data, groups, match, opened=b"")
-_ROW = "id, name, tags, created, source, frames, data, groups, match, crc, opened"
+_ROW = "id, name, tags, created, source, frames, data, groups, match, crc"
+
+
+def row_crc(data: bytes, groups: bytes, match: bytes) -> int:
+    """CRC-32 of an action row: ``data``, ``groups``, then ``match`` (chained)."""
+    return zlib.crc32(match, zlib.crc32(groups, zlib.crc32(data)))
+
+
+def codebook_digest(n: int, crc: int) -> str:
+    return f"{int(n)} {int(crc)}"
+
 
 MAX_MEDIAN_FRAME_S = 1.0  # slowest plausible frame rate a demonstration is memorized at (1 Hz; sensors give 5-60)
 
@@ -174,11 +168,6 @@ def _action_id(action_id) -> int:
 _MAX_ROWID = 2**63 - 1  # SQLite's largest id: a larger one is no action (not an OverflowError)
 
 
-def _snapper(cfg: LibraryConfig):
-    """The centroid a point opens a group with, under this library's codebook settings."""
-    return Codebook(None, cfg.codebook.tolerance_deg, cfg.codebook.centroid_step).snap
-
-
 class Library:
     """An open action library. Use :meth:`open`; close with :meth:`close` or ``with``."""
 
@@ -190,12 +179,8 @@ class Library:
         self.index = SearchIndex()
         self._max_id = 0
         self._deletions = -1
-        self._index_crc = 0  # CRC-32 of the centroid blobs loaded so far (the index digest's)
+        self._codebook_crc = 0  # CRC-32 of the centroid blobs loaded so far (the codebook digest's)
         self.read_only = False  # opened with read_only=True (SQLite mode=ro): every write is a LibraryAccessError
-        try:
-            self.codebook_store = derived.codebook_store(conn, self.path)  # "replay" or "references"
-        except sqlite3.DatabaseError as e:
-            raise db_error(e, self.path) from e
         self._refresh()
 
     # -- opening -------------------------------------------------------------------------
@@ -212,7 +197,7 @@ class Library:
         """Open (or create) a library. ``config`` applies to a new library only.
 
         ``read_only``: open an existing library without writing (SQLite ``mode=ro``; never
-        creates or upgrades it); a write raises :class:`LibraryAccessError` "read-only library".
+        creates it); a write raises :class:`LibraryAccessError` "read-only library".
         """
         conn, cfg = cls._connect(path, config, create and not read_only, initial_codebook, read_only)
         try:
@@ -224,19 +209,17 @@ class Library:
         return lib
 
     @classmethod
-    def reindex(cls, path, *, write: bool = True) -> dict:
-        """Rebuild the derived centroid index from the records and check every derived table.
-
-        Works when the index is missing or corrupt (the library would not open); raises
-        :class:`InputError` when the records themselves are inconsistent. Returns
-        ``derived.rebuild``'s report (groups, referenced, literal, index_was_valid, ...).
-        """
-        conn, cfg = cls._connect(path, None, False, None)
-        try:  # one transaction: nothing of a failed rebuild is kept
-            with dbfile.write_tx(conn, str(path), "rebuild the index" if write else "check the index"):
-                return derived.rebuild(conn, cfg, str(path), _snapper(cfg), write=write)
-        finally:
-            conn.close()
+    def reindex(cls, path) -> dict:
+        """Check every row of the library: its CRC, its record, its series against the codebook (the match
+        series are checked by opening it). Writes nothing; raises :class:`InputError` naming the first action
+        that fails. Returns ``{"actions": n, "groups": n}``."""
+        with cls.open(path, create=False, read_only=True) as lib:
+            try:
+                for row in lib._conn.execute(f"SELECT {_ROW} FROM actions ORDER BY id"):
+                    lib._decode_row(row)
+            except sqlite3.DatabaseError as e:
+                raise db_error(e, lib.path, "check the library") from e
+            return dict(actions=len(lib), groups=len(lib.codebook))
 
     @staticmethod
     def _connect(path, config, create, initial_codebook, read_only=False):
@@ -248,28 +231,14 @@ class Library:
                     raise InputError("an SQLite file but not a keyclone library (no meta table)", path=path)
                 Library._create(conn, config or LibraryConfig(), initial_codebook, path)
             meta = dict(conn.execute("SELECT key, value FROM meta"))
-            ver = int(meta.get("schema_version", "0"))
-            if ver > SCHEMA_VERSION:
+            ver = meta.get("schema_version")
+            if ver != str(SCHEMA_VERSION):
                 raise InputError(
-                    f"library schema {ver} is newer than this keyclone understands ({SCHEMA_VERSION}); "
-                    "upgrade keyclone to open it",
+                    f"library schema {ver} is not the one this keyclone reads ({SCHEMA_VERSION}); carry its actions "
+                    "across with `keyclone library export` (by the keyclone that wrote it) and `import`",
                     path=path,
                 )
             cfg = LibraryConfig.from_json(meta["config"])
-            if ver < SCHEMA_VERSION:
-                if read_only:
-                    raise LibraryAccessError(
-                        f"library schema {ver} needs an upgrade to {SCHEMA_VERSION}; open it "
-                        "once writable (without read_only) to upgrade it",
-                        path=path,
-                    )
-                with dbfile.write_tx(conn, path, f"upgrade the library from schema {ver}"):
-                    ver = int(conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0])
-                    for v in range(ver, SCHEMA_VERSION):  # (another process may have upgraded meanwhile)
-                        if v not in MIGRATIONS:
-                            raise InputError(f"no migration from schema {v}; the library is corrupt", path=path)
-                        MIGRATIONS[v](conn, cfg, path, _snapper(cfg))
-                    conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
         except InputError:
             conn.close()
             raise
@@ -288,7 +257,7 @@ class Library:
     @staticmethod
     def _create(conn, cfg: LibraryConfig, initial_codebook, path: str) -> None:
         cents = initial_codebook.centroids if initial_codebook is not None else np.zeros((0, N_JOINTS))
-        blobs = [(i, _centroid_blob(c)) for i, c in enumerate(cents)]
+        blobs = [(i, enc.centroid_blob(c)) for i, c in enumerate(cents)]
         crc = 0
         for _, b in blobs:
             crc = zlib.crc32(b, crc)
@@ -297,9 +266,8 @@ class Library:
             ("config", cfg.to_json()),
             ("deletions", "0"),
             ("created", str(time.time())),
-            (derived.STORE_KEY, "replay" if cfg.representation == "tracks" else "references"),  # tracks: the
-            (derived.INDEX_KEY, derived.index_digest(len(blobs), crc)),
-        ]  # codebook is a function of the records
+            (CODEBOOK_KEY, codebook_digest(len(blobs), crc)),
+        ]
         dbfile.create_tables(conn, path, meta, blobs)
 
     @property
@@ -333,29 +301,29 @@ class Library:
                 self.index = SearchIndex()
                 self._max_id = 0
                 self._deletions = dels
-            digest = c.execute("SELECT value FROM meta WHERE key=?", (derived.INDEX_KEY,)).fetchone()
+            digest = c.execute("SELECT value FROM meta WHERE key=?", (CODEBOOK_KEY,)).fetchone()
             rows = c.execute(
                 "SELECT id, centroid FROM groups WHERE id >= ? ORDER BY id", (len(self.codebook),)
             ).fetchall()
-            fix = f"; rebuild it with `keyclone library --db {self.path} reindex`"
-            crc = self._index_crc
+            fix = ": the file is corrupt; restore a backup"
+            crc = self._codebook_crc
             if rows:
                 if rows[0][0] != len(self.codebook) or rows[-1][0] != len(self.codebook) + len(rows) - 1:
-                    raise InputError("centroid index is corrupt (missing group IDs)" + fix, path=self.path)
+                    raise InputError("codebook is corrupt (missing group IDs)" + fix, path=self.path)
                 for r in rows:
                     crc = zlib.crc32(r[1] if isinstance(r[1], bytes) else b"", crc)
-            if digest is None or digest[0] != derived.index_digest(len(self.codebook) + len(rows), crc):
+            if digest is None or digest[0] != codebook_digest(len(self.codebook) + len(rows), crc):
                 raise InputError(
-                    "centroid index fails its check (groups table missing rows or altered)" + fix, path=self.path
+                    "codebook fails its check (groups table missing rows or altered)" + fix, path=self.path
                 )
             if rows:
-                cents = np.stack([_centroid_from_blob(r[1], self.path, "centroid index") for r in rows])
+                cents = np.stack([enc.centroid_from_blob(r[1], self.path) for r in rows])
                 self.codebook = Codebook(
                     np.concatenate([self.codebook.centroids, cents]),
                     self.codebook.tolerance_deg,
                     self.codebook.centroid_step,
                 )
-                self._index_crc = crc
+                self._codebook_crc = crc
             rows = c.execute("SELECT id, match FROM actions WHERE id > ? ORDER BY id", (self._max_id,)).fetchall()
         except sqlite3.DatabaseError as e:
             raise db_error(e, self.path) from e
@@ -406,39 +374,17 @@ class Library:
                 tr, _ = choose_tracks(c, t, self.config.tracks, where)
                 data = enc.encode_tracks(tr)
                 kp, kt = tr.keyposes()
-            elif self.config.keypose_algorithm:
+            else:
                 from ..keypose import detect
 
-                idx = detect(c, t, algorithm=self.config.keypose_algorithm).indices
+                idx = detect(c, t, algorithm=self.config.keypose_algorithm or "revised").indices
                 kp, kt = c[idx].astype(np.int64), t[idx] - t[0]
-                data = None
-            else:
-                tr, _ = choose_tracks(
-                    c,
-                    t,
-                    TrackConfig(
-                        self.config.tracks.max_error_deg, 0.0879, self.config.tracks.max_segment_frames, chooser="count"
-                    ),
-                    where,
-                )
-                kp, kt = tr.keyposes()
                 data = None
         except InputError as e:
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
         err = replay_error_deg(kp, kt, c, t)
-        return self._add(
-            kp,
-            kt,
-            None,
-            data,
-            name=name,
-            source=source,
-            tags=tags,
-            force=force,
-            frames=len(c),
-            error_deg=err,
-            original=(c, t),
-        )
+        about = dict(name=name, source=source, tags=tags, force=force)
+        return self._add(kp, kt, None, data, frames=len(c), error_deg=err, original=(c, t), **about)
 
     def add_keyposes(
         self,
@@ -461,9 +407,7 @@ class Library:
                     f"expected key poses (K>=1, {N_JOINTS}) and times (K,), got {kc.shape} and {kt.shape}", path=where
                 )
             if self.config.representation == "tracks":
-                tr = tracks_from_keyposes(
-                    clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt, self.config.keypose_quantum, where
-                )
+                tr = tracks_from_keyposes(clamp_counts(kc)[0] if np.all(np.isfinite(kc)) else kc, kt, 1, where)
                 try:
                     data = enc.encode_tracks(tr)
                 except ValueError as e:  # e.g. a span past the record format's 10,000,000 ms
@@ -518,102 +462,50 @@ class Library:
             conn.execute("BEGIN IMMEDIATE")
             self._refresh()
             n_groups0 = len(self.codebook)
-            replayed = self.codebook_store == "replay"  # group IDs are the library's own, never given
-            given = group_ids
             group_ids, series = label_action(
-                kp, kt, None if replayed else group_ids, self.codebook, self.config.representation, self.config.match
+                kp, kt, group_ids, self.codebook, self.config.representation, self.config.match
             )
-            if replayed and given is not None and not np.array_equal(given, group_ids):
-                conn.execute("ROLLBACK")
-                self.codebook.truncate(n_groups0)
-                k = int(np.flatnonzero(np.asarray(given) != group_ids)[0])
-                return AddResult(
-                    "rejected",
-                    None,
-                    None,
-                    0.0,
-                    len(kp),
-                    0,
-                    reason=f"{source or 'key poses'}: group ID {int(given[k])} of key pose {k} is not "
-                    f"the one this library assigns ({int(group_ids[k])}): its codebook is "
-                    "replayed from the records; send the key poses without IDs",
-                )
             if self.config.representation == "groups":
                 kp = self.codebook.centroids[group_ids]
                 data = enc.encode_groups(group_ids, np.rint(np.diff(kt) * 1000).astype(np.int64))
                 _, kt = self._decode_groups_times(data)
                 if original is not None:
                     error_deg = replay_error_deg(kp, kt, *original)
-            res = find_duplicate(
-                series,
-                self.index,
-                self.codebook,
-                self.config.match,
-                self._relation(),
-                motion=decision_motion(kp, kt, self.config.match),
-                stored_motion=self._stored_motion,
-            )
+            motion = decision_motion(kp, kt, self.config.match)
+            args = (series, self.index, self.codebook, self.config.match, self._relation())
+            res = find_duplicate(*args, motion=motion, stored_motion=self._stored_motion)
             opened = len(self.codebook) - n_groups0
             if res.action_id is not None and not force:
                 conn.execute("ROLLBACK")
                 self.codebook.truncate(n_groups0)
-                return AddResult(
-                    "duplicate",
-                    None,
-                    res.action_id,
-                    res.similarity,
-                    len(kp),
-                    0,
-                    reason=f"matches action {res.action_id} (similarity {res.similarity:.3f})",
-                    error_deg=error_deg,
-                )
-            oblob, index_crc = b"", self._index_crc
+                why = f"matches action {res.action_id} (similarity {res.similarity:.3f})"
+                return AddResult("duplicate", None, res.action_id, res.similarity, len(kp), 0, why, error_deg=error_deg)
+            codebook_crc = self._codebook_crc
             if opened:
                 new = list(range(n_groups0, len(self.codebook)))
-                blobs = [_centroid_blob(self.codebook.centroids[g]) for g in new]
+                blobs = [enc.centroid_blob(self.codebook.centroids[g]) for g in new]
                 conn.executemany("INSERT INTO groups VALUES (?, ?)", list(zip(new, blobs)))
                 for b in blobs:
-                    index_crc = zlib.crc32(b, index_crc)
+                    codebook_crc = zlib.crc32(b, codebook_crc)
                 conn.execute(
                     "UPDATE meta SET value=? WHERE key=?",
-                    (derived.index_digest(len(self.codebook), index_crc), derived.INDEX_KEY),
-                )
-                ref_ids, ref_idx = self._references(data, group_ids, series, new)
-                oblob = enc.pack_references(ref_idx)
-                lit = set(new) - set(ref_ids)
-                if replayed and lit:  # cannot happen: records round-trip exactly (tests/test_library_replay.py)
-                    raise RuntimeError(
-                        f"internal error: groups {sorted(lit)} are not given back by the record; "
-                        "please report this with the input"
-                    )
-                conn.executemany(
-                    "INSERT INTO literal_groups VALUES (?, ?)", [(g, b) for g, b in zip(new, blobs) if g in lit]
+                    (codebook_digest(len(self.codebook), codebook_crc), CODEBOOK_KEY),
                 )
             gblob = enc.pack_series(group_ids)
             mblob = enc.pack_series(series)
             tags_json = json.dumps([str(x) for x in tags])
             named = bool(name and name.strip())  # no name, or a blank one: the default "action-ID" below
+            row = (name if named else "", tags_json, time.time(), source, frames, data, gblob, mblob)
             cur = conn.execute(
-                "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc, opened) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?)",
-                (
-                    name if named else "",
-                    tags_json,
-                    time.time(),
-                    source,
-                    frames,
-                    data,
-                    gblob,
-                    mblob,
-                    _crc(data, gblob, mblob, oblob),
-                    oblob,
-                ),
+                "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc) "
+                "VALUES (?,?,?,?,?,?,?,?,?)",
+                (*row, row_crc(data, gblob, mblob)),
             )
             aid = int(cur.lastrowid)
             if not named:
                 conn.execute("UPDATE actions SET name=? WHERE id=?", (f"action-{aid}", aid))
             conn.execute("COMMIT")
-            self._index_crc = index_crc
+            self._codebook_crc = codebook_crc
         except BaseException:
             if conn.in_transaction:
                 conn.execute("ROLLBACK")
@@ -622,30 +514,15 @@ class Library:
             raise
         self.index.add(aid, series)
         self._max_id = aid
+        forced = "forced" if res.action_id is not None else ""
         return AddResult(
             "stored",
-            aid,
-            res.action_id,
-            res.similarity,
-            len(kp),
-            len(data),
-            reason="forced" if res.action_id is not None else "",
+            *(aid, res.action_id, res.similarity, len(kp), len(data)),
+            reason=forced,
             error_deg=error_deg,
             groups_opened=opened,
             warning=warning,
         )
-
-    def _references(self, data: bytes, group_ids, series, new: list[int]):
-        """(referenced group IDs, point indices) of the groups ``new`` this record opened.
-
-        The points are those of the record as stored (decoded as ``get`` decodes it), so a
-        reference always gives back exactly the centroid; the rest stay literal.
-        """
-        pts = derived.record_points(data, self.config.match, self.path)
-        lab = derived.labels_of(group_ids, series, self.config.match)
-        if pts is None or len(pts) != len(lab):
-            return [], []
-        return derived.derive_references(pts, lab, new, self.codebook.centroids, self.codebook.snap)
 
     # -- reading ---------------------------------------------------------------------------
     def _decode_groups_times(self, data: bytes, where="action"):
@@ -670,20 +547,16 @@ class Library:
         return self._decode_row(row)
 
     def _decode_row(self, row) -> StoredAction:
-        aid, name, tags, created, source, frames, data, groups, match, crc, opened = row
+        aid, name, tags, created, source, frames, data, groups, match, crc = row
         where = f"{self.path} action {aid}"
-        if (
-            not all(isinstance(b, bytes) for b in (data, groups, match, opened))
-            or _crc(data, groups, match, opened) != crc
-        ):
+        if not all(isinstance(b, bytes) for b in (data, groups, match)) or row_crc(data, groups, match) != crc:
             raise InputError(
                 "record fails its CRC check: the row is corrupt; delete it or restore a backup", path=where
             )
         gids = enc.unpack_series(groups, where)
         if len(gids) and gids.max() >= len(self.codebook):
             raise InputError("record refers to a group the codebook does not have: corrupt", path=where)
-        kind = enc.blob_kind(data, where)
-        if kind in enc.TRACK_KINDS:
+        if enc.blob_kind(data, where) == enc.KIND_TRACKS:
             kp, kt = enc.decode_tracks(data, where).keyposes()
         else:
             g2, kt = self._decode_groups_times(data, where)
@@ -758,22 +631,13 @@ class Library:
                 raise InputError(f"no action {action_id}", path=self.path)
 
     def delete(self, action_id: int) -> None:
-        """Delete an action; the codebook groups it was the reference of become literal centroids."""
+        """Delete an action (the codebook keeps every group: other actions' series may name them)."""
         action_id = _action_id(action_id)
         if not 0 <= action_id <= _MAX_ROWID:
             raise InputError(f"no action {action_id}", path=self.path)
         with self._tx("delete an action"):
-            self._refresh()  # the centroid index, verified, as of this transaction
-            row = self._conn.execute(f"SELECT {_ROW} FROM actions WHERE id=?", (int(action_id),)).fetchone()
-            if row is None:
+            if self._conn.execute("DELETE FROM actions WHERE id=?", (action_id,)).rowcount == 0:
                 raise InputError(f"no action {action_id}", path=self.path)
-            ids = derived.opened_ids(self._conn, row, self.config, self.codebook, self.path)
-            if len(ids):
-                self._conn.executemany(
-                    "INSERT INTO literal_groups VALUES (?, ?)",
-                    [(int(g), _centroid_blob(self.codebook.centroids[g])) for g in ids],
-                )
-            self._conn.execute("DELETE FROM actions WHERE id=?", (int(action_id),))
             self._conn.execute("UPDATE meta SET value = CAST(value AS INTEGER) + 1 WHERE key='deletions'")
         self._refresh()
 
@@ -833,25 +697,16 @@ class Library:
             "coalesce(sum(CASE WHEN frames>0 THEN length(data) ELSE 0 END),0) FROM actions"
         ).fetchone()
         n, frames, data_b, groups_b, match_b, meta_b, data_framed = r
-        ref_b = int(self._conn.execute("SELECT coalesce(sum(length(opened)), 0) FROM actions").fetchone()[0])
-        lit_n, lit_b = self._conn.execute(
-            "SELECT count(*), coalesce(sum(length(centroid)), 0) FROM literal_groups"
-        ).fetchone()
-        idx_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
-        # the codebook as stored: literal centroids, plus the references unless they are derived ("replay":
-        # the records give them back, like the series and the centroid index)
-        cb_b = int(lit_b) + (0 if self.codebook_store == "replay" else ref_b)
+        cb_b = int(self._conn.execute("SELECT coalesce(sum(length(centroid)), 0) FROM groups").fetchone()[0])
         try:
-            self._conn.execute(
-                "PRAGMA wal_checkpoint(TRUNCATE)"
-            )  # fold the WAL in so db_bytes is the data (best effort)
+            self._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # fold the WAL in so db_bytes is the data
         except sqlite3.OperationalError:
             pass  # read-only or busy: db_bytes below counts the WAL file as it is
         db_b = os.path.getsize(self.path) + (
             os.path.getsize(self.path + "-wal") if os.path.exists(self.path + "-wal") else 0
         )
         kinds = dict(self._conn.execute("SELECT substr(data,1,1), count(*) FROM actions GROUP BY 1").fetchall())
-        out = dict(
+        return dict(
             actions=n,
             groups=len(self.codebook),
             frames=frames,
@@ -864,22 +719,17 @@ class Library:
                 match_series_bytes=match_b,
                 metadata_bytes=meta_b,
                 codebook_bytes=cb_b,
-                codebook_reference_bytes=ref_b,
-                codebook_literal_bytes=int(lit_b),
-                centroid_index_bytes=idx_b,
-                sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - ref_b - int(lit_b) - idx_b),
+                sqlite_overhead_bytes=max(0, db_b - data_b - groups_b - match_b - meta_b - cb_b),
             ),
-            codebook_store=self.codebook_store,
-            groups_referenced=len(self.codebook) - int(lit_n),
-            groups_literal=int(lit_n),
             db_bytes_per_action=db_b / n if n else 0.0,
             db_bytes_per_frame=db_b / frames if frames else None,
             raw_bytes_per_frame=12.0,
             paper_table2_bytes_per_action=dict(group_id=3000, motor_counts=100000),
-            representations=enc.representation_counts(kinds),
+            representations={
+                "tracks" if bytes(k)[:1] == bytes([enc.KIND_TRACKS]) else "groups": v for k, v in kinds.items()
+            },
             config=json.loads(self.config.to_json()),
         )
-        return out
 
     # -- exchange --------------------------------------------------------------------------------
     def export_json(self, action_id: int) -> dict:
@@ -899,7 +749,7 @@ class Library:
             ],
         )
         data = self._conn.execute("SELECT data FROM actions WHERE id=?", (a.id,)).fetchone()[0]
-        if enc.blob_kind(data, self.path) in enc.TRACK_KINDS:  # (a group record names this library's codebook)
+        if enc.blob_kind(data, self.path) == enc.KIND_TRACKS:  # (a group record names this library's codebook)
             doc["record"] = base64.b64encode(data).decode("ascii")
         return doc
 
@@ -914,41 +764,22 @@ class Library:
         """
         try:
             ex = exchange.parse_export(doc, where)
+            about = dict(name=ex.name, source=ex.source, tags=ex.tags, force=force)
             warning = ""
             if ex.record is not None and self.config.representation == "tracks":
                 decoded, why = exchange.record_keyposes(ex.record, ex.counts, ex.t_us, where)
                 if decoded is not None:  # (the key poses as the stored record will replay them, to the bit)
-                    return self._add(
-                        *decoded,
-                        None,
-                        ex.record,
-                        name=ex.name,
-                        source=ex.source,
-                        tags=ex.tags,
-                        force=force,
-                        frames=ex.frames,
-                    )
+                    return self._add(*decoded, None, ex.record, frames=ex.frames, **about)
                 warning = f"{why}: stored from the key poses"
-            if self.config.representation == "tracks" and self.config.keypose_quantum == 1:
+            if self.config.representation == "tracks":
                 tr, w = exchange.exact_tracks(ex.counts, ex.t_us, where)
                 data = enc.encode_tracks(tr)
                 kp, kt = tr.keyposes()
                 warning = "; ".join(x for x in (warning, w) if x)
-                return self._add(
-                    kp,
-                    kt,
-                    None,
-                    data,
-                    name=ex.name,
-                    source=ex.source,
-                    tags=ex.tags,
-                    force=force,
-                    frames=0,
-                    warning=warning,
-                )
+                return self._add(kp, kt, None, data, frames=0, warning=warning, **about)
         except InputError as e:
             if isinstance(e, LibraryAccessError):
                 raise
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
-        res = self.add_keyposes(ex.counts, ex.times_s, name=ex.name, source=ex.source, tags=ex.tags, force=force)
+        res = self.add_keyposes(ex.counts, ex.times_s, **about)
         return res if not warning or res.decision != "stored" else AddResult(**{**asdict(res), "warning": warning})

@@ -1,7 +1,7 @@
 """The person's 3D arm positions as a duplicate reference: what the robot's six joints do not hold.
 
 keyclone stores an action as the robot's six joint angles (``keyclone.library`` records)
-and decides duplicates on them (``dedupe``). Measured on MSR Action3D, the six angles lose
+and decides duplicates on them (``library.dedupe``). Measured on MSR Action3D, the six angles lose
 what tells one person's repetitions from their other actions: the upper-arm twist (the
 robot has none), the body's turn towards the camera and the Table 6 clamps. This module
 is the *reference* decision on what the sensor saw instead: each arm's elbow and wrist,
@@ -11,8 +11,7 @@ reports it beside the library's decisions, with what storing it would cost
 (:func:`stored_bytes`); the library does not store it (the robot is sent joint counts
 only, Figure 2) -- docs/benchmarks/library.md section 3 has the figures.
 
-Pure: no I/O. A plain reference (:func:`similarity_reference`) sits beside the numba
-kernel (:func:`similarity`); tests hold them equal.
+Pure: no I/O. tests/ hold the numba kernel (:func:`similarity`) equal to a plain DP.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from .similarity import in_band, lcss_of_hits
+from ..library.similarity import lcss_of_hits
 
 # per arm, the points compared (Kinect v1 names; a skeleton without them has no reference)
 ARM_POINTS = (("elbow_left", "wrist_left"), ("elbow_right", "wrist_right"))
@@ -128,14 +127,14 @@ def _moving_more(a: np.ndarray, b: np.ndarray) -> int:
     return 0 if path(a, 0) + path(b, 0) >= path(a, 1) + path(b, 1) else 1
 
 
-def _tolerances_sq(a, b, config: PositionMatch) -> np.ndarray:
+def tolerances_sq(a, b, config: PositionMatch) -> np.ndarray:
     """Squared per-arm tolerances in quanta: (left, right)."""
     tight = (config.tolerance_torso / config.quantum_torso) ** 2
     loose = (config.other_arm_torso / config.quantum_torso) ** 2
     return np.array([tight, loose] if _moving_more(a, b) == 0 else [loose, tight])
 
 
-def _check(a, b):
+def checked_points(a, b):
     a = np.ascontiguousarray(a, dtype=np.int64)
     b = np.ascontiguousarray(b, dtype=np.int64)
     for x in (a, b):
@@ -144,35 +143,12 @@ def _check(a, b):
     return a, b
 
 
-def similarity_reference(a, b, config: PositionMatch = PositionMatch()) -> float:
-    """Per arm, LCSS of the arm's points (every point within its arm's tolerance, in phase);
-    the smaller of the two arms' LCSS, divided by the longer length. Plain DP."""
-    a, b = _check(a, b)
-    n, m = len(a), len(b)
-    if n == 0 or m == 0:
-        return 0.0
-    tol = _tolerances_sq(a, b, config)
-    out = []
-    for arm in (0, 1):
-        prev = [0] * (m + 1)
-        for i in range(n):
-            cur = [0] * (m + 1)
-            for j in range(m):
-                hit = in_band(i, n, j, m, config.window) and all(
-                    sum((int(a[i, 2 * arm + k, c]) - int(b[j, 2 * arm + k, c])) ** 2 for c in range(3)) <= tol[arm]
-                    for k in range(2)
-                )
-                cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
-            prev = cur
-        out.append(prev[-1])
-    return min(out) / max(n, m)
-
-
 _ARM_HITS = None
 
 
 def similarity(a, b, config: PositionMatch = PositionMatch()) -> float:
-    """Same as :func:`similarity_reference` (numba: which samples each arm matches, then
+    """Per arm, LCSS of the arm's points (every point within its arm's tolerance, in phase); the smaller
+    of the two arms' LCSS, divided by the longer length (numba: which samples each arm matches, then
     ``similarity.lcss_of_hits``)."""
     global _ARM_HITS
     if _ARM_HITS is None:
@@ -194,10 +170,10 @@ def similarity(a, b, config: PositionMatch = PositionMatch()) -> float:
             return hits
 
         _ARM_HITS = _kernel
-    a, b = _check(a, b)
+    a, b = checked_points(a, b)
     if len(a) == 0 or len(b) == 0:
         return 0.0
-    tol = _tolerances_sq(a, b, config)
+    tol = tolerances_sq(a, b, config)
     return min(lcss_of_hits(_ARM_HITS(a, b, arm, float(tol[arm])), config.window) for arm in (0, 1)) / max(
         len(a), len(b)
     )

@@ -1,18 +1,18 @@
-"""``keyclone bench library``: a synthetic library of realistic shape, timed.
+"""``keyclone bench library``: search speed, open time and memory of a synthetic library.
 
 The synthetic actions follow the MSR Action3D figures measured with the default
 configuration (docs/benchmarks/library.md): match series of about 20 symbols
-(log-normal, geometric mean 19, sigma 0.27 of the log as on MSR, widened to 0.4;
-2..120), a codebook of 3,000 groups (MSR opens about 800 for 265 actions), series that walk between nearby
-groups (so the similarity table has real work), and encoded records of real size.
-The build runs in a child process so the peak memory reported is that of opening
-the library and searching it.
+(log-normal, geometric mean 19, sigma 0.4 of the log; 2..120), a codebook of 3,000
+groups, series that walk between nearby groups (so the similarity table has real work),
+and encoded records of real size. The build runs in a child process so the peak memory
+reported is that of opening the library and searching it.
 
 Writes only the database it is given (or a temporary one it deletes).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import resource
@@ -23,8 +23,106 @@ import time
 
 import numpy as np
 
+from ..cli.common import int_in
+from ..library.similarity import normaliser_length, required_lcs
+
 N_GROUPS = 3000
 MEAN_LEN = 19
+
+
+def register(bench_subparsers) -> None:
+    b = bench_subparsers.add_parser(
+        "library",
+        help="search speed and memory on a synthetic library",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Search speed, open time and memory of a library of --actions synthetic actions
+(docs/benchmarks/library.md).
+
+The library is shaped like MSR Action3D under the default configuration: match series of
+about 20 symbols (log-normal), 3,000 groups spread like the MSR codebook, real encoded
+records. It is built in a child process (build_s), then opened (open_s: the index into
+memory) and searched with --queries queries, half perturbed copies of stored actions,
+half new (query_ms_median / query_ms_p95: stage 1, the exact LCS search). rss_mb is the
+peak memory of the opening and searching process, db_bytes the file, record_decode_ms_median
+the time to decode one stored record (stage 2 decodes its few candidates). --check queries
+also go through the plain dynamic programme on a 2,000-action slice (exactness_mismatches
+must be 0).""",
+        epilog="""\
+examples:
+  keyclone bench library --actions 450000 --json     # about 25 s, 2 cores
+  keyclone bench library --actions 3000 --queries 20  # a quick look""",
+    )
+    b.add_argument(
+        "--actions", type=int_in(1), default=450_000, help="actions in the synthetic library (default 450000)"
+    )
+    b.add_argument("--queries", type=int_in(1), default=200, help="timed queries (default 200)")
+    b.add_argument("--db", default=None, help="keep the synthetic library here (default: a temporary file)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the synthetic library and queries (default 0)")
+    b.add_argument(
+        "--check",
+        type=int_in(0),
+        default=20,
+        help="queries also run through the reference search to check exactness (default 20; 0 = none)",
+    )
+    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    b.set_defaults(func=cmd_bench_library)
+
+
+def cmd_bench_library(args) -> int:
+    res = bench_library(
+        actions=args.actions,
+        queries=args.queries,
+        db=args.db,
+        seed=args.seed,
+        check=args.check,
+        progress=lambda text: print(f"bench library: {text}", file=sys.stderr, flush=True),
+    )
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def lcs_reference(a, b, match: np.ndarray | None = None) -> int:
+    """Length of the longest common subsequence of ``a`` and ``b`` (plain DP, O(m n)).
+
+    ``match[x, y]`` True means group x matches group y; ``None`` means equality.
+    """
+    a = [int(x) for x in a]
+    b = [int(y) for y in b]
+    prev = [0] * (len(b) + 1)
+    for x in a:
+        cur = [0] * (len(b) + 1)
+        for j, y in enumerate(b):
+            hit = (x == y) if match is None else bool(match[x, y])
+            cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
+        prev = cur
+    return prev[-1]
+
+
+def search_reference(
+    query, stored: list[tuple[int, np.ndarray]], *, match=None, threshold: float = 0.8, normaliser: str = "longer"
+) -> tuple[int | None, float]:
+    """Best stored action (id, similarity) with similarity >= threshold, ties to the lowest id.
+
+    Returns ``(None, 0.0)`` when none reaches the threshold.
+    """
+    m = len(query)
+    best_id, best_l, best_nn = None, 0, 1
+    for aid, seq in sorted(stored, key=lambda t: t[0]):
+        n = len(seq)
+        nn = normaliser_length(m, n, normaliser)
+        if nn == 0:
+            continue
+        lcs = lcs_reference(query, seq, match)
+        if lcs < required_lcs(nn, threshold):
+            continue
+        if best_id is None or lcs * best_nn > best_l * nn:
+            best_id, best_l, best_nn = aid, lcs, nn
+    return (best_id, best_l / best_nn) if best_id is not None else (None, 0.0)
 
 
 def _synthetic_codebook(rng, n_groups=N_GROUPS):
@@ -72,9 +170,9 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
     import sqlite3
 
     from ..codebook import Codebook
-    from . import encoding as enc
-    from .store import Library, _crc
-    from .tracks import TrackConfig, choose_tracks
+    from ..library import encoding as enc
+    from ..library.store import Library, row_crc
+    from ..library.tracks import TrackConfig, choose_tracks
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -101,8 +199,6 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
     conn = sqlite3.connect(db, isolation_level=None)
     conn.execute("PRAGMA journal_mode=WAL")
     conn.execute("BEGIN IMMEDIATE")
-    # the synthetic rows bypass the assignment rule, so their codebook is not a replay of them
-    conn.execute("UPDATE meta SET value='references' WHERE key='codebook_store'")
     now = time.time()
     tsel = rng.integers(0, len(templates), actions)
 
@@ -110,7 +206,7 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
         for i in range(actions):
             data, gblob, n = templates[tsel[i]]
             m = flat16[offs[i] : offs[i + 1]].tobytes()
-            yield (f"synthetic-{i + 1}", "[]", now, "bench", n, data, gblob, m, _crc(data, gblob, m))
+            yield (f"synthetic-{i + 1}", "[]", now, "bench", n, data, gblob, m, row_crc(data, gblob, m))
 
     conn.executemany(
         "INSERT INTO actions (name, tags, created, source, frames, data, groups, match, crc) "
@@ -127,8 +223,8 @@ def bench_library(
     actions: int = 450_000, queries: int = 200, db: str | None = None, seed: int = 0, check: int = 20, progress=None
 ) -> dict:
     """The figures of ``keyclone bench library``; ``progress(text)`` (optional) hears each stage as it starts."""
-    from .similarity import SearchIndex, search_reference
-    from .store import Library
+    from ..library import Library
+    from ..library.similarity import SearchIndex
 
     say = progress or (lambda text: None)
 
@@ -141,7 +237,7 @@ def bench_library(
             os.remove(db + suffix)
     say(f"building a synthetic library of {actions:,} actions (a child process; about 20 s at 450,000)")
     out = subprocess.run(
-        [sys.executable, "-m", "keyclone.library.bench", db, str(actions), str(seed)],
+        [sys.executable, "-m", "keyclone.bench.library", db, str(actions), str(seed)],
         check=True,
         capture_output=True,
         text=True,
@@ -198,8 +294,7 @@ def bench_library(
                 normaliser=lib.config.match.normaliser,
             )
             mismatches += a != (b.action_id, b.similarity)
-    say("timing record decodes (compiled vs reference)")
-    decode = _decode_timing(lib)
+    decode = _decode_ms(lib)
     st = os.path.getsize(db) + (os.path.getsize(db + "-wal") if os.path.exists(db + "-wal") else 0)
     lib.close()
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -219,7 +314,7 @@ def bench_library(
         neighbours_per_group=round(float(neigh_count), 1),
         exactness_checked=min(check, queries),
         exactness_mismatches=mismatches,
-        **decode,
+        record_decode_ms_median=decode,
         cpus=os.cpu_count(),
     )
     if tmpdir:
@@ -230,32 +325,17 @@ def bench_library(
     return res
 
 
-def _decode_timing(lib, n: int = 300) -> dict:
-    """Median ms to decode one stored record, compiled coder and plain Python reference, same records, same process."""
-    from .encoding import decode_tracks
+def _decode_ms(lib, n: int = 300) -> float:
+    """Median ms to decode one stored record (``n`` of them, drawn at random)."""
+    from ..library.encoding import decode_tracks
 
     blobs = [r[0] for r in lib._conn.execute("SELECT data FROM actions ORDER BY random() LIMIT ?", (n,))]
-    decode_tracks(blobs[0])  # compile / warm up
-    fast, ref, differ = [], [], 0
+    times = []
     for b in blobs:
         t0 = time.perf_counter()
-        a = decode_tracks(b)
-        t1 = time.perf_counter()
-        r = decode_tracks(b, reference=True)
-        t2 = time.perf_counter()
-        fast.append((t1 - t0) * 1000)
-        ref.append((t2 - t1) * 1000)
-        differ += (a.period_us, a.last_frame, a.quantum) != (r.period_us, r.last_frame, r.quantum) or not all(
-            np.array_equal(x, y) for x, y in zip(a.frames + a.values, r.frames + r.values)
-        )
-    mf, mr = float(np.median(fast)), float(np.median(ref))
-    return dict(
-        record_decode_ms_median=round(mf, 4),
-        record_decode_ms_median_reference=round(mr, 4),
-        record_decode_speedup=round(mr / mf, 1),
-        record_decode_checked=len(blobs),
-        record_decode_mismatches=differ,
-    )
+        decode_tracks(b)
+        times.append((time.perf_counter() - t0) * 1000)
+    return round(float(np.median(times)), 4)
 
 
 if __name__ == "__main__":  # the build child process

@@ -1,12 +1,12 @@
-"""``keyclone bench codebook``: the indexed assignment against the linear scan, timed and checked.
+"""``keyclone bench codebook``: the codebook's indexed assignment against the linear scan, timed and checked.
 
 Builds a synthetic codebook of ``groups`` groups spread like the MSR codebook (a standing
 pose plus a normal spread of 300-600 counts a joint, clamped to Table 6) and ``poses``
 query poses: half near existing groups (a centroid moved by up to twice the tolerance a
 joint), half new poses drawn like the groups. Then, alternating, ``runs`` times each on a
 fresh copy of the codebook, :meth:`Codebook.assign_many` through the grid index and
-through the linear scan (the code before the index), the poses given ``batch`` at a time
-as a library's reindex gives them (an action's key poses, then its samples).
+through the linear scan of every group, the poses given ``batch`` at a time
+as a library gives them (an action's key poses, then its samples).
 
 Reports medians (ms per 1,000 poses), the speed-up, the groups opened, the IDs on which
 the two searches disagree and, on a prefix of the poses, those on which the indexed
@@ -17,42 +17,20 @@ A pure measurement: writes nothing, opens no file.
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
+from ..cli.common import int_in
+from ..codebook import Codebook
 from ..errors import InputError
-from ..kinematics.joints import N_JOINTS, clamp_counts
-from .codebook import Codebook
+from ..kinematics.joints import DEG_PER_COUNT, N_JOINTS, clamp_counts
 
-MSR_CENTRE_COUNTS = np.array([2300, 1900, 2400, 1800, 2200, 1700], dtype=np.float64)  # as library/bench.py
+MSR_CENTRE_COUNTS = np.array([2300, 1900, 2400, 1800, 2200, 1700], dtype=np.float64)
 MSR_STD_COUNTS = np.array([306, 544, 590, 315, 564, 605], dtype=np.float64)  # per-joint spread of the MSR codebook
-
-
-@dataclass(frozen=True)
-class CodebookBenchConfig:
-    groups: int = 10_000  # groups in the synthetic codebook before the timed calls
-    poses: int = 20_000  # poses assigned in each timed run
-    tolerance_deg: float = 16.0  # the codebook's tolerance (the library default)
-    runs: int = 5  # timed runs of each search (alternating); medians are reported
-    batch: int = 50  # poses per assign_many call (a reindex calls it once per action's key poses / samples)
-    check: int = 500  # poses also assigned by the plain rule (assign_many_reference); 0 = none
-    centroid_step: int = 1  # the codebook's centroid grid (1 or 16 counts)
-    seed: int = 0  # seed of the synthetic codebook and poses
-
-    def __post_init__(self):
-        for name in ("groups", "poses", "runs", "batch"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.groups > 65535:
-            raise ValueError(f"groups must be at most 65,535 (the codebook's cap), got {self.groups}")
-        if self.check < 0:
-            raise ValueError(f"check must be >= 0, got {self.check}")
-        if not (np.isfinite(self.tolerance_deg) and self.tolerance_deg > 0):
-            raise ValueError(f"tolerance_deg must be a positive number, got {self.tolerance_deg!r}")
-        if self.centroid_step not in (1, 16):
-            raise ValueError(f"centroid_step must be 1 or 16 counts, got {self.centroid_step!r}")
 
 
 def synthetic_centroids(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -62,8 +40,6 @@ def synthetic_centroids(rng: np.random.Generator, n: int) -> np.ndarray:
 
 def synthetic_poses(rng: np.random.Generator, centroids: np.ndarray, n: int, tolerance_deg: float) -> np.ndarray:
     """(n, 6) poses in random order: half near a centroid (up to 2x the tolerance a joint), half new."""
-    from ..kinematics.joints import DEG_PER_COUNT
-
     n_near = n // 2
     reach = 2.0 * tolerance_deg / DEG_PER_COUNT
     near = centroids[rng.integers(0, len(centroids), n_near)] + rng.uniform(-reach, reach, (n_near, N_JOINTS))
@@ -80,9 +56,95 @@ def _run(cb: Codebook, poses: np.ndarray, batch: int) -> tuple[float, np.ndarray
     return time.perf_counter() - t0, out
 
 
-def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig(), progress=None) -> dict:
-    """Time and check the two searches; see the module docstring for the fields. ``progress(text)``
-    (optional) hears each run as it starts."""
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return v
+
+
+def register(bench_subparsers) -> None:
+    b = bench_subparsers.add_parser(
+        "codebook",
+        help="the codebook's assignment: grid index against the linear scan (exact, timed)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Time the codebook's assignment rule (a pose joins the nearest group within the
+tolerance, else opens a group) through the grid index and through the linear scan of
+every group (docs/benchmarks/codebook.md).
+
+Built: a synthetic codebook of --groups groups spread like the MSR codebook (a standing
+pose plus 300-600 counts of normal spread a joint, inside Table 6) and --poses poses,
+half near existing groups (up to twice the tolerance a joint away), half new poses drawn
+like the groups, in random order.
+
+Measured: --runs runs of each search, alternating, each on a fresh copy of the codebook,
+the poses given --batch at a time to Codebook.assign_many (a library calls it once
+per action's key poses and once per its samples). index_ms_per_1000_poses /
+linear_ms_per_1000_poses are medians; speedup their ratio; groups_opened the groups one
+run opens; index_build_ms_median the copy (centroids and grid built again).
+
+Checked: mismatches counts the poses whose group ID differs between the two searches
+(and any difference in the groups opened); reference_mismatches those of the first
+--check poses whose ID differs from the plain rule, pose by pose
+(Codebook.assign_many_reference). Both must be 0.""",
+        epilog="""\
+examples:
+  keyclone bench codebook                                  # 10,000 groups, 20,000 poses: ~10 s
+  keyclone bench codebook --groups 65000 --poses 2000 --json
+  keyclone bench codebook --groups 1000 --tolerance-deg 25
+
+The poses of a run may open groups; groups plus those opened must stay within the
+codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""",
+    )
+    b.add_argument(
+        "--groups",
+        type=int_in(1, 65535),
+        default=10_000,
+        help="groups in the synthetic codebook (default 10000, at most 65535)",
+    )
+    b.add_argument("--poses", type=int_in(1), default=20_000, help="poses assigned in each timed run (default 20000)")
+    b.add_argument(
+        "--tolerance-deg",
+        type=_positive_float,
+        default=16.0,
+        help="the codebook's tolerance in degrees (default 16, the library's)",
+    )
+    b.add_argument("--runs", type=int_in(1), default=5, help="timed runs of each search (default 5)")
+    b.add_argument("--batch", type=int_in(1), default=50, help="poses per assign_many call (default 50)")
+    b.add_argument(
+        "--check",
+        type=int_in(0),
+        default=500,
+        help="poses also assigned by the plain rule to check exactness (default 500; 0 = none)",
+    )
+    b.add_argument(
+        "--centroid-step",
+        type=int,
+        choices=(1, 16),
+        default=1,
+        help="centroid grid in counts (default 1; 16 = one byte a joint)",
+    )
+    b.add_argument("--seed", type=int, default=0, help="seed of the synthetic codebook and poses (default 0)")
+    b.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    b.set_defaults(func=cmd_bench_codebook)
+
+
+def cmd_bench_codebook(args) -> int:
+    res = bench_codebook(args, progress=lambda text: print(f"bench codebook: {text}", file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k}: {v}")
+    return 0 if res["mismatches"] == 0 and res["reference_mismatches"] == 0 else 1
+
+
+def bench_codebook(config, progress=None) -> dict:
+    """Time and check the two searches (``config``: the parsed arguments); see the module docstring."""
     say = progress or (lambda text: None)
     rng = np.random.default_rng(config.seed)
     base = Codebook(synthetic_centroids(rng, config.groups), config.tolerance_deg, config.centroid_step)
@@ -129,7 +191,7 @@ def bench_codebook(config: CodebookBenchConfig = CodebookBenchConfig(), progress
     per_k = 1000.0 / len(poses)
     ms_index = float(np.median(times["index"])) * 1e3 * per_k
     ms_linear = float(np.median(times["linear"])) * 1e3 * per_k
-    grid = base._grid
+    grid = base.grid
     return {
         "groups": config.groups,
         "poses": config.poses,

@@ -1,55 +1,251 @@
-"""Figures of the library on MSR Action3D: duplicates, storage, clustering (``keyclone bench dedupe``).
+"""``keyclone bench dedupe``: the library's duplicate decision and storage on real people.
 
-- Duplicates: per subject, that subject's actions in a fixed random order (seeded by the
+- dedupe: per subject, that subject's actions in a fixed random order (seeded by the
   subject number) go into an empty library; a skip is right when the library already
-  holds that subject's same action. Thresholds are chosen on s01-s03 (best F1 with
-  precision >= 0.90) and reported on s04 and s05, and leave-one-subject-out. The
-  simulation runs the very functions ``Library._add`` runs (codebook assignment, match
-  series, indexed search, roll-back of a duplicate's groups) without SQLite, so a
-  threshold sweep is quick; a test holds it equal to the library.
-- Storage: every action stored (force) in one library; bytes per demonstration frame
-  (records + codebook) and the eq.-4 error of the decoded replay, and the curve of
-  bytes against error.
-- Clustering (Table 5 analogue): per-joint error of key poses with and without
-  replacing them by codebook centroids (codebook built on s01-s03, measured on s04-s05),
-  and the added error against the tolerance.
+  holds that subject's same action. Thresholds are chosen on the training subjects (best
+  F1 with precision >= 0.90) and reported on the others, at the shipped threshold, and
+  leave-one-subject-out. The simulation runs the very functions ``Library._add`` runs
+  (codebook assignment, match series, indexed search, roll-back of a duplicate's groups)
+  without SQLite, so a threshold sweep is quick; a test holds it equal to the library.
+- storage: every action stored (forced) in one library; bytes per demonstration frame
+  (records + codebook) and the eq.-4 error of the decoded replay, at a few error bounds.
 
 Other people or another dataset: :func:`load_manifest` reads a CSV that names each
-recording's subject and action (``keyclone bench dedupe --manifest F``), and the
-training subjects can be chosen (``train``; none: nothing is tuned and the figures are
-those of the shipped thresholds). The JSON keeps its field names (``train_s01_s03`` is
-the training subjects' figure whatever they are; ``train_subjects`` lists them).
+recording's subject and action (``--manifest F``). The JSON keeps its field names
+(``train_s01_s03`` is the training subjects' figure whatever they are; ``train_subjects``
+lists them).
 
-Reads the data folder it is given; writes nothing but temporary files it removes.
+Reads the data folder it is given; writes nothing but temporary files it removes (and --plot).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
 import re
+import sys
 import tempfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..cli.common import DEFAULT_MSR_DATA, check_parent
 from ..codebook import Codebook, CodebookConfig, build_codebook
-from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, N_JOINTS
+from ..errors import InputError
+from ..library.dedupe import PAPER_MATCH, MatchConfig, decision_motion, find_duplicate, label_action
+from ..library.similarity import SearchIndex
+from ..library.tracks import TrackConfig, choose_tracks, replay_error_deg
 from . import arm_positions
-from .dedupe import (
-    ALL_JOINTS_MATCH,
-    ONE_STAGE_MATCH,
-    PAPER_MATCH,
-    MatchConfig,
-    decision_motion,
-    find_duplicate,
-    label_action,
-)
-from .similarity import SearchIndex
-from .tracks import TrackConfig, choose_tracks, replay_error_deg
 
 TRAIN = (1, 2, 3)
 DEFAULT_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
+# the one-stage time-aware fuzzy LCS, and two stages with every joint within 25 deg in stage 2 (tuned on s01-s03)
+ONE_STAGE_MATCH = MatchConfig(threshold=0.82, verify_tolerance_deg=0.0)
+ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
+
+
+def _parse_subjects(text: str) -> tuple[int, ...]:
+    if text.strip().lower() in ("none", ""):
+        return ()
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected subject numbers like 1,2,3 or 'none', got {text!r}") from None
+
+
+def register(bench_subparsers) -> None:
+    dd = bench_subparsers.add_parser(
+        "dedupe",
+        help="duplicate detection and storage figures on real recordings (MSR Action3D or a manifest)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""\
+Figures of the action library on real people (docs/benchmarks/library.md).
+
+  dedupe    per subject, their actions in a fixed random order (seeded by the subject
+            number) go into an empty library; a skip is right when the library already
+            holds that subject's same action. Precision / recall / F1 of the skips for
+            keyclone's decision, two variants and the paper's LCS: at the threshold tuned
+            on the training subjects (best F1 at precision >= 0.90), at the threshold each
+            method ships with (at_shipped_threshold: what a user gets, untuned), and
+            leave-one-subject-out. Last, a reference the library cannot use: the
+            person's 3D elbows and wrists (which the robot's six joints do not hold),
+            with stored_bytes_per_frame, what keeping them would cost.
+  storage   every action stored (forced); bytes per demonstration frame and the eq.-4
+            error of the decoded replay against the raw IK, at a few error bounds (the
+            default 1.97 deg among them); split training / held out.
+
+Training subjects (default 1,2,3: those keyclone was tuned on) are the ones the
+thresholds are re-tuned on; every other subject is held out. With another dataset
+pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
+        epilog="""\
+examples:
+  keyclone bench dedupe --what dedupe --json          # MSR in the default --data (about 30 s)
+  keyclone bench dedupe --what dedupe --plot pr.png   # and the precision-recall curves
+  keyclone bench dedupe --data ~/MSRAction3D --what storage
+  keyclone bench dedupe --manifest utk.csv --train-subjects none
+
+manifest (CSV, header first; paths relative to the manifest):
+  path,subject,action,execution,frames,format
+  joints_s01_e01.txt,1,walk,1,252:390,utkinect
+  execution, frames (A:B, inclusive) and format (auto|msr|utkinect|csv) are optional.""",
+    )
+    dd.add_argument(
+        "--data",
+        "--msr",
+        "--msr-dir",
+        dest="data",
+        metavar="DIR",
+        default=None,
+        help="MSR Action3D folder of aNN_sNN_eNN_skeleton3D.txt files (default: $KEYCLONE_MSR_DIR or "
+        f"{DEFAULT_MSR_DATA}, found from where keyclone is installed, not "
+        "from the working directory)",
+    )
+    dd.add_argument(
+        "--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)"
+    )
+    dd.add_argument(
+        "--train-subjects",
+        default="1,2,3",
+        type=_parse_subjects,
+        help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)",
+    )
+    dd.add_argument(
+        "--what",
+        default="all",
+        choices=["all", "dedupe", "storage"],
+        help="which figures (default all; dedupe alone takes about 30 s on 2 cores)",
+    )
+    dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
+    dd.add_argument(
+        "--plot",
+        default=None,
+        metavar="PNG",
+        help="also write the methods' precision-recall curves (training and held-out people) to PNG",
+    )
+    dd.set_defaults(func=cmd_bench_dedupe)
+
+
+def cmd_bench_dedupe(args) -> int:
+    log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else (lambda *a: print(*a, flush=True))
+    if args.data and args.manifest:
+        raise InputError("give --data or --manifest, not both")
+    if args.plot and args.what not in ("all", "dedupe"):
+        raise InputError(f"--plot draws the duplicate figures; --what {args.what} computes none (use --what dedupe)")
+    if args.plot:
+        check_parent(args.plot, "--plot")
+    data = args.data or (None if args.manifest else os.environ.get("KEYCLONE_MSR_DIR"))
+    res = run_figures(data, what=args.what, log=log, manifest=args.manifest, train=args.train_subjects)
+    if args.plot:
+        log(f"wrote {plot_dedupe_curves(res['dedupe'], args.plot)}")
+    if args.json:
+        print(json.dumps(res))
+    elif res.get("dedupe"):
+        print(dedupe_table(res["dedupe"]))
+    return 0
+
+
+def dedupe_table(methods: list[dict]) -> str:
+    """The duplicate figures as a plain table (P / R / F1 of the skips), one row a method."""
+
+    def prf(d):
+        return f"{d['precision']:.2f} / {d['recall']:.2f} / {d['f1']:.2f}" if d else "-"
+
+    head = ("method", "tuned at", "training", "held out", "leave-one-out", "shipped at", "everyone, shipped")
+    rows = [
+        (
+            short_name(m["method"])[:44],
+            f"{m['threshold_tuned_on_s01_s03']:.2f}" if "threshold_tuned_on_s01_s03" in m else "-",
+            prf(m.get("train_s01_s03")),
+            prf(m.get("held_out_all")),
+            prf(m.get("leave_one_subject_out")),
+            f"{m['at_shipped_threshold']['threshold']:.2f}",
+            prf(m["at_shipped_threshold"]["all"]),
+        )
+        for m in methods
+    ]
+    w = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
+    line = lambda r: "  ".join(x.ljust(w[k]) for k, x in enumerate(r)).rstrip()  # noqa: E731
+    return "\n".join(
+        [
+            "duplicate skips, precision / recall / F1 (goal: F1 >= 0.85 at precision >= 0.90):",
+            line(head),
+            line(tuple("-" * n for n in w)),
+            *map(line, rows),
+        ]
+    )
+
+
+GOAL_PRECISION, GOAL_F1 = 0.90, 0.85
+
+
+def _goal_region(ax) -> None:
+    """Shade the recall/precision pairs with F1 >= 0.85 and precision >= 0.90."""
+    r = np.linspace(0.01, 1.0, 200)
+    # F1 = 2PR/(P+R) >= F  <=>  P >= F R / (2R - F)  (for 2R > F)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p_min = np.where(2 * r > GOAL_F1, GOAL_F1 * r / (2 * r - GOAL_F1), np.inf)
+    p_min = np.maximum(p_min, GOAL_PRECISION)
+    ok = p_min <= 1.0
+    ax.fill_between(
+        r[ok],
+        p_min[ok],
+        1.0,
+        color="tab:green",
+        alpha=0.12,
+        lw=0,
+        label=f"goal: F1 >= {GOAL_F1}, precision >= {GOAL_PRECISION}",
+    )
+
+
+def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path:
+    """One PNG of precision against recall per method, by threshold: a panel for the people the thresholds
+    were tuned on, one for those held out (or one for everybody), tuned and shipped thresholds marked."""
+    if not methods:
+        raise ValueError("no methods to plot")
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    groups = [g for g in ("train", "held_out") if any(g in c for m in methods for c in m["pr_curve"])] or ["all"]
+    labels = {"train": "training people (thresholds tuned here)", "held_out": "held-out people", "all": "every person"}
+    fig, axes = plt.subplots(1, len(groups), figsize=(6.4 * len(groups), 5.4), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, g in zip(axes[0], groups):
+        _goal_region(ax)
+        for k, m in enumerate(methods):
+            pts = [(c["threshold"], c[g]["recall"], c[g]["precision"]) for c in m["pr_curve"] if g in c]
+            if not pts:
+                continue
+            th, rec, prec = map(np.asarray, zip(*pts))
+            col = colours[k % len(colours)]
+            ax.plot(rec, prec, "-", color=col, lw=1.4, label=short_name(m["method"])[:50])
+            for t, marker, what in (
+                (m.get("threshold_tuned_on_s01_s03"), "o", "tuned"),
+                (m["at_shipped_threshold"]["threshold"], "s", "shipped"),
+            ):
+                if t is None:
+                    continue
+                i = int(np.argmin(np.abs(th - t)))
+                if abs(th[i] - t) < 1e-9:
+                    ax.plot(rec[i], prec[i], marker, color=col, ms=7, mfc="none" if what == "shipped" else col)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0.3, 1.01)
+        ax.set_xlabel("recall of the skips (repetitions found)")
+        ax.set_ylabel("precision of the skips (a false skip loses an action)")
+        ax.set_title(labels[g], fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0][-1].plot([], [], "ko", label="tuned threshold")
+    axes[0][-1].plot([], [], "ks", mfc="none", label="shipped threshold (filled when it is the tuned one)")
+    axes[0][-1].legend(fontsize=7, loc="lower left")
+    fig.suptitle(title or "Duplicate decisions: precision against recall as the threshold moves", fontsize=11)
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
 
 
 @dataclass(frozen=True)
@@ -64,7 +260,6 @@ class Item:
 
 
 def load_msr(data_dir=None, log=print) -> list[Item]:
-    from ..errors import InputError
     from ..kinematics import solve
     from ..source import load
 
@@ -100,7 +295,6 @@ def load_manifest(manifest, log=print) -> list[Item]:
     """
     import csv
 
-    from ..errors import InputError
     from ..kinematics import solve
     from ..source import FORMATS, load, parse_frames
 
@@ -223,10 +417,7 @@ KEYCLONE = Method(
     MatchConfig(),
 )
 ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
-ALL_JOINTS = Method(
-    "keyclone two stages, every joint within 25 deg in stage 2 (the previous default)", ALL_JOINTS_MATCH
-)
-PER_ARM = KEYCLONE  # the per-arm decision is the default now (name kept for scripts)
+ALL_JOINTS = Method("keyclone two stages, every joint within 25 deg in stage 2", ALL_JOINTS_MATCH)
 PAPER = Method(
     "paper (LCS on key-pose group IDs)",
     PAPER_MATCH,
@@ -303,8 +494,6 @@ def item_arm_points(item: Item, config: arm_positions.PositionMatch, cache: dict
     if key not in cache:
         sk = item.skeleton
         if sk is None:
-            from ..errors import InputError
-
             raise InputError(
                 "no skeleton kept for this recording: the arm-position reference needs one", path=item.path
             )
@@ -468,12 +657,6 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
         )
         for t in THRESHOLDS
     ]
-    # the threshold curve the docs tabulate (every 0.04 from 0.40 to 0.90): the same rows without "all"
-    res["curve"] = [
-        {k: v for k, v in row.items() if k != "all"}
-        for row in res["pr_curve"]
-        if 0.4 <= row["threshold"] <= 0.9 and round(row["threshold"] * 50) % 2 == 0
-    ]
     if train_here:
         log(
             f"  {method.name}: threshold {res['threshold_tuned_on_s01_s03']}; train {res['train_s01_s03']}; "
@@ -485,49 +668,32 @@ def dedupe_figures(items, method: Method, cache: dict, log=print, train=TRAIN) -
 
 # -- storage ------------------------------------------------------------------------------
 def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
-    """Every action stored (force) in one library per configuration; bytes and error.
+    """Every action stored (force) in one library per track configuration; bytes and error.
 
-    ``train``: the subjects the entropy priors were trained on (MSR s01-s03); every other
-    subject counts as held out.
+    ``train``: the subjects reported as training (MSR s01-s03); every other subject counts as held out.
     """
-    from .store import Library, LibraryConfig
+    from ..library import Library, LibraryConfig
 
-    configs = configs or (
-        [TrackConfig(e, 4.0) for e in (1.0, 1.4, 1.9, 1.97)]  # the count chooser; the default 1.97
-        + [TrackConfig(e, q, chooser="rate") for q in (4.0, 6.0) for e in (1.0, 1.4, 1.9, 1.97)]
-        + [TrackConfig(e, 5.0, chooser="rate", rate_kind=0x06) for e in (1.4, 1.97)]
-    )
     rows = []
-    for tc in configs:
+    for tc in configs or [TrackConfig(e) for e in (1.0, 1.4, 1.97)]:  # the default 1.97 last
         with tempfile.TemporaryDirectory() as td:
             lib = Library.open(os.path.join(td, "s.db"), LibraryConfig(tracks=tc))
-            err_w = 0.0
-            frames = 0
-            worst = 0.0
-            per_subject: dict[int, list[float]] = {}
-            split = {
-                k: [0, 0, 0.0] for k in ("train_s01_s03", "held_out")
-            }  # record bytes, frames, frame-weighted error
+            errs, per_subject = [], {}
+            split = {k: [0, 0, 0.0] for k in ("train_s01_s03", "held_out")}  # record bytes, frames, error * frames
             for it in items:
                 r = lib.memorize(it.counts, it.times_s, force=True)
                 a = lib.get(r.action_id)
                 e = replay_error_deg(a.keyposes_counts, a.keyposes_t_s, it.counts, it.times_s)
-                err_w += e * len(it.counts)
-                frames += len(it.counts)
-                worst = max(worst, e)
+                errs.append((e, len(it.counts)))
                 per_subject.setdefault(it.subject, []).append(e)
                 x = split["train_s01_s03" if it.subject in train else "held_out"]
-                x[0] += r.bytes
-                x[1] += len(it.counts)
-                x[2] += e * len(it.counts)
+                x[0], x[1], x[2] = x[0] + r.bytes, x[1] + len(it.counts), x[2] + e * len(it.counts)
             st = lib.stats()
             lib.close()
-        b = st["breakdown"]
+        b, frames = st["breakdown"], st["frames"]
         row = dict(
             max_error_deg=tc.max_error_deg,
             quantum_deg=tc.quantum_deg,
-            chooser=tc.chooser,
-            rate_kind=tc.rate_kind,
             actions=st["actions"],
             frames=frames,
             bytes_per_frame=round(st["bytes_per_frame"], 3),
@@ -537,131 +703,22 @@ def storage_figures(items, configs=None, log=print, train=TRAIN) -> dict:
             db_bytes_per_frame=round(st["db_bytes_per_frame"], 2),
             bytes_per_action=round(st["bytes_per_action"], 1),
             groups=st["groups"],
-            error_deg=round(err_w / frames, 3),
-            worst_action_error_deg=round(worst, 3),
+            error_deg=round(sum(e * n for e, n in errs) / frames, 3),
+            worst_action_error_deg=round(max(e for e, _ in errs), 3),
             error_deg_by_subject={f"s{s:02d}": round(float(np.mean(v)), 3) for s, v in sorted(per_subject.items())},
             **{f"{k}_record_bytes_per_frame": round(x[0] / x[1], 3) for k, x in split.items() if x[1]},
             **{f"{k}_error_deg": round(x[2] / x[1], 3) for k, x in split.items() if x[1]},
         )
         log(
-            f"  {tc.chooser} chooser, max_error {tc.max_error_deg} deg, quantum {tc.quantum_deg} deg: {row['bytes_per_frame']} "
-            f"B/frame (records {row['record_bytes_per_frame']}, codebook {row['codebook_bytes_per_frame']}; held-out records "
-            f"{row.get('held_out_record_bytes_per_frame')}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})"
+            f"  max_error {tc.max_error_deg} deg: records {row['record_bytes_per_frame']} B/frame (codebook "
+            f"{row['codebook_bytes_per_frame']}), error {row['error_deg']} deg (worst action {row['worst_action_error_deg']})"
         )
         rows.append(row)
-    jitter = {}
-    for it in items:
-        j = jitter_deg(it.counts)
-        if j == j:
-            x = jitter.setdefault(it.subject, [0.0, 0])
-            x[0] += j * len(it.counts)
-            x[1] += len(it.counts)
-    jit = {f"s{s:02d}": round(x[0] / x[1], 3) for s, x in sorted(jitter.items())}
-    log(f"  sensor jitter (mean |raw IK - 5-frame quadratic fit|, deg; the bytes follow it): {jit}")
-    return dict(curve=rows, jitter_deg_by_subject=jit)
-
-
-def jitter_deg(counts: np.ndarray, window: int = 5) -> float:
-    """Mean |counts - their local quadratic fit over ``window`` frames| in degrees (Savitzky-Golay): the sensor's
-    frame-to-frame jitter in the units of the storage bound (NaN for fewer than ``window`` frames)."""
-    from scipy.signal import savgol_filter
-
-    c = np.asarray(counts, dtype=np.float64)
-    if c.ndim != 2 or len(c) < window:
-        return float("nan")
-    return float(np.abs(c - savgol_filter(c, window, 2, axis=0)).mean() * DEG_PER_COUNT)
-
-
-def paper_storage(items, cache, tolerances=(8.0, 16.0, 25.0), log=print, train=TRAIN) -> list[dict]:
-    """The paper's form: detector key poses -> group IDs of a codebook built on s01-s03 (closed/open)."""
-    out = []
-    test = [it for it in items if it.subject not in train]
-    if not test or not any(it.subject in train for it in items):
-        log("  paper form: needs training and held-out subjects; skipped")
-        return out
-    for tol in tolerances:
-        m = replace(PAPER, codebook_tolerance_deg=tol)
-        cb = train_codebook(items, m, cache, train)
-        n0 = len(cb)
-        err_closed = err_open = 0.0
-        frames = 0
-        nbytes = 0
-        from . import encoding as enc
-
-        for it in test:
-            kp, kt = storage_keyposes(it, m, cache)
-            gi, _ = cb.nearest_many(kp)
-            err_closed += replay_error_deg(cb.centroids[gi], kt, it.counts, it.times_s) * len(it.counts)
-            go = cb.assign_many(kp)
-            err_open += replay_error_deg(cb.centroids[go], kt, it.counts, it.times_s) * len(it.counts)
-            frames += len(it.counts)
-            nbytes += len(enc.encode_groups(go, np.rint(np.diff(kt) * 1000).astype(np.int64)))
-        kp_err = sum(
-            replay_error_deg(*storage_keyposes(it, m, cache), it.counts, it.times_s) * len(it.counts) for it in test
-        )
-        row = dict(
-            tolerance_deg=tol,
-            groups_from_train=n0,
-            groups_opened_on_s04_s05=len(cb) - n0,
-            keypose_error_deg=round(kp_err / frames, 3),
-            closed_error_deg=round(err_closed / frames, 3),
-            open_error_deg=round(err_open / frames, 3),
-            bytes_per_frame_open=round((nbytes + 12 * (len(cb) - n0)) / frames, 3),
-        )
-        log(f"  paper form, tolerance {tol}: {row}")
-        out.append(row)
-    return out
-
-
-def table5(items, cache, tolerances=(2.0, 4.0, 8.0, 12.0, 16.0, 24.0), log=print, train=TRAIN) -> dict:
-    """Per-joint error of key poses without and with clustering (closed codebook from s01-s03)."""
-    test = [it for it in items if it.subject not in train]
-    if not test or not any(it.subject in train for it in items):
-        log("  Table 5 analogue: needs training and held-out subjects; skipped")
-        return {}
-    m = PAPER
-
-    def per_joint(use_cb):
-        tot = np.zeros(N_JOINTS)
-        frames = 0
-        for it in test:
-            kp, kt = storage_keyposes(it, m, cache)
-            if use_cb is not None:
-                kp = use_cb.centroids[use_cb.nearest_many(kp)[0]]
-            rec = np.stack([np.interp(it.times_s, kt, kp[:, j]) for j in range(N_JOINTS)], axis=1)
-            tot += np.abs(rec - it.counts).sum(axis=0) * DEG_PER_COUNT
-            frames += len(it.counts)
-        return tot / frames
-
-    without = per_joint(None)
-    rows = []
-    for tol in tolerances:
-        cb = train_codebook(items, replace(m, codebook_tolerance_deg=tol), cache, train)  # 12-byte centroids (paper)
-        w = per_joint(cb)
-        rows.append(
-            dict(
-                tolerance_deg=tol,
-                groups=len(cb),
-                per_joint_deg=dict(zip(JOINT_NAMES, np.round(w, 3).tolist())),
-                mean_deg=round(float(w.mean()), 3),
-                added_deg=round(float(w.mean() - without.mean()), 3),
-            )
-        )
-        log(
-            f"  clustering tolerance {tol} deg ({len(cb)} groups): mean {w.mean():.3f} deg (+{w.mean() - without.mean():.3f})"
-        )
-    return dict(
-        keyposes=m.keyposes,
-        without=dict(zip(JOINT_NAMES, np.round(without, 3).tolist())),
-        without_mean_deg=round(float(without.mean()), 3),
-        with_closed_codebook=rows,
-    )
+    return dict(curve=rows)
 
 
 def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN) -> dict:
     """Every figure of ``keyclone bench dedupe``: MSR from ``data_dir``, or the recordings a ``manifest`` names."""
-    from ..errors import InputError
-
     items = load_manifest(manifest, log=log) if manifest else load_msr(data_dir, log=log)
     train = tuple(train)
     subjects = sorted({it.subject for it in items})
@@ -682,76 +739,4 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
     if what in ("all", "storage"):
         log("storage:")
         out["storage"] = storage_figures(items, log=log, train=train)
-        out["paper_storage"] = paper_storage(items, cache, log=log, train=train)
-    if what in ("all", "codebook"):
-        log("clustering (Table 5 analogue):")
-        out["table5"] = table5(items, cache, log=log, train=train)
     return out
-
-
-# -- cost of the two-stage decision on a large synthetic library ------------------------------
-def two_stage_timing(
-    actions: int = 100_000, queries: int = 100, seed: int = 0, match: MatchConfig | None = None
-) -> dict:
-    """Median ms of the whole duplicate decision (stage 1 + decoding and LCSS of the candidates).
-
-    ``match``: the decision to time (same ``sample_s`` as the library's); default the library's.
-
-    The synthetic library of ``keyclone bench library`` (same builder); each query is a
-    stored action's series with a fifth of its symbols moved to a neighbour group (or a
-    random series, every other query) and the decoded motion of a stored action.
-    """
-    import time
-
-    from .bench import _neighbours, build, synthetic_series
-    from .store import Library
-
-    with tempfile.TemporaryDirectory() as td:
-        db = os.path.join(td, "t.db")
-        build(db, actions, seed)
-        lib = Library.open(db)
-        cfg = match if match is not None else lib.config.match
-        rel = lib._relation()
-        rng = np.random.default_rng(seed + 1)
-        neigh = _neighbours(lib.codebook.centroids)
-        ids = np.array([i for i, _ in lib.index.items()][:: max(1, actions // 5000)])
-        t_all, t_one, n_cand = [], [], []
-        for k in range(queries + 1):
-            src = int(rng.choice(ids))
-            if k % 2 == 0:
-                s = lib.index.series(src).astype(np.int64).copy()
-                flip = rng.random(len(s)) < 0.2
-                s[flip] = neigh[s[flip], 1]
-            else:
-                _, s = synthetic_series(rng, 1, lib.codebook.centroids, neigh)
-            motion = lib._stored_motion(src)
-            t0 = time.perf_counter()
-            find_duplicate(s, lib.index, lib.codebook, cfg, rel, motion=motion, stored_motion=lib._stored_motion)
-            t1 = time.perf_counter()
-            lib.search(s)
-            t2 = time.perf_counter()
-            if k:  # the first one compiles
-                t_all.append((t1 - t0) * 1000)
-                t_one.append((t2 - t1) * 1000)
-                n_cand.append(
-                    len(
-                        lib.index.candidates(
-                            s,
-                            match=rel,
-                            n_symbols=len(lib.codebook),
-                            threshold=cfg.threshold,
-                            normaliser=cfg.normaliser,
-                        )
-                    )
-                )
-        lib.close()
-    return dict(
-        actions=actions,
-        queries=queries,
-        decision_ms_median=round(float(np.median(t_all)), 3),
-        decision_ms_p95=round(float(np.percentile(t_all, 95)), 3),
-        stage1_ms_median=round(float(np.median(t_one)), 3),
-        candidates_median=int(np.median(n_cand)),
-        candidates_max=int(np.max(n_cand)),
-        config=cfg.to_dict(),
-    )
