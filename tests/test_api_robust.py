@@ -40,8 +40,6 @@ def test_codebook_assign_and_append_refuse_what_is_not_a_count(bad):
         cb.append(pose)
     with pytest.raises(ValueError, match="finite motor counts"):
         cb.nearest(pose)
-    with pytest.raises(ValueError, match="finite motor counts"):
-        cb.nearest_many(pose[None])
     assert len(cb) == 1 and cb.opened == []  # nothing was added
 
 
@@ -64,7 +62,7 @@ def test_codebook_single_pose_calls_refuse_shapes_that_are_not_a_pose(shape):
 @pytest.mark.parametrize("shape", [(2, 3), (3,), (6,), (12,), (1, 2, 6), ()])
 def test_codebook_batch_calls_refuse_shapes_that_are_not_poses(shape):
     cb = Codebook(np.array([[2048] * 6]), 12.0)
-    for call in (cb.assign_many, cb.assign_many_reference, cb.nearest_many, cb.nearest_many_reference):
+    for call in (cb.assign_many, cb.assign_many_reference):
         with pytest.raises(ValueError, match=r"expected shape \(k, 6\)"):
             call(np.full(shape, 2048.0))
     assert len(cb) == 1
@@ -74,7 +72,6 @@ def test_codebook_assign_many_refuses_a_flat_array_it_used_to_reshape():
     cb = Codebook(None, 12.0)
     with pytest.raises(ValueError, match=r"\(k, 6\).*got \(2, 3\)"):
         cb.assign_many(np.zeros((2, 3)))
-    cb.search = "linear"
     with pytest.raises(ValueError, match=r"\(k, 6\)"):
         cb.assign_many(np.zeros(12))
     with pytest.raises(ValueError, match="numbers"):

@@ -19,9 +19,9 @@ def test_build_cuts_at_tolerance_and_members_are_within_it():
     b = _poses(rng, 30, np.array([2600, 1000, 3500, 1300, 3300, 600]), 20)
     cb = build_codebook(np.concatenate([a, b]), CodebookConfig(tolerance_deg=10.0))
     assert len(cb) == 2
-    ids, d = cb.nearest_many(np.concatenate([a, b]))
+    ids, d = zip(*(cb.nearest(x) for x in np.concatenate([a, b])))
     assert set(ids[:30]) == {ids[0]} and set(ids[30:]) == {ids[30]} and ids[0] != ids[30]
-    assert np.all(d <= 10.0)
+    assert max(d) <= 10.0
     assert within_limits(cb.centroids)
 
 
@@ -58,8 +58,8 @@ def test_match_relation_is_centroid_tolerance():
 def test_config_validates():
     with pytest.raises(ValueError):
         CodebookConfig(tolerance_deg=-1)
-    with pytest.raises(ValueError, match="linkage"):
-        CodebookConfig(linkage="nope")
+    with pytest.raises(ValueError, match="centroid_step"):
+        CodebookConfig(centroid_step=4)
 
 
 def test_centroid_grid_of_16_stays_inside_table6():
@@ -112,20 +112,3 @@ def test_assign_many_breaks_ties_to_the_older_group():
     # the second pose opens a group 2t away; the third is t from both: the older (lower) ID wins
     got = cb.assign_many(np.array([[2048] * 6, [2048 + 2 * t] + [2048] * 5, [2048 + t] + [2048] * 5]))
     assert got.tolist() == [0, 1, 0]
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(0, 300), st.integers(0, 50))
-def test_nearest_many_compiled_is_the_numpy_reference(seed, n_groups, n_poses):
-    rng = np.random.default_rng(seed)
-    lattice = 57  # coarse positions: equal distances to several groups are common
-    cb = Codebook(2048 + rng.integers(-6, 7, (n_groups, 6)) * lattice if n_groups else None, 12.0)
-    poses = (
-        2048
-        + rng.integers(-6, 7, (n_poses, 6)) * lattice
-        + (rng.random((n_poses, 6)) < 0.2) * rng.integers(-30, 31, (n_poses, 6))
-    )
-    (i, d), (ir, dr) = cb.nearest_many(poses), cb.nearest_many_reference(poses)
-    assert i.tolist() == ir.tolist() and d.tolist() == dr.tolist()
-    for k in range(n_poses):  # and the single-pose definition
-        assert (int(i[k]), float(d[k])) == cb.nearest(poses[k])

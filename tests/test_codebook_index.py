@@ -15,13 +15,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from codebook_reference import assign_indexed_reference
 from keyclone.cli.main import main
 from keyclone.codebook import Codebook
 from keyclone.codebook import codebook as cbmod
 from keyclone.codebook.index import (
     CentroidGrid,
     assign_indexed,
-    assign_indexed_reference,
     cell_width_counts,
     tolerance_counts,
 )
@@ -127,18 +127,15 @@ def test_assign_many_is_the_plain_rule(seed, kind, step, n_groups, n_poses, spli
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(TOLERANCE_KINDS), step=st.sampled_from([1, 16]))
-def test_assign_one_by_one_and_linear_scan_agree_with_the_rule(seed, kind, step):
+def test_assign_one_by_one_agrees_with_the_rule(seed, kind, step):
     rng = np.random.default_rng(seed)
     tol = _tolerance(rng, kind)
     c, p = _edge_case_state(rng, tol, 40, 40)
-    one, lin, ref = (Codebook(c, tol, step) for _ in range(3))
-    lin.search = "linear"
+    one, ref = (Codebook(c, tol, step) for _ in range(2))
     a = np.array([one.assign(x) for x in p])
-    b = lin.assign_many(p)
     r = ref.assign_many_reference(p)
-    assert np.array_equal(a, r) and np.array_equal(b, r)
+    assert np.array_equal(a, r)
     _same_codebook(one, ref)
-    _same_codebook(lin, ref)
 
 
 def test_ties_go_to_the_lowest_id_wherever_the_grid_lists_it():
@@ -284,13 +281,6 @@ def test_open_truncate_append_copy_keep_the_index():
     _same_codebook(fast, ref)
 
 
-def test_unknown_search_is_refused():
-    cb = Codebook(None, 16.0)
-    cb.search = "kdtree"
-    with pytest.raises(ValueError, match="index, linear"):
-        cb.assign_many(np.array([[2000] * 6]))
-
-
 def test_empty_codebook_and_empty_input():
     cb = Codebook(None, 16.0)
     assert cb.assign_many(np.zeros((0, N_JOINTS))).shape == (0,)
@@ -320,8 +310,8 @@ def test_nearest_keeps_its_unbounded_meaning():
     cb = Codebook(np.stack([c0, c0 + 600]), 1.0)
     i, d = cb.nearest(c0 + 400)
     assert i == 1 and d == pytest.approx(200 * DEG_PER_COUNT)  # far beyond the tolerance, still the nearest
-    ii, dd = cb.nearest_many(np.stack([c0 + 400, c0 - 300]))
-    assert list(ii) == [1, 0] and dd[1] == pytest.approx(300 * DEG_PER_COUNT)
+    i, d = cb.nearest(c0 - 300)
+    assert i == 0 and d == pytest.approx(300 * DEG_PER_COUNT)
 
 
 # -- the benchmark command -------------------------------------------------------------------
@@ -346,15 +336,14 @@ def test_bench_codebook_cli_reports_zero_mismatches(capsys):
     cap = capsys.readouterr()
     out = json.loads(cap.out)  # stdout is exactly the JSON; the runs are reported on stderr
     assert rc == 0
-    assert "bench codebook: run 2 of 2: 400 poses through the linear search" in cap.err
-    assert out["mismatches"] == 0 and out["reference_mismatches"] == 0 and out["reference_checked"] == 400
-    assert out["groups"] == 300 and out["groups_opened"] > 0
-    assert out["index_ms_per_1000_poses"] > 0 and out["linear_ms_per_1000_poses"] > 0
+    assert "bench codebook: run 2 of 2: 400 poses through the reference rule" in cap.err
+    assert out["mismatches"] == 0 and out["groups"] == 300 and out["groups_opened"] > 0
+    assert out["reference_ms_per_1000_poses"] > out["index_ms_per_1000_poses"] > 0
 
 
 def test_bench_codebook_cli_refuses_bad_sizes(capsys):
     with pytest.raises(SystemExit) as e:
         main(["bench", "codebook", "--groups", "70000"])
     assert e.value.code == 2 and "65535" in capsys.readouterr().err
-    assert main(["bench", "codebook", "--groups", "65530", "--poses", "400", "--runs", "1", "--check", "0"]) == 2
+    assert main(["bench", "codebook", "--groups", "65530", "--poses", "400", "--runs", "1"]) == 2
     assert "exceed the codebook's 65,535" in capsys.readouterr().err

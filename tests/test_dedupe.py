@@ -195,5 +195,5 @@ def test_per_arm_is_the_default_and_a_config_round_trips():
     from keyclone.library.store import LibraryConfig
 
     assert MatchConfig().verify_other_arm_deg == 30.0 and MatchConfig().verify_tolerance_deg == 18.0
-    for cfg in (LibraryConfig(), LibraryConfig(match=ev.ALL_JOINTS_MATCH), LibraryConfig.paper()):
+    for cfg in (LibraryConfig(), LibraryConfig(match=TWO_STAGE), LibraryConfig.paper()):
         assert LibraryConfig.from_json(cfg.to_json()) == cfg

@@ -94,7 +94,6 @@ def test_text_mode_ends_with_a_table_of_every_method(tmp_path, capsys):
     head, rows = out[k + 1], out[k + 3 :]
     assert head.split()[:3] == ["method", "tuned", "at"] and "leave-one-out" in head
     names = [r.split("  ")[0].strip() for r in rows]
-    assert names[0] == "keyclone, default" and len(rows) == 6
-    assert names[4] == "keyclone on the robot's input"
+    assert names[:3] == ["keyclone, default", "paper", "keyclone on the robot's input"] and len(rows) == 4
     assert rows[-1].startswith("reference: the person's 3D arm positions")
     assert all(r.count(" / ") == 2 * 4 for r in rows)  # training, held out, leave-one-out, everyone

@@ -1,17 +1,10 @@
 """The person's 3D arm positions as a duplicate reference: what the robot's six joints do not hold.
 
-keyclone stores an action as the robot's six joint angles (``keyclone.library`` records)
-and decides duplicates on them (``library.dedupe``). Measured on MSR Action3D, the six angles lose
-what tells one person's repetitions from their other actions: the upper-arm twist (the
-robot has none), the body's turn towards the camera and the Table 6 clamps. This module
-is the *reference* decision on what the sensor saw instead: each arm's elbow and wrist,
-relative to the shoulder centre, in torso lengths, sampled at a fixed rate, compared by
-LCSS per arm (the arm moving more held tight, the other loose). ``keyclone bench dedupe``
-reports it beside the library's decisions, with what storing it would cost
-(:func:`stored_bytes`); the library does not store it (the robot is sent joint counts
-only, Figure 2) -- docs/benchmarks/library.md section 3 has the figures.
-
-Pure: no I/O. tests/ hold the numba kernel (:func:`similarity`) equal to a plain DP.
+Each arm's elbow and wrist, relative to the shoulder centre, in torso lengths, sampled at a
+fixed rate, compared by LCSS per arm (the arm moving more held tight, the other loose).
+``keyclone bench dedupe`` reports it beside the library's decisions, with what storing it
+would cost (:func:`stored_bytes`); the library does not store it (the robot is sent joint
+counts only, Figure 2). Pure: no I/O. tests/ hold the numba kernel equal to a plain DP.
 """
 
 from __future__ import annotations

@@ -1,18 +1,12 @@
-"""``keyclone bench codebook``: the codebook's indexed assignment against the linear scan, timed and checked.
+"""``keyclone bench codebook``: the codebook's indexed assignment against the plain rule, timed and checked.
 
-Builds a synthetic codebook of ``groups`` groups spread like the MSR codebook (a standing
-pose plus a normal spread of 300-600 counts a joint, clamped to Table 6) and ``poses``
-query poses: half near existing groups (a centroid moved by up to twice the tolerance a
-joint), half new poses drawn like the groups. Then, alternating, ``runs`` times each on a
-fresh copy of the codebook, :meth:`Codebook.assign_many` through the grid index and
-through the linear scan of every group, the poses given ``batch`` at a time
-as a library gives them (an action's key poses, then its samples).
-
-Reports medians (ms per 1,000 poses), the speed-up, the groups opened, the IDs on which
-the two searches disagree and, on a prefix of the poses, those on which the indexed
-search disagrees with the plain rule (:meth:`Codebook.assign_many_reference`); both must be 0.
-
-A pure measurement: writes nothing, opens no file.
+Builds a synthetic codebook of ``--groups`` groups spread like the MSR codebook and
+``--poses`` query poses (half near existing groups, half new). Then, alternating, ``--runs``
+times each on a fresh copy of the codebook, :meth:`Codebook.assign_many` (the grid index)
+and :meth:`Codebook.assign_many_reference` (the plain rule, pose by pose: the nearest group
+over all, then the tolerance test), the poses given ``--batch`` at a time as a library gives
+them. Reports medians (ms per 1,000 poses), the speed-up, the groups opened and the poses on
+which the two disagree (must be 0). Writes nothing.
 """
 
 from __future__ import annotations
@@ -48,14 +42,6 @@ def synthetic_poses(rng: np.random.Generator, centroids: np.ndarray, n: int, tol
     return p[rng.permutation(n)]
 
 
-def _run(cb: Codebook, poses: np.ndarray, batch: int) -> tuple[float, np.ndarray]:
-    out = np.empty(len(poses), dtype=np.int64)
-    t0 = time.perf_counter()
-    for s in range(0, len(poses), batch):
-        out[s : s + batch] = cb.assign_many(poses[s : s + batch])
-    return time.perf_counter() - t0, out
-
-
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -72,33 +58,18 @@ def register(bench_subparsers) -> None:
         help="the codebook's assignment: grid index against the linear scan (exact, timed)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
-Time the codebook's assignment rule (a pose joins the nearest group within the
-tolerance, else opens a group) through the grid index and through the linear scan of
-every group (docs/benchmarks/codebook.md).
-
-Built: a synthetic codebook of --groups groups spread like the MSR codebook (a standing
-pose plus 300-600 counts of normal spread a joint, inside Table 6) and --poses poses,
-half near existing groups (up to twice the tolerance a joint away), half new poses drawn
-like the groups, in random order.
-
-Measured: --runs runs of each search, alternating, each on a fresh copy of the codebook,
-the poses given --batch at a time to Codebook.assign_many (a library calls it once
-per action's key poses and once per its samples). index_ms_per_1000_poses /
-linear_ms_per_1000_poses are medians; speedup their ratio; groups_opened the groups one
-run opens; index_build_ms_median the copy (centroids and grid built again).
-
-Checked: mismatches counts the poses whose group ID differs between the two searches
-(and any difference in the groups opened); reference_mismatches those of the first
---check poses whose ID differs from the plain rule, pose by pose
-(Codebook.assign_many_reference). Both must be 0.""",
+Time the codebook's assignment rule (a pose joins the nearest group within the tolerance,
+else opens a group) through the grid index and through the plain rule, pose by pose
+(docs/benchmarks/codebook.md). A synthetic codebook of --groups groups spread like the
+MSR codebook; --poses poses, half near existing groups, half new; --runs runs of each,
+alternating, on fresh copies, --batch poses a call. mismatches (poses given another
+group, or another number of groups opened) must be 0.""",
         epilog="""\
 examples:
-  keyclone bench codebook                                  # 10,000 groups, 20,000 poses: ~10 s
+  keyclone bench codebook                                  # 10,000 groups, 20,000 poses
   keyclone bench codebook --groups 65000 --poses 2000 --json
-  keyclone bench codebook --groups 1000 --tolerance-deg 25
 
-The poses of a run may open groups; groups plus those opened must stay within the
-codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""",
+Groups plus those the poses open must stay within the codebook's 65,535.""",
     )
     b.add_argument(
         "--groups",
@@ -115,12 +86,6 @@ codebook's 65,535 (at 65,000 groups keep --poses to a few thousand).""",
     )
     b.add_argument("--runs", type=int_in(1), default=5, help="timed runs of each search (default 5)")
     b.add_argument("--batch", type=int_in(1), default=50, help="poses per assign_many call (default 50)")
-    b.add_argument(
-        "--check",
-        type=int_in(0),
-        default=500,
-        help="poses also assigned by the plain rule to check exactness (default 500; 0 = none)",
-    )
     b.add_argument(
         "--centroid-step",
         type=int,
@@ -140,58 +105,45 @@ def cmd_bench_codebook(args) -> int:
     else:
         for k, v in res.items():
             print(f"{k}: {v}")
-    return 0 if res["mismatches"] == 0 and res["reference_mismatches"] == 0 else 1
+    return 0 if res["mismatches"] == 0 else 1
 
 
 def bench_codebook(config, progress=None) -> dict:
-    """Time and check the two searches (``config``: the parsed arguments); see the module docstring."""
+    """Time and check the two rules (``config``: the parsed arguments); see the module docstring."""
     say = progress or (lambda text: None)
     rng = np.random.default_rng(config.seed)
     base = Codebook(synthetic_centroids(rng, config.groups), config.tolerance_deg, config.centroid_step)
     poses = synthetic_poses(rng, base.centroids, config.poses, config.tolerance_deg)
+    rules = {"index": Codebook.assign_many, "reference": Codebook.assign_many_reference}
 
-    def fresh(search: str) -> Codebook:
+    def run(rule: str, p: np.ndarray) -> tuple[float, np.ndarray, int]:
         cb = base.copy()
-        cb.search = search
-        return cb
-
-    def run(cb: Codebook, p: np.ndarray) -> tuple[float, np.ndarray]:
+        out = np.empty(len(p), dtype=np.int64)
+        t0 = time.perf_counter()
         try:
-            return _run(cb, p, config.batch)
+            for s in range(0, len(p), config.batch):
+                out[s : s + config.batch] = rules[rule](cb, p[s : s + config.batch])
         except InputError as e:  # the codebook is full
             raise InputError(
                 f"{config.groups} groups plus those the {config.poses} poses open exceed the "
                 "codebook's 65,535; use fewer poses or groups"
             ) from e
+        return time.perf_counter() - t0, out, len(cb)
 
-    run(fresh("index"), poses[: min(len(poses), 2 * config.batch)])  # compile / load the kernels
-    run(fresh("linear"), poses[: min(len(poses), 2 * config.batch)])
-    t_build = []
-    times = {"index": [], "linear": []}
-    ids = {}
-    groups_after = {}
+    run("index", poses[: min(len(poses), 2 * config.batch)])  # compile / load the kernels
+    times: dict = {"index": [], "reference": []}
+    got: dict = {}
     for r in range(config.runs):
-        for search in ("index", "linear"):
-            say(f"run {r + 1} of {config.runs}: {config.poses:,} poses through the {search} search")
-            t0 = time.perf_counter()
-            cb = fresh(search)
-            if search == "index":
-                t_build.append(time.perf_counter() - t0)  # the copy: centroids and the grid built again
-            dt, out = run(cb, poses)
-            times[search].append(dt)
-            if search in ids and not np.array_equal(ids[search], out):
-                raise AssertionError(f"the {search} search gave different IDs on the same input")  # never expected
-            ids[search], groups_after[search] = out, len(cb)
-    ref_mismatches = 0
-    if config.check:
-        say(f"checking {min(config.check, len(poses))} poses against the plain rule")
-        ref = base.copy()
-        m = min(config.check, len(poses))
-        ref_mismatches = int(np.count_nonzero(ref.assign_many_reference(poses[:m]) != ids["index"][:m]))
-    per_k = 1000.0 / len(poses)
-    ms_index = float(np.median(times["index"])) * 1e3 * per_k
-    ms_linear = float(np.median(times["linear"])) * 1e3 * per_k
-    grid = base.grid
+        for rule in rules:
+            say(f"run {r + 1} of {config.runs}: {config.poses:,} poses through the {rule} rule")
+            dt, out, n = run(rule, poses)
+            times[rule].append(dt)
+            got[rule] = (out, n)
+    t0 = time.perf_counter()
+    base.copy()  # centroids and the grid built again
+    build_ms = (time.perf_counter() - t0) * 1e3
+    ms = {k: float(np.median(v)) * 1e6 / len(poses) for k, v in times.items()}
+    (ids_i, n_i), (ids_r, n_r) = got["index"], got["reference"]
     return {
         "groups": config.groups,
         "poses": config.poses,
@@ -199,15 +151,12 @@ def bench_codebook(config, progress=None) -> dict:
         "centroid_step": config.centroid_step,
         "batch": config.batch,
         "runs": config.runs,
-        "index_ms_per_1000_poses": round(ms_index, 3),
-        "linear_ms_per_1000_poses": round(ms_linear, 3),
-        "speedup": round(ms_linear / ms_index, 1) if ms_index > 0 else None,
-        "groups_opened": groups_after["index"] - config.groups,
-        "mismatches": int(np.count_nonzero(ids["index"] != ids["linear"]))
-        + abs(groups_after["index"] - groups_after["linear"]),
-        "reference_checked": min(config.check, len(poses)),
-        "reference_mismatches": ref_mismatches,
-        "index_build_ms_median": round(float(np.median(t_build)) * 1e3, 3),
-        "grid_cells": grid.n_cells,
-        "cell_width_counts": grid.width,
+        "index_ms_per_1000_poses": round(ms["index"], 3),
+        "reference_ms_per_1000_poses": round(ms["reference"], 3),
+        "speedup": round(ms["reference"] / ms["index"], 1) if ms["index"] > 0 else None,
+        "groups_opened": n_i - config.groups,
+        "mismatches": int(np.count_nonzero(ids_i != ids_r)) + abs(n_i - n_r),
+        "index_build_ms": round(build_ms, 3),
+        "grid_cells": base.grid.n_cells,
+        "cell_width_counts": base.grid.width,
     }

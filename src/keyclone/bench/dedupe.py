@@ -1,21 +1,11 @@
 """``keyclone bench dedupe``: the library's duplicate decision and storage on real people.
 
-- dedupe: per subject, that subject's actions in a fixed random order (seeded by the
-  subject number) go into an empty library; a skip is right when the library already
-  holds that subject's same action. Thresholds are chosen on the training subjects (best
-  F1 with precision >= 0.90) and reported on the others, at the shipped threshold, and
-  leave-one-subject-out. The simulation runs the very functions ``Library._add`` runs
-  (codebook assignment, match series, indexed search, roll-back of a duplicate's groups)
-  without SQLite, so a threshold sweep is quick; a test holds it equal to the library.
-- storage: every action stored (forced) in one library; bytes per demonstration frame
-  (records + codebook) and the eq.-4 error of the decoded replay, at a few error bounds.
-
-Other people or another dataset: :func:`load_manifest` reads a CSV that names each
-recording's subject and action (``--manifest F``). The JSON keeps its field names
-(``train_s01_s03`` is the training subjects' figure whatever they are; ``train_subjects``
-lists them).
-
-Reads the data folder it is given; writes nothing but temporary files it removes (and --plot).
+The duplicate protocol simulates the very functions the library's add runs (codebook
+assignment, match series, indexed search, roll-back of a duplicate's groups) without
+SQLite, so a threshold sweep is quick; a test holds it equal to the library. Other
+people: :func:`load_manifest`. The JSON keeps its field names whatever the training
+subjects (``train_s01_s03``; ``train_subjects`` lists them). Reads the data it is given;
+writes nothing but temporary files it removes (and --plot).
 """
 
 from __future__ import annotations
@@ -40,10 +30,7 @@ from ..library.tracks import TrackConfig, choose_tracks, replay_error_deg
 from . import arm_positions
 
 TRAIN = (1, 2, 3)
-DEFAULT_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
-# the one-stage time-aware fuzzy LCS, and two stages with every joint within 25 deg in stage 2 (tuned on s01-s03)
-ONE_STAGE_MATCH = MatchConfig(threshold=0.82, verify_tolerance_deg=0.0)
-ALL_JOINTS_MATCH = MatchConfig(verify_tolerance_deg=25.0, verify_other_arm_deg=0.0, verify_threshold=0.72)
+DEFAULT_DATA = DEFAULT_MSR_DATA
 
 
 def _parse_subjects(text: str) -> tuple[int, ...]:
@@ -63,27 +50,21 @@ def register(bench_subparsers) -> None:
         description="""\
 Figures of the action library on real people (docs/benchmarks/library.md).
 
-  dedupe    per subject, their actions in a fixed random order (seeded by the subject
-            number) go into an empty library; a skip is right when the library already
-            holds that subject's same action. Precision / recall / F1 of the skips for
-            keyclone's decision, two variants and the paper's LCS: at the threshold tuned
-            on the training subjects (best F1 at precision >= 0.90), at the threshold each
-            method ships with (at_shipped_threshold: what a user gets, untuned), and
-            leave-one-subject-out. Last, a reference the library cannot use: the
-            person's 3D elbows and wrists (which the robot's six joints do not hold),
-            with stored_bytes_per_frame, what keeping them would cost.
+  dedupe    per subject, their actions in a fixed random order go into an empty library;
+            a skip is right when the library already holds that subject's same action.
+            Precision / recall / F1 of the skips for keyclone's decision (on the IK counts
+            and on the robot's filtered input), the paper's LCS and a reference on the
+            person's 3D elbows and wrists (not stored by the library): at the threshold
+            tuned on the training subjects (best F1 at precision >= 0.90), at the shipped
+            threshold (at_shipped_threshold) and leave-one-subject-out.
   storage   every action stored (forced); bytes per demonstration frame and the eq.-4
-            error of the decoded replay against the raw IK, at a few error bounds (the
-            default 1.97 deg among them); split training / held out.
+            error of the decoded replay, at a few error bounds (the default 1.97 deg last).
 
-Training subjects (default 1,2,3: those keyclone was tuned on) are the ones the
-thresholds are re-tuned on; every other subject is held out. With another dataset
-pass --train-subjects none: nothing is tuned, the shipped thresholds are measured.""",
+With another dataset pass --train-subjects none: nothing is tuned, the shipped
+thresholds are measured.""",
         epilog="""\
 examples:
-  keyclone bench dedupe --what dedupe --json          # MSR in the default --data (about 30 s)
-  keyclone bench dedupe --what dedupe --plot pr.png   # and the precision-recall curves
-  keyclone bench dedupe --data ~/MSRAction3D --what storage
+  keyclone bench dedupe --what dedupe --json --plot pr.png   # MSR in the default --data
   keyclone bench dedupe --manifest utk.csv --train-subjects none
 
 manifest (CSV, header first; paths relative to the manifest):
@@ -102,28 +83,11 @@ manifest (CSV, header first; paths relative to the manifest):
         f"{DEFAULT_MSR_DATA}, found from where keyclone is installed, not "
         "from the working directory)",
     )
-    dd.add_argument(
-        "--manifest", default=None, help="CSV naming each recording's subject and action (instead of --data)"
-    )
-    dd.add_argument(
-        "--train-subjects",
-        default="1,2,3",
-        type=_parse_subjects,
-        help="comma-separated subject numbers the thresholds are tuned on, or 'none' (default 1,2,3)",
-    )
-    dd.add_argument(
-        "--what",
-        default="all",
-        choices=["all", "dedupe", "storage"],
-        help="which figures (default all; dedupe alone takes about 30 s on 2 cores)",
-    )
+    dd.add_argument("--manifest", help="CSV naming each recording's subject and action (instead of --data)")
+    dd.add_argument("--train-subjects", default="1,2,3", type=_parse_subjects, help="tuned on these, or 'none'")
+    dd.add_argument("--what", default="all", choices=["all", "dedupe", "storage"], help="which figures (default all)")
     dd.add_argument("--json", action="store_true", help="one JSON object on stdout (progress goes to stderr)")
-    dd.add_argument(
-        "--plot",
-        default=None,
-        metavar="PNG",
-        help="also write the methods' precision-recall curves (training and held-out people) to PNG",
-    )
+    dd.add_argument("--plot", metavar="PNG", help="also write the methods' precision-recall curves to PNG")
     dd.set_defaults(func=cmd_bench_dedupe)
 
 
@@ -167,39 +131,11 @@ def dedupe_table(methods: list[dict]) -> str:
     ]
     w = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
     line = lambda r: "  ".join(x.ljust(w[k]) for k, x in enumerate(r)).rstrip()  # noqa: E731
-    return "\n".join(
-        [
-            "duplicate skips, precision / recall / F1 (goal: F1 >= 0.85 at precision >= 0.90):",
-            line(head),
-            line(tuple("-" * n for n in w)),
-            *map(line, rows),
-        ]
-    )
+    title = "duplicate skips, precision / recall / F1 (goal: F1 >= 0.85 at precision >= 0.90):"
+    return "\n".join([title, line(head), line(tuple("-" * n for n in w)), *map(line, rows)])
 
 
-GOAL_PRECISION, GOAL_F1 = 0.90, 0.85
-
-
-def _goal_region(ax) -> None:
-    """Shade the recall/precision pairs with F1 >= 0.85 and precision >= 0.90."""
-    r = np.linspace(0.01, 1.0, 200)
-    # F1 = 2PR/(P+R) >= F  <=>  P >= F R / (2R - F)  (for 2R > F)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p_min = np.where(2 * r > GOAL_F1, GOAL_F1 * r / (2 * r - GOAL_F1), np.inf)
-    p_min = np.maximum(p_min, GOAL_PRECISION)
-    ok = p_min <= 1.0
-    ax.fill_between(
-        r[ok],
-        p_min[ok],
-        1.0,
-        color="tab:green",
-        alpha=0.12,
-        lw=0,
-        label=f"goal: F1 >= {GOAL_F1}, precision >= {GOAL_PRECISION}",
-    )
-
-
-def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path:
+def plot_dedupe_curves(methods: list[dict], out_png) -> Path:
     """One PNG of precision against recall per method, by threshold: a panel for the people the thresholds
     were tuned on, one for those held out (or one for everybody), tuned and shipped thresholds marked."""
     if not methods:
@@ -213,8 +149,10 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
     labels = {"train": "training people (thresholds tuned here)", "held_out": "held-out people", "all": "every person"}
     fig, axes = plt.subplots(1, len(groups), figsize=(6.4 * len(groups), 5.4), squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    r = np.linspace(0.43, 1.0, 200)  # the goal, F1 >= 0.85 at precision >= 0.90: P >= 0.85 R / (2R - 0.85)
+    p_min = np.maximum(0.85 * r / (2 * r - 0.85), 0.90)
     for ax, g in zip(axes[0], groups):
-        _goal_region(ax)
+        ax.fill_between(r, np.minimum(p_min, 1.0), 1.0, color="tab:green", alpha=0.12, lw=0, label="goal")
         for k, m in enumerate(methods):
             pts = [(c["threshold"], c[g]["recall"], c[g]["precision"]) for c in m["pr_curve"] if g in c]
             if not pts:
@@ -240,7 +178,7 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
     axes[0][-1].plot([], [], "ko", label="tuned threshold")
     axes[0][-1].plot([], [], "ks", mfc="none", label="shipped threshold (filled when it is the tuned one)")
     axes[0][-1].legend(fontsize=7, loc="lower left")
-    fig.suptitle(title or "Duplicate decisions: precision against recall as the threshold moves", fontsize=11)
+    fig.suptitle("Duplicate decisions: precision against recall as the threshold moves", fontsize=11)
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
@@ -280,18 +218,14 @@ def load_msr(data_dir=None, log=print) -> list[Item]:
     return items
 
 
-MANIFEST_COLUMNS = ("path", "subject", "action")  # required; optional: execution, frames (A:B), format
-
-
 def load_manifest(manifest, log=print) -> list[Item]:
     """Recordings named by a CSV with a header: ``path,subject,action[,execution][,frames][,format]``.
 
-    ``path`` is relative to the manifest's folder unless absolute; ``subject`` an integer
-    (it also seeds the subject's order); ``action`` any label (two rows with the same
-    subject and label are executions of one action); ``frames`` ``A:B`` cuts one action out
-    of a longer recording (UTKinect's labels); ``format`` as ``--format`` (default auto).
-    A malformed row is an ``InputError`` naming its line; a recording that cannot be read
-    is skipped and logged, as in :func:`load_msr`.
+    ``path`` is relative to the manifest's folder unless absolute (``demo:NAME``: the built-in
+    demonstrator); ``subject`` an integer (it also seeds the subject's order); ``action`` any label
+    (rows with the same subject and label are executions of one action); ``frames`` ``A:B`` cuts one
+    action out of a longer recording; ``format`` as ``--format``. A malformed row is an
+    ``InputError`` naming its line; a recording that cannot be read is skipped and logged.
     """
     import csv
 
@@ -299,81 +233,60 @@ def load_manifest(manifest, log=print) -> list[Item]:
     from ..source import FORMATS, load, parse_frames
 
     mp = Path(manifest)
+    where = str(mp)
+    expected = "expected a header path,subject,action[,execution][,frames][,format]"
     try:
-        text = mp.read_text(encoding="utf-8")
+        rows = list(csv.reader(mp.read_text(encoding="utf-8").splitlines()))
     except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read the manifest: {e}", path=str(mp)) from None
-    rows = list(csv.reader(text.splitlines()))
+        raise InputError(f"cannot read the manifest: {e}", path=where) from None
     if not rows:
-        raise InputError(
-            "empty manifest; expected a header path,subject,action[,execution][,frames][,format]", path=str(mp)
-        )
+        raise InputError(f"empty manifest; {expected}", path=where)
     head = [h.strip().lower() for h in rows[0]]
-    missing = [c for c in MANIFEST_COLUMNS if c not in head]
+    missing = [c for c in ("path", "subject", "action") if c not in head]
     if missing:
-        raise InputError(
-            f"manifest header lacks {', '.join(missing)}; expected path,subject,action[,execution][,frames][,format]",
-            path=str(mp),
-            line=1,
-        )
-    col = {h: i for i, h in enumerate(head)}
+        raise InputError(f"manifest header lacks {', '.join(missing)}; {expected}", path=where, line=1)
     items: list[Item] = []
     seen: dict[tuple, int] = {}
-    for lineno, row in enumerate(rows[1:], start=2):
+    for line, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
+
+        def bad(what):
+            return InputError(what, path=where, line=line)  # noqa: B023 (called at once)
+
         if len(row) != len(head):
-            raise InputError(f"row has {len(row)} fields, the header {len(head)}", path=str(mp), line=lineno)
-        f = {h: row[i].strip() for h, i in col.items()}
-        try:
-            subject = int(f["subject"])
-        except ValueError:
-            raise InputError(f"subject must be an integer, got {f['subject']!r}", path=str(mp), line=lineno) from None
+            raise bad(f"row has {len(row)} fields, the header {len(head)}")
+        f = {h: row[i].strip() for i, h in enumerate(head)}
+        if not f["subject"].lstrip("-").isdigit():
+            raise bad(f"subject must be an integer, got {f['subject']!r}")
         if not f["action"]:
-            raise InputError("empty action label", path=str(mp), line=lineno)
-        action: int | str = int(f["action"]) if f["action"].isdigit() else f["action"]
+            raise bad("empty action label")
+        if f.get("execution") and not f["execution"].isdigit():
+            raise bad(f"execution must be an integer, got {f['execution']!r}")
+        if f.get("format") and f["format"] not in FORMATS:
+            raise bad(f"unknown format {f['format']!r}; expected one of {', '.join(FORMATS)}")
+        if not f["path"]:
+            raise bad("empty path")
         try:
             frames = parse_frames(f["frames"]) if f.get("frames") else None
         except InputError as e:
-            raise InputError(e.message.replace("--frames", "frames"), path=str(mp), line=lineno) from None
-        if f.get("format") and f["format"] not in FORMATS:
-            raise InputError(
-                f"unknown format {f['format']!r}; expected one of {', '.join(FORMATS)}", path=str(mp), line=lineno
-            )
-        if f.get("execution"):
-            try:
-                execution = int(f["execution"])
-            except ValueError:
-                raise InputError(
-                    f"execution must be an integer, got {f['execution']!r}", path=str(mp), line=lineno
-                ) from None
-        else:
-            execution = seen.get((subject, action), 0) + 1
+            raise bad(e.message.replace("--frames", "frames")) from None
+        subject, action = int(f["subject"]), int(f["action"]) if f["action"].isdigit() else f["action"]
+        execution = int(f["execution"]) if f.get("execution") else seen.get((subject, action), 0) + 1
         seen[(subject, action)] = execution
-        if not f["path"]:
-            raise InputError("empty path", path=str(mp), line=lineno)
-        src = f["path"]  # demo:NAME is the built-in demonstrator; a file is relative to the manifest
+        src = f["path"]
         if not src.startswith("demo:") and not Path(src).is_absolute():
             src = str(mp.parent / src)
         try:
             skel = load(src, fmt=f.get("format") or "auto", frames=frames)
             tr = solve(skel)
         except InputError as e:
-            log(f"  skipped line {lineno} ({Path(src).name}): {e.message[:90]}")
+            log(f"  skipped line {line} ({Path(src).name}): {e.message[:90]}")
             continue
-        items.append(
-            Item(
-                action,
-                subject,
-                execution,
-                f"{src}#{f.get('frames') or ''}",
-                tr.counts,
-                tr.times_s - tr.times_s[0],
-                skel,
-            )
-        )
+        path = f"{src}#{f.get('frames') or ''}"
+        items.append(Item(action, subject, execution, path, tr.counts, tr.times_s - tr.times_s[0], skel))
     if not items:
-        raise InputError("no recording of the manifest could be read", path=str(mp))
+        raise InputError("no recording of the manifest could be read", path=where)
     return items
 
 
@@ -405,7 +318,6 @@ class Method:
     representation: str = "tracks"  # "groups": key poses replaced by centroids (the paper)
     codebook_tolerance_deg: float = 16.0  # tolerance of new groups (the library default)
     initial_codebook: str = "empty"  # "empty" or "train": built by agglomerative clustering on s01-s03
-    centroid_step: int = 1  # centroid grid in counts, as the library stores it (16 = one byte a joint)
     positions: arm_positions.PositionMatch | None = None  # set: the arm-position reference decides instead
     counts: str = "ik"  # what is memorized: "ik" (the IK counts, `library add FILE`) or "stream" (what the robot
     # memorizes: the counts `keyclone stream` sends, One Euro-filtered, rounded, within Table 6; `stream_items`)
@@ -416,17 +328,7 @@ KEYCLONE = Method(
     "the arm moving more within 18 deg, the other within 30 deg)",
     MatchConfig(),
 )
-ONE_STAGE = Method("keyclone one stage (time-aware fuzzy LCS)", ONE_STAGE_MATCH)
-ALL_JOINTS = Method("keyclone two stages, every joint within 25 deg in stage 2", ALL_JOINTS_MATCH)
-PAPER = Method(
-    "paper (LCS on key-pose group IDs)",
-    PAPER_MATCH,
-    keyposes="revised",
-    representation="groups",
-    codebook_tolerance_deg=25.0,
-    initial_codebook="train",
-    centroid_step=1,
-)
+PAPER = Method("paper (LCS on key-pose group IDs)", PAPER_MATCH, "revised", "groups", 25.0, "train")
 ROBOT = Method(
     "keyclone on the robot's input (the default decision on what the robot memorizes: the stream's "
     "jitter-filtered counts, times in whole ms)",
@@ -454,10 +356,8 @@ def stream_items(items: list[Item], cache: dict) -> list[Item]:
         key = ("stream", it.path)
         if key not in cache:
             f = filter_counts(it.counts, it.times_s, "one-euro", OneEuroConfig())
-            cache[key] = (
-                np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64),
-                np.round((it.times_s - it.times_s[0]) * 1000.0) / 1000.0,
-            )
+            counts = np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
+            cache[key] = (counts, np.round((it.times_s - it.times_s[0]) * 1000.0) / 1000.0)
         counts, times_s = cache[key]
         out.append(replace(it, counts=counts, times_s=times_s))
     return out
@@ -483,9 +383,7 @@ def train_codebook(items: list[Item], method: Method, cache: dict, train=TRAIN) 
     if not kps:
         return None
     poses = np.concatenate(kps)
-    return build_codebook(
-        poses, CodebookConfig(tolerance_deg=method.codebook_tolerance_deg, centroid_step=method.centroid_step)
-    )
+    return build_codebook(poses, CodebookConfig(tolerance_deg=method.codebook_tolerance_deg))
 
 
 def item_arm_points(item: Item, config: arm_positions.PositionMatch, cache: dict) -> np.ndarray:
@@ -533,11 +431,7 @@ def simulate(order: list[Item], method: Method, threshold: float, cache: dict, c
         cfg = replace(method.match, verify_threshold=threshold)
     else:
         cfg = replace(method.match, threshold=threshold)
-    cb = (
-        codebook0.copy()
-        if codebook0 is not None
-        else Codebook(None, method.codebook_tolerance_deg, method.centroid_step)
-    )
+    cb = codebook0.copy() if codebook0 is not None else Codebook(None, method.codebook_tolerance_deg)
     index = SearchIndex()
     motions: dict[int, np.ndarray] = {}
     out = []
@@ -729,9 +623,7 @@ def run_figures(data_dir=None, what="all", log=print, manifest=None, train=TRAIN
     out: dict = dict(recordings=len(items), subjects=subjects, train_subjects=[s for s in subjects if s in train])
     if what in ("all", "dedupe"):
         log("duplicates:")
-        out["dedupe"] = [
-            dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, ALL_JOINTS, ONE_STAGE, PAPER, ROBOT)
-        ]
+        out["dedupe"] = [dedupe_figures(items, m, cache, log, train) for m in (KEYCLONE, PAPER, ROBOT)]
         try:
             out["dedupe"].append(dedupe_figures(items, ARM_POSITIONS, cache, log, train))
         except InputError as e:  # a dataset without elbows and wrists: the reference cannot run

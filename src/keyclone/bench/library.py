@@ -25,6 +25,7 @@ import numpy as np
 
 from ..cli.common import int_in
 from ..library.similarity import normaliser_length, required_lcs
+from .codebook import synthetic_centroids
 
 N_GROUPS = 3000
 MEAN_LEN = 19
@@ -36,22 +37,18 @@ def register(bench_subparsers) -> None:
         help="search speed and memory on a synthetic library",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
-Search speed, open time and memory of a library of --actions synthetic actions
-(docs/benchmarks/library.md).
-
-The library is shaped like MSR Action3D under the default configuration: match series of
-about 20 symbols (log-normal), 3,000 groups spread like the MSR codebook, real encoded
-records. It is built in a child process (build_s), then opened (open_s: the index into
-memory) and searched with --queries queries, half perturbed copies of stored actions,
-half new (query_ms_median / query_ms_p95: stage 1, the exact LCS search). rss_mb is the
-peak memory of the opening and searching process, db_bytes the file, record_decode_ms_median
-the time to decode one stored record (stage 2 decodes its few candidates). --check queries
-also go through the plain dynamic programme on a 2,000-action slice (exactness_mismatches
-must be 0).""",
+Search speed, open time and memory of a library of --actions synthetic actions shaped like
+MSR Action3D under the default configuration (docs/benchmarks/library.md). Built in a
+child process (build_s), opened (open_s), searched with --queries queries, half perturbed
+copies of stored actions, half new (query_ms_median / p95: stage 1, the exact LCS
+search); rss_mb is the peak memory of opening and searching, db_bytes the file,
+record_decode_ms_median one record's decoding (stage 2 decodes its few candidates).
+--check queries also go through the plain programme on 2,000 actions
+(exactness_mismatches must be 0).""",
         epilog="""\
 examples:
-  keyclone bench library --actions 450000 --json     # about 25 s, 2 cores
-  keyclone bench library --actions 3000 --queries 20  # a quick look""",
+  keyclone bench library --actions 450000 --json
+  keyclone bench library --actions 3000 --queries 20""",
     )
     b.add_argument(
         "--actions", type=int_in(1), default=450_000, help="actions in the synthetic library (default 450000)"
@@ -70,19 +67,8 @@ examples:
 
 
 def cmd_bench_library(args) -> int:
-    res = bench_library(
-        actions=args.actions,
-        queries=args.queries,
-        db=args.db,
-        seed=args.seed,
-        check=args.check,
-        progress=lambda text: print(f"bench library: {text}", file=sys.stderr, flush=True),
-    )
-    if args.json:
-        print(json.dumps(res))
-    else:
-        for k, v in res.items():
-            print(f"{k}: {v}")
+    res = bench_library(args, lambda text: print(f"bench library: {text}", file=sys.stderr, flush=True))
+    print(json.dumps(res) if args.json else "\n".join(f"{k}: {v}" for k, v in res.items()))
     return 0
 
 
@@ -123,15 +109,6 @@ def search_reference(
         if best_id is None or lcs * best_nn > best_l * nn:
             best_id, best_l, best_nn = aid, lcs, nn
     return (best_id, best_l / best_nn) if best_id is not None else (None, 0.0)
-
-
-def _synthetic_codebook(rng, n_groups=N_GROUPS):
-    """Centroids spread like the MSR codebook (per-joint std 300-600 counts about a standing pose)."""
-    from ..kinematics.joints import clamp_counts
-
-    centre = np.array([2300, 1900, 2400, 1800, 2200, 1700], dtype=np.float64)
-    std = np.array([306, 544, 590, 315, 564, 605], dtype=np.float64)
-    return clamp_counts(centre + std * rng.standard_normal((n_groups, 6)))[0]
 
 
 def _neighbours(cents, k=8):
@@ -176,7 +153,7 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    cents = _synthetic_codebook(rng)
+    cents = synthetic_centroids(rng, N_GROUPS)
     neigh = _neighbours(cents)
     lib = Library.open(db, initial_codebook=Codebook(cents, 12.0))
     lib.close()
@@ -219,117 +196,94 @@ def build(db: str, actions: int, seed: int = 0) -> dict:
     return dict(build_s=round(time.perf_counter() - t0, 2))
 
 
-def bench_library(
-    actions: int = 450_000, queries: int = 200, db: str | None = None, seed: int = 0, check: int = 20, progress=None
-) -> dict:
-    """The figures of ``keyclone bench library``; ``progress(text)`` (optional) hears each stage as it starts."""
+def bench_library(args, say) -> dict:
+    """The figures of ``keyclone bench library`` (``args``: the parsed arguments); ``say(text)`` hears each stage."""
     from ..library import Library
     from ..library.similarity import SearchIndex
 
-    say = progress or (lambda text: None)
-
-    tmpdir = None
-    if db is None:
-        tmpdir = tempfile.mkdtemp(prefix="keyclone-bench-")
-        db = os.path.join(tmpdir, "bench.db")
-    for suffix in ("", "-wal", "-shm"):
-        if os.path.exists(db + suffix):
-            os.remove(db + suffix)
-    say(f"building a synthetic library of {actions:,} actions (a child process; about 20 s at 450,000)")
-    out = subprocess.run(
-        [sys.executable, "-m", "keyclone.bench.library", db, str(actions), str(seed)],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    built = json.loads(out.stdout.strip().splitlines()[-1])
+    tmpdir = None if args.db else tempfile.mkdtemp(prefix="keyclone-bench-")
+    db = args.db or os.path.join(tmpdir, "bench.db")
+    files = [db + suffix for suffix in ("", "-wal", "-shm")]
+    for f in files:
+        if os.path.exists(f):
+            os.remove(f)
+    say(f"building a synthetic library of {args.actions:,} actions (a child process)")
+    cmd = [sys.executable, "-m", "keyclone.bench.library", db, str(args.actions), str(args.seed)]
+    built = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
     say(f"built in {built['build_s']} s; opening it")
     t0 = time.perf_counter()
     lib = Library.open(db)
     open_s = time.perf_counter() - t0
-    rng = np.random.default_rng(seed + 1)
-    cents = lib.codebook.centroids
+    rng = np.random.default_rng(args.seed + 1)
+    cents, m = lib.codebook.centroids, lib.config.match
     neigh = _neighbours(cents)
-    rel = lib.codebook.match_relation(lib.config.match.match_tolerance_deg)
-    neigh_count = np.mean([rel.row(g).sum() - 1 for g in range(0, len(cents), 10)])
-    ids = np.array([i for i, _ in lib.index.items()][:: max(1, actions // 5000)])
+    rel = lib.codebook.match_relation(m.match_tolerance_deg)
+    ids = np.array([i for i, _ in lib.index.items()])
     qs = []
-    for k in range(queries):
-        if k % 2 == 0 and len(ids):  # a known action, a few symbols changed
-            s = lib.index.series(int(rng.choice(ids))).astype(np.int64).copy()
+    for k in range(args.queries):
+        if k % 2 == 0:  # a known action, a fifth of its symbols moved to a neighbour group
+            s = lib.index.series(int(rng.choice(ids[:: max(1, args.actions // 5000)]))).astype(np.int64).copy()
             flip = rng.random(len(s)) < 0.2
             s[flip] = neigh[s[flip], 1]
         else:
             _, s = synthetic_series(rng, 1, cents, neigh)
         qs.append(s)
-    say(f"opened in {open_s:.2f} s; {queries} queries")
+    say(f"opened in {open_s:.2f} s; {args.queries} queries")
     lib.search(qs[0])  # compile / warm up
-    times, found, cands, computed = [], 0, [], []
+    times, results = [], []
     for s in qs:
         t1 = time.perf_counter()
-        r = lib.search(s)
+        results.append(lib.search(s))
         times.append((time.perf_counter() - t1) * 1000)
-        found += r.action_id is not None
-        cands.append(r.candidates)
-        computed.append(r.computed)
+    checked = min(args.check, args.queries)
+    stored = [(int(i), lib.index.series(int(i))) for i in ids[:2000]]
+    sub = SearchIndex()  # the same search over a 2,000-action slice, against the plain programme
+    for i, series in stored:
+        sub.add(i, series)
+    say(f"exactness: {checked} queries against the plain programme on {len(stored):,} actions")
+    kw = dict(match=rel, threshold=m.threshold, normaliser=m.normaliser)
     mismatches = 0
-    if check:
-        say(f"exactness: {min(check, queries)} queries against the plain programme on 2,000 actions")
-        # exactness: the same queries against a 2,000-action slice, fast vs reference
-        sub_ids = [i for i, _ in lib.index.items()][:2000]
-        sub = SearchIndex()
-        stored = []
-        for i in sub_ids:
-            sub.add(i, lib.index.series(i))
-            stored.append((i, lib.index.series(i)))
-        for s in qs[:check]:
-            a = search_reference(
-                s, stored, match=rel, threshold=lib.config.match.threshold, normaliser=lib.config.match.normaliser
-            )
-            b = sub.search(
-                s,
-                match=rel,
-                n_symbols=len(lib.codebook),
-                threshold=lib.config.match.threshold,
-                normaliser=lib.config.match.normaliser,
-            )
-            mismatches += a != (b.action_id, b.similarity)
-    decode = _decode_ms(lib)
-    st = os.path.getsize(db) + (os.path.getsize(db + "-wal") if os.path.exists(db + "-wal") else 0)
+    for s in qs[:checked]:
+        got = sub.search(s, n_symbols=len(cents), **kw)
+        mismatches += search_reference(s, stored, **kw) != (got.action_id, got.similarity)
+    decode = _decode_ms(db)
     lib.close()
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     res = dict(
-        actions=actions,
+        actions=args.actions,
         build_s=built["build_s"],
         open_s=round(open_s, 3),
         query_ms_median=round(float(np.median(times)), 3),
         query_ms_p95=round(float(np.percentile(times, 95)), 3),
-        rss_mb=round(rss_mb, 1),
-        db_bytes=st,
-        queries=queries,
-        found=found,
-        candidates_median=int(np.median(cands)),
-        lcs_computed_median=int(np.median(computed)),
+        rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+        db_bytes=sum(os.path.getsize(f) for f in files[:2] if os.path.exists(f)),
+        queries=args.queries,
+        found=sum(r.action_id is not None for r in results),
+        candidates_median=int(np.median([r.candidates for r in results])),
+        lcs_computed_median=int(np.median([r.computed for r in results])),
         groups=len(cents),
-        neighbours_per_group=round(float(neigh_count), 1),
-        exactness_checked=min(check, queries),
+        neighbours_per_group=round(float(np.mean([rel.row(g).sum() - 1 for g in range(0, len(cents), 10)])), 1),
+        exactness_checked=checked,
         exactness_mismatches=mismatches,
         record_decode_ms_median=decode,
         cpus=os.cpu_count(),
     )
     if tmpdir:
-        for suffix in ("", "-wal", "-shm"):
-            if os.path.exists(db + suffix):
-                os.remove(db + suffix)
+        for f in files:
+            if os.path.exists(f):
+                os.remove(f)
         os.rmdir(tmpdir)
     return res
 
 
-def _decode_ms(lib, n: int = 300) -> float:
+def _decode_ms(db: str, n: int = 300) -> float:
     """Median ms to decode one stored record (``n`` of them, drawn at random)."""
+    import sqlite3
+
     from ..library.encoding import decode_tracks
 
-    blobs = [r[0] for r in lib._conn.execute("SELECT data FROM actions ORDER BY random() LIMIT ?", (n,))]
+    con = sqlite3.connect(db)
+    blobs = [r[0] for r in con.execute("SELECT data FROM actions ORDER BY random() LIMIT ?", (n,))]
+    con.close()
     times = []
     for b in blobs:
         t0 = time.perf_counter()

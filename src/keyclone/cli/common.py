@@ -11,8 +11,7 @@ from ..errors import InputError
 
 # What a directory given as INPUT expands to.
 RECORDING_PATTERNS = ("*_skeleton3D.txt", "joints_*.txt", "*.csv")
-# keyclone.bench.dedupe.DEFAULT_DATA: the MSR folder beside the checkout (not imported here: the CLI imports
-# numpy only in handlers; a test keeps them equal)
+# the MSR folder beside the checkout (keyclone bench dedupe's default --data, and the replay benches')
 DEFAULT_MSR_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "msr-action3d"
 
 

@@ -1,13 +1,12 @@
-"""Codebook: agglomerative clustering, incremental assignment, persistence format.
+"""Codebook: agglomerative clustering and incremental assignment.
 
 Distance between two poses is the Chebyshev distance in degrees: the largest
 joint difference. "Within a tolerance of T deg" therefore means every joint is
 within T deg, which is what a person reading a pose expects.
 
 The assignment searches a spatial index (:mod:`.index`) of the groups within the
-tolerance, exactly the plain rule (the nearest group over all, then the tolerance test);
-``Codebook.search = "linear"`` switches back to the scan of every group (the baseline
-``keyclone bench codebook`` times it against).
+tolerance, exactly the plain rule (the nearest group over all, then the tolerance test:
+:meth:`Codebook.assign_many_reference`, which ``keyclone bench codebook`` times it against).
 
 Never does I/O and never renumbers or moves an existing group.
 """
@@ -17,15 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
 from .index import CentroidGrid, assign_indexed, tolerance_counts
 
-LINKAGES = ("complete", "average", "single", "ward")
 MAX_GROUPS = 65535  # group IDs are stored as uint16
-SEARCHES = ("index", "linear")
 MAX_ABS_COUNT = 1e6  # |value| beyond this is not a motor count (Table 6 spans 0..4095): refused, never clamped
 
 
@@ -51,32 +47,9 @@ def _pose_array(x, what: str, *, single: bool, finite: bool) -> np.ndarray:
     return a
 
 
-@njit(cache=True)
-def _nearest_chebyshev(c, n, p):
-    """Per pose (rows of p): the lowest row of c[:n] at the least Chebyshev distance, and that distance (counts)."""
-    out_i = np.empty(len(p), dtype=np.int64)
-    out_d = np.empty(len(p), dtype=np.int64)
-    for k in range(len(p)):
-        best, bi = np.int64(1) << 62, 0
-        for g in range(n):
-            m = 0
-            for j in range(c.shape[1]):
-                x = abs(c[g, j] - p[k, j])
-                if x > m:
-                    m = x
-                    if m >= best:  # cannot beat the best (a tie keeps the lower row)
-                        break
-            if m < best:
-                best, bi = m, g
-        out_i[k] = bi
-        out_d[k] = best
-    return out_i, out_d
-
-
 @dataclass(frozen=True)
 class CodebookConfig:
     tolerance_deg: float = 16.0  # a pose joins a group when every joint is within this of the centroid
-    linkage: str = "complete"  # scipy linkage method for the initial agglomerative build
     centroid_step: int = 1  # centroids on a grid of this many counts (16: one byte a joint when stored)
 
     def __post_init__(self):
@@ -84,8 +57,6 @@ class CodebookConfig:
             raise ValueError(f"centroid_step must be 1 or 16 counts, got {self.centroid_step!r}")
         if not (np.isfinite(self.tolerance_deg) and self.tolerance_deg > 0):
             raise ValueError(f"tolerance_deg must be a positive number, got {self.tolerance_deg!r}")
-        if self.linkage not in LINKAGES:
-            raise ValueError(f"linkage must be one of {', '.join(LINKAGES)}, got {self.linkage!r}")
 
 
 def clamped_poses(poses_counts) -> np.ndarray:
@@ -105,8 +76,6 @@ def chebyshev_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class Codebook:
     """Groups with IDs 0..n-1 and integer centroids in motor counts (inside Table 6)."""
-
-    search = "index"  # how assign/assign_many find the group: "index" (grid, exact) or "linear" (scan, the baseline)
 
     def __init__(self, centroids: np.ndarray | None = None, tolerance_deg: float = 12.0, centroid_step: int = 1):
         CodebookConfig(tolerance_deg=tolerance_deg, centroid_step=centroid_step)  # validates
@@ -163,29 +132,6 @@ class Codebook:
         i = int(np.argmin(d))  # ties -> lowest ID
         return i, float(d[i] * DEG_PER_COUNT)
 
-    def nearest_many(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`nearest` over (k, 6) poses (no group is opened); compiled, exactly :meth:`nearest_many_reference`."""
-        p = _pose_array(poses_counts, "Codebook.nearest_many", single=False, finite=True)
-        p = np.ascontiguousarray(p.astype(np.int64))
-        if self._n == 0:
-            return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
-        i, d = _nearest_chebyshev(self._c, self._n, p)
-        return i, d * DEG_PER_COUNT
-
-    def nearest_many_reference(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`nearest` over (k, 6) poses in numpy (the definition the compiled one is tested against)."""
-        p = _pose_array(poses_counts, "Codebook.nearest_many_reference", single=False, finite=True).astype(np.int64)
-        if self._n == 0:
-            return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
-        out_i = np.empty(len(p), dtype=np.int64)
-        out_d = np.empty(len(p))
-        for s in range(0, len(p), 256):
-            d = np.abs(p[s : s + 256, None, :] - self._c[None, : self._n, :]).max(axis=2)
-            i = d.argmin(axis=1)
-            out_i[s : s + 256] = i
-            out_d[s : s + 256] = d[np.arange(len(i)), i] * DEG_PER_COUNT
-        return out_i, out_d
-
     # -- growth ----------------------------------------------------------------------
     def assign(self, pose_counts: np.ndarray) -> int:
         """Group ID of a pose: the nearest group within the tolerance, else a new group.
@@ -206,10 +152,6 @@ class Codebook:
         clamped as :func:`clamp_counts` does.
         """
         poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=True)
-        if self.search != "index":
-            if self.search not in SEARCHES:
-                raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
-            return self._assign_many_linear(poses_counts)
         p = clamped_poses(poses_counts)
         if len(p) == 0:
             return np.zeros(0, dtype=np.int64)
@@ -222,27 +164,6 @@ class Codebook:
         self.opened.extend(range(n0, n1))
         if done < len(p):
             self._open(snapped[done])  # raises: the codebook is full
-        return out
-
-    def _assign_many_linear(self, poses_counts: np.ndarray) -> np.ndarray:
-        """:meth:`assign_many` by scanning every group (the code before the index; the benchmark's baseline).
-
-        The groups there before the call are searched once for all poses (:meth:`nearest_many`),
-        then each pose is compared only with the groups this call opened (a later ID wins only
-        when strictly nearer).
-        """
-        p = clamp_counts(np.asarray(poses_counts, dtype=np.float64).reshape(-1, N_JOINTS))[0]
-        n0 = self._n
-        near_i, near_d = self.nearest_many(p)
-        out = np.empty(len(p), dtype=np.int64)
-        for k in range(len(p)):
-            i, d = int(near_i[k]), float(near_d[k])
-            if self._n > n0:
-                dn = np.abs(self._c[n0 : self._n] - p[k]).max(axis=1)
-                j = int(np.argmin(dn))
-                if i < 0 or dn[j] * DEG_PER_COUNT < d:
-                    i, d = n0 + j, float(dn[j] * DEG_PER_COUNT)
-            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(p[k]))
         return out
 
     def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
@@ -369,10 +290,7 @@ def build_codebook(poses_counts: np.ndarray, config: CodebookConfig = CodebookCo
     if len(p) == 1:
         return Codebook(p, config.tolerance_deg, config.centroid_step)
     deg = p * DEG_PER_COUNT
-    if config.linkage == "ward":
-        z = linkage(deg, "ward")
-    else:
-        z = linkage(deg, config.linkage, metric="chebyshev")
+    z = linkage(deg, "complete", metric="chebyshev")
     labels = fcluster(z, t=config.tolerance_deg, criterion="distance")
     _, first = np.unique(labels, return_index=True)
     order = labels[np.sort(first)]

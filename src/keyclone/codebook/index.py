@@ -17,9 +17,8 @@ Each cell is a singly linked list, newest group first (``head[cell]``, ``nxt[gro
 so opening a group and forgetting the newest groups (a rolled-back transaction) are O(1)
 a group and never move an existing one.
 
-:func:`assign_indexed` (numba) does the search and opens groups in one compiled loop;
-:func:`assign_indexed_reference` is the same walk in plain Python, which the tests compare
-it with. Never does I/O, never renumbers or moves a group, and never decides anything the
+:func:`assign_indexed` (numba) does the search and opens groups in one compiled loop (the
+tests hold it to the same walk in plain Python). Never does I/O, never renumbers or moves a group, and never decides anything the
 plain rule would decide differently.
 """
 
@@ -243,49 +242,3 @@ def assign_indexed(
         max_groups,
     )
     return out, int(n1), int(done)
-
-
-# -- plain reference -------------------------------------------------------------------
-def search_reference(c: np.ndarray, n: int, q: np.ndarray, grid: CentroidGrid) -> tuple[int, int]:
-    """:func:`_search` in plain Python: every listed group of every cell of q's tolerance box."""
-    T = grid.tol_counts
-    ranges = []
-    for j in range(N_JOINTS):
-        lo_c = max(0, (int(q[j]) - T - int(grid.lo[j])) // grid.width)
-        hi_c = min(int(grid.ncell[j]) - 1, (int(q[j]) + T - int(grid.lo[j])) // grid.width)
-        ranges.append(range(lo_c, hi_c + 1))
-    cand = []
-    for cell in np.ndindex(*[len(r) for r in ranges]):
-        key = sum((ranges[j][cell[j]]) * int(grid.strides[j]) for j in range(N_JOINTS))
-        g = int(grid.head[key])
-        while g >= 0:
-            assert g < n
-            cand.append(g)
-            g = int(grid.nxt[g])
-    best = (T + 1, -1)
-    for g in cand:
-        m = int(np.abs(c[g] - q).max())
-        if m <= T and (m, g) < best:
-            best = (m, g)
-    return best[1], best[0]
-
-
-def assign_indexed_reference(
-    c: np.ndarray, n: int, p: np.ndarray, snapped: np.ndarray, grid: CentroidGrid, max_groups: int
-) -> tuple[np.ndarray, int, int]:
-    """:func:`assign_indexed` in plain Python (same arguments, same results, same updates)."""
-    out = np.full(len(p), -1, dtype=np.int64)
-    for k in range(len(p)):
-        g, _ = search_reference(c, n, np.asarray(p[k], dtype=np.int64), grid)
-        if g < 0:
-            if n >= max_groups:
-                return out, n, k
-            c[n] = snapped[k]
-            key = grid.cell_key(c[n])
-            grid.nxt[n] = grid.head[key]
-            grid.head[key] = n
-            grid.cell_of[n] = key
-            g = n
-            n += 1
-        out[k] = g
-    return out, n, len(p)
