@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from keyclone.bench.codebook import assign_plain
 from keyclone.codebook.codebook import Codebook, build_codebook
 from keyclone.errors import InputError
 from keyclone.keypose.registry import get_detector
@@ -62,7 +63,7 @@ def test_codebook_single_pose_calls_refuse_shapes_that_are_not_a_pose(shape):
 @pytest.mark.parametrize("shape", [(2, 3), (3,), (6,), (12,), (1, 2, 6), ()])
 def test_codebook_batch_calls_refuse_shapes_that_are_not_poses(shape):
     cb = Codebook(np.array([[2048] * 6]), 12.0)
-    for call in (cb.assign_many, cb.assign_many_reference):
+    for call in (cb.assign_many,):
         with pytest.raises(ValueError, match=r"expected shape \(k, 6\)"):
             call(np.full(shape, 2048.0))
     assert len(cb) == 1
@@ -91,7 +92,7 @@ def test_build_codebook_names_the_shape_it_wants():
 def test_assign_many_still_equals_its_reference_on_valid_input():
     c, _ = motion(200, seed=4)
     a, b = Codebook(None, 8.0), Codebook(None, 8.0)
-    assert np.array_equal(a.assign_many(c), b.assign_many_reference(c))
+    assert np.array_equal(a.assign_many(c), assign_plain(b, c))
     assert np.array_equal(a.centroids, b.centroids)
 
 

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from keyclone.bench.codebook import assign_plain
 from keyclone.codebook import Codebook, CodebookConfig, build_codebook, chebyshev_deg
 from keyclone.kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, within_limits
 
@@ -101,7 +102,7 @@ def test_assign_many_is_assign_pose_by_pose(seed, n_initial, n_poses, tol_deg, s
     poses[rng.random(poses.shape) < 0.02] = 5000
     a = Codebook(None if init is None else init, tol_deg, step)
     b = a.copy()
-    ga, gb = a.assign_many(poses), b.assign_many_reference(poses)
+    ga, gb = a.assign_many(poses), assign_plain(b, poses)
     assert ga.tolist() == gb.tolist()
     assert np.array_equal(a.centroids, b.centroids) and a.opened == b.opened
 

@@ -1,6 +1,6 @@
 """The codebook's grid index: exactly the plain assignment rule, kept incrementally.
 
-The plain rule (``Codebook.assign_many_reference``): the nearest group over all (lowest ID
+The plain rule (``keyclone.bench.codebook.assign_plain``): the nearest group over all (lowest ID
 at equal Chebyshev distance), taken when ``d_deg <= tolerance_deg + 1e-9``, else a group is
 opened at the pose snapped to the centroid grid. The inputs are built to hit the edges:
 several groups at exactly the same distance (IDs in an order the grid does not visit),
@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from codebook_reference import assign_indexed_reference
+from keyclone.bench.codebook import assign_plain
 from keyclone.cli.main import main
 from keyclone.codebook import Codebook
 from keyclone.codebook import codebook as cbmod
@@ -120,7 +121,7 @@ def test_assign_many_is_the_plain_rule(seed, kind, step, n_groups, n_poses, spli
     fast = Codebook(c if len(c) else None, tol, step)
     ref = Codebook(c if len(c) else None, tol, step)
     got = np.concatenate([fast.assign_many(p[s : s + split]) for s in range(0, len(p), split)] + [np.zeros(0, int)])
-    want = ref.assign_many_reference(p)
+    want = assign_plain(ref, p)
     assert np.array_equal(got, want)
     _same_codebook(fast, ref)
 
@@ -133,7 +134,7 @@ def test_assign_one_by_one_agrees_with_the_rule(seed, kind, step):
     c, p = _edge_case_state(rng, tol, 40, 40)
     one, ref = (Codebook(c, tol, step) for _ in range(2))
     a = np.array([one.assign(x) for x in p])
-    r = ref.assign_many_reference(p)
+    r = assign_plain(ref, p)
     assert np.array_equal(a, r)
     _same_codebook(one, ref)
 
@@ -147,7 +148,7 @@ def test_ties_go_to_the_lowest_id_wherever_the_grid_lists_it():
     offs[0, 5], offs[1, 0], offs[2, 3], offs[3, 1] = T, -T, T, -T
     for order in ([0, 1, 2, 3], [3, 2, 1, 0], [2, 0, 3, 1]):
         cb = Codebook(q + offs[order], tol)
-        assert cb.assign(q) == 0 == cb.assign_many_reference(q[None])[0]
+        assert cb.assign(q) == 0 == assign_plain(cb, q[None])[0]
         cb2 = Codebook(q + offs[order], tol - 2e-9)  # one count less: none of them is within it
         assert cb2.assign(q) == 4
     cb = Codebook(np.concatenate([q + offs, [q + 7]]), tol)
@@ -173,7 +174,7 @@ def test_groups_exactly_at_the_tolerance_across_a_cell_boundary(kind):
                 past[(j + 1) % N_JOINTS] += T + 1
                 for cents, want in (([past, at], 0 if T == 0 and np.array_equal(at, q) else 1), ([at, past], 0)):
                     cb, ref = Codebook(np.stack(cents), tol), Codebook(np.stack(cents), tol)
-                    assert cb.assign(q) == ref.assign_many_reference(q[None])[0] == want
+                    assert cb.assign(q) == assign_plain(ref, q[None])[0] == want
                     assert len(cb) == 2
 
 
@@ -184,15 +185,14 @@ def test_poses_outside_table6_are_clamped_first_and_non_counts_refused():
         [[99999, -5, 0, 4095, 0, 4095], [3.5e5, 1e6, -1e6, 7000, 2000.4, 2000.6], [1840, 512, 2070, 1024, 1536, 0]],
         dtype=np.float64,
     )
-    assert np.array_equal(cb.assign_many(p), ref.assign_many_reference(p))
+    assert np.array_equal(cb.assign_many(p), assign_plain(ref, p))
     _same_codebook(cb, ref)
     assert np.all(cb.centroids >= MIN_COUNTS) and np.all(cb.centroids <= MAX_COUNTS)
     for bad in (np.nan, np.inf, -np.inf, 1e9):
         q = p.copy()
         q[1, 2] = bad
-        for f in (cb.assign_many, ref.assign_many_reference):
-            with pytest.raises(ValueError, match="expected finite motor counts"):
-                f(q)
+        with pytest.raises(ValueError, match="expected finite motor counts"):
+            cb.assign_many(q)
     _same_codebook(cb, ref)  # a refused batch opened nothing
 
 
@@ -237,7 +237,7 @@ def test_compiled_indexed_search_is_its_plain_reference(seed, kind, factor, max_
     assert np.array_equal(o1, o2) and n1 == n2 and d1 == d2
     assert np.array_equal(c1, c2) and np.array_equal(h1, h2) and np.array_equal(x1, x2)
     ref = Codebook(clamp_counts(c)[0], tol)
-    assert np.array_equal(o1, ref.assign_many_reference(p[:d1]))  # any grid shape: the plain rule
+    assert np.array_equal(o1, assign_plain(ref, p[:d1]))  # any grid shape: the plain rule
 
 
 def test_kernel_stops_at_max_groups_like_the_reference():
@@ -260,24 +260,24 @@ def test_open_truncate_append_copy_keep_the_index():
     fast, ref = Codebook(c, tol), Codebook(c, tol)
     for k, (a, b) in enumerate([(0, 60), (60, 120), (120, 200), (200, 300)]):
         n0 = len(fast)
-        assert np.array_equal(fast.assign_many(p[a:b]), ref.assign_many_reference(p[a:b]))
+        assert np.array_equal(fast.assign_many(p[a:b]), assign_plain(ref, p[a:b]))
         _same_codebook(fast, ref)
         if k % 2 == 0 and len(fast) > n0:  # a rolled-back transaction, then the same poses again
             keep = n0 + (len(fast) - n0) // 2
             fast.truncate(keep)
             ref.truncate(keep)
-            assert np.array_equal(fast.assign_many(p[a:b]), ref.assign_many_reference(p[a:b]))
+            assert np.array_equal(fast.assign_many(p[a:b]), assign_plain(ref, p[a:b]))
             _same_codebook(fast, ref)
     g = fast.append(p[0] + 3)
     assert g == ref.append(p[0] + 3)
     snap = fast.copy()
     extra = rng.integers(MIN_COUNTS, MAX_COUNTS + 1, size=(80, N_JOINTS))
-    assert np.array_equal(fast.assign_many(extra), ref.assign_many_reference(extra))
+    assert np.array_equal(fast.assign_many(extra), assign_plain(ref, extra))
     back = Codebook(snap.centroids, tol)  # the copy did not see the later groups
-    assert np.array_equal(snap.assign_many(extra), back.assign_many_reference(extra))
+    assert np.array_equal(snap.assign_many(extra), assign_plain(back, extra))
     fast.truncate(0)
     ref.truncate(0)
-    assert np.array_equal(fast.assign_many(extra), ref.assign_many_reference(extra))
+    assert np.array_equal(fast.assign_many(extra), assign_plain(ref, extra))
     _same_codebook(fast, ref)
 
 
@@ -299,7 +299,7 @@ def test_the_65535_group_cap_raises_after_the_same_groups():
     for use_ref in (False, True):
         cb = Codebook(base, 0.05)  # T = 0: only an equal pose joins
         with pytest.raises(InputError, match="codebook is full"):
-            cb.assign_many_reference(far) if use_ref else cb.assign_many(far)
+            assign_plain(cb, far) if use_ref else cb.assign_many(far)
         results.append((len(cb), cb.centroids[-3:].copy(), cb.opened, cb.version))
     assert results[0][0] == results[1][0] == 65535
     assert np.array_equal(results[0][1], results[1][1]) and results[0][2:] == results[1][2:]

@@ -3,8 +3,8 @@
 Builds a synthetic codebook of ``--groups`` groups spread like the MSR codebook and
 ``--poses`` query poses (half near existing groups, half new). Then, alternating, ``--runs``
 times each on a fresh copy of the codebook, :meth:`Codebook.assign_many` (the grid index)
-and :meth:`Codebook.assign_many_reference` (the plain rule, pose by pose: the nearest group
-over all, then the tolerance test), the poses given ``--batch`` at a time as a library gives
+and :func:`assign_plain` (the plain rule, pose by pose: the nearest group over all, then
+the tolerance test), the poses given ``--batch`` at a time as a library gives
 them. Reports medians (ms per 1,000 poses), the speed-up, the groups opened and the poses on
 which the two disagree (must be 0). Writes nothing.
 """
@@ -42,6 +42,20 @@ def synthetic_poses(rng: np.random.Generator, centroids: np.ndarray, n: int, tol
     return p[rng.permutation(n)]
 
 
+def assign_plain(cb: Codebook, poses_counts) -> np.ndarray:
+    """The codebook's rule pose by pose, through its public calls: the nearest group over all (ties to the
+    lowest ID) when within the tolerance, else a new group at the pose (``Codebook.append``)."""
+    p = np.asarray(poses_counts, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != N_JOINTS:
+        raise ValueError(f"assign_plain: expected shape (k, 6), got {p.shape}")
+    out = np.empty(len(p), dtype=np.int64)
+    for k, x in enumerate(p):
+        pose = clamp_counts(x)[0]
+        i, d = cb.nearest(pose)
+        out[k] = i if i >= 0 and d <= cb.tolerance_deg + 1e-9 else cb.append(pose)
+    return out
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -55,7 +69,7 @@ def _positive_float(text: str) -> float:
 def register(bench_subparsers) -> None:
     b = bench_subparsers.add_parser(
         "codebook",
-        help="the codebook's assignment: grid index against the linear scan (exact, timed)",
+        help="the codebook's assignment: grid index against the plain rule (exact, timed)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="""\
 Time the codebook's assignment rule (a pose joins the nearest group within the tolerance,
@@ -114,7 +128,7 @@ def bench_codebook(config, progress=None) -> dict:
     rng = np.random.default_rng(config.seed)
     base = Codebook(synthetic_centroids(rng, config.groups), config.tolerance_deg, config.centroid_step)
     poses = synthetic_poses(rng, base.centroids, config.poses, config.tolerance_deg)
-    rules = {"index": Codebook.assign_many, "reference": Codebook.assign_many_reference}
+    rules = {"index": Codebook.assign_many, "reference": assign_plain}
 
     def run(rule: str, p: np.ndarray) -> tuple[float, np.ndarray, int]:
         cb = base.copy()

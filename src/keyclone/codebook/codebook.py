@@ -6,7 +6,7 @@ within T deg, which is what a person reading a pose expects.
 
 The assignment searches a spatial index (:mod:`.index`) of the groups within the
 tolerance, exactly the plain rule (the nearest group over all, then the tolerance test:
-:meth:`Codebook.assign_many_reference`, which ``keyclone bench codebook`` times it against).
+``keyclone bench codebook`` times it against that rule, pose by pose).
 
 Never does I/O and never renumbers or moves an existing group.
 """
@@ -145,7 +145,8 @@ class Codebook:
     def assign_many(self, poses_counts: np.ndarray) -> np.ndarray:
         """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones).
 
-        Exactly :meth:`assign_many_reference`, faster: each pose is compared only with the
+        Exactly the plain rule (each pose: the nearest group over all, ties to the lowest ID, when
+        within the tolerance, else a new group), faster: each pose is compared only with the
         groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
         groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) finite numbers
         within +-``MAX_ABS_COUNT`` (else ValueError, before any group opens); values past Table 6 are
@@ -166,22 +167,11 @@ class Codebook:
             self._open(snapped[done])  # raises: the codebook is full
         return out
 
-    def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
-        """The plain definition of :meth:`assign_many`, pose by pose: the nearest group over all
-        (:meth:`nearest`, ties to the lowest ID) when within the tolerance, else a new group."""
-        p = _pose_array(poses_counts, "Codebook.assign_many_reference", single=False, finite=True)
-        out = np.empty(len(p), dtype=np.int64)
-        for k, x in enumerate(p):
-            pose = clamp_counts(np.asarray(x, dtype=np.float64))[0]
-            i, d = self.nearest(pose)
-            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(pose))
-        return out
-
     def append(self, centroid_counts: np.ndarray) -> int:
         """Add a group with this centroid (snapped to the grid and Table 6) as the next ID; returns it.
 
-        For rebuilding a codebook whose groups are known (a library's literal groups), never
-        for assigning poses (that is :meth:`assign`). ``centroid_counts``: (6,) finite numbers within
+        For building a codebook whose groups are known, or a new group the caller decided on;
+        assigning a pose is :meth:`assign`. ``centroid_counts``: (6,) finite numbers within
         +-``MAX_ABS_COUNT`` (else ValueError).
         """
         return self._open(self.snap(_pose_array(centroid_counts, "Codebook.append", single=True, finite=True)))
