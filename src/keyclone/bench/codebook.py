@@ -1,13 +1,5 @@
-"""``keyclone bench codebook``: the codebook's indexed assignment against the plain rule, timed and checked.
-
-Builds a synthetic codebook of ``--groups`` groups spread like the MSR codebook and
-``--poses`` query poses (half near existing groups, half new). Then, alternating, ``--runs``
-times each on a fresh copy of the codebook, :meth:`Codebook.assign_many` (the grid index)
-and :func:`assign_plain` (the plain rule, pose by pose: the nearest group over all, then
-the tolerance test), the poses given ``--batch`` at a time as a library gives
-them. Reports medians (ms per 1,000 poses), the speed-up, the groups opened and the poses on
-which the two disagree (must be 0). Writes nothing.
-"""
+"""``keyclone bench codebook``: the codebook's indexed assignment against the plain rule (:func:`assign_plain`),
+timed and checked on a synthetic codebook (what is measured: the command's ``--help``). Writes nothing."""
 
 from __future__ import annotations
 

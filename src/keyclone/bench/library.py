@@ -1,14 +1,6 @@
-"""``keyclone bench library``: search speed, open time and memory of a synthetic library.
-
-The synthetic actions follow the MSR Action3D figures measured with the default
-configuration (docs/benchmarks/library.md): match series of about 20 symbols
-(log-normal, geometric mean 19, sigma 0.4 of the log; 2..120), a codebook of 3,000
-groups, series that walk between nearby groups (so the similarity table has real work),
-and encoded records of real size. The build runs in a child process so the peak memory
-reported is that of opening the library and searching it.
-
-Writes only the database it is given (or a temporary one it deletes).
-"""
+"""``keyclone bench library``: search speed, open time and memory of a synthetic library shaped like MSR
+Action3D (what is measured: the command's ``--help``). Writes only the database it is given (or a temporary one
+it deletes)."""
 
 from __future__ import annotations
 
