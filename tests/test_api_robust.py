@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from keyclone.bench.codebook import assign_plain
 from keyclone.codebook.codebook import Codebook, build_codebook
 from keyclone.errors import InputError
 from keyclone.keypose.registry import get_detector
@@ -40,8 +41,6 @@ def test_codebook_assign_and_append_refuse_what_is_not_a_count(bad):
         cb.append(pose)
     with pytest.raises(ValueError, match="finite motor counts"):
         cb.nearest(pose)
-    with pytest.raises(ValueError, match="finite motor counts"):
-        cb.nearest_many(pose[None])
     assert len(cb) == 1 and cb.opened == []  # nothing was added
 
 
@@ -64,7 +63,7 @@ def test_codebook_single_pose_calls_refuse_shapes_that_are_not_a_pose(shape):
 @pytest.mark.parametrize("shape", [(2, 3), (3,), (6,), (12,), (1, 2, 6), ()])
 def test_codebook_batch_calls_refuse_shapes_that_are_not_poses(shape):
     cb = Codebook(np.array([[2048] * 6]), 12.0)
-    for call in (cb.assign_many, cb.assign_many_reference, cb.nearest_many, cb.nearest_many_reference):
+    for call in (cb.assign_many,):
         with pytest.raises(ValueError, match=r"expected shape \(k, 6\)"):
             call(np.full(shape, 2048.0))
     assert len(cb) == 1
@@ -74,7 +73,6 @@ def test_codebook_assign_many_refuses_a_flat_array_it_used_to_reshape():
     cb = Codebook(None, 12.0)
     with pytest.raises(ValueError, match=r"\(k, 6\).*got \(2, 3\)"):
         cb.assign_many(np.zeros((2, 3)))
-    cb.search = "linear"
     with pytest.raises(ValueError, match=r"\(k, 6\)"):
         cb.assign_many(np.zeros(12))
     with pytest.raises(ValueError, match="numbers"):
@@ -94,7 +92,7 @@ def test_build_codebook_names_the_shape_it_wants():
 def test_assign_many_still_equals_its_reference_on_valid_input():
     c, _ = motion(200, seed=4)
     a, b = Codebook(None, 8.0), Codebook(None, 8.0)
-    assert np.array_equal(a.assign_many(c), b.assign_many_reference(c))
+    assert np.array_equal(a.assign_many(c), assign_plain(b, c))
     assert np.array_equal(a.centroids, b.centroids)
 
 

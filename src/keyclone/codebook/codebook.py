@@ -1,35 +1,27 @@
-"""Codebook: agglomerative clustering, incremental assignment, persistence format.
+"""Codebook: agglomerative clustering and incremental assignment.
 
 Distance between two poses is the Chebyshev distance in degrees: the largest
 joint difference. "Within a tolerance of T deg" therefore means every joint is
 within T deg, which is what a person reading a pose expects.
 
 The assignment searches a spatial index (:mod:`.index`) of the groups within the
-tolerance, exactly the plain rule (the nearest group over all, then the tolerance test);
-``Codebook.search = "linear"`` switches back to the scan of every group (the baseline
-``keyclone bench codebook`` times it against).
+tolerance, exactly the plain rule (the nearest group over all, then the tolerance test:
+``keyclone bench codebook`` times it against that rule, pose by pose).
 
 Never does I/O and never renumbers or moves an existing group.
 """
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
 from .index import CentroidGrid, assign_indexed, tolerance_counts
 
-LINKAGES = ("complete", "average", "single", "ward")
-_MAGIC = b"KCCB"
-_VERSION = 1
-_HEADER = struct.Struct("<4sBfI")  # magic, version, tolerance_deg, n_groups
 MAX_GROUPS = 65535  # group IDs are stored as uint16
-SEARCHES = ("index", "linear")
 MAX_ABS_COUNT = 1e6  # |value| beyond this is not a motor count (Table 6 spans 0..4095): refused, never clamped
 
 
@@ -55,32 +47,9 @@ def _pose_array(x, what: str, *, single: bool, finite: bool) -> np.ndarray:
     return a
 
 
-@njit(cache=True)
-def _nearest_chebyshev(c, n, p):
-    """Per pose (rows of p): the lowest row of c[:n] at the least Chebyshev distance, and that distance (counts)."""
-    out_i = np.empty(len(p), dtype=np.int64)
-    out_d = np.empty(len(p), dtype=np.int64)
-    for k in range(len(p)):
-        best, bi = np.int64(1) << 62, 0
-        for g in range(n):
-            m = 0
-            for j in range(c.shape[1]):
-                x = abs(c[g, j] - p[k, j])
-                if x > m:
-                    m = x
-                    if m >= best:  # cannot beat the best (a tie keeps the lower row)
-                        break
-            if m < best:
-                best, bi = m, g
-        out_i[k] = bi
-        out_d[k] = best
-    return out_i, out_d
-
-
 @dataclass(frozen=True)
 class CodebookConfig:
     tolerance_deg: float = 16.0  # a pose joins a group when every joint is within this of the centroid
-    linkage: str = "complete"  # scipy linkage method for the initial agglomerative build
     centroid_step: int = 1  # centroids on a grid of this many counts (16: one byte a joint when stored)
 
     def __post_init__(self):
@@ -88,11 +57,9 @@ class CodebookConfig:
             raise ValueError(f"centroid_step must be 1 or 16 counts, got {self.centroid_step!r}")
         if not (np.isfinite(self.tolerance_deg) and self.tolerance_deg > 0):
             raise ValueError(f"tolerance_deg must be a positive number, got {self.tolerance_deg!r}")
-        if self.linkage not in LINKAGES:
-            raise ValueError(f"linkage must be one of {', '.join(LINKAGES)}, got {self.linkage!r}")
 
 
-def _clamped(poses_counts) -> np.ndarray:
+def clamped_poses(poses_counts) -> np.ndarray:
     """(k, 6) int64 poses rounded and clamped to Table 6: ``clamp_counts``, without its float round trip for integers."""
     a = np.asarray(poses_counts)
     if a.dtype.kind == "i" or (
@@ -109,8 +76,6 @@ def chebyshev_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class Codebook:
     """Groups with IDs 0..n-1 and integer centroids in motor counts (inside Table 6)."""
-
-    search = "index"  # how assign/assign_many find the group: "index" (grid, exact) or "linear" (scan, the baseline)
 
     def __init__(self, centroids: np.ndarray | None = None, tolerance_deg: float = 12.0, centroid_step: int = 1):
         CodebookConfig(tolerance_deg=tolerance_deg, centroid_step=centroid_step)  # validates
@@ -139,6 +104,11 @@ class Codebook:
         return (k * st).astype(np.int64)
 
     # -- queries -------------------------------------------------------------------
+    @property
+    def grid(self):
+        """The grid index of the centroids (its ``n_cells`` and ``width``)."""
+        return self._grid
+
     def __len__(self) -> int:
         return self._n
 
@@ -162,29 +132,6 @@ class Codebook:
         i = int(np.argmin(d))  # ties -> lowest ID
         return i, float(d[i] * DEG_PER_COUNT)
 
-    def nearest_many(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`nearest` over (k, 6) poses (no group is opened); compiled, exactly :meth:`nearest_many_reference`."""
-        p = _pose_array(poses_counts, "Codebook.nearest_many", single=False, finite=True)
-        p = np.ascontiguousarray(p.astype(np.int64))
-        if self._n == 0:
-            return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
-        i, d = _nearest_chebyshev(self._c, self._n, p)
-        return i, d * DEG_PER_COUNT
-
-    def nearest_many_reference(self, poses_counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`nearest` over (k, 6) poses in numpy (the definition the compiled one is tested against)."""
-        p = _pose_array(poses_counts, "Codebook.nearest_many_reference", single=False, finite=True).astype(np.int64)
-        if self._n == 0:
-            return np.full(len(p), -1, dtype=np.int64), np.full(len(p), np.inf)
-        out_i = np.empty(len(p), dtype=np.int64)
-        out_d = np.empty(len(p))
-        for s in range(0, len(p), 256):
-            d = np.abs(p[s : s + 256, None, :] - self._c[None, : self._n, :]).max(axis=2)
-            i = d.argmin(axis=1)
-            out_i[s : s + 256] = i
-            out_d[s : s + 256] = d[np.arange(len(i)), i] * DEG_PER_COUNT
-        return out_i, out_d
-
     # -- growth ----------------------------------------------------------------------
     def assign(self, pose_counts: np.ndarray) -> int:
         """Group ID of a pose: the nearest group within the tolerance, else a new group.
@@ -198,18 +145,15 @@ class Codebook:
     def assign_many(self, poses_counts: np.ndarray) -> np.ndarray:
         """:meth:`assign` for each pose in order (later poses see groups opened by earlier ones).
 
-        Exactly :meth:`assign_many_reference`, faster: each pose is compared only with the
+        Exactly the plain rule (each pose: the nearest group over all, ties to the lowest ID, when
+        within the tolerance, else a new group), faster: each pose is compared only with the
         groups in the cells of the grid its tolerance box touches (:mod:`.index`), and
         groups are opened inside the same compiled loop. ``poses_counts`` must be (k, 6) finite numbers
         within +-``MAX_ABS_COUNT`` (else ValueError, before any group opens); values past Table 6 are
         clamped as :func:`clamp_counts` does.
         """
         poses_counts = _pose_array(poses_counts, "Codebook.assign_many", single=False, finite=True)
-        if self.search != "index":
-            if self.search not in SEARCHES:
-                raise ValueError(f"Codebook.search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
-            return self._assign_many_linear(poses_counts)
-        p = _clamped(poses_counts)
+        p = clamped_poses(poses_counts)
         if len(p) == 0:
             return np.zeros(0, dtype=np.int64)
         snapped = self._on_grid(p)
@@ -223,43 +167,11 @@ class Codebook:
             self._open(snapped[done])  # raises: the codebook is full
         return out
 
-    def _assign_many_linear(self, poses_counts: np.ndarray) -> np.ndarray:
-        """:meth:`assign_many` by scanning every group (the code before the index; the benchmark's baseline).
-
-        The groups there before the call are searched once for all poses (:meth:`nearest_many`),
-        then each pose is compared only with the groups this call opened (a later ID wins only
-        when strictly nearer).
-        """
-        p = clamp_counts(np.asarray(poses_counts, dtype=np.float64).reshape(-1, N_JOINTS))[0]
-        n0 = self._n
-        near_i, near_d = self.nearest_many(p)
-        out = np.empty(len(p), dtype=np.int64)
-        for k in range(len(p)):
-            i, d = int(near_i[k]), float(near_d[k])
-            if self._n > n0:
-                dn = np.abs(self._c[n0 : self._n] - p[k]).max(axis=1)
-                j = int(np.argmin(dn))
-                if i < 0 or dn[j] * DEG_PER_COUNT < d:
-                    i, d = n0 + j, float(dn[j] * DEG_PER_COUNT)
-            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(p[k]))
-        return out
-
-    def assign_many_reference(self, poses_counts: np.ndarray) -> np.ndarray:
-        """The plain definition of :meth:`assign_many`, pose by pose: the nearest group over all
-        (:meth:`nearest`, ties to the lowest ID) when within the tolerance, else a new group."""
-        p = _pose_array(poses_counts, "Codebook.assign_many_reference", single=False, finite=True)
-        out = np.empty(len(p), dtype=np.int64)
-        for k, x in enumerate(p):
-            pose = clamp_counts(np.asarray(x, dtype=np.float64))[0]
-            i, d = self.nearest(pose)
-            out[k] = i if i >= 0 and d <= self.tolerance_deg + 1e-9 else self._open(self.snap(pose))
-        return out
-
     def append(self, centroid_counts: np.ndarray) -> int:
         """Add a group with this centroid (snapped to the grid and Table 6) as the next ID; returns it.
 
-        For rebuilding a codebook whose groups are known (a library's literal groups), never
-        for assigning poses (that is :meth:`assign`). ``centroid_counts``: (6,) finite numbers within
+        For building a codebook whose groups are known, or a new group the caller decided on;
+        assigning a pose is :meth:`assign`. ``centroid_counts``: (6,) finite numbers within
         +-``MAX_ABS_COUNT`` (else ValueError).
         """
         return self._open(self.snap(_pose_array(centroid_counts, "Codebook.append", single=True, finite=True)))
@@ -311,33 +223,6 @@ class Codebook:
             return None
         c = self._c[: self._n]
         return (np.abs(c[:, None, :] - c[None, :, :]).max(axis=2) * DEG_PER_COUNT) <= tolerance_deg + 1e-9
-
-    # -- persistence -------------------------------------------------------------------
-    def to_bytes(self) -> bytes:
-        """Header (magic ``KCCB``, version u8, tolerance_deg f32, n u32) then n x 6 uint16 LE counts."""
-        head = _HEADER.pack(_MAGIC, _VERSION, self.tolerance_deg, self._n)
-        return head + self._c[: self._n].astype("<u2").tobytes()
-
-    @classmethod
-    def from_bytes(cls, data: bytes, *, where: str = "codebook") -> Codebook:
-        if len(data) < _HEADER.size:
-            raise InputError(f"codebook is truncated ({len(data)} bytes, header needs {_HEADER.size})", path=where)
-        magic, ver, tol, n = _HEADER.unpack_from(data)
-        if magic != _MAGIC:
-            raise InputError(f"not a keyclone codebook (magic {magic!r}, expected {_MAGIC!r})", path=where)
-        if ver > _VERSION:
-            raise InputError(
-                f"codebook format {ver} is newer than this keyclone ({_VERSION}); upgrade keyclone", path=where
-            )
-        need = _HEADER.size + n * N_JOINTS * 2
-        if len(data) != need:
-            raise InputError(f"codebook is truncated or corrupt ({len(data)} bytes, expected {need})", path=where)
-        c = np.frombuffer(data, dtype="<u2", offset=_HEADER.size).reshape(n, N_JOINTS).astype(np.int64)
-        if n and not np.array_equal(clamp_counts(c)[0], c):
-            raise InputError("codebook centroid outside the Table 6 limits: the codebook is corrupt", path=where)
-        if not (np.isfinite(tol) and tol > 0):
-            raise InputError(f"codebook tolerance {tol!r} is not a positive number: corrupt", path=where)
-        return cls(c, float(tol))
 
 
 class CentroidMatch:
@@ -395,10 +280,7 @@ def build_codebook(poses_counts: np.ndarray, config: CodebookConfig = CodebookCo
     if len(p) == 1:
         return Codebook(p, config.tolerance_deg, config.centroid_step)
     deg = p * DEG_PER_COUNT
-    if config.linkage == "ward":
-        z = linkage(deg, "ward")
-    else:
-        z = linkage(deg, config.linkage, metric="chebyshev")
+    z = linkage(deg, "complete", metric="chebyshev")
     labels = fcluster(z, t=config.tolerance_deg, criterion="distance")
     _, first = np.unique(labels, return_index=True)
     order = labels[np.sort(first)]
