@@ -269,19 +269,20 @@ def test_replay_warns_when_input_is_not_the_actions_recording(tmp_path, capsys):
     assert len(err) == 1 and "deg RMS away from --input demo:II" in err[0]
 
 
-def test_duration_mismatch_says_by_how_much(capsys):
+def test_duration_mismatch_says_by_how_much():
     import numpy as np
 
-    from keyclone.cli.replay import _warn_mismatch
+    from keyclone.robot.session import mismatch_warning
 
     kp_t = np.linspace(0.0, 4.0, 9)
     kp_c = np.full((9, 6), 2048)
     ref_t = np.linspace(0.0, 10.0, 151)
-    _warn_mismatch("long.csv", np.full((151, 6), 2048), ref_t, "action 1 (x)", kp_c, kp_t)
-    err = capsys.readouterr().err
-    assert "lasts 10.00 s but action 1 (x) lasts 4.00 s (+6.00 s, 60% of the longer)" in err
-    _warn_mismatch("same.csv", np.full((61, 6), 2048), np.linspace(0.0, 4.2, 61), "action 1 (x)", kp_c, kp_t)
-    assert capsys.readouterr().err == ""
+    w = mismatch_warning("long.csv", np.full((151, 6), 2048), ref_t, "action 1 (x)", kp_c, kp_t)
+    assert "lasts 10.00 s but action 1 (x) lasts 4.00 s (+6.00 s, 60% of the longer)" in w
+    assert (
+        mismatch_warning("same.csv", np.full((61, 6), 2048), np.linspace(0.0, 4.2, 61), "action 1 (x)", kp_c, kp_t)
+        is None
+    )
 
 
 # -- 7. keygen and folders -------------------------------------------------------------------

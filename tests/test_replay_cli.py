@@ -34,8 +34,8 @@ def test_replay_input_both_ways(capsys, backend):
 
 
 def test_replay_library_action_with_logs(tmp_path, capsys):
-    from keyclone.cli.replay import load_recording
     from keyclone.library import Library
+    from keyclone.robot.session import load_recording
 
     counts, t = load_recording("demo:II")
     db = tmp_path / "lib.db"
@@ -212,10 +212,11 @@ def test_bench_replay_without_recordings_exits_2(tmp_path, capsys):
 
 
 def test_stream_counts_are_the_default_jitter_filter_rounded():
-    """--pipeline stream replays what `keyclone stream` sends: D's default One Euro filter, rounded."""
-    from keyclone.cli.replay import load_recording, stream_counts
+    """--pipeline stream replays what `keyclone stream` sends: the default One Euro filter, rounded."""
     from keyclone.kinematics.filters import filter_counts, jitter_rms
     from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS
+    from keyclone.link.stream import stream_counts
+    from keyclone.robot.session import load_recording
 
     raw, t = load_recording("demo:I")
     got = stream_counts(raw, t)
@@ -226,7 +227,7 @@ def test_stream_counts_are_the_default_jitter_filter_rounded():
 
 
 def test_decomposition_medians():
-    from keyclone.cli.replay import decomposition
+    from keyclone.bench.replay import decomposition
 
     rows = [
         {

@@ -1,16 +1,12 @@
 """`keyclone replay --input`'s mismatch warning: its two checks, and its margin measured on MSR."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from keyclone.cli.replay import KEYPOSE_WARN_DEG, duration_mismatch, keypose_distance_deg
+from keyclone.errors import InputError
 from keyclone.kinematics.joints import DEG_PER_COUNT
-from keyclone.library import evaluate as ev
-
-REPO = Path(__file__).resolve().parents[1]
+from keyclone.library import Library
+from keyclone.robot.session import KEYPOSE_WARN_DEG, duration_mismatch, keypose_distance_deg, load_recording
 
 
 def test_duration_mismatch_needs_both_the_seconds_and_the_fraction():
@@ -32,15 +28,28 @@ def test_keypose_distance_is_the_rms_at_the_key_poses_times():
 
 @pytest.mark.shared_data
 def test_on_held_out_msr_people_the_margin_separates_own_recordings_from_others(msr_dir, tmp_path):
-    """Measured on s05 (people nothing was tuned on): no action warns against its own recording, and
-    nearly every other recording that passes the duration check is warned about (docs/benchmarks/replay.md)."""
-    for p in msr_dir.glob("*_s05_*_skeleton3D.txt"):
-        (tmp_path / p.name).symlink_to(p)
-    spec = importlib.util.spec_from_file_location("mrw", REPO / "scripts" / "measure_replay_warning.py")
-    mrw = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mrw)
-    items = ev.load_msr(tmp_path, log=lambda *a: None)
-    own, other = mrw.own_and_other(items, {})
-    assert len(own) == len(items) > 40 and len(other) > 1000
+    """Measured on s05 (people nothing was tuned on), with the key poses as the library stores them: no
+    action warns against its own recording, and nearly every other recording that passes the duration
+    check is warned about (docs/benchmarks/replay.md)."""
+    lib = Library.open(tmp_path / "s05.db")
+    recs = []
+    for p in sorted(msr_dir.glob("*_s05_*_skeleton3D.txt")):
+        try:
+            c, t = load_recording(str(p))
+        except InputError:
+            continue
+        act = lib.get(lib.memorize(c, t, name=p.stem, force=True).action_id)
+        recs.append((c, t, np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s)))
+    lib.close()
+    own = np.array([keypose_distance_deg(c, t, kc, kt) for c, t, kc, kt in recs])
+    other = np.array(
+        [
+            keypose_distance_deg(c, t, kc, kt)
+            for i, (_, _, kc, kt) in enumerate(recs)
+            for j, (c, t, _, _) in enumerate(recs)
+            if i != j and not duration_mismatch(float(t[-1] - t[0]), float(kt[-1] - kt[0]))
+        ]
+    )
+    assert len(own) > 40 and len(other) > 1000
     assert own.max() < KEYPOSE_WARN_DEG / 2
     assert (other > KEYPOSE_WARN_DEG).mean() > 0.9

@@ -7,10 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from keyclone.cli.replay import stream_counts
 from keyclone.kinematics import solve
 from keyclone.library import MatchConfig
 from keyclone.library import evaluate as ev
+from keyclone.link.stream import stream_counts
 from keyclone.source import demo_action
 
 

@@ -12,12 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from keyclone.bench import link as bench_link  # the bench's lossy sender and fuzzer: test and figure use one
 from keyclone.kinematics.joints import within_limits
-from keyclone.link.bench import (  # the bench's lossy sender and fuzzer: test and figure use one
-    BASE,
-    LossySender,
-    send_fuzz_batch,
-)
 from keyclone.link.packet import PacketCodec
 from keyclone.link.sender import PacketSender
 from keyclone.link.stream import ActionPipeline, FallbackDetector, StreamConfig, stream_actions
@@ -27,6 +23,8 @@ from keyclone.robot.safety import SafetyConfig
 from keyclone.robot.server import RobotConfig, RobotServer
 
 KEY = os.urandom(32)
+BASE = np.array(bench_link.BASE)
+LossySender, send_fuzz_batch = bench_link.LossySender, bench_link.send_fuzz_batch
 
 
 @pytest.fixture(autouse=True)

@@ -263,11 +263,12 @@ def test_scan_function_refuses_a_bad_baud_before_opening(tmp_path):
 
 
 def test_scan_ids_parse():
-    from keyclone.cli.replay import SCAN_BAUD_RATES, _parse_ids
+    from keyclone.cli.replay import SCAN_BAUD_RATES
+    from keyclone.robot.dynamixel.config import parse_ids
 
-    assert _parse_ids("1-3,2,7") == [1, 2, 3, 7]
-    assert _parse_ids(" 4 , 0-1") == [4, 0, 1]
-    assert _parse_ids("0-252") == list(range(253))
+    assert parse_ids("1-3,2,7") == [1, 2, 3, 7]
+    assert parse_ids(" 4 , 0-1") == [4, 0, 1]
+    assert parse_ids("0-252") == list(range(253))
     assert SCAN_BAUD_RATES == BAUD_RATES
 
 

@@ -1,8 +1,7 @@
-"""``keyclone keygen | stream | robot`` and ``keyclone bench link``: thin wrappers over link/ and robot/."""
+"""``keyclone keygen | stream | robot``: thin wrappers over link/ and robot/."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import signal
@@ -152,51 +151,6 @@ def register(sub, bench_sub) -> None:
     )
     p.set_defaults(func=cmd_robot)
 
-    p = bench_sub.add_parser(
-        "link",
-        help="fuzz, authentication, loss and latency figures of the link",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="""\
-The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md); one JSON
-object on stdout, progress on stderr, exit 1 when a check fails (field "ok").
-
-  fuzz     --datagrams random and mutated datagrams (and a trickle of genuine ones) at a
-           running robot with the mock backend: nothing crashes, exactly the genuine
-           packets are accepted, no command leaves the joint limits
-  auth     unauthenticated, forged and replayed packets: every one rejected
-  loss     a stream of --loss-frames frames through 30 % loss with reordering
-  latency  --latency-packets packets to a `keyclone robot` subprocess: send time to the
-           logged motor command (median / p99) and the robot's own work per packet
-  filter   jitter and lag of the stream's One Euro filter on MSR Action3D (s01-s03
-           tuning, s04-s05 held out); skipped without the data or with --no-filter""",
-        epilog="""\
-examples:
-  keyclone bench link --msr ../shared/data/msr-action3d --out link.json   # the documented run
-  keyclone bench link --datagrams 20000 --no-filter                        # a quick look""",
-    )
-    p.add_argument(
-        "--datagrams", type=int, default=1_000_000, help="random and mutated datagrams to fire (default 1000000)"
-    )
-    p.add_argument(
-        "--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, at least 10)"
-    )
-    p.add_argument(
-        "--loss-frames", type=int, default=600, help="frames streamed through the lossy link (default 600, at least 10)"
-    )
-    p.add_argument("--out", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--seed", type=int, default=4, help="seed of the fuzz and the loss pattern (default 4)")
-    p.add_argument(
-        "--msr",
-        "--msr-dir",
-        "--data",
-        dest="msr",
-        metavar="DIR",
-        help="MSR Action3D folder for the filter figures (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
-    )
-    p.add_argument("--no-filter", action="store_true", help="skip the filter figures")
-    p.add_argument("--filter-grid", action="store_true", help="also try the One Euro parameter grid on s01-s03")
-    p.set_defaults(func=cmd_bench_link)
-
 
 def cmd_keygen(args) -> int:
     from ..link.packet import write_key
@@ -220,23 +174,21 @@ def _read_key(path: str) -> bytes:
 
 
 def _group_lookup(db_path: str):
-    try:
-        from ..library import Library  # engineer C
-    except ImportError:
-        raise InputError("--db needs keyclone.library.Library, which this build lacks", path=db_path) from None
+    """counts -> the library codebook's group ID (None beyond its tolerance), or None without a codebook."""
+    from ..library import Library
+
     lib = Library.open(db_path, create=False)
     try:
-        cb = getattr(lib, "codebook", None)
+        cb = getattr(lib, "codebook", None)  # a library without group IDs has none
         cb = None if cb is None or len(cb) == 0 else cb.copy()
     finally:
         lib.close()
     if cb is None:
         return None
-    tol = float(getattr(cb, "tolerance_deg", float("inf")))
 
     def group_of(counts):
         gid, dist = cb.nearest(counts)
-        return int(gid) if dist <= tol else None
+        return int(gid) if dist <= getattr(cb, "tolerance_deg", float("inf")) else None
 
     return group_of
 
@@ -256,27 +208,18 @@ def _file_actions(paths):
         yield traj.counts, traj.times_s
 
 
-def _demo_skeleton(name: str):
-    try:
-        from ..source.demonstrator import demo_action  # engineer A
-    except ImportError:
-        from ..source import load
-
-        return load(f"demo:{name}")
-    return demo_action(name)
-
-
 def _demo_actions(names):
     from ..kinematics import solve
+    from ..source.demonstrator import demo_action
 
     for n in names:
-        traj = solve(_demo_skeleton(n))
+        traj = solve(demo_action(n))
         yield traj.counts, traj.times_s
 
 
 def _live_action(spec: str, stop: threading.Event, fast: bool = False):
     from ..kinematics import FrameSolver, angles_to_counts_float, clamp_counts
-    from ..source.live import open_live_source, parse_spec  # engineer F
+    from ..source.live import open_live_source, parse_spec
     from ..source.skeleton import InferredMonitor
 
     # a recording replayed as a live source (file:, demo:) may go faster than real time
@@ -440,31 +383,8 @@ def cmd_robot(args) -> int:
     try:
         server.run()
     finally:
-        if server.backend is not None:
-            from .replay import backend_stats
+        from ..robot.session import raw_clipped_warning
 
-            backend_stats(server.backend)  # warns on stderr when the servos' raw range cut a goal
+        if server.backend is not None and (msg := raw_clipped_warning(int(server.backend.raw_clipped_values))):
+            print(f"keyclone: warning: {msg}", file=sys.stderr, flush=True)
     return 0
-
-
-def cmd_bench_link(args) -> int:
-    from ..link.bench import run_all
-
-    if args.datagrams < 1 or args.latency_packets < 10 or args.loss_frames < 10:
-        raise InputError("--datagrams must be >= 1, --latency-packets and --loss-frames >= 10")
-    res = run_all(
-        datagrams=args.datagrams,
-        latency_packets=args.latency_packets,
-        loss_frames=args.loss_frames,
-        seed=args.seed,
-        msr_dir=args.msr,
-        with_filter=not args.no_filter,
-        filter_grid=args.filter_grid,
-        progress=lambda m: print(m, file=sys.stderr),
-    )
-    text = json.dumps(res, indent=2)
-    if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
-    print(text)
-    return 0 if res.get("ok") else 1

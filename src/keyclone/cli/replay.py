@@ -1,29 +1,16 @@
-"""``keyclone replay | render | servos scan`` and ``keyclone bench replay``: thin wrappers
-over ``robot.replay``, ``robot.sim``, ``robot.render`` and ``robot.dynamixel`` (the bench's
-body is in ``cli.replay_bench``).
-
-What replays: a stored action (``ACTION_ID --db PATH``, the key poses the library keeps)
-or a recording (``--input FILE``: skeleton -> IK -> key poses by ``keyclone.keypose``).
-The tracking error is measured against the demonstration's original trajectory when
-one is at hand (``--input``; with ``ACTION_ID --db`` and ``--input`` together, the stored
-action is replayed and compared with the recording it came from), otherwise against
-the key poses interpolated linearly in time -- the report says which.
-"""
+"""``keyclone replay | render | servos scan | servos read``: parse, call ``robot.session`` /
+``robot.dynamixel``, print."""
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import signal
 import sys
-import threading
 
 from ..errors import InputError
 from .common import check_options, check_parent
 
 BACKENDS = ("sim", "mock", "dynamixel")
-PIPELINES = ("stream", "raw")
 ADVANCES = ("auto", "taken", "joint", "timed", "track")
 FPS_RANGE = (1.0, 120.0)  # render --fps (simulated-time frames a second)
 # option checks worded as typed: (attribute, option, lo, hi, lo exclusive, unit); ReplayConfig checks again
@@ -34,27 +21,13 @@ REPLAY_CHECKS = (
     ("track_lead_ms", "--track-lead-ms", 0.0, 1000.0, True, "ms"),
     ("fps", "--fps", *FPS_RANGE, False, "frames/s"),
 )
-# ReplayConfig field -> the option that sets it (a config message that gets past REPLAY_CHECKS)
-CONFIG_OPTIONS = {
-    "speed_factor": "--speed",
-    "push_counts": "--push-counts",
-    "control_period_s": "--control-period-ms (in s)",
-    "track_lead_s": "--track-lead-ms (in s)",
-}
-DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by > 0.5 s and > 25 % of the longer
-# ... or when the key poses are this far (RMS, deg) from --input at their times. Measured over MSR
-# (scripts/measure_replay_warning.py, docs/benchmarks/replay.md): an action's own recording at most 4.4 deg
-# (default storage, s01-s05) and 10.0 deg (the paper's group IDs, held-out s04-s05); 97 % of the other
-# held-out recordings that pass the duration check are over it
-KEYPOSE_WARN_DEG = 12.0
 # servos scan: the rates robot.dynamixel accepts (a copy, so --help needs no SDK import; a test keeps them equal)
 SCAN_BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
-SCAN_LATENCY_MS = (0.0, 100.0)  # --latency-ms: > 0 and <= 100, as the servo config's latency_timer_ms
-SERVO_CHECKS = (("latency_ms", "--latency-ms", *SCAN_LATENCY_MS, True, "ms"),)  # servos scan and servos read
+SERVO_CHECKS = (("latency_ms", "--latency-ms", 0.0, 100.0, True, "ms"),)  # as the servo config's latency_timer_ms
 SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --latency-ms 16)
 
 
-def _add_track_args(p) -> None:
+def add_track_args(p) -> None:
     p.add_argument(
         "--track-lead-ms",
         type=float,
@@ -77,16 +50,23 @@ def _add_track_args(p) -> None:
     )
 
 
-def _config_extra(args) -> dict:
-    """ReplayConfig keyword arguments from the optional CLI flags that were given."""
-    extra = {} if args.push_counts is None else {"push_counts": args.push_counts}
-    if getattr(args, "track_lead_ms", None) is not None:
+def replay_config(args, **fields):
+    """The ReplayConfig of the replay options given (and ``fields``); a bad value is an InputError."""
+    from ..robot.replay import ReplayConfig
+
+    extra = {"push_counts": args.push_counts} if args.push_counts is not None else {}
+    if args.track_lead_ms is not None:
         extra["track_lead_s"] = args.track_lead_ms / 1000.0
-    if getattr(args, "track_speed", None) is not None:
+    if args.track_speed is not None:
         extra["track_speed"] = args.track_speed
-    if getattr(args, "track_anticipate", None) is not None:
+    if args.track_anticipate is not None:
         extra["track_anticipate"] = bool(args.track_anticipate)
-    return extra
+    try:
+        return ReplayConfig(
+            speed_factor=args.speed, push_policy=args.push_policy, advance=args.advance, **extra, **fields
+        )
+    except ValueError as e:
+        raise InputError(str(e)) from e
 
 
 def _add_replay_args(p, *, backend: bool = True) -> None:
@@ -135,7 +115,7 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
         "every step, foresighted by default); auto (default): track with the continuous bit, "
         "taken without (the paper's robot without it)",
     )
-    _add_track_args(p)
+    add_track_args(p)
     p.add_argument(
         "--control-period-ms",
         type=float,
@@ -219,423 +199,101 @@ def register(sub, bench_sub) -> None:
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_servos_read)
 
-    b = bench_sub.add_parser("replay", help="standstills and tracking error with / without the continuous bit")
-    b.add_argument("inputs", nargs="*", metavar="FILE", help="recordings (default: MSR Action3D in ../shared)")
-    b.add_argument(
-        "--msr-dir",
-        "--msr",
-        "--data",
-        dest="msr_dir",
-        metavar="DIR",
-        help="folder of *_skeleton3D.txt files (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
-    )
-    b.add_argument(
-        "--actions",
-        default="a01,a02,a03,a05,a06,a07,a08,a09,a10,a11,a12,a17,a18",
-        help="MSR action classes (upper-body actions by default)",
-    )
-    b.add_argument("--subjects", default="s01,s02,s03,s04,s05")
-    b.add_argument("--executions", default="e01")
-    b.add_argument("--backend", choices=("sim", "mock"), default="sim")
-    b.add_argument("--push-counts", type=int, default=None)
-    b.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction")
-    b.add_argument(
-        "--speed", type=float, default=1.0, metavar="F", help="speed factor (tracking vs the original, time-scaled)"
-    )
-    b.add_argument("--advance", choices=ADVANCES, default="auto")
-    _add_track_args(b)
-    b.add_argument(
-        "--source",
-        choices=("library", "detector"),
-        default="library",
-        help="library: key poses as Library.memorize stores them; detector: keyclone.keypose.detect",
-    )
-    b.add_argument(
-        "--pipeline",
-        choices=PIPELINES,
-        default="stream",
-        help="stream (default, what the real system does): IK -> the jitter filter `keyclone stream` "
-        "applies by default -> Library.memorize -> replay, tracked against the filtered counts "
-        "the robot received (the raw IK figure is reported beside it); raw: IK counts unfiltered",
-    )
-    b.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        metavar="FILE",
-        help="every row as JSON: on stdout with --json alone (the progress and summary lines then go to "
-        "stderr, as the other benches do), or also written to FILE",
-    )
-    b.add_argument("--markdown", metavar="FILE", help="also write the per-action table (Markdown)")
-    b.set_defaults(func=cmd_bench_replay)
 
-
-# -- loading what to replay -------------------------------------------------------------------
-def load_recording(path: str):
-    """Recording -> (counts (N,6) int64, times_s (N,))."""
-    from ..kinematics import solve
-    from ..source import load
-
-    traj = solve(load(path))
-    return traj.counts, traj.times_s
-
-
-def stream_counts(counts, times_s):
-    """The counts ``keyclone stream`` puts on the wire for one action, by default: engineer D's
-    ``link.stream.ActionPipeline`` with its default ``StreamConfig`` (the One Euro jitter filter,
-    rounded and clipped to Table 6). Only the counts are used here, so the stand-in detector
-    (which only sets KP bits) is enough. -> (N, 6) int64, one row per input frame."""
-    import numpy as np
-
-    from ..link.stream import ActionPipeline, FallbackDetector, StreamConfig
-
-    pipe = ActionPipeline(FallbackDetector(), StreamConfig())
-    frames = []
-    for c, t in zip(np.asarray(counts), np.asarray(times_s, dtype=np.float64)):
-        frames.extend(pipe.push(c, float(t)))
-    frames.extend(pipe.finish())
-    out = np.array([f.counts for f in sorted(frames, key=lambda f: f.index)], dtype=np.int64)
-    if out.shape != np.asarray(counts).shape:  # pragma: no cover - the pipeline emits every frame once
-        raise InputError(f"stream pipeline emitted {len(out)} frames for {len(counts)}")
-    return out
-
-
-def choose_keyposes(counts, times_s, algorithm: str | None = None):
-    """Key-pose frame indices of a trajectory: keyclone.keypose.detect, else every 5th frame."""
-    try:
-        from ..keypose import detect
-    except ImportError:  # pragma: no cover - the keypose package is part of keyclone
-        from ..robot.replay import uniform_keyposes
-
-        return uniform_keyposes(len(counts), 5), "uniform (every 5th frame)"
-    kw = {} if algorithm is None else {"algorithm": algorithm}
-    try:
-        kp = detect(counts, times_s, **kw)
-    except (KeyError, ValueError) as e:
-        raise InputError(f"key-pose detector: {e}") from e
-    return kp.indices, kp.algorithm
-
-
-def _what_to_replay(args):
-    """-> (kp_counts, kp_t_s, ref_counts|None, ref_t_s|None, label)."""
-    import numpy as np
-
-    ref_c = ref_t = None
-    if args.input:
-        ref_c, ref_t = load_recording(args.input)
-    if args.action_id is not None:
-        if not args.db:
-            raise InputError("ACTION_ID needs --db PATH (the action library)")
-        from ..library import Library
-
-        lib = Library.open(args.db, create=False)
-        try:
-            act = lib.get(args.action_id)
-        finally:
-            lib.close()
-        label = f"action {act.id} ({act.name})"
-        if ref_t is not None:
-            _warn_mismatch(
-                args.input,
-                ref_c,
-                np.asarray(ref_t),
-                label,
-                np.asarray(act.keyposes_counts),
-                np.asarray(act.keyposes_t_s),
-            )
-        return np.asarray(act.keyposes_counts), np.asarray(act.keyposes_t_s), ref_c, ref_t, label
-    if ref_c is None:
-        raise InputError("give ACTION_ID --db PATH, or --input FILE")
-    idx, alg = choose_keyposes(ref_c, ref_t, args.keyposes)
-    return ref_c[idx], ref_t[idx], ref_c, ref_t, f"{args.input} ({len(idx)} key poses, {alg})"
-
-
-def duration_mismatch(d_input_s: float, d_action_s: float) -> bool:
-    """The durations differ by more than DURATION_WARN (seconds and fraction of the longer)."""
-    diff = d_input_s - d_action_s
-    return abs(diff) > DURATION_WARN[0] and abs(diff) > DURATION_WARN[1] * max(d_input_s, d_action_s)
-
-
-def keypose_distance_deg(ref_c, ref_t, kp_c, kp_t) -> float:
-    """RMS (deg) of the key poses against the recording at their times (from each one's start)."""
-    import numpy as np
-
-    from ..kinematics.joints import DEG_PER_COUNT
-    from ..robot.replay import interpolate_counts
-
-    ref_t, kp_t = np.asarray(ref_t, dtype=np.float64), np.asarray(kp_t, dtype=np.float64)
-    at = np.clip(kp_t - kp_t[0] + ref_t[0], ref_t[0], ref_t[-1])
-    return float(
-        np.sqrt(np.mean((interpolate_counts(ref_t, np.asarray(ref_c, dtype=np.float64), at) - np.asarray(kp_c)) ** 2))
-        * DEG_PER_COUNT
-    )
-
-
-def _warn_mismatch(input_name: str, ref_c, ref_t, label: str, kp_c, kp_t) -> None:
-    """Warn (stderr) when the recording to compare against is probably not the one the stored action came
-    from: its duration differs a lot, or the key poses are far from it at their times. The tracking error
-    would then mean little. A heuristic: a different person doing the same action may pass."""
-    d_in = float(ref_t[-1] - ref_t[0]) if len(ref_t) else 0.0
-    d_act = float(kp_t[-1] - kp_t[0]) if len(kp_t) else 0.0
-    diff = d_in - d_act
-    if duration_mismatch(d_in, d_act):
-        print(
-            f"keyclone: warning: --input {input_name} lasts {d_in:.2f} s but {label} lasts {d_act:.2f} s "
-            f"({diff:+.2f} s, {abs(diff) / max(d_in, d_act):.0%} of the longer): is it the recording this action "
-            "came from? the tracking error compares the two",
-            file=sys.stderr,
-            flush=True,
-        )
-        return
-    if len(ref_t) < 2 or len(kp_t) < 1:
-        return
-    far_deg = keypose_distance_deg(ref_c, ref_t, kp_c, kp_t)
-    if far_deg > KEYPOSE_WARN_DEG:
-        print(
-            f"keyclone: warning: the key poses of {label} are {far_deg:.1f} deg RMS away from --input "
-            f"{input_name} at their times (its own recording: within ~{KEYPOSE_WARN_DEG:g} deg): is it the "
-            "recording this action came from? the tracking error compares the two",
-            file=sys.stderr,
-            flush=True,
-        )
-
-
-def _plan_and_config(args, kp_c, kp_t):
-    from ..robot.replay import ReplayConfig
-
-    cont = not args.no_continuous
-    extra = _config_extra(args)
-    try:
-        cfg = ReplayConfig(
-            continuous=cont,
-            speed_factor=args.speed,
-            push_policy=args.push_policy,
-            advance=args.advance,
-            control_period_s=args.control_period_ms / 1000.0,
-            **extra,
-        )
-    except ValueError as e:
-        msg = str(e)
-        for field, option in CONFIG_OPTIONS.items():
-            msg = msg.replace(field, option)
-        raise InputError(msg) from e
-    return cfg.plan(kp_c, kp_t), cfg
-
-
-def _make_backend(args):
-    from ..robot.backends import make_backend
-
-    if args.backend == "dynamixel":
-        opts = {k: getattr(args, k) for k in ("port", "baud", "protocol") if getattr(args, k, None) is not None}
-        if args.config:
-            opts["config_path"] = args.config
-        return make_backend("dynamixel", **opts)
-    if args.backend == "sim":
-        return make_backend("sim")
-    return make_backend("mock")
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """Within: SIGTERM raises KeyboardInterrupt like Ctrl-C (main thread only), so both stop a replay the same way."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def _raise(signum, frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, _raise)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
-def _hold_where_it_is(backend, safety) -> None:
-    """Command the measured position as a ``hold`` (never raises: the interrupt is what matters)."""
-    if not backend.connected:
-        return
-    try:
-        safety.hold_here()
-    except Exception as e:  # the backend may be what failed; say so, keep stopping
-        print(f"keyclone: warning: could not hold position on stop: {e}", file=sys.stderr)
-
-
-def _render_progress(duration_s: float):
-    """A progress line on stderr every few seconds of a render (frames so far, simulated time)."""
-
-    def report(n_frames: int, sim_s: float) -> None:
-        print(
-            f"render: {n_frames} frames, {sim_s:.1f} s of about {duration_s:.1f} s simulated",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    return report
-
-
-def _run(args, backend, video=None, frames=None, fps=30.0, size=(640, 480), camera="oblique"):
-    from ..robot.replay import run_replay
-    from ..robot.safety import CommandLog, SafetyLayer
-
-    kp_c, kp_t, ref_c, ref_t, label = _what_to_replay(args)
-    plan, cfg = _plan_and_config(args, kp_c, kp_t)
-    log = CommandLog(args.log_commands) if args.log_commands else None
-    pos_f = open(args.log_positions, "w", encoding="utf-8") if args.log_positions else None
-    backend.connect()
-    try:
-        if video or frames:
-            from ..robot.render import attach_recorder
-
-            attach_recorder(
-                backend,
-                video=video,
-                frames_dir=frames,
-                fps=fps,
-                width=size[0],
-                height=size[1],
-                camera=camera,
-                progress=_render_progress(plan.duration_s),
-            )
-        safety = SafetyLayer(backend, log=log)
-        with _sigterm_as_interrupt():
-            try:
-                rep = run_replay(
-                    backend, safety, plan, cfg, reference_counts=ref_c, reference_t_s=ref_t, log_positions=pos_f
-                )
-            except KeyboardInterrupt:  # Ctrl-C / SIGTERM: stop where the arms are, not at the last goal
-                _hold_where_it_is(backend, safety)
-                raise
-        if backend.connected:
-            safety.hold()
-    finally:
-        try:
-            backend.disconnect(torque_off=bool(getattr(args, "torque_off", False)))
-        finally:
-            if pos_f:
-                pos_f.close()
-            if log:
-                log.close()
-    return rep, label
-
-
-def backend_stats(backend) -> dict:
-    """What a backend counted that the report must show: ``raw_clipped_values`` (goals a servo config's
-    direction/offset put outside the servo's 0..4095, sent as the nearest end) when non-zero, with a
-    warning on stderr. A config that loads cannot do that (robot.dynamixel.config refuses it): this is
-    the last line of defence reporting itself."""
-    n = int(backend.raw_clipped_values)  # MotorBackend: 0 unless the backend maps to a device range
-    if not n:
-        return {}
-    print(
-        f"keyclone: warning: {n} goal value(s) fell outside the servo's 0..4095 after the servo config's "
-        "direction/offset_counts and were sent as the nearest end (the arm did not reach them); check "
-        "offset_counts in the servo config (docs/hardware.md, section 3)",
-        file=sys.stderr,
-        flush=True,
-    )
-    return {"raw_clipped_values": n}
-
-
-def _print_report(rep, label, args, video=None, extra: dict | None = None) -> None:
-    d = rep.to_dict()
-    d["action"] = label
+def _print_report(res, args, video=None) -> None:
+    rep = res.report
+    d = {**rep.to_dict(), "action": res.label}
     if video:
         d["video"] = str(video)
-    d.update(extra or {})
+    if res.raw_clipped_values:
+        d["raw_clipped_values"] = res.raw_clipped_values
     if args.json:
         print(json.dumps(d, indent=2))
         return
     cb = "on" if rep.continuous else "off"
-    print(f"replayed {label} on {rep.backend}: continuous bit {cb}, advance {rep.advance}, speed x{rep.speed_factor:g}")
+    print(
+        f"replayed {res.label} on {rep.backend}: continuous bit {cb}, advance {rep.advance}, speed x{rep.speed_factor:g}"
+    )
     print(f"  standstills        {rep.standstills} ({rep.standstill_s:.2f} s)")
     print(
         f"  tracking RMS       {rep.tracking_rms_deg:.2f} deg (max {rep.tracking_max_deg:.2f}) vs {rep.tracking_reference}"
     )
     print(f"  duration           {rep.duration_s:.2f} s (scheduled {rep.scheduled_s:.2f} s)")
     print(f"  commands           {rep.commands}; key poses {rep.key_poses}; late {rep.late_key_poses}")
-    if d.get("raw_clipped_values"):
-        print(f"  raw clipped        {d['raw_clipped_values']} goal values (outside the servo's 0..4095)")
+    if res.raw_clipped_values:
+        print(f"  raw clipped        {res.raw_clipped_values} goal values (outside the servo's 0..4095)")
     if video:
         print(f"  video              {video}")
 
 
-def _check_video(path: str | None, option: str = "--video") -> None:
-    if path and not path.lower().endswith(".mp4"):
-        raise InputError("the video file must end in .mp4", path=path)
-    check_parent(path, option)
+def _warn(msg: str) -> None:
+    print(f"keyclone: warning: {msg}", file=sys.stderr, flush=True)
 
 
-def _check_outputs(args) -> None:
-    """Numbers worded as the options typed, and the folders of the files to write."""
+def _session(args, backend: str, video=None, video_option="--video", frames=None, **opts):
+    """Check the options, load what to replay, run the session (``opts``: SessionConfig / Video fields)."""
+    from ..robot.session import SessionConfig, Video, replay_source, run_session
+
     check_options(args, REPLAY_CHECKS)
-    for attr, option in (("log_positions", "--log-positions"), ("log_commands", "--log-commands")):
-        check_parent(getattr(args, attr, None), option)
+    if video and not video.lower().endswith(".mp4"):
+        raise InputError("the video file must end in .mp4", path=video)
+    for path, option in (
+        (video, video_option),
+        (args.log_positions, "--log-positions"),
+        (args.log_commands, "--log-commands"),
+    ):
+        check_parent(path, option)
+    cfg = replay_config(args, continuous=not args.no_continuous, control_period_s=args.control_period_ms / 1000.0)
+    src = replay_source(args.action_id, args.db, args.input, args.keyposes)
+    for w in src.warnings:
+        _warn(w)
+    film = None
+    if video or frames:
+        duration_s = cfg.plan(src.kp_counts, src.kp_t_s).duration_s
+
+        def progress(n_frames: int, sim_s: float) -> None:
+            print(
+                f"render: {n_frames} frames, {sim_s:.1f} s of about {duration_s:.1f} s simulated",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        film = Video(
+            video, frames, progress=progress, **{k: opts.pop(k) for k in ("fps", "size", "camera") if k in opts}
+        )
+    s = SessionConfig(
+        src, cfg, backend, video=film, log_positions=args.log_positions, log_commands=args.log_commands, **opts
+    )
+    return run_session(s, warn=_warn)
 
 
 def cmd_replay(args) -> int:
-    _check_outputs(args)
-    _check_video(args.video)
     if args.video and args.backend != "sim":
         raise InputError("--video needs --backend sim (the real robot is filmed with a camera)")
     if args.backend != "dynamixel" and (args.config or args.port):
         raise InputError("--config/--port are for --backend dynamixel")
-    backend = _make_backend(args)
-    try:
-        rep, label = _run(args, backend, video=args.video)
-    finally:
-        stats = backend_stats(backend)
-    _print_report(rep, label, args, video=args.video, extra=stats)
+    opts = {}
+    if args.backend == "dynamixel":
+        opts = {k: getattr(args, k) for k in ("port", "baud", "protocol") if getattr(args, k) is not None}
+        if args.config:
+            opts["config_path"] = args.config
+    res = _session(args, args.backend, args.video, backend_options=opts, torque_off=args.torque_off)
+    _print_report(res, args, video=args.video)
     return 0
 
 
 def cmd_render(args) -> int:
     if not args.out and not args.frames:
         raise InputError("give --out FILE.mp4 and/or --frames DIR")
-    _check_outputs(args)
-    _check_video(args.out, "--out")
     try:
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError as e:
         raise InputError(f"--size must look like 640x480, got {args.size!r}") from e
     if not (16 <= w <= 1280 and 16 <= h <= 720):
         raise InputError("--size must be within 16x16 .. 1280x720")
-    args.backend, args.torque_off = "sim", False
-    from ..robot.backends import make_backend
-
-    rep, label = _run(
-        args, make_backend("sim"), video=args.out, frames=args.frames, fps=args.fps, size=(w, h), camera=args.camera
-    )
-    _print_report(rep, label, args, video=args.out)
+    res = _session(args, "sim", args.out, "--out", args.frames, fps=args.fps, size=(w, h), camera=args.camera)
+    _print_report(res, args, video=args.out)
     return 0
-
-
-def _parse_ids(text: str) -> list[int]:
-    """``--ids`` (``1-20``, ``1,2,3``, ``1-6,10``) -> the IDs in the order given, each once; an InputError
-    says what is wrong (empty, not a number, a reversed range, an ID outside 0..252)."""
-    if not text.strip():
-        raise InputError("--ids is empty: give IDs within 0..252 such as 1-20, 1,2,3 or 1-6,10")
-    ids: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            raise InputError(f"--ids {text!r}: an empty item between commas; write e.g. 1,2,3")
-        a, dash, b = part.partition("-")
-        try:
-            lo, hi = (int(a), int(b)) if dash else (int(part), int(part))
-        except ValueError:
-            raise InputError(f"--ids {text!r}: {part!r} is not an ID or a range; write e.g. 1-20 or 1,2,3") from None
-        if dash and lo > hi:
-            raise InputError(f"--ids {text!r}: the range {part} is reversed; write {hi}-{lo}")
-        for v in (lo, hi):
-            if not 0 <= v <= 252:
-                raise InputError(
-                    f"--ids {text!r}: ID {v} is outside 0..252 (Dynamixel IDs; 253 and up are "
-                    "reserved, 254 is broadcast)"
-                )
-        ids.extend(i for i in range(lo, hi + 1) if i not in ids)
-    return ids
 
 
 def _scan_progress(port: str):
@@ -660,8 +318,10 @@ def cmd_servos_scan(args) -> int:
             f"--baud {args.baud} is not a rate the MX-28 runs at; use one of {', '.join(map(str, SCAN_BAUD_RATES))}"
         )
     check_options(args, SERVO_CHECKS)
-    ids = _parse_ids(args.ids)
     from ..robot.dynamixel import scan
+    from ..robot.dynamixel.config import parse_ids
+
+    ids = parse_ids(args.ids)
 
     found = scan(
         args.port,
@@ -708,7 +368,3 @@ def cmd_servos_read(args) -> int:
             f"  {r['joint']:17s} {r['servo_id']:3d}  {r['raw']:5d}  {r['counts']:15d}  {r['offset_if_reference_pose']:+d}"
         )
     return 0
-
-
-# the bench lives in its own module (imported last: it uses the loaders above)
-from .replay_bench import bench_one, cmd_bench_replay, decomposition, markdown_table  # noqa: E402,F401

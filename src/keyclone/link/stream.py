@@ -309,3 +309,15 @@ def _frame_period(pipe: ActionPipeline) -> float:
         if math.isfinite(p) and p > 0:
             return min(p, 0.5)
     return 1.0 / 15
+
+
+def stream_counts(counts, times_s) -> np.ndarray:
+    """The counts ``keyclone stream`` puts on the wire for one action by default (``ActionPipeline``
+    with the default ``StreamConfig``: the One Euro filter, rounded and clipped to Table 6).
+    Only the counts matter here, so the stand-in detector is enough. -> (N, 6) int64, one row a frame."""
+    pipe = ActionPipeline(FallbackDetector(), StreamConfig())
+    frames = []
+    for c, t in zip(np.asarray(counts), np.asarray(times_s, dtype=np.float64)):
+        frames.extend(pipe.push(c, float(t)))
+    frames.extend(pipe.finish())
+    return np.array([f.counts for f in sorted(frames, key=lambda f: f.index)], dtype=np.int64)

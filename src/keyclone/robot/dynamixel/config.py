@@ -274,3 +274,30 @@ def load_config(path: str | Path) -> DynamixelConfig:
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"not valid TOML: {e}", path=str(p)) from e
     return config_from_dict(data, source=str(p))
+
+
+def parse_ids(text: str) -> list[int]:
+    """``--ids`` (``1-20``, ``1,2,3``, ``1-6,10``) -> the IDs in the order given, each once; an InputError
+    says what is wrong (empty, not a number, a reversed range, an ID outside 0..252)."""
+    if not text.strip():
+        raise InputError("--ids is empty: give IDs within 0..252 such as 1-20, 1,2,3 or 1-6,10")
+    ids: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            raise InputError(f"--ids {text!r}: an empty item between commas; write e.g. 1,2,3")
+        a, dash, b = part.partition("-")
+        try:
+            lo, hi = (int(a), int(b)) if dash else (int(part), int(part))
+        except ValueError:
+            raise InputError(f"--ids {text!r}: {part!r} is not an ID or a range; write e.g. 1-20 or 1,2,3") from None
+        if dash and lo > hi:
+            raise InputError(f"--ids {text!r}: the range {part} is reversed; write {hi}-{lo}")
+        for v in (lo, hi):
+            if not 0 <= v <= 252:
+                raise InputError(
+                    f"--ids {text!r}: ID {v} is outside 0..252 (Dynamixel IDs; 253 and up are "
+                    "reserved, 254 is broadcast)"
+                )
+        ids.extend(i for i in range(lo, hi + 1) if i not in ids)
+    return ids

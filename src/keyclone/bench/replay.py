@@ -1,9 +1,5 @@
 """``keyclone bench replay``: standstills and tracking error with / without the continuous bit over
-recordings (MSR Action3D by default), split from ``cli.replay`` (which registers the command).
-
-Only measures: it writes the rows, tables and summaries it is asked for, and never moves real motors
-(the sim or mock backend only).
-"""
+recordings (MSR Action3D by default) on the sim or mock backend (docs/benchmarks/replay.md)."""
 
 from __future__ import annotations
 
@@ -11,9 +7,61 @@ import json
 import sys
 from pathlib import Path
 
+from ..cli.common import DEFAULT_MSR_DATA, check_options, check_parent
+from ..cli.replay import ADVANCES, REPLAY_CHECKS, add_track_args, replay_config
 from ..errors import InputError
-from .common import DEFAULT_MSR_DATA, check_options, check_parent
-from .replay import REPLAY_CHECKS, _config_extra, choose_keyposes, load_recording, stream_counts
+
+
+def register(bench_sub) -> None:
+    b = bench_sub.add_parser("replay", help="standstills and tracking error with / without the continuous bit")
+    b.add_argument("inputs", nargs="*", metavar="FILE", help="recordings (default: MSR Action3D in ../shared)")
+    b.add_argument(
+        "--msr-dir",
+        "--msr",
+        "--data",
+        dest="msr_dir",
+        metavar="DIR",
+        help="folder of *_skeleton3D.txt files (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
+    )
+    b.add_argument(
+        "--actions",
+        default="a01,a02,a03,a05,a06,a07,a08,a09,a10,a11,a12,a17,a18",
+        help="MSR action classes (upper-body actions by default)",
+    )
+    b.add_argument("--subjects", default="s01,s02,s03,s04,s05")
+    b.add_argument("--executions", default="e01")
+    b.add_argument("--backend", choices=("sim", "mock"), default="sim")
+    b.add_argument("--push-counts", type=int, default=None)
+    b.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction")
+    b.add_argument(
+        "--speed", type=float, default=1.0, metavar="F", help="speed factor (tracking vs the original, time-scaled)"
+    )
+    b.add_argument("--advance", choices=ADVANCES, default="auto")
+    add_track_args(b)
+    b.add_argument(
+        "--source",
+        choices=("library", "detector"),
+        default="library",
+        help="library: key poses as Library.memorize stores them; detector: keyclone.keypose.detect",
+    )
+    b.add_argument(
+        "--pipeline",
+        choices=("stream", "raw"),
+        default="stream",
+        help="stream (default, what the real system does): IK -> the jitter filter `keyclone stream` "
+        "applies by default -> Library.memorize -> replay, tracked against the filtered counts "
+        "the robot received (the raw IK figure is reported beside it); raw: IK counts unfiltered",
+    )
+    b.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="every row as JSON: on stdout with --json alone (the progress and summary lines then go to "
+        "stderr), or written to FILE",
+    )
+    b.add_argument("--markdown", metavar="FILE", help="also write the per-action table (Markdown)")
+    b.set_defaults(func=cmd_bench_replay)
 
 
 def _bench_files(args) -> list[Path]:
@@ -41,13 +89,16 @@ def bench_one(path: Path, args, lib=None) -> list[dict]:
 
     import numpy as np
 
+    from ..kinematics.filters import lag_ms
     from ..kinematics.joints import DEG_PER_COUNT
+    from ..link.stream import stream_counts
     from ..robot.backends import make_backend
-    from ..robot.replay import ReplayConfig, interpolate_counts, run_replay, tracking_rms_deg
+    from ..robot.replay import interpolate_counts, run_replay, tracking_rms_deg
     from ..robot.safety import SafetyLayer
+    from ..robot.session import choose_keyposes, load_recording
 
     raw, t = load_recording(str(path))
-    pipeline = getattr(args, "pipeline", "raw")
+    pipeline = args.pipeline
     counts = stream_counts(raw, t) if pipeline == "stream" else raw
     # (a) Kinect jitter the filter removes: raw IK vs its filtered version, on a 20 ms grid
     t_grid = np.arange(0.0, float(t[-1] - t[0]) + 1e-9, 0.02) + float(t[0])
@@ -56,9 +107,7 @@ def bench_one(path: Path, args, lib=None) -> list[dict]:
         np.sqrt(np.mean((interpolate_counts(t, raw, t_grid) - interpolate_counts(t, filt, t_grid)) ** 2))
         * DEG_PER_COUNT
     )
-    # ... of which the filter's delay: raw shifted by the best lag (kinematics.filters.lag_ms) vs filtered
-    from ..kinematics.filters import lag_ms
-
+    # ... of which the filter's delay: raw shifted by the best lag vs filtered
     lag_s = lag_ms(raw, filt, t) / 1000.0
     keep = t_grid >= t[0] + lag_s
     jitter_nolag_deg = float(
@@ -79,16 +128,7 @@ def bench_one(path: Path, args, lib=None) -> list[dict]:
         kp_c, kp_t = counts[idx], t[idx]
     rows = []
     for cont in (True, False):
-        try:
-            cfg = ReplayConfig(
-                continuous=cont,
-                advance=args.advance,
-                push_policy=args.push_policy,
-                speed_factor=args.speed,
-                **_config_extra(args),
-            )
-        except ValueError as e:
-            raise InputError(str(e)) from e
+        cfg = replay_config(args, continuous=cont)
         plan = cfg.plan(kp_c, kp_t)
         b = make_backend(args.backend)
         b.connect()

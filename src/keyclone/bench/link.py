@@ -1,38 +1,96 @@
-"""``keyclone bench link``: the link's figures, on real UDP sockets on 127.0.0.1.
+"""``keyclone bench link``: the link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md).
 
-- fuzz: N random and mutated datagrams (plus a trickle of genuine ones) at a running
-  robot (in-process server thread, mock backend): nothing crashes, exactly the genuine
-  packets are accepted, zero out-of-limit commands;
-- auth: unauthenticated, forged and replayed packets: all rejected;
-- loss: a stream through 30% loss with reordering: emulation goes on, final pose vs
-  the last goal sent;
-- latency: a ``keyclone robot`` subprocess; send time -> logged motor command time
-  (both on CLOCK_MONOTONIC), median / p99, and the robot's own per-packet work;
-- filter: jitter (RMS second difference) with and without the One Euro filter and
-  its lag, on MSR Action3D (tuning subjects s01-s03 and held-out s04-s05 apart).
-
-Never used by the robot or the stream at run time.
+fuzz (random and mutated datagrams at a running robot), auth (unauthenticated, forged, replayed),
+loss (30 % loss with reordering), latency (send -> logged motor command, a ``keyclone robot``
+subprocess) and filter (the One Euro filter's jitter and lag on MSR Action3D).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import random
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from ..errors import InputError
+from ..link.packet import PACKET_BYTES, Packet, PacketCodec
+from ..link.sender import PacketSender
 
-from ..kinematics.joints import within_limits
-from .pacing import RatePacer
-from .packet import PACKET_BYTES, Packet, PacketCodec
-from .sender import PacketSender
+BASE = (2000, 1500, 2500, 1800, 2000, 1000)  # the pose genuine packets vary around
+FILTER_GRID = (
+    (1.0, 0.0),
+    (1.0, 0.0003),
+    (1.5, 0.0003),
+    (1.5, 0.001),
+    (2.5, 0.0),
+    (2.5, 0.0003),
+    (2.5, 0.001),
+    (3.5, 0.0),
+)
+DESCRIPTION = """\
+The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md); one JSON
+object on stdout, progress on stderr, exit 1 when a check fails (field "ok").
 
-BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
+  fuzz     --datagrams random and mutated datagrams (and a trickle of genuine ones) at a
+           running robot with the mock backend: nothing crashes, exactly the genuine
+           packets are accepted, no command leaves the joint limits
+  auth     unauthenticated, forged and replayed packets: every one rejected
+  loss     a stream of --loss-frames frames through 30 % loss with reordering
+  latency  --latency-packets packets to a `keyclone robot` subprocess: send time to the
+           logged motor command (median / p99) and the robot's own work per packet
+  filter   jitter and lag of the stream's One Euro filter on MSR Action3D (s01-s03
+           tuning, s04-s05 held out); skipped without the data or with --no-filter"""
+
+
+def register(bench_sub) -> None:
+    p = bench_sub.add_parser(
+        "link",
+        help="fuzz, authentication, loss and latency figures of the link",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=DESCRIPTION,
+        epilog="examples:\n  keyclone bench link --msr ../shared/data/msr-action3d --out link.json   # the documented run\n"
+        "  keyclone bench link --datagrams 20000 --no-filter                        # a quick look",
+    )
+    p.add_argument("--datagrams", type=int, default=1_000_000, help="random and mutated datagrams (default 1000000)")
+    p.add_argument("--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, >= 10)")
+    p.add_argument("--loss-frames", type=int, default=600, help="frames through the lossy link (default 600, >= 10)")
+    p.add_argument("--out", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--seed", type=int, default=4, help="seed of the fuzz and the loss pattern (default 4)")
+    p.add_argument(
+        "--msr",
+        "--msr-dir",
+        "--data",
+        dest="msr",
+        metavar="DIR",
+        help="MSR Action3D folder for the filter figures (default $KEYCLONE_MSR_DIR or ../shared/data/msr-action3d)",
+    )
+    p.add_argument("--no-filter", action="store_true", help="skip the filter figures")
+    p.add_argument("--filter-grid", action="store_true", help="also try the One Euro parameter grid on s01-s03")
+    p.set_defaults(func=cmd_bench_link)
+
+
+def cmd_bench_link(args) -> int:
+    if args.datagrams < 1 or args.latency_packets < 10 or args.loss_frames < 10:
+        raise InputError("--datagrams must be >= 1, --latency-packets and --loss-frames >= 10")
+    res = run_all(
+        datagrams=args.datagrams,
+        latency_packets=args.latency_packets,
+        loss_frames=args.loss_frames,
+        seed=args.seed,
+        msr_dir=args.msr,
+        with_filter=not args.no_filter,
+        filter_grid=args.filter_grid,
+        progress=lambda m: print(m, file=sys.stderr),
+    )
+    text = json.dumps(res, indent=2)
+    if args.out:
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    print(text)
+    return 0 if res.get("ok") else 1
 
 
 def _wait(cond, timeout_s: float) -> bool:
@@ -51,8 +109,7 @@ def _server(key: bytes, **kw):
     mock = MockBackend(BASE, max_records=None)
     cfg = RobotConfig(listen=("127.0.0.1", 0), key=key, events_path=os.devnull, **kw)
     srv = RobotServer(cfg, backend=mock, warn=lambda msg: None)  # forged packets are the point here
-    th = srv.serve_in_thread()
-    return srv, th, mock
+    return srv, srv.serve_in_thread(), mock
 
 
 def _stop(srv, th, *senders) -> dict:
@@ -64,6 +121,7 @@ def _stop(srv, th, *senders) -> dict:
 
 
 def mutate(rng: random.Random, good: list[bytes]) -> bytes:
+    """A datagram made from a genuine one: random bytes, cut, extended, replayed, re-tagged or bit-flipped."""
     g = bytearray(rng.choice(good))
     kind = rng.randrange(8)
     if kind == 0:
@@ -96,8 +154,8 @@ def send_fuzz_batch(
     ``genuine`` is how many genuine ones were sent before; returns the new count."""
     for _ in range(count):
         if rng.random() < p_genuine or not good:
-            c = np.clip(BASE + rng.randrange(-300, 300), 0, 4095)
-            _, d = tx.send(c, action=1, frame_time_ms=genuine * 66)
+            shift = rng.randrange(-300, 300)
+            _, d = tx.send([min(4095, max(0, c + shift)) for c in BASE], action=1, frame_time_ms=genuine * 66)
             good.append(d)
             genuine += 1
         else:
@@ -106,6 +164,10 @@ def send_fuzz_batch(
 
 
 def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
+    import numpy as np
+
+    from ..kinematics.joints import within_limits
+
     key = os.urandom(32)
     srv, th, mock = _server(key, log_commands=log_path)
     rng = random.Random(seed)
@@ -122,22 +184,21 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
     _wait(lambda: srv.receiver.stats.datagrams >= sent, 30)
     alive = th.is_alive()
     dt = time.perf_counter() - t0
-    s = _stop(srv, th, tx)
+    link = _stop(srv, th, tx)["link"]
     out_of_limits = sum(0 if within_limits(c.counts) else 1 for c in mock.commands) + mock.violations
     if log_path:
         for line in open(log_path, encoding="utf-8"):
-            if not within_limits(np.array(json.loads(line)["counts"])):
-                out_of_limits += 1
+            out_of_limits += not within_limits(np.array(json.loads(line)["counts"]))
     return {
         "datagrams": sent,
         "genuine": genuine,
-        "received": s["link"]["datagrams"],
-        "accepted": s["link"]["accepted"],
-        "rejected": s["link"]["rejected"],
+        "received": link["datagrams"],
+        "accepted": link["accepted"],
+        "rejected": link["rejected"],
         "robot_alive_throughout": alive,
         "out_of_limit_commands": out_of_limits,
         "seconds": round(dt, 1),
-        "ok": alive and s["link"]["accepted"] == genuine and out_of_limits == 0 and s["link"]["datagrams"] == sent,
+        "ok": alive and link["accepted"] == genuine and out_of_limits == 0 and link["datagrams"] == sent,
     }
 
 
@@ -149,40 +210,28 @@ def bench_auth(n: int = 1000) -> dict:
     codec = PacketCodec(key)
     genuine: list[bytes] = []
     for i in range(n):
-        genuine.append(tx.send(BASE + i % 50, action=1, frame_time_ms=i * 66)[1])
+        genuine.append(tx.send([c + i % 50 for c in BASE], action=1, frame_time_ms=i * 66)[1])
         time.sleep(0.0002)
     _wait(lambda: srv.receiver.stats.datagrams >= n, 10)
-    counts = {"unauthenticated": 0, "forged": 0, "replayed": 0}
     for i in range(n):
         other.send(BASE, action=1, frame_time_ms=0)  # unauthenticated: another key
-        counts["unauthenticated"] += 1
         body = bytearray(genuine[i][:48])
         body[28:30] = (4000).to_bytes(2, "big")  # forged: counts changed under the old tag
         tx.send_raw(bytes(body) + genuine[i][48:])
-        forged2 = Packet(
-            session_id=tx.session_id,
-            seq=tx.seq + 10 + i,
-            send_time_us=0,
-            action=1,
-            frame_time_ms=0,
-            counts=(4000, 600, 4000, 1100, 3500, 100),
-        )
-        tx.send_raw(codec.encode(forged2)[:48] + bytes(16))  # forged: zero tag
-        counts["forged"] += 2
+        forged = Packet(tx.session_id, tx.seq + 10 + i, 0, 1, 0, (4000, 600, 4000, 1100, 3500, 100))
+        tx.send_raw(codec.encode(forged)[:48] + bytes(16))  # forged: zero tag
         tx.send_raw(genuine[i])  # replayed
-        counts["replayed"] += 1
         if i % 100 == 99:
             _wait(lambda: srv.receiver.stats.datagrams >= n + 4 * (i + 1) - 50, 10)
-    total = n + 4 * n
-    _wait(lambda: srv.receiver.stats.datagrams >= total, 10)
-    s = _stop(srv, th, tx, other)
-    rej = s["link"]["rejected"]
+    _wait(lambda: srv.receiver.stats.datagrams >= 5 * n, 10)
+    link = _stop(srv, th, tx, other)["link"]
+    rej = link["rejected"]
     return {
-        "sent": counts,
-        "accepted": s["link"]["accepted"],
+        "sent": {"unauthenticated": n, "forged": 2 * n, "replayed": n},
+        "accepted": link["accepted"],
         "genuine": n,
         "rejected": rej,
-        "ok": s["link"]["accepted"] == n and sum(rej.values()) == 4 * n,
+        "ok": link["accepted"] == n and sum(rej.values()) == 4 * n,
     }
 
 
@@ -195,8 +244,7 @@ class LossySender(PacketSender):
         self.loss, self.reorder = loss, reorder
         self.held: list[list] = []
         self.last_counts = None
-        self.dropped = 0
-        self.reordered = 0
+        self.dropped = self.reordered = 0
 
     def build(self, counts, **f):
         p = super().build(counts, **f)
@@ -211,12 +259,11 @@ class LossySender(PacketSender):
             super().send_raw(h[0])
         if self.rng.random() < self.loss:
             self.dropped += 1
-            return
-        if self.rng.random() < self.reorder:
+        elif self.rng.random() < self.reorder:
             self.reordered += 1
             self.held.append([data, self.rng.randrange(1, 4)])
-            return
-        super().send_raw(data)
+        else:
+            super().send_raw(data)
 
     def flush(self):
         for h in self.held:
@@ -225,8 +272,10 @@ class LossySender(PacketSender):
 
 
 def bench_loss(frames: int = 600, seeds=(0, 1, 2, 3, 4)) -> dict:
+    import numpy as np
+
+    from ..link.stream import ActionPipeline, FallbackDetector, StreamConfig, stream_actions
     from ..robot.emulation import EmulationConfig
-    from .stream import ActionPipeline, FallbackDetector, StreamConfig, stream_actions
 
     runs = []
     for seed in seeds:
@@ -234,9 +283,8 @@ def bench_loss(frames: int = 600, seeds=(0, 1, 2, 3, 4)) -> dict:
         srv, th, mock = _server(key, emulation=EmulationConfig(watchdog_ms=300))
         tx = LossySender(key, srv.address, seed=seed)
         t = np.arange(frames) / 15.0
-        rng = np.random.default_rng(seed)
-        ph = rng.uniform(0, 6.28, 6)
-        counts = np.rint(BASE + 300 * np.sin(2 * np.pi * 0.4 * t[:, None] + ph)).astype(np.int64)
+        ph = np.random.default_rng(seed).uniform(0, 6.28, 6)
+        counts = np.rint(np.array(BASE) + 300 * np.sin(2 * np.pi * 0.4 * t[:, None] + ph)).astype(np.int64)
         cfg = StreamConfig(pace="fast", fast_rate_hz=500)
         res = stream_actions([(counts, t)], tx, lambda: ActionPipeline(FallbackDetector(), cfg), cfg)
         tx.flush()
@@ -244,15 +292,15 @@ def bench_loss(frames: int = 600, seeds=(0, 1, 2, 3, 4)) -> dict:
         _wait(lambda: np.abs(mock.read_positions() - goal).max() <= 1, 20)
         time.sleep(0.2)
         err = int(np.abs(mock.read_positions() - goal).max())
-        s = _stop(srv, th, tx)
+        emu = _stop(srv, th, tx)["emulation"]
         runs.append(
             {
                 "seed": seed,
                 "packets": res.packets,
                 "dropped": tx.dropped,
                 "reordered": tx.reordered,
-                "applied": s["emulation"]["applied"],
-                "late": s["emulation"]["late"],
+                "applied": emu["applied"],
+                "late": emu["late"],
                 "final_error_counts": err,
                 "out_of_limit": mock.violations,
             }
@@ -264,80 +312,57 @@ def bench_latency(
     n: int = 3000, rate_hz: float = 500.0, realtime_priority: int = 0, memorize: bool = False, action_frames: int = 250
 ) -> dict:
     """``realtime_priority`` > 0: robot subprocess and this sender both run SCHED_FIFO (if allowed).
+    ``memorize``: the robot has a library and the packets form actions of ``action_frames`` frames,
+    so each action is memorized while the next one streams."""
+    import subprocess
 
-    ``memorize``: the robot has a library and the packets form actions of ``action_frames``
-    frames, so each action is memorized (on the robot's worker thread) while the next one streams.
-    """
-    from .packet import write_key
+    import numpy as np
+
+    from ..link.pacing import RatePacer
+    from ..link.packet import write_key
+    from ..robot.server import set_realtime_priority
 
     with tempfile.TemporaryDirectory() as d:
         kp = write_key(Path(d) / "k.key")
         key = bytes.fromhex(kp.read_text().strip())
         log = Path(d) / "cmd.jsonl"
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        robot = f"robot --listen 127.0.0.1:0 --key {kp} --backend mock --log-commands {log} --log-time monotonic"
+        robot += f" --exit-after-idle 2 --realtime-priority {realtime_priority}"
+        robot += f" --db {Path(d) / 'lib.db'}" if memorize else ""
         proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "keyclone.cli.main",
-                "robot",
-                "--listen",
-                "127.0.0.1:0",
-                "--key",
-                str(kp),
-                "--backend",
-                "mock",
-                "--log-commands",
-                str(log),
-                "--log-time",
-                "monotonic",
-                "--exit-after-idle",
-                "2",
-                "--realtime-priority",
-                str(realtime_priority),
-            ]
-            + (["--db", str(Path(d) / "lib.db")] if memorize else []),
+            [sys.executable, "-m", "keyclone.cli.main", *robot.split()],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            env=env,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         try:
             ready = json.loads(proc.stdout.readline())
             host, port = ready["listen"].rsplit(":", 1)
-            sender_sched = "normal"
-            old_policy = None
+            sender_sched, old_policy = "normal", None
             if realtime_priority > 0:
-                from ..robot.server import set_realtime_priority
-
                 old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
                 sender_sched = set_realtime_priority(realtime_priority)
             tx = PacketSender(key, (host, int(port)))
             pacer = RatePacer(rate_hz)
             t_send = {}
-            rng = np.random.default_rng(0)
-            amp = rng.uniform(100, 400, (n // action_frames + 1, 6))
+            amp = np.random.default_rng(0).uniform(100, 400, (n // action_frames + 1, 6))
             for i in range(n):
                 pacer.tick()
                 a, k = divmod(i, action_frames) if memorize else (0, i)
-                c = np.clip(BASE + np.rint(amp[a] * np.sin(k / (8.0 + a))), 0, 4095).astype(int)
-                p = tx.build(
-                    c,
-                    action=a + 1,
-                    frame_time_ms=int(k * 1000 / 15),
-                    start=k == 0,
-                    end=memorize and k == action_frames - 1,
-                )
+                c = np.clip(np.array(BASE) + np.rint(amp[a] * np.sin(k / (8.0 + a))), 0, 4095).astype(int)
+                end = memorize and k == action_frames - 1
+                p = tx.build(c, action=a + 1, frame_time_ms=int(k * 1000 / 15), start=k == 0, end=end)
                 data = tx.codec.encode(p)
                 t_send[p.seq] = time.monotonic()
                 tx.send_raw(data)
             tx.close()
             if old_policy is not None:
                 try:
-                    os.sched_setscheduler(0, old_policy[0], old_policy[1])
+                    os.sched_setscheduler(0, *old_policy)
                 except OSError:
                     pass
-            out, err = proc.communicate(timeout=60)
+            out, _ = proc.communicate(timeout=60)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -368,38 +393,25 @@ def bench_latency(
     return res
 
 
-FILTER_GRID = (
-    (1.0, 0.0),
-    (1.0, 0.0003),
-    (1.5, 0.0003),
-    (1.5, 0.001),
-    (2.5, 0.0),
-    (2.5, 0.0003),
-    (2.5, 0.001),
-    (3.5, 0.0),
-)  # (min_cutoff_hz, beta) tried on the tuning subjects
-
-
 def bench_filter(msr_dir: Path, grid: bool = False) -> dict:
-    from ..errors import InputError
+    """Jitter (RMS second difference) with and without the One Euro filter, and its lag (ms)."""
+    import numpy as np
+
     from ..kinematics import solve
     from ..kinematics.filters import OneEuroConfig, filter_counts, jitter_rms, lag_ms
     from ..source import load
 
-    out = {"config": OneEuroConfig().__dict__}
     sets = {}
     for label, subjects in (("tuning s01-s03", ("s01", "s02", "s03")), ("held-out s04-s05", ("s04", "s05"))):
-        trs = []
+        sets[label] = []
         for f in sorted(msr_dir.glob("*_skeleton3D.txt")):
-            if f.name.split("_")[1] not in subjects:
-                continue
-            try:
-                tr = solve(load(f))
-            except InputError:
-                continue
-            if tr.n_frames >= 20:
-                trs.append((tr.counts.astype(np.float64), tr.times_s))
-        sets[label] = trs
+            if f.name.split("_")[1] in subjects:
+                try:
+                    tr = solve(load(f))
+                except InputError:
+                    continue
+                if tr.n_frames >= 20:
+                    sets[label].append((tr.counts.astype(np.float64), tr.times_s))
 
     def measure(trs, cfg):
         j0, j1, lags = [], [], []
@@ -410,26 +422,22 @@ def bench_filter(msr_dir: Path, grid: bool = False) -> dict:
             lags.append(lag_ms(c, fc, t, max_ms=300, step_ms=5))
         return np.array(j0), np.array(j1), lags
 
+    out: dict = {"config": OneEuroConfig().__dict__}
     if grid:
         out["grid s01-s03"] = []
         for mc, beta in FILTER_GRID:
-            j0a, j1a, lags = measure(sets["tuning s01-s03"], OneEuroConfig(min_cutoff_hz=mc, beta=beta))
+            j0, j1, lags = measure(sets["tuning s01-s03"], OneEuroConfig(min_cutoff_hz=mc, beta=beta))
+            ratio = round(float(np.median(j1 / np.maximum(j0, 1e-9))), 3)
             out["grid s01-s03"].append(
-                {
-                    "min_cutoff_hz": mc,
-                    "beta": beta,
-                    "ratio_median": round(float(np.median(j1a / np.maximum(j0a, 1e-9))), 3),
-                    "lag_ms_median": float(np.median(lags)),
-                }
+                {"min_cutoff_hz": mc, "beta": beta, "ratio_median": ratio, "lag_ms_median": float(np.median(lags))}
             )
     for label, trs in sets.items():
-        j0a, j1a, lags = measure(trs, OneEuroConfig())
-        n = len(trs)
+        j0, j1, lags = measure(trs, OneEuroConfig())
         out[label] = {
-            "files": n,
-            "jitter_raw_median": round(float(np.median(j0a)), 2),
-            "jitter_filtered_median": round(float(np.median(j1a)), 2),
-            "ratio_median": round(float(np.median(j1a / np.maximum(j0a, 1e-9))), 3),
+            "files": len(trs),
+            "jitter_raw_median": round(float(np.median(j0)), 2),
+            "jitter_filtered_median": round(float(np.median(j1)), 2),
+            "ratio_median": round(float(np.median(j1 / np.maximum(j0, 1e-9))), 3),
             "lag_ms_median": float(np.median(lags)),
             "lag_ms_p90": float(np.percentile(lags, 90)),
         }
@@ -451,22 +459,18 @@ def run_all(
     res["auth"] = bench_auth(min(1000, max(10, datagrams // 100)))
     progress("loss ...")
     res["loss"] = bench_loss(loss_frames)
-    progress("latency ...")
-    res["latency"] = bench_latency(latency_packets)
-    progress("latency, SCHED_FIFO ...")
-    res["latency_fifo"] = bench_latency(latency_packets, realtime_priority=10)
-    progress("latency while memorizing ...")
-    res["latency_memorizing"] = bench_latency(latency_packets, memorize=True)
-    progress("latency while memorizing, SCHED_FIFO ...")
-    res["latency_memorizing_fifo"] = bench_latency(latency_packets, memorize=True, realtime_priority=10)
+    for name, kw in (
+        ("latency", {}),
+        ("latency_fifo", {"realtime_priority": 10}),
+        ("latency_memorizing", {"memorize": True}),
+        ("latency_memorizing_fifo", {"memorize": True, "realtime_priority": 10}),
+    ):
+        progress(f"{name} ...")
+        res[name] = bench_latency(latency_packets, **kw)
     progress(f"fuzz ({datagrams} datagrams) ...")
     with tempfile.TemporaryDirectory() as d:
         res["fuzz"] = bench_fuzz(datagrams, seed, log_path=str(Path(d) / "cmd.jsonl"))
-    d = (
-        Path(msr_dir)
-        if msr_dir
-        else Path(os.environ.get("KEYCLONE_MSR_DIR", Path.cwd().parent / "shared" / "data" / "msr-action3d"))
-    )
+    d = Path(msr_dir or os.environ.get("KEYCLONE_MSR_DIR") or Path.cwd().parent / "shared" / "data" / "msr-action3d")
     if not with_filter:
         res["filter"] = {"skipped": "--no-filter"}
     elif d.is_dir():
