@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from keyclone.cli.main import main
-from keyclone.report.demo_run import ActionData, DemoConfig, paper_outcome, run_demo, summarize_actions
+from keyclone.orchestrate.demo import ActionData, DemoConfig, paper_outcome, run_demo, summarize_actions
 
 
 @pytest.fixture(scope="module")

@@ -87,15 +87,6 @@ def test_bad_input_is_input_error(kp, t):
         plan_replay(kp, t)
 
 
-def test_step_schedule_is_per_control_step():
-    p = plan_replay(KP, KT, continuous=True)
-    t, goals, speeds, seg = p.step_schedule(0.1)
-    assert t[0] == 0 and t[-1] == pytest.approx(2.5)
-    assert seg[0] == 0 and seg[10] == 1 and seg[-1] == 2
-    np.testing.assert_array_equal(goals[5], p.goal[0])
-    np.testing.assert_allclose(speeds[15], p.speed_counts_per_s[1])
-
-
 def test_count_standstills_reference_cases():
     t = np.arange(10) * 0.1
     ref = np.zeros((10, 6))
@@ -266,7 +257,7 @@ def test_speed_feasible_is_feasible_and_beats_the_causal_limiter():
 
 
 def test_track_goal_leads_with_cb_and_stops_at_the_key_pose_without():
-    from keyclone.robot.replay import _track_goal, _track_reference
+    from keyclone.robot.replay import TrackAdvance
 
     kt = np.array([0.0, 0.5, 1.0])
     base = (MIN_COUNTS + MAX_COUNTS) // 2 - 250
@@ -274,16 +265,15 @@ def test_track_goal_leads_with_cb_and_stops_at_the_key_pose_without():
     for cb in (True, False):
         cfg = ReplayConfig(continuous=cb, advance="track", track_lead_s=0.1)
         plan = cfg.plan(kp, kt)
-        track = _track_reference(plan, cfg)
-        goal, speed = np.zeros(6, dtype=np.int64), np.zeros(6)
+        track = TrackAdvance(plan, cfg)
         push = cfg.push_counts if cb else 0  # the CB pushes a joint that keeps its way push_counts on
-        _track_goal(plan, cfg, track, 0.2, base + 100, goal, speed)
+        goal, speed = track.goal(0.2, base + 100)
         np.testing.assert_array_equal(goal, base + 150 + push)  # the trajectory 0.1 s ahead
         np.testing.assert_allclose(speed, 500.0)  # there on time: 50 counts in 0.1 s
-        _track_goal(plan, cfg, track, 0.45, base + 225, goal, speed)
+        goal, speed = track.goal(0.45, base + 225)
         # with the CB the goal runs on past the key pose at 0.5 s; without, it waits there
         np.testing.assert_array_equal(goal, base + (275 + push if cb else 250))
-        _track_goal(plan, cfg, track, 0.95, base + 490, goal, speed)
+        goal, speed = track.goal(0.95, base + 490)
         np.testing.assert_array_equal(goal, base + 500)  # the last key pose: never pushed past it
     with pytest.raises(ValueError):
         ReplayConfig(track_lead_s=0.0)
@@ -308,9 +298,27 @@ def test_track_replay_commands_every_step_through_the_safety_layer():
 
 
 # -- foresight (speed_feasible) and the keep-moving guard ------------------------------------
+def speed_feasible_reference(t_s, ref_t_s, ref_counts, vmax: float) -> np.ndarray:
+    """The oracle: one dense bounded least-squares problem over the whole trajectory per joint,
+    y = y0 + cumsum(d) with |d_k| <= vmax * dt_k (O(n^2) memory: short motions only)."""
+    from scipy.optimize import lsq_linear
+
+    t = np.asarray(t_s, dtype=np.float64)
+    ref = interpolate_counts(ref_t_s, ref_counts, t)
+    lim = vmax * np.diff(t)
+    n = len(t)
+    a = np.hstack([np.ones((n, 1)), np.tril(np.ones((n, n - 1)), -1)])
+    bounds = (np.concatenate([[-np.inf], -lim]), np.concatenate([[np.inf], lim]))
+    out = ref.copy()
+    for j in range(ref.shape[1]):
+        if np.any(np.abs(np.diff(ref[:, j])) > lim + 1e-9):
+            out[:, j] = a @ lsq_linear(a, ref[:, j], bounds=bounds, method="bvls").x
+    return out
+
+
 def test_speed_feasible_matches_its_reference_and_is_always_feasible():
     from keyclone.robot.replay import MX28_NO_LOAD_COUNTS_PER_S as vmax
-    from keyclone.robot.replay import speed_feasible, speed_feasible_reference
+    from keyclone.robot.replay import speed_feasible
 
     rng = np.random.default_rng(7)
     for trial in range(6):

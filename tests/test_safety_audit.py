@@ -423,13 +423,14 @@ def test_library_open_on_a_directory_is_input_error(tmp_path):
         Library.open(tmp_path)
 
 
-def test_interrupted_replay_holds_where_the_arms_are(tmp_path, monkeypatch):
+def test_interrupted_replay_holds_where_the_arms_are(tmp_path):
     """Ctrl-C (or SIGTERM) mid-replay: the last command is a hold at the measured position."""
     import json
 
-    from keyclone.cli import replay as replay_cli
-    from keyclone.cli.main import main
+    import pytest
+
     from keyclone.robot.mock import MockBackend
+    from keyclone.robot.session import SessionConfig, replay_source, run_session
 
     class Interrupted(MockBackend):
         steps = 0
@@ -442,10 +443,9 @@ def test_interrupted_replay_holds_where_the_arms_are(tmp_path, monkeypatch):
                 raise KeyboardInterrupt
 
     backend = Interrupted()
-    monkeypatch.setattr(replay_cli, "_make_backend", lambda args: backend)
     log = tmp_path / "cmds.jsonl"
-    rc = main(["replay", "--input", "demo:I", "--backend", "mock", "--log-commands", str(log)])
-    assert rc == 130
+    with pytest.raises(KeyboardInterrupt):
+        run_session(SessionConfig(replay_source(input="demo:I"), backend=backend, log_commands=str(log)))
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert lines[-1]["source"] == "hold"
     assert lines[-1]["counts"] == [int(c) for c in backend.at_interrupt]

@@ -1,7 +1,7 @@
 """``keyclone demo``: the paper's experiment in one command (what ``make demo`` runs).
 
-Thin: parses the options into a ``report.demo_run.DemoConfig``, shows progress with
-rich, prints the summary table. All the work is in ``keyclone.report.demo_run``.
+Parses the options into an ``orchestrate.DemoConfig``, shows progress with rich, prints the
+summary table; the work is in ``keyclone.orchestrate.demo``.
 """
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def run(args) -> int:
 
     from rich.console import Console
 
-    from ..report.demo_run import DemoConfig, Progress, run_demo
+    from ..orchestrate.demo import DemoConfig, Progress, run_demo
 
     # progress on stderr with --json, so stdout is exactly the summary
     console = Console(width=max(Console().width, 120), stderr=bool(args.json))

@@ -1,12 +1,3 @@
-"""keyclone.report: what a person looks at.
-
-- ``demo_run``: ``keyclone demo``, the paper's experiment end to end (two processes over UDP);
-- ``demo_figures``: which figures and tables a demo run gets;
-- ``figures``: Figures 3, 4/7 and 12 and an overview of the actions, from arrays;
-- ``keypose_plots``: Figures 9-11 (per-joint counts with key poses);
-- ``video``: the skeleton beside the simulated robot, as MP4;
-- ``html``: the self-contained ``report.html``.
-
-Reads results; never changes a library or moves a robot except through the replay it
-runs on a fresh simulated robot.
-"""
+"""keyclone.report: what a person looks at -- figures (``figures``: Figures 3, 4/7 and 12;
+``keypose_plots``: 9-11; ``dedupe_plots``), the side-by-side MP4 (``video``) and the self-contained
+``report.html`` (``html``). It reads results and never changes a library or moves a robot."""

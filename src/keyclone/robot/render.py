@@ -44,21 +44,38 @@ def _renderer(model, width: int, height: int):
 
 
 class FrameRecorder:
-    """Captures frames of a (model, data) at ``fps`` of simulated time into sinks.
-
-    Sinks: an MP4 file (``open_video``) and/or a directory of PNGs (``open_frames``).
-    """
+    """Captures frames of a (model, data) at ``fps`` of simulated time into sinks: an MP4 file
+    (``open_video``), a directory of PNGs (``open_frames``) and/or, with ``keep``, the list ``kept``.
+    ``light``: no multisampling, shadows, reflections or skybox (about 10x faster on software EGL)."""
 
     PROGRESS_EVERY_S = 3.0  # default wall-clock seconds between two ``progress`` calls
 
     def __init__(
-        self, model, data, width: int = 640, height: int = 480, camera: str = "oblique", fps: float = 30.0
+        self,
+        model,
+        data,
+        width: int = 640,
+        height: int = 480,
+        camera: str = "oblique",
+        fps: float = 30.0,
+        *,
+        keep: bool = False,
+        light: bool = False,
     ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be finite and > 0, got {fps}")
         self.model, self.data = model, data
         self.width, self.height, self.camera, self.fps = int(width), int(height), camera, float(fps)
+        if light:
+            model.vis.quality.offsamples = 0
         self._r = _renderer(model, self.width, self.height)
+        if light:
+            from .sim import import_mujoco
+
+            flags = import_mujoco().mjtRndFlag
+            for flag in (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_SKYBOX):
+                self._r.scene.flags[flag] = 0
+        self.kept: list[np.ndarray] | None = [] if keep else None
         self._writer = None
         self._frames_dir: Path | None = None
         self._next_t = 0.0
@@ -93,7 +110,7 @@ class FrameRecorder:
         return self._r.render()
 
     def maybe_capture(self, t_s: float) -> None:
-        if self._writer is None and self._frames_dir is None:
+        if self._writer is None and self._frames_dir is None and self.kept is None:
             return
         while t_s + 1e-9 >= self._next_t:
             self.capture()
@@ -104,10 +121,16 @@ class FrameRecorder:
             self._last_progress = time.monotonic()
             self.progress(self.n_frames, t_s - self._t_start)
 
+    def start_at(self, t_s: float) -> None:
+        """The first frame is captured at simulated time ``t_s``."""
+        self._next_t = float(t_s)
+
     def capture(self) -> np.ndarray:
         img = self.render()
         if self._writer is not None:
             self._writer.append_data(img)
+        if self.kept is not None:
+            self.kept.append(img.copy())
         if self._frames_dir is not None:
             import imageio.v2 as imageio
 
@@ -161,7 +184,7 @@ def attach_recorder(
         rec.open_video(video)
     if frames_dir is not None:
         rec.open_frames(frames_dir)
-    rec._next_t = backend.time_s
+    rec.start_at(backend.time_s)
     rec.progress = progress
     backend.recorder = rec
     return rec

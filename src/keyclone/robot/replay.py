@@ -1,45 +1,20 @@
 """Replay of a stored action: key poses at their recorded intervals, with the continuous bit.
 
-Section 2.3.3 of the paper. Between two key poses every joint moves at
-``speed = distance / time`` over the recorded interval. Without help a servo slows down
-and stops at each key pose (Figure 4). The *continuous bit* (CB) fixes that (Figure 7):
-CB = 1 while any joint is moving; then the goal of a moving joint is pushed a constant
-(``push_counts``) beyond the key pose in its direction of motion, so the motor keeps its
-speed, and once the key pose is *taken* (reached or passed) the goal is set to the true
-next key pose -- or, at the last key pose or a reversal, to the true key pose itself.
+Section 2.3.3 of the paper. Between two key poses every joint moves at ``speed = distance / time``
+over the recorded interval. Without help a servo slows down and stops at each key pose (Figure 4).
+The *continuous bit* (CB) fixes that (Figure 7): CB = 1 while any joint is moving; then the goal of
+a moving joint is pushed a constant (``push_counts``) beyond the key pose in its direction of motion,
+so the motor keeps its speed, and once the key pose is *taken* (reached or passed) the goal is set to
+the true next key pose -- or, at the last key pose or a reversal, to the true key pose itself.
 
-Two parts:
-
-- :func:`plan_replay` -- pure: key poses and times in, a :class:`ReplayPlan` out (per
-  segment goals, speeds, CB bits; :meth:`ReplayPlan.step_schedule` expands it to
-  per-control-step goals and speeds for a timed, open-loop run).
-- :func:`run_replay` -- drives a backend through ``SafetyLayer.command(..., source="replay")``
-  (never the backend directly) and returns a :class:`ReplayReport`: standstills, tracking
-  error against the demonstration's original trajectory (or, if not given, the key poses
-  linear in time), two floors (what a perfect servo / an ideal 55 rpm MX-28 could do),
-  duration, commands.
-
-When does a joint go on to its next key pose (``advance``)? ``"joint"``: each joint by
-itself, once it has *taken* its key pose -- passed a pushed one going its way, or come
-within one control period of a turn or stop (cutting at most half of the next segment),
-or stopped within ``droop_counts`` of it once its time has come -- never more than
-``max_early_s`` before its recorded time (the paper's per-motor "check"; ROBOTIS's OP3
-action module does the same for motion pages). ``"taken"``: the whole pose first, every
-joint arrived (the paper's robot without the CB). ``"timed"``: on the clock, open loop.
-``"track"``: time-aligned goals -- every control step commands the key-pose trajectory
-``track_lead_s`` ahead of now (leading the servo by its lag), optionally its 55 rpm-feasible
-version (:func:`speed_feasible`, ``track_anticipate``); with the CB the goal runs on through
-key poses, without it it waits at each key pose until its time.
-``"auto"`` (default): track with the CB (foresighted, its goal pushed ``push_counts`` on in
-the direction of motion while the joint keeps going that way, and a keep-moving guard: while
-the recording moves, the joint it moves most never crawls), taken without (the paper's robot
-without the CB). ``"joint"`` is the paper's continuous bit to the letter, key pose by key pose
+:func:`plan_replay` is pure (key poses and times in, a :class:`ReplayPlan` out); :func:`run_replay`
+drives a backend through ``SafetyLayer.command(..., source="replay")`` (never the backend directly)
+and returns a :class:`ReplayReport`. When a joint goes on to its next key pose is one strategy per
+``advance`` mode: :class:`TakenAdvance`, :class:`JointAdvance`, :class:`TimedAdvance`,
+:class:`TrackAdvance`; ``"auto"`` (default) is track with the CB and taken without
 (docs/benchmarks/replay.md compares them). In the key-pose modes each segment's speed is the
-time left to its scheduled end into the distance left (``lock_schedule``), so the replay
-keeps the recording's clock.
-
-This module never sends a goal around the safety layer and never reads files: the CLI
-(``keyclone.cli.replay``) loads actions and recordings.
+distance left over the time left to its scheduled end (``lock_schedule``), so the replay keeps the
+recording's clock. This module never reads files (``robot.session`` does).
 """
 
 from __future__ import annotations
@@ -55,12 +30,11 @@ import numpy as np
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from .backend import MotorBackend
-from .replay_measure import (  # the measuring functions live there; re-exported from here
+from .replay_measure import (  # noqa: F401 - the measuring functions, re-exported
     count_standstills,
     interpolate_counts,
     rate_limited,
     speed_feasible,
-    speed_feasible_reference,
     tracking_rms_deg,
 )
 from .safety import SafetyLayer
@@ -155,22 +129,6 @@ class ReplayPlan:
     def duration_s(self) -> float:
         return float(self.keyposes_t_s[-1])
 
-    def step_schedule(self, control_period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Open-loop expansion: ``(t_s (M,), goals (M,6), speeds (M,6), segment (M,))``.
-
-        Step m at ``t = m * control_period_s`` commands the segment whose interval
-        contains t; the last steps hold the final key pose (true goal).
-        """
-        if not control_period_s > 0:
-            raise ValueError("control_period_s must be > 0")
-        m = int(np.floor(self.duration_s / control_period_s + 1e-9)) + 1
-        t = np.arange(m) * control_period_s
-        if self.n_segments == 0:
-            g = np.repeat(self.keyposes_counts[:1], m, axis=0)
-            return t, g, np.full((m, N_JOINTS), np.nan), np.full(m, -1)
-        seg = np.clip(np.searchsorted(self.keyposes_t_s, t, side="right") - 1, 0, self.n_segments - 1)
-        return t, self.goal[seg], self.speed_counts_per_s[seg], seg
-
 
 def plan_replay(
     kp_counts,
@@ -239,25 +197,6 @@ def plan_replay(
     )
 
 
-__all__ = [
-    "ADVANCE_MODES",
-    "MX28_NO_LOAD_COUNTS_PER_S",
-    "PUSH_POLICIES",
-    "ReplayConfig",
-    "ReplayPlan",
-    "ReplayReport",
-    "count_standstills",
-    "interpolate_counts",
-    "plan_replay",
-    "rate_limited",
-    "run_replay",
-    "speed_feasible",
-    "speed_feasible_reference",
-    "tracking_rms_deg",
-    "uniform_keyposes",
-]
-
-
 @dataclass
 class ReplayReport:
     standstills: int  # runs of >= 1 control period with every joint still while the recording moved
@@ -310,10 +249,9 @@ class _Clock:
 def _move_to_start(backend: MotorBackend, safety: SafetyLayer, plan: ReplayPlan, cfg: ReplayConfig) -> None:
     start = plan.keyposes_counts[0]
     clock = _Clock(backend, cfg.control_period_s)
-    n = max(1, int(np.ceil(cfg.start_timeout_s / cfg.control_period_s)))
     prev = np.asarray(backend.read_positions(), dtype=np.int64)
     speeds = np.full(N_JOINTS, cfg.start_speed_counts_per_s)
-    for _ in range(n):
+    for _ in range(max(1, int(np.ceil(cfg.start_timeout_s / cfg.control_period_s)))):
         safety.command(start, speeds, source="replay")
         clock.tick()
         pos = np.asarray(backend.read_positions(), dtype=np.int64)
@@ -325,64 +263,199 @@ def _move_to_start(backend: MotorBackend, safety: SafetyLayer, plan: ReplayPlan,
             return
 
 
-def _track_reference(plan: ReplayPlan, cfg: ReplayConfig) -> tuple[np.ndarray, np.ndarray]:
-    """advance="track": the trajectory the goal follows, sampled every control period
-    (the key poses linear in time, or with ``track_anticipate`` its 55 rpm-feasible version)."""
-    dt = cfg.control_period_s
-    end = plan.duration_s + cfg.track_lead_s + dt
-    tg = np.arange(int(np.ceil(end / dt)) + 1) * dt
-    kp = plan.keyposes_counts.astype(np.float64)
-    if cfg.track_anticipate:
-        return tg, speed_feasible(tg, plan.keyposes_t_s, kp, MX28_NO_LOAD_COUNTS_PER_S)
-    return tg, interpolate_counts(plan.keyposes_t_s, kp, tg)
+class _Steps:
+    """What the control loop keeps between steps: each joint's segment (all equal unless advance="joint"),
+    the goal and speed in force, the joints whose segment just changed, the key poses given up on."""
+
+    def __init__(self, plan: ReplayPlan, prev: np.ndarray) -> None:
+        self.seg = np.zeros(N_JOINTS, dtype=np.int64)
+        self.fresh = np.ones(N_JOINTS, dtype=bool)
+        self.goal = plan.keyposes_counts[-1].copy()
+        self.speed = np.full(N_JOINTS, np.nan)
+        self.prev = prev
+        self.late = 0
 
 
-def _track_goal(plan: ReplayPlan, cfg: ReplayConfig, track, t: float, pos, goal_now, speed_now, prev=None) -> None:
-    """advance="track": time-aligned goals. Each control step commands the trajectory
-    ``track_lead_s`` ahead of now (leading the servo by its lag), at the speed that gets
-    there on time (``track_speed="arrive"``) or flat out ("max"). With the continuous bit
-    the goal runs on through key poses; without it the goal never passes the key pose the
-    segment ends at before its time (the servo slows into each key pose: Figure 4)."""
-    tg, traj = track
-    ahead = t + cfg.track_lead_s  # the same instant for every joint
-    if plan.n_segments:
-        s_ = min(plan.n_segments - 1, max(0, int(np.searchsorted(plan.keyposes_t_s, t + 1e-9, side="right")) - 1))
-        # without the CB the goal stops at the key pose until its time. (With the CB, holding back
-        # only the joints that turn there was tried: 9-11 standstills on s01-s03 instead of 1-2.)
-        if not plan.continuous:
-            ahead = min(ahead, float(plan.keyposes_t_s[s_ + 1]))
-    # the tracked point now and one control period later
-    g, g2 = interpolate_counts(tg, traj, [ahead, ahead + cfg.control_period_s])
-    goal = g.copy()
-    if plan.continuous and cfg.push_counts > 0:
-        # the continuous bit: a joint still moving the same way one period later has its goal pushed
-        # push_counts further, so the servo keeps its speed instead of slowing into the goal
-        d = np.where(np.abs(g2 - g) > 0.5, np.sign(g2 - g), 0.0) * (np.sign(g - pos) == np.sign(g2 - g))
-        goal = g + d * cfg.push_counts
-    if cfg.track_speed == "max":
-        speed = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
-    else:
-        speed = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
-    if plan.continuous and prev is not None and plan.n_segments:
-        # keep-moving guard (the continuous bit's promise): while the recorded motion moves, the joint
-        # it moves most never crawls slower than crawl_c counts a period -- its goal pushed on its
-        # way (the foresighted trajectory's way, or the recording's where that trajectory holds), so
-        # the arm never stands still while the recording moves (a foresighted goal turns or settles
-        # early, and a servo sampled once a period at a slow crawl can look stopped).
+class TimedAdvance:
+    """advance="timed": each segment on the clock, open loop, at its planned speed."""
+
+    on_clock = True  # the segments follow the clock: the replay ends no earlier than its duration
+    lock_schedule = False
+
+    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
+        self.plan, self.cfg = plan, cfg
+
+    def start(self, backend, safety, clock) -> None:
+        pass
+
+    def advance(self, st: _Steps, t: float, pos) -> None:
+        s_new = np.full(N_JOINTS, min(self.plan.n_segments, self._segment_at(t)))
+        st.fresh |= s_new != st.seg
+        st.seg = s_new
+
+    def _segment_at(self, t: float) -> int:
+        return int(np.searchsorted(self.plan.keyposes_t_s, t + 1e-9, side="right")) - 1
+
+    def command(self, st: _Steps, t: float, pos) -> None:
+        """The planned goal and speed of each joint whose segment changed (with ``lock_schedule``, the
+        speed that covers what is left to the key pose in the time left: a late segment catches up)."""
+        plan, K, dt = self.plan, self.plan.n_segments, self.cfg.control_period_s
+        for j in np.flatnonzero(st.fresh):
+            s_j = int(st.seg[j])
+            if s_j >= K:
+                st.goal[j] = plan.keyposes_counts[-1, j]
+                st.speed[j] = plan.speed_counts_per_s[-1, j] if K else np.nan
+                continue
+            st.goal[j] = plan.goal[s_j, j]
+            v = plan.speed_counts_per_s[s_j, j]
+            if self.lock_schedule:
+                left = plan.keyposes_t_s[s_j + 1] - t
+                dist = abs(float(plan.target[s_j, j] - pos[j]))
+                v = max(dist / left, 1.0) if left > dt else max(dist / dt, v)
+            st.speed[j] = v
+        st.fresh[:] = False
+
+
+class TrackAdvance(TimedAdvance):
+    """advance="track": time-aligned goals. Each control step commands the key-pose trajectory (with
+    ``track_anticipate`` its 55 rpm-feasible version, :func:`speed_feasible`) ``track_lead_s`` ahead of
+    now, leading the servo by its lag, at the speed that gets there on time (``track_speed="arrive"``)
+    or flat out ("max"). With the continuous bit the goal runs on through key poses, pushed
+    ``push_counts`` on while the joint keeps its way, and a keep-moving guard; without it the goal
+    never passes the key pose its segment ends at before its time (the servo slows into each: Figure 4)."""
+
+    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
+        super().__init__(plan, cfg)
         dt = cfg.control_period_s
-        t0 = max(t, 0.0)  # before the clock starts (the run-up): the recording's first period
-        r0, r1 = interpolate_counts(plan.keyposes_t_s, plan.keyposes_counts, [t0, t0 + dt])
-        r = r1 - r0
-        crawl_c = cfg.still_counts + 2
-        if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
-            j = int(np.argmax(np.abs(r)))
-            step = g2[j] - g[j]  # the foresighted trajectory's own way (it may turn before the recording)
-            way = np.sign(step) if abs(step) >= 0.5 else np.sign(r[j])
-            if speed[j] * dt < crawl_c:  # only a joint commanded to crawl (near its tracked goal)
-                goal[j] = pos[j] + way * max(cfg.push_counts, abs(g[j] - pos[j]))
-                speed[j] = min(max(speed[j], crawl_c / dt), MX28_NO_LOAD_COUNTS_PER_S)
-    goal_now[:] = np.clip(np.rint(goal), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
-    speed_now[:] = speed
+        self.tg = np.arange(int(np.ceil((plan.duration_s + cfg.track_lead_s + dt) / dt)) + 1) * dt
+        kp = plan.keyposes_counts.astype(np.float64)
+        if cfg.track_anticipate:
+            self.traj = speed_feasible(self.tg, plan.keyposes_t_s, kp, MX28_NO_LOAD_COUNTS_PER_S)
+        else:
+            self.traj = interpolate_counts(plan.keyposes_t_s, kp, self.tg)
+
+    def start(self, backend, safety, clock) -> None:
+        """From rest a servo needs a period or two to get going: the track starts two control periods
+        before the clock (the recording held at its first pose before 0), so at t = 0 the arm is under way."""
+        if not self.plan.n_segments:
+            return
+        p0 = np.asarray(backend.read_positions(), dtype=np.int64)
+        for k in (2, 1):
+            goal, speed = self.goal(-k * self.cfg.control_period_s, p0, prev=p0)
+            safety.command(goal, speed, source="replay")
+            clock.tick()
+            p0 = np.asarray(backend.read_positions(), dtype=np.int64)
+
+    def command(self, st: _Steps, t: float, pos) -> None:
+        st.goal[:], st.speed[:] = self.goal(t, pos, st.prev)
+        st.fresh[:] = False
+
+    def goal(self, t: float, pos, prev=None) -> tuple[np.ndarray, np.ndarray]:
+        """(goal counts, speeds) at time ``t`` for measured ``pos`` (``prev``: the step before; None = no guard)."""
+        plan, cfg = self.plan, self.cfg
+        dt = cfg.control_period_s
+        ahead = t + cfg.track_lead_s  # the same instant for every joint
+        if plan.n_segments and not plan.continuous:  # without the CB the goal waits at the key pose
+            s_ = min(plan.n_segments - 1, max(0, self._segment_at(t)))
+            ahead = min(ahead, float(plan.keyposes_t_s[s_ + 1]))
+        g, g2 = interpolate_counts(self.tg, self.traj, [ahead, ahead + dt])  # the tracked point now and a period on
+        goal = g.copy()
+        if plan.continuous and cfg.push_counts > 0:
+            # a joint still moving the same way one period later has its goal pushed push_counts further
+            d = np.where(np.abs(g2 - g) > 0.5, np.sign(g2 - g), 0.0) * (np.sign(g - pos) == np.sign(g2 - g))
+            goal = g + d * cfg.push_counts
+        if cfg.track_speed == "max":
+            speed = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
+        else:
+            speed = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
+        if plan.continuous and prev is not None and plan.n_segments:
+            # keep-moving guard: while the recorded motion moves, the joint it moves most is never commanded
+            # to crawl (a foresighted goal turns or settles early; a slow crawl sampled once a period looks
+            # stopped): its goal is pushed on the foresighted trajectory's way (the recording's where that holds)
+            t0 = max(t, 0.0)  # before the clock starts (the run-up): the recording's first period
+            r0, r1 = interpolate_counts(plan.keyposes_t_s, plan.keyposes_counts, [t0, t0 + dt])
+            r = r1 - r0
+            crawl_c = cfg.still_counts + 2
+            if np.max(np.abs(r)) > cfg.moving_counts and t + dt < plan.duration_s:
+                j = int(np.argmax(np.abs(r)))
+                step = g2[j] - g[j]
+                way = np.sign(step) if abs(step) >= 0.5 else np.sign(r[j])
+                if speed[j] * dt < crawl_c:
+                    goal[j] = pos[j] + way * max(cfg.push_counts, abs(g[j] - pos[j]))
+                    speed[j] = min(max(speed[j], crawl_c / dt), MX28_NO_LOAD_COUNTS_PER_S)
+        return np.clip(np.rint(goal), MIN_COUNTS, MAX_COUNTS).astype(np.int64), speed
+
+
+class TakenAdvance(TimedAdvance):
+    """advance="taken": the next key pose once every joint has taken this one (the paper's robot without
+    the CB). A joint has taken its key pose when it passed a pushed one going its way, came within
+    ``arrive_tol_counts`` of it (moving, or its time come), or stopped within ``droop_counts`` of it once
+    its time has come -- never more than ``max_early_s`` before its recorded time."""
+
+    on_clock = False
+
+    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
+        super().__init__(plan, cfg)
+        self.lock_schedule = cfg.lock_schedule
+
+    def reach(self, st: _Steps, s_, target, moving):
+        return self.cfg.arrive_tol_counts
+
+    def step(self, st: _Steps, taken, timeout, active):
+        """Which joints go on (None: none); counts the key poses given up on."""
+        if np.all(taken | ~active):
+            return active
+        if np.any(timeout & active):
+            st.late += 1
+            return active
+        return None
+
+    def advance(self, st: _Steps, t: float, pos) -> None:
+        plan, cfg = self.plan, self.cfg
+        K, dt, tol = plan.n_segments, cfg.control_period_s, cfg.arrive_tol_counts
+        cols = np.arange(N_JOINTS)
+        while (active := st.seg < K).any():
+            s_ = np.minimum(st.seg, K - 1)
+            target = plan.target[s_, cols]
+            end_t = plan.keyposes_t_s[s_ + 1]
+            due = t + dt > end_t + 1e-9  # its time comes before the next control step
+            moving = plan.direction[s_, cols] != 0
+            near = np.abs(pos - target) <= self.reach(st, s_, target, moving)
+            d_seg = plan.direction[s_, cols]
+            passed = plan.pushed[s_, cols] & (d_seg * (pos - target) >= -tol) & (d_seg * (pos - st.prev) >= 0)
+            # a loaded servo may stop a little short of its goal (gravity droop, backlash)
+            stopped = (np.abs(pos - st.prev) <= cfg.still_counts) & (np.abs(pos - target) <= cfg.droop_counts)
+            soon = t + dt > end_t - cfg.max_early_s  # tiny segments must not collapse
+            taken = soon & (passed | (near & (due | moving)) | (stopped & due))
+            step = self.step(st, taken, t > end_t + cfg.max_wait_s, active)
+            if step is None:
+                break
+            st.seg = st.seg + step
+            st.fresh |= step
+
+
+class JointAdvance(TakenAdvance):
+    """advance="joint": each joint goes on by itself once it took its key pose (the paper's per-motor
+    "check", as ROBOTIS's OP3 action module plays motion pages); a moving joint within one control
+    period of its key pose has reached it (it turns or stops there rather than creeping in), never
+    cutting more than half of the next segment."""
+
+    def reach(self, st: _Steps, s_, target, moving):
+        plan, cfg, K = self.plan, self.cfg, self.plan.n_segments
+        cols = np.arange(N_JOINTS)
+        nxt = np.minimum(s_ + 1, K - 1)
+        after = np.where(s_ + 1 < K, np.abs(plan.target[nxt, cols] - target), np.inf)
+        v_seg = np.where(st.fresh, plan.speed_counts_per_s[s_, cols], np.nan_to_num(st.speed))
+        lead = np.minimum(v_seg * (cfg.control_period_s + cfg.lead_s), 0.5 * after)
+        return np.where(moving, np.maximum(cfg.arrive_tol_counts, lead), cfg.arrive_tol_counts)
+
+    def step(self, st: _Steps, taken, timeout, active):
+        st.late += int(np.sum(timeout & active & ~taken))
+        step = active & (taken | timeout)
+        return step if step.any() else None
+
+
+ADVANCES = {"taken": TakenAdvance, "joint": JointAdvance, "timed": TimedAdvance, "track": TrackAdvance}
 
 
 def run_replay(
@@ -398,14 +471,11 @@ def run_replay(
 ) -> ReplayReport:
     """Play ``plan`` on a connected backend through ``safety``; measure it.
 
-    Standstills are counted against the plan (the recorded key poses and intervals:
-    what the robot was told to do), the tracking error against the reference below.
-
-    ``reference_counts`` (N, 6) / ``reference_t_s`` (N,): the demonstration's original
-    trajectory, on its recorded clock (scaled by the plan's speed factor here). Without
-    them the reference is the key poses interpolated linearly in time.
-    ``log_positions``: an open text file; one JSON line per control step,
-    ``{"t": s, "counts": [6 measured ints]}``.
+    Standstills are counted against the plan (the recorded key poses and intervals: what the robot
+    was told to do), the tracking error against ``reference_counts`` (N, 6) / ``reference_t_s`` (N,),
+    the demonstration's original trajectory on its recorded clock (scaled by the speed factor here);
+    without them, against the key poses linear in time. ``log_positions``: an open text file; one
+    JSON line per control step, ``{"t": s, "counts": [6 measured ints]}``.
     """
     cfg = config or ReplayConfig(continuous=plan.continuous, speed_factor=plan.speed_factor)
     if cfg.continuous != plan.continuous or not np.isclose(cfg.speed_factor, plan.speed_factor):
@@ -414,49 +484,28 @@ def run_replay(
         )
     if cfg.advance == "auto":  # with CB time-aligned foresighted goals; without, the paper's pose by pose
         cfg = dataclasses.replace(cfg, advance="track" if plan.continuous else "taken")
-    dt = cfg.control_period_s
     if reference_counts is not None:
         rc = np.asarray(reference_counts, dtype=np.float64)
         rt = np.asarray(reference_t_s, dtype=np.float64).reshape(-1)
         if rc.ndim != 2 or rc.shape[1] != N_JOINTS or rt.shape != (rc.shape[0],) or len(rt) < 1:
             raise InputError(f"reference must be (N, {N_JOINTS}) counts with N times")
-        rt = (rt - rt[0]) / plan.speed_factor
-        ref_name = "original trajectory"
+        reference = ((rt - rt[0]) / plan.speed_factor, rc, "original trajectory")
     else:
-        rc, rt = plan.keyposes_counts.astype(np.float64), plan.keyposes_t_s
-        ref_name = "key poses (linear in time)"
-
+        reference = (plan.keyposes_t_s, plan.keyposes_counts.astype(np.float64), "key poses (linear in time)")
     if go_to_start:
         _move_to_start(backend, safety, plan, cfg)
     commands0 = safety.stats.commands
+    dt, K = cfg.control_period_s, plan.n_segments
     clock = _Clock(backend, dt)
-    K = plan.n_segments
-    track = _track_reference(plan, cfg) if cfg.advance == "track" else None
-    if track is not None and K > 0:
-        # time-aligned goals lead the servo by its lag; from rest it also needs a period or two to
-        # get going, so the track starts two control periods before the clock (goals for t = -2, -1
-        # periods, the recording held at its first pose before 0): at t = 0 the arm is under way
-        p0 = np.asarray(backend.read_positions(), dtype=np.int64)
-        for k in (2, 1):
-            pre_goal, pre_speed = plan.keyposes_counts[0].copy(), np.full(N_JOINTS, np.nan)
-            _track_goal(plan, cfg, track, -k * dt, p0, pre_goal, pre_speed, prev=p0)
-            safety.command(pre_goal, pre_speed, source="replay")
-            clock.tick()
-            p0 = np.asarray(backend.read_positions(), dtype=np.int64)
-    seg = np.zeros(N_JOINTS, dtype=np.int64)  # each joint's current segment (all equal unless advance="joint")
-    late = 0
+    mode = ADVANCES[cfg.advance](plan, cfg)
+    mode.start(backend, safety, clock)
+    st = _Steps(plan, np.asarray(backend.read_positions(), dtype=np.int64))
+    final, tol = plan.keyposes_counts[-1], cfg.arrive_tol_counts
     last_sent: tuple | None = None
     ts: list[float] = []
     meas: list[np.ndarray] = []
-    prev = np.asarray(backend.read_positions(), dtype=np.int64)
     done_t: float | None = None if K > 0 else 0.0
     max_steps = int(np.ceil((plan.duration_s + (K + 1) * cfg.max_wait_s + 1.0) / dt)) + 2
-    tol, still_c = cfg.arrive_tol_counts, cfg.still_counts
-    cols = np.arange(N_JOINTS)
-    final = plan.keyposes_counts[-1]
-    speed_now = np.full(N_JOINTS, np.nan)
-    goal_now = final.copy()
-    fresh = np.ones(N_JOINTS, dtype=bool)  # joints whose segment just changed: recompute speed
     for k in range(max_steps):
         t = k * dt
         pos = np.asarray(backend.read_positions(), dtype=np.int64)
@@ -466,126 +515,54 @@ def run_replay(
             log_positions.write(json.dumps({"t": round(t, 6), "counts": [int(c) for c in pos]}) + "\n")
         if done_t is not None:
             break
-        # -- which key pose is each joint heading for? ---------------------------------------
-        if cfg.advance in ("timed", "track"):
-            s_new = np.full(N_JOINTS, min(K, int(np.searchsorted(plan.keyposes_t_s, t + 1e-9, side="right")) - 1))
-            fresh |= s_new != seg
-            seg = s_new
-        else:
-            while True:
-                active = seg < K
-                if not active.any():
-                    break
-                s_ = np.minimum(seg, K - 1)
-                target = plan.target[s_, cols]
-                end_t = plan.keyposes_t_s[s_ + 1]
-                due = t + dt > end_t + 1e-9  # its time comes before the next control step
-                # a moving joint within one control period of its key pose has reached it (it turns
-                # or stops there now rather than creeping in); a standing joint waits for its time
-                moving = plan.direction[s_, cols] != 0
-                # (per-joint advance only: the paper's pose-by-pose player waits for arrival)
-                reach = tol
-                if cfg.advance == "joint":
-                    # ... but never cut more than half of the next segment (a small turn stays a turn)
-                    nxt = np.minimum(s_ + 1, K - 1)
-                    after = np.where(s_ + 1 < K, np.abs(plan.target[nxt, cols] - target), np.inf)
-                    v_seg = np.where(fresh, plan.speed_counts_per_s[s_, cols], np.nan_to_num(speed_now))
-                    lead = np.minimum(v_seg * (dt + cfg.lead_s), 0.5 * after)
-                    reach = np.where(moving, np.maximum(tol, lead), tol)
-                near = np.abs(pos - target) <= reach
-                d_seg = plan.direction[s_, cols]
-                passed = plan.pushed[s_, cols] & (d_seg * (pos - target) >= -tol) & (d_seg * (pos - prev) >= 0)
-                # a loaded servo may stop a little short of its goal (gravity droop, backlash)
-                stopped = (np.abs(pos - prev) <= still_c) & (np.abs(pos - target) <= cfg.droop_counts)
-                # never more than max_early_s before its time (tiny segments must not collapse)
-                soon = t + dt > end_t - cfg.max_early_s
-                taken = soon & (passed | (near & (due | moving)) | (stopped & due))
-                timeout = t > end_t + cfg.max_wait_s
-                if cfg.advance == "taken":  # the paper's check: the whole pose, all joints together
-                    if np.all(taken | ~active):
-                        step = active
-                    elif np.any(timeout & active):
-                        late += 1
-                        step = active
-                    else:
-                        break
-                else:  # "joint": each joint goes on by itself (OP3 action module style)
-                    late += int(np.sum(timeout & active & ~taken))
-                    step = active & (taken | timeout)
-                    if not step.any():
-                        break
-                seg = seg + step
-                fresh |= step
-        if np.all(seg >= K):
-            if cfg.advance in ("timed", "track") and t + 1e-9 < plan.duration_s:
-                pass
-            elif (
+        mode.advance(st, t, pos)
+        if np.all(st.seg >= K) and not (mode.on_clock and t + 1e-9 < plan.duration_s):
+            still = np.all(np.abs(pos - st.prev) <= cfg.still_counts)
+            if (
                 np.all(np.abs(pos - final) <= tol)
-                or (t > plan.duration_s + cfg.max_wait_s)
-                or (
-                    np.all(np.abs(pos - prev) <= still_c)
-                    and np.all(np.abs(pos - final) <= cfg.droop_counts)
-                    and t + 0.5 * dt >= plan.duration_s
-                )
+                or t > plan.duration_s + cfg.max_wait_s
+                or (still and np.all(np.abs(pos - final) <= cfg.droop_counts) and t + 0.5 * dt >= plan.duration_s)
             ):
                 done_t = t
-        # -- command -------------------------------------------------------------------------
-        if cfg.advance == "track":
-            _track_goal(plan, cfg, track, t, pos, goal_now, speed_now, prev=prev)
-            fresh[:] = False
-        for j in np.flatnonzero(fresh):
-            s_j = int(seg[j])
-            if s_j >= K:
-                goal_now[j] = final[j]
-                speed_now[j] = plan.speed_counts_per_s[-1, j] if K else np.nan
-                continue
-            goal_now[j] = plan.goal[s_j, j]
-            v = plan.speed_counts_per_s[s_j, j]
-            if cfg.lock_schedule and cfg.advance != "timed":
-                # keep the clock: cover what is left to the target in the time left (catch up when late)
-                left = plan.keyposes_t_s[s_j + 1] - t
-                dist = abs(float(plan.target[s_j, j] - pos[j]))
-                v = max(dist / left, 1.0) if left > dt else max(dist / dt, v)
-            speed_now[j] = v
-        fresh[:] = False
-        speed = None if np.all(np.isnan(speed_now)) else np.where(np.isnan(speed_now), 0.0, speed_now)
-        key = (tuple(int(g) for g in goal_now), None if speed is None else tuple(np.round(speed, 3)))
-        if key != last_sent or not np.array_equal(safety.last_command, goal_now):
-            safety.command(goal_now, speed, source="replay")
+        mode.command(st, t, pos)
+        speed = None if np.all(np.isnan(st.speed)) else np.where(np.isnan(st.speed), 0.0, st.speed)
+        key = (tuple(int(g) for g in st.goal), None if speed is None else tuple(np.round(speed, 3)))
+        if key != last_sent or not np.array_equal(safety.last_command, st.goal):
+            safety.command(st.goal, speed, source="replay")
             last_sent = key
-        prev = pos
+        st.prev = pos
         clock.tick()
     if done_t is None:
         done_t = ts[-1]
-        late += 1
-    t_arr, m_arr = np.asarray(ts), np.asarray(meas)
+        st.late += 1
+    return _measure(
+        np.asarray(ts),
+        np.asarray(meas),
+        plan,
+        cfg,
+        reference,
+        done_t=float(done_t),
+        commands=safety.stats.commands - commands0,
+        late=st.late,
+        backend=getattr(backend, "name", type(backend).__name__),
+    )
+
+
+def _measure(t_arr, m_arr, plan: ReplayPlan, cfg: ReplayConfig, reference, **fields) -> ReplayReport:
+    """The report of a replay measured at ``t_arr`` (``m_arr`` counts) against ``reference`` (t, counts, name)."""
+    rt, rc, ref_name = reference
     rec_c, rec_t = plan.keyposes_counts, plan.keyposes_t_s
+    thresholds = (cfg.still_counts, cfg.moving_counts, cfg.droop_counts)
     n_still, still_s = count_standstills(
-        t_arr,
-        m_arr,
-        rec_t,
-        rec_c,
-        cfg.still_counts,
-        cfg.moving_counts,
-        cfg.droop_counts,
-        reversal_exempt=True,
-        settle_counts=cfg.settle_counts,
+        t_arr, m_arr, rec_t, rec_c, *thresholds, reversal_exempt=True, settle_counts=cfg.settle_counts
     )
-    n_strict, _ = count_standstills(
-        t_arr,
-        m_arr,
-        rec_t,
-        rec_c,
-        cfg.still_counts,
-        cfg.moving_counts,
-        cfg.droop_counts,
-        reversal_exempt=False,
-        settle_counts=0,
-    )
-    kp_at = interpolate_counts(rec_t, rec_c, t_arr)
+    n_strict, _ = count_standstills(t_arr, m_arr, rec_t, rec_c, *thresholds, reversal_exempt=False, settle_counts=0)
     ref_at = interpolate_counts(rt, rc, t_arr)
     err = (m_arr - ref_at) * DEG_PER_COUNT
-    per_joint = {name: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, name in enumerate(JOINT_NAMES)}
+
+    def rms_deg(x) -> float:
+        return float(np.sqrt(np.mean((x - ref_at) ** 2)) * DEG_PER_COUNT)
+
     return ReplayReport(
         standstills=n_still,
         standstill_s=still_s,
@@ -593,33 +570,26 @@ def run_replay(
         tracking_rms_deg=float(np.sqrt(np.mean(err**2))),
         tracking_max_deg=float(np.max(np.abs(err))) if err.size else 0.0,
         tracking_reference=ref_name,
-        keypose_rms_deg=float(np.sqrt(np.mean((kp_at - ref_at) ** 2)) * DEG_PER_COUNT),
-        speed_limited_rms_deg=float(
-            np.sqrt(np.mean((rate_limited(t_arr, rt, rc, MX28_NO_LOAD_COUNTS_PER_S) - ref_at) ** 2)) * DEG_PER_COUNT
-        ),
-        ideal_rms_deg=float(
-            np.sqrt(np.mean((rate_limited(t_arr, rec_t, rec_c, MX28_NO_LOAD_COUNTS_PER_S) - ref_at) ** 2))
-            * DEG_PER_COUNT
-        ),
-        duration_s=float(done_t),
+        keypose_rms_deg=rms_deg(interpolate_counts(rec_t, rec_c, t_arr)),
+        speed_limited_rms_deg=rms_deg(rate_limited(t_arr, rt, rc, MX28_NO_LOAD_COUNTS_PER_S)),
+        ideal_rms_deg=rms_deg(rate_limited(t_arr, rec_t, rec_c, MX28_NO_LOAD_COUNTS_PER_S)),
+        duration_s=fields["done_t"],
         scheduled_s=plan.duration_s,
-        commands=safety.stats.commands - commands0,
-        key_poses=int(plan.keyposes_counts.shape[0]),
-        late_key_poses=late,
+        commands=fields["commands"],
+        key_poses=int(rec_c.shape[0]),
+        late_key_poses=fields["late"],
         continuous=plan.continuous,
         advance=cfg.advance,
         speed_factor=plan.speed_factor,
-        control_period_s=dt,
-        backend=getattr(backend, "name", type(backend).__name__),
-        per_joint_rms_deg=per_joint,
+        control_period_s=cfg.control_period_s,
+        backend=fields["backend"],
+        per_joint_rms_deg={name: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, name in enumerate(JOINT_NAMES)},
     )
 
 
 def uniform_keyposes(n_frames: int, every: int = 5) -> np.ndarray:
-    """Fallback key-pose choice: every ``every``-th frame, first and last included."""
+    """Every ``every``-th frame as a key pose, first and last included."""
     if n_frames < 1:
         raise InputError("a recording needs at least one frame")
     idx = np.arange(0, n_frames, max(1, int(every)))
-    if idx[-1] != n_frames - 1:
-        idx = np.append(idx, n_frames - 1)
-    return idx.astype(np.int64)
+    return (idx if idx[-1] == n_frames - 1 else np.append(idx, n_frames - 1)).astype(np.int64)

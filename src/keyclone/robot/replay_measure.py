@@ -2,7 +2,7 @@
 the two floors (a 55 rpm rate limiter, causal; the closest 55 rpm-feasible trajectory, with
 foresight).
 
-For: ``keyclone.robot.replay`` (which re-exports every name here) and the benchmarks.
+For: ``keyclone.robot.replay`` (which re-exports them), its report and the benchmarks.
 Must never: talk to a backend, read files or keep state -- plain functions of arrays.
 """
 
@@ -112,21 +112,6 @@ def _feasible_window(ref: np.ndarray, lim: np.ndarray) -> np.ndarray:
     return a @ sol.x
 
 
-def speed_feasible_reference(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float) -> np.ndarray:
-    """Plain reference for :func:`speed_feasible`: one bounded least-squares problem over the
-    whole trajectory per joint (dense, O(n^2) memory: only for short motions and tests)."""
-    t = np.asarray(t_s, dtype=np.float64)
-    ref = interpolate_counts(ref_t_s, ref_counts, t)
-    if len(t) < 2:
-        return ref.copy()
-    lim = max_speed_counts_per_s * np.diff(t)
-    out = ref.copy()
-    for j in range(ref.shape[1]):
-        if np.any(np.abs(np.diff(ref[:, j])) > lim + 1e-9):
-            out[:, j] = _feasible_window(ref[:, j], lim)
-    return out
-
-
 def speed_feasible(
     t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float, margin_s: float = 1.5, max_window: int = 400
 ) -> np.ndarray:
@@ -139,8 +124,7 @@ def speed_feasible(
     is solved per window (each too-fast stretch plus ``margin_s`` and the time its excess needs
     at full speed, either side; at most ``max_window`` steps) and equals the reference
     elsewhere; a last pass clips any step still too fast at a window's edge, so the result is
-    always feasible. Long actions cost what their too-fast parts cost, not O(n^2).
-    :func:`speed_feasible_reference` solves the whole trajectory at once (tests compare them)."""
+    always feasible. Long actions cost what their too-fast parts cost, not O(n^2)."""
     t = np.asarray(t_s, dtype=np.float64)
     ref = interpolate_counts(ref_t_s, ref_counts, t)
     n = len(t)

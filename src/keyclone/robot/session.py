@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT
+from .backend import MotorBackend
 from .replay import ReplayConfig, ReplayReport, interpolate_counts, run_replay
 from .safety import CommandLog, SafetyLayer
 
@@ -141,7 +142,7 @@ class Video:
 class SessionConfig:
     source: ReplaySource
     replay: ReplayConfig = field(default_factory=ReplayConfig)
-    backend: str = "sim"  # backends.make_backend name
+    backend: str | MotorBackend = "sim"  # a backends.make_backend name, or an unconnected backend
     backend_options: dict = field(default_factory=dict)
     video: Video | None = None  # sim only
     log_positions: str | None = None  # JSON line per control step: t, measured counts
@@ -192,7 +193,7 @@ def run_session(cfg: SessionConfig, warn: Callable[[str], None] = lambda msg: No
 
     src = cfg.source
     plan = cfg.replay.plan(src.kp_counts, src.kp_t_s)
-    backend = make_backend(cfg.backend, **cfg.backend_options)
+    backend = make_backend(cfg.backend, **cfg.backend_options) if isinstance(cfg.backend, str) else cfg.backend
     log = CommandLog(cfg.log_commands) if cfg.log_commands else None
     pos_f = open(cfg.log_positions, "w", encoding="utf-8") if cfg.log_positions else None
     try:

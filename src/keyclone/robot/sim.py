@@ -118,7 +118,6 @@ class SimBackend(MotorBackend):
         self,
         model_path: str | Path | None = None,
         timestep_s: float = 0.002,
-        render: bool = False,
         approach_time_s: float = 0.05,
         max_speed_counts_per_s: float = MX28_MAX_SPEED_COUNTS_PER_S,
         initial_counts=None,
@@ -132,7 +131,6 @@ class SimBackend(MotorBackend):
             raise ValueError(f"max_speed_counts_per_s must be > 0, got {max_speed_counts_per_s}")
         self.model_path = Path(model_path) if model_path is not None else default_model_path()
         self.timestep_s = float(timestep_s)
-        self.render = bool(render)  # True: keep a headless renderer for frames / video
         self.approach_time_s = float(approach_time_s)  # P-band of the servo's approach (s)
         self.max_speed_rad_s = float(max_speed_counts_per_s) * RAD_PER_COUNT
         init = REST_COUNTS if initial_counts is None else np.asarray(initial_counts, dtype=np.float64)
@@ -143,7 +141,7 @@ class SimBackend(MotorBackend):
         self.data = None
         self.time_s = 0.0
         self._residual_s = 0.0
-        self.recorder = None  # robot.render.FrameRecorder when a video is being written
+        self.recorder = None  # robot.render.attach_recorder sets it while a video is written
         self._torque = False
 
     # -- model access by name -------------------------------------------------------------
@@ -221,10 +219,6 @@ class SimBackend(MotorBackend):
         self.time_s = 0.0
         self._residual_s = 0.0
         self._connected = True
-        if self.render and self.recorder is None:
-            from .render import FrameRecorder
-
-            self.recorder = FrameRecorder(self.model, self.data)
 
     def set_torque(self, on: bool) -> None:
         self._torque = on

@@ -23,76 +23,17 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, KeycloneError
+from ..errors import KeycloneError
 from ..kinematics.joints import N_JOINTS
+from .base import PAPER_NAMES, ActionData, DemoConfig, Progress
 
-PAPER_NAMES = ("I", "II", "III", "IV")
-PACES = ("realtime", "fast")
 TABLE2_GROUP_ID_BYTES = 3000  # paper Table 2: "about 3 KB" an action stored as group IDs
 TABLE2_MOTOR_COUNTS_BYTES = 100_000  # paper Table 2: "about 100 KB" an action stored as motor counts
 RAW_BYTES_PER_FRAME = 2 * N_JOINTS  # six uint16 counts
-
-
-@dataclass
-class DemoConfig:
-    out_dir: Path  # folder for the library, logs, figures, summary.json, replay.mp4, report.html
-    inputs: tuple[Path, ...] = ()  # recordings to use instead of the built-in demonstrator
-    names: tuple[str, ...] = PAPER_NAMES  # demonstrator actions, in order (ignored with inputs)
-    pace: str = "fast"  # "realtime": frames at the source's rate; "fast": as fast as the link allows
-    seed: int = 0  # demonstrator seed (noise and natural variation)
-    replay_action: str = "I"  # the action replayed from the library
-    video: bool = True  # write replay.mp4 (skeleton beside the simulated robot)
-    report: bool = True  # write the figures and report.html
-    video_fps: float = 15.0  # frames a second of replay.mp4
-    port: int = 0  # robot UDP port on 127.0.0.1; 0 = pick a free one
-    action_timeout_s: float = 60.0  # longest wait for the robot's decision on one action
-
-    def __post_init__(self) -> None:
-        self.out_dir = Path(self.out_dir)
-        self.inputs = tuple(Path(p) for p in self.inputs)
-        if self.pace not in PACES:
-            raise InputError(f"--pace must be one of {', '.join(PACES)}, got {self.pace!r}")
-        for p in self.inputs:
-            if not (str(p).startswith("demo:") or p.is_file()):
-                raise InputError(
-                    "recording not found; give an existing file (e.g. an MSR *_skeleton3D.txt) or demo:NAME",
-                    path=str(p),
-                )
-        if not self.inputs:
-            bad = [n for n in self.names if n not in PAPER_NAMES]
-            if bad or not self.names:
-                raise InputError(f"demonstrator actions are {', '.join(PAPER_NAMES)}; got {', '.join(bad) or 'none'}")
-        if not (1 <= self.video_fps <= 60):
-            raise InputError(f"video_fps must be in 1..60, got {self.video_fps}")
-        if not (0 <= self.port <= 65535):
-            raise InputError(f"port must be in 0..65535, got {self.port}")
-
-
-@dataclass
-class ActionData:
-    """One demonstration as the PC side computed it (for the figures), and the robot's answer."""
-
-    name: str  # "I".."IV" or the recording's file name
-    source: str  # "demo:I" or a path
-    skeleton: object  # source.Skeleton
-    counts: np.ndarray  # (N, 6) int64 motor counts (PC side)
-    times_s: np.ndarray  # (N,) seconds
-    event: dict = field(default_factory=dict)  # the robot's memorization decision (JSON)
-
-
-class Progress:
-    """What the orchestration reports while it runs (the CLI shows it with rich)."""
-
-    def step(self, text: str) -> None:  # a new stage begins
-        pass
-
-    def done(self, text: str) -> None:  # a stage finished (one line of result)
-        pass
 
 
 # ---------------------------------------------------------------- subprocess helpers
@@ -456,32 +397,13 @@ def replay_on_sim(
     backend.connect()
     frames, render_error = None, None
     if video_fps:
+        from ..robot.render import FrameRecorder
+
         try:
-            from ..robot.render import FrameRecorder
-
-            class _Frames(FrameRecorder):
-                def maybe_capture(self, t_s: float) -> None:
-                    while t_s + 1e-9 >= self._next_t:
-                        self.kept.append(self.render().copy())
-                        self._next_t += 1.0 / self.fps
-
-            import mujoco
-
-            # Software EGL on a machine without a GPU: multisampling, shadows and reflections
-            # cost ~10x the frame time and add little to a demo video.
-            backend.model.vis.quality.offsamples = 0
-            rec = _Frames(
-                backend.model, backend.data, width=size_px[0], height=size_px[1], camera="front", fps=video_fps
+            w, h = size_px
+            backend.recorder = FrameRecorder(
+                backend.model, backend.data, w, h, camera="front", fps=video_fps, keep=True, light=True
             )
-            scene = rec._r.scene
-            for flag in (
-                mujoco.mjtRndFlag.mjRND_SHADOW,
-                mujoco.mjtRndFlag.mjRND_REFLECTION,
-                mujoco.mjtRndFlag.mjRND_SKYBOX,
-            ):
-                scene.flags[flag] = 0
-            rec.kept = []
-            backend.recorder = rec
         except Exception as e:  # no EGL / OSMesa: the video uses the stick figure
             render_error = str(e)
     safety = _GoalRecorder(backend)
@@ -526,7 +448,7 @@ def replay_on_sim(
 
 def replay_both(lib, action_id, ref: ActionData, cfg: DemoConfig) -> dict[str, dict]:
     """Replay a stored action on sim with and without the continuous bit: {"continuous": .., "no_continuous": ..}."""
-    from .demo_figures import stored_action
+    from .figures import stored_action
 
     kp, kt, _ = stored_action(lib, action_id)
     return {
@@ -538,7 +460,7 @@ def replay_both(lib, action_id, ref: ActionData, cfg: DemoConfig) -> dict[str, d
 def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     """Run the whole demo; returns the summary (also written to ``out_dir/summary.json``)."""
     from .. import __version__
-    from .demo_figures import clustering_errors, keypose_comparison, make_figures, make_video
+    from .figures import clustering_errors, keypose_comparison, make_figures, make_video
 
     progress = progress or Progress()
     t0 = time.monotonic()
@@ -642,7 +564,7 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
     (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_num) + "\n", encoding="utf-8")
     if cfg.report:
-        from .html import write_report
+        from ..report.html import write_report
 
         write_report(cfg.out_dir / "report.html", summary, figs, video)
     return summary

@@ -1,9 +1,5 @@
-"""The demo report's content: which figures and tables a demo run gets, from its results.
-
-Composes ``report.figures`` / ``report.keypose_plots`` / ``report.video`` on what
-``report.demo_run`` collected (the demonstrations, the library, the replays). Reads the
-library, never writes it; never moves a robot (the replays arrive as time series).
-"""
+"""Which figures and tables a demo run gets: ``report.figures`` / ``keypose_plots`` / ``video`` on what
+``orchestrate.demo`` collected (the demonstrations, the library, the replays). Reads the library only."""
 
 from __future__ import annotations
 
@@ -13,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.joints import JOINTS, N_JOINTS
-from .demo_run import ActionData, DemoConfig, Progress
+from .base import ActionData, DemoConfig, Progress
 
 
 def stored_action(lib, action_id) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -80,9 +76,9 @@ def make_figures(
     degraded: list[str],
     progress: Progress,
 ) -> list:
-    from . import figures as F
-    from .html import Figure
-    from .keypose_plots import plot_keyposes
+    from ..report import figures as F
+    from ..report.html import Figure
+    from ..report.keypose_plots import plot_keyposes
 
     fig_dir = cfg.out_dir / "figures"
     figs = []
@@ -249,7 +245,7 @@ def clustering_errors(lib, action_id, act: ActionData) -> dict:
 
 
 def make_video(cfg: DemoConfig, rep_act: ActionData, replay: dict, degraded: list[str]) -> Path | None:
-    from .video import side_by_side_video
+    from ..report.video import side_by_side_video
 
     frames = replay.get("frames")
     if not frames:
