@@ -13,7 +13,7 @@ import pytest
 from keyclone.cli.main import build_parser, main
 from keyclone.link.sender import PacketSender
 from keyclone.robot.mock import MockBackend
-from keyclone.robot.server import AuthRejectWarner, RobotConfig, RobotServer
+from keyclone.robot.server import RejectWarner, RobotConfig, RobotServer
 
 KEY = b"k" * 32
 OTHER_KEY = b"x" * 32
@@ -90,7 +90,7 @@ def test_stream_help_documents_exit_3():
 
 # -- 2. robot: wrong key warns, rate-limited -----------------------------------------------
 def test_auth_reject_warner_rate_limits():
-    w = AuthRejectWarner(interval_s=5.0)
+    w = RejectWarner("tag", interval_s=5.0)
     assert w.check(0, 0.0) is None
     first = w.check(3, 1.0)
     assert first is not None and first.startswith("3 packets rejected") and "same key file" in first
@@ -101,7 +101,7 @@ def test_auth_reject_warner_rate_limits():
     assert w.check(80, 20.0) is None  # nothing new: no warning
     assert w.warnings == 2
     with pytest.raises(ValueError):
-        AuthRejectWarner(interval_s=0)
+        RejectWarner("tag", interval_s=0)
 
 
 def test_robot_warns_once_on_stderr_when_packets_have_the_wrong_key(tmp_path, capsys):

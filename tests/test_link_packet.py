@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import os
 import stat
 import struct
@@ -12,15 +14,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from keyclone.errors import InputError
+from keyclone.kinematics.joints import MAX_COUNT, N_JOINTS
 from keyclone.link.packet import (
     BODY_BYTES,
+    MAGIC,
     NO_GROUP,
     PACKET_BYTES,
+    PACKET_VERSION,
     REJECT_REASONS,
+    TAG_BYTES,
     Packet,
     PacketCodec,
     ReplayWindow,
-    decode_reference,
     intervals_to_next,
     read_key,
     write_key,
@@ -29,6 +34,46 @@ from keyclone.link.receiver import PacketReceiver
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
+
+
+def decode_reference(key: bytes, data: bytes) -> Packet | str:
+    """Plain byte-by-byte reference decoder (no struct), the oracle of ``PacketCodec``."""
+    if len(data) != PACKET_BYTES:
+        return "length"
+    if data[0:2] != MAGIC:
+        return "magic"
+    if data[2] != PACKET_VERSION:
+        return "version"
+    mac = hmac.new(key, data[:BODY_BYTES], hashlib.sha256).digest()[:TAG_BYTES]
+    if not hmac.compare_digest(mac, data[BODY_BYTES:]):
+        return "tag"
+
+    def u(off: int, n: int) -> int:
+        return int.from_bytes(data[off : off + n], "big")
+
+    flags = data[3]
+    interval = u(44, 4)
+    if flags & 0xF0 or (not flags & 1 and interval != 0):
+        return "flags"
+    counts = tuple(u(28 + 2 * k, 2) for k in range(N_JOINTS))
+    if any(c > MAX_COUNT for c in counts):
+        return "counts"
+    return Packet(
+        session_id=u(4, 4),
+        seq=u(8, 4),
+        send_time_us=u(12, 8),
+        action=u(20, 4),
+        frame_time_ms=u(24, 4),
+        counts=counts,
+        kp=bool(flags & 1),
+        cb=bool(flags & 2),
+        start=bool(flags & 4),
+        end=bool(flags & 8),
+        group_id=u(40, 4),
+        interval_ms=interval,
+        version=data[2],
+    )
+
 
 packets = st.builds(
     lambda sess, seq, ts, action, ft, counts, kp, cb, start, end, gid, interval: Packet(

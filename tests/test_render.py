@@ -34,15 +34,15 @@ def test_unavailable_gl_backend_still_replays_and_render_fails_with_one_line(tmp
         assert len(err) == 1 and "headless rendering failed" in err[0] and "libosmesa6" in err[0]
 
 
-def test_png_of_a_pose(tmp_path):
-    import imageio.v2 as imageio
+def test_frame_of_a_pose():
     import numpy as np
 
-    from keyclone.robot.render import save_png
+    from keyclone.robot.render import FrameRecorder
     from keyclone.robot.sim import SimBackend
 
     b = SimBackend(initial_counts=[3072, 1024, 2048, 2048, 2048, 1024])
     b.connect()
-    p = save_png(b, tmp_path / "pose.png", width=160, height=120, camera="front")
-    img = imageio.imread(p)
-    assert img.shape == (120, 160, 3) and np.asarray(img).std() > 5
+    rec = FrameRecorder(b.model, b.data, width=160, height=120, camera="front", keep=True)
+    img = rec.capture()
+    rec.close()
+    assert img.shape == (120, 160, 3) and np.asarray(img).std() > 5 and len(rec.kept) == 1

@@ -9,12 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS, within_limits
+from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS, N_JOINTS, within_limits
 from keyclone.link.packet import PACKET_BYTES, Packet, PacketCodec
 from keyclone.link.receiver import PacketReceiver
 from keyclone.robot.emulation import Emulator
 from keyclone.robot.mock import MockBackend
-from keyclone.robot.safety import CommandLog, SafetyConfig, SafetyLayer, sanitize_fast, sanitize_reference
+from keyclone.robot.safety import CommandLog, SafetyConfig, SafetyLayer, sanitize_fast
 
 KEY = b"k" * 32
 anything = st.one_of(
@@ -23,6 +23,27 @@ anything = st.one_of(
     st.sampled_from([np.nan, np.inf, -np.inf, -1.0, 4096.0, 1e300, -1e300, 0.5, 2047.5, 2048.5]),
 )
 goals = st.lists(anything, min_size=6, max_size=6)
+
+
+def sanitize_reference(counts, ref, max_step_counts: int) -> tuple[np.ndarray, int, int, int]:
+    """Plain numpy statement of the rule (the oracle for ``sanitize_fast``).
+
+    ``ref`` = last safe command (6 ints within limits). Returns
+    ``(int64 counts, n_nonfinite, n_clamped, n_step_limited)``.
+    """
+    c = np.asarray(counts, dtype=np.float64).reshape(-1)
+    ref = np.asarray(ref, dtype=np.float64)
+    bad = ~np.isfinite(c)
+    c = np.where(bad, ref, c)
+    r = np.rint(c)
+    out = np.clip(r, MIN_COUNTS, MAX_COUNTS)
+    clamped = out != r
+    limited = np.zeros(N_JOINTS, dtype=bool)
+    if max_step_counts > 0:
+        lo, hi = ref - max_step_counts, ref + max_step_counts
+        limited = (out < lo) | (out > hi)
+        out = np.clip(np.clip(out, lo, hi), MIN_COUNTS, MAX_COUNTS)
+    return out.astype(np.int64), int(bad.sum()), int(clamped.sum()), int(limited.sum())
 
 
 def layer(step=400, initial=None):

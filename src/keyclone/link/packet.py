@@ -189,46 +189,6 @@ class PacketCodec:
         return p
 
 
-def decode_reference(key: bytes, data: bytes) -> Packet | str:
-    """Plain byte-by-byte reference decoder (no struct), for tests against ``PacketCodec``."""
-    key = _check_key(key)
-    if len(data) != PACKET_BYTES:
-        return "length"
-    if data[0:2] != MAGIC:
-        return "magic"
-    if data[2] != PACKET_VERSION:
-        return "version"
-    mac = hmac.new(key, data[:BODY_BYTES], hashlib.sha256).digest()[:TAG_BYTES]
-    if not hmac.compare_digest(mac, data[BODY_BYTES:]):
-        return "tag"
-
-    def u(off: int, n: int) -> int:
-        return int.from_bytes(data[off : off + n], "big")
-
-    flags = data[3]
-    interval = u(44, 4)
-    if flags & 0xF0 or (not flags & 1 and interval != 0):
-        return "flags"
-    counts = tuple(u(28 + 2 * k, 2) for k in range(N_JOINTS))
-    if any(c > MAX_COUNT for c in counts):
-        return "counts"
-    return Packet(
-        session_id=u(4, 4),
-        seq=u(8, 4),
-        send_time_us=u(12, 8),
-        action=u(20, 4),
-        frame_time_ms=u(24, 4),
-        counts=counts,
-        kp=bool(flags & 1),
-        cb=bool(flags & 2),
-        start=bool(flags & 4),
-        end=bool(flags & 8),
-        group_id=u(40, 4),
-        interval_ms=interval,
-        version=data[2],
-    )
-
-
 class ReplayWindow:
     """Per-session sliding window of accepted sequence numbers (like IPsec's, RFC 4303).
 

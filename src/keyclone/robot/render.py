@@ -149,21 +149,6 @@ class FrameRecorder:
             pass
 
 
-def save_png(backend, path: str | Path, *, width: int = 640, height: int = 480, camera: str = "oblique") -> Path:
-    """Render the current pose of a connected SimBackend to one PNG file."""
-    import imageio.v2 as imageio
-
-    r = _renderer(backend.model, width, height)
-    try:
-        r.update_scene(backend.data, camera=camera)
-        img = r.render()
-    finally:
-        r.close()
-    p = Path(path)
-    imageio.imwrite(p, img)
-    return p
-
-
 def attach_recorder(
     backend,
     *,

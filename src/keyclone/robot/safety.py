@@ -101,27 +101,6 @@ _HI = tuple(int(x) for x in MAX_COUNTS)
 _SAFE_CENTER = tuple(min(max(CENTER_COUNT, lo), hi) for lo, hi in zip(_LO, _HI))
 
 
-def sanitize_reference(counts, ref, max_step_counts: int) -> tuple[np.ndarray, int, int, int]:
-    """Plain numpy statement of the rule (the oracle for ``sanitize_fast``).
-
-    ``ref`` = last safe command (6 ints within limits). Returns
-    ``(int64 counts, n_nonfinite, n_clamped, n_step_limited)``.
-    """
-    c = np.asarray(counts, dtype=np.float64).reshape(-1)
-    ref = np.asarray(ref, dtype=np.float64)
-    bad = ~np.isfinite(c)
-    c = np.where(bad, ref, c)
-    r = np.rint(c)
-    out = np.clip(r, MIN_COUNTS, MAX_COUNTS)
-    clamped = out != r
-    limited = np.zeros(N_JOINTS, dtype=bool)
-    if max_step_counts > 0:
-        lo, hi = ref - max_step_counts, ref + max_step_counts
-        limited = (out < lo) | (out > hi)
-        out = np.clip(np.clip(out, lo, hi), MIN_COUNTS, MAX_COUNTS)
-    return out.astype(np.int64), int(bad.sum()), int(clamped.sum()), int(limited.sum())
-
-
 def sanitize_fast(vals, ref, max_step_counts: int) -> tuple[list[int], int, int, int]:
     """The same rule on six Python floats (no numpy: ~10x faster per command)."""
     out = []

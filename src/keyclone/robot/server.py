@@ -146,13 +146,6 @@ class RejectWarner:
         return msg
 
 
-class AuthRejectWarner(RejectWarner):
-    """The warner for packets whose tag does not verify (``RejectWarner("tag")``)."""
-
-    def __init__(self, interval_s: float = 5.0) -> None:
-        super().__init__("tag", interval_s)
-
-
 def _warn_stderr(msg: str) -> None:
     try:
         print(f"keyclone robot: warning: {msg}", file=sys.stderr, flush=True)
@@ -640,11 +633,6 @@ class RobotServer:
         self.events.close()
         if hold_error is not None:
             raise hold_error
-
-    @property
-    def work_s(self) -> np.ndarray:
-        """Per accepted packet: seconds from datagram in hand to motor command logged."""
-        return self._work
 
     def _warn_rejections(self, rejected) -> None:
         """One rate-limited warning (and event) per kind of rejection that grew; "socket" errors are only counted."""

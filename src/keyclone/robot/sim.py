@@ -284,9 +284,3 @@ class SimBackend(MotorBackend):
             self.time_s += dt
             if self.recorder is not None:
                 self.recorder.maybe_capture(self.time_s)
-
-    # -- helpers for tests and rendering -------------------------------------------------
-    def setpoint_counts(self) -> np.ndarray:
-        """The servo profiles' current setpoints, in counts (float)."""
-        self._require_connected()
-        return radians_to_counts_float(self._sp)

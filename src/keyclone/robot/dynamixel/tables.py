@@ -38,9 +38,6 @@ class ControlTable:
         raw = int(round(rpm / self.speed_unit_rpm))
         return max(1, min(self.speed_max_raw, raw))
 
-    def raw_to_counts_per_s(self, raw: int) -> float:
-        return raw * self.speed_unit_rpm * COUNTS_PER_TURN / 60.0
-
 
 #: Protocol 1.0, MX-28 (firmware for protocol 1.0). Moving speed unit 0.114 rpm (0..1023).
 MX28_P1 = ControlTable(
