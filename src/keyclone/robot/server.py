@@ -1,12 +1,9 @@
 """The robot process (``keyclone robot``): link -> emulation -> safety -> backend, plus memorization.
 
-``RobotServer(config).run()`` owns the UDP socket, the backend, the command log and a
-memorization worker; it is callable in-process (tests, the demo) and from the CLI.
-Every datagram goes through ``link.receiver.PacketReceiver.accept`` (strict, counted,
-never raising), every goal through ``robot.safety.SafetyLayer``. Events (ready, holds,
-memorization decisions, final stats) are JSON lines on stdout or ``events_path``.
-This module must never write to a backend except through the safety layer, and never
-let an exception from wire data end the loop.
+``RobotServer(config).run()`` owns the UDP socket, the backend, the command log and a memorization
+worker. Every datagram goes through ``PacketReceiver.accept`` (strict, counted, never raising), every
+goal through ``SafetyLayer``. Events (ready, holds, memorization decisions, final stats) are JSON
+lines on stdout or ``events_path``. No exception from wire data ends the loop.
 """
 
 from __future__ import annotations
@@ -31,6 +28,8 @@ from .safety import CommandLog, SafetyConfig, SafetyLayer
 
 ON_STOP = ("hold", "torque-off")
 LOG_TIME = ("relative", "monotonic")
+TICK_S = 0.005  # control loop period when no packet arrives (watchdog, simulated time)
+WORK_SAMPLES = 2_000_000  # per-packet work samples kept for the stats
 
 
 @dataclass
@@ -46,17 +45,11 @@ class RobotConfig:
     on_stop: str = "hold"  # at SIGINT/SIGTERM/exit: hold position, or torque off
     max_actions: int | None = None  # stop after this many actions closed (None = never)
     exit_after_idle_s: float | None = None  # stop after this long without a valid packet (None = never)
-    tick_ms: float = 5.0  # control loop period when no packet arrives (watchdog, simulated time)
-    window: int = 1024  # replay window per session (sequence numbers)
     max_clock_skew_s: float = 0.0  # reject packets whose send time is this far from ours (0 = off)
     emulation: EmulationConfig = field(default_factory=EmulationConfig)  # watchdog, timeouts
     safety: SafetyConfig = field(default_factory=SafetyConfig)  # step bound, speed caps
-    work_samples: int = 2_000_000  # per-packet work samples kept for the stats
     realtime_priority: int = 0  # >0: ask for SCHED_FIFO at this priority (Linux, needs CAP_SYS_NICE); 0 = normal
-    memorize_in: str = "process"  # "process": library in its own process (never stalls emulation); "thread"
-    health_check_ms: float = (
-        200.0  # hardware backends: read positions this often so a servo error bit stops us (0 = off)
-    )
+    health_check_ms: float = 200.0  # hardware backends: read positions this often (a servo error bit stops us)
 
     def __post_init__(self) -> None:
         if self.on_stop not in ON_STOP:
@@ -67,12 +60,8 @@ class RobotConfig:
             raise ValueError("max_actions must be >= 1")
         if self.exit_after_idle_s is not None and not self.exit_after_idle_s > 0:
             raise ValueError("exit_after_idle_s must be > 0")
-        if not 0.1 <= self.tick_ms <= 100:
-            raise ValueError("tick_ms must be in 0.1..100")
         if len(self.key) < 16:
             raise ValueError("key must have at least 16 bytes (keyclone keygen FILE)")
-        if self.memorize_in not in ("process", "thread"):
-            raise ValueError(f"memorize_in must be 'process' or 'thread', got {self.memorize_in!r}")
         if not 0 <= self.realtime_priority <= 99:
             raise ValueError("realtime_priority must be in 0..99")
         if not (self.health_check_ms >= 0 and self.health_check_ms < float("inf")):
@@ -203,28 +192,20 @@ def _jsonable(o):
     return str(o)
 
 
+RESULT_FIELDS = ("decision", "action_id", "matched_id", "similarity", "keyposes", "bytes", "reason", "error_deg")
+
+
 def _result_fields(res) -> dict:
-    """An ``AddResult`` (library) as plain JSON fields."""
-    names = (
-        "decision",
-        "action_id",
-        "matched_id",
-        "similarity",
-        "keyposes",
-        "bytes",
-        "reason",
-        "error_deg",
-        "groups_opened",
-    )
+    """An ``AddResult`` (library) as plain JSON fields (strict JSON: no NaN; long arrays as their size)."""
     out = {}
-    for n in names:
+    for n in RESULT_FIELDS + ("groups_opened",):
         if not hasattr(res, n):
             continue
         v = getattr(res, n)
         if isinstance(v, np.ndarray):
             v = v.tolist() if v.size <= 512 else int(v.size)
         elif isinstance(v, (float, np.floating)):
-            v = float(v) if np.isfinite(v) else None  # strict JSON: no NaN
+            v = float(v) if np.isfinite(v) else None
         elif isinstance(v, np.integer):
             v = int(v)
         out[n] = v
@@ -232,31 +213,23 @@ def _result_fields(res) -> dict:
 
 
 def _open_library(db_path: str | None, opener=None):
-    """(library or None, why not)."""
+    """(library or None, why not): a broken library must not stop the robot."""
     if db_path is None:
         return None, "no --db given: emulation only"
-    if opener is not None:
-        try:
-            return opener(db_path), None
-        except Exception as e:  # noqa: BLE001
-            return None, f"cannot open library {db_path}: {type(e).__name__}: {e}"
+    from ..library import Library
+
     try:
-        from ..library import Library  # engineer C
-    except ImportError:
-        return None, "keyclone.library.Library is not available in this build"
-    try:
-        return Library.open(db_path), None
+        return (opener or Library.open)(db_path), None
     except InputError as e:
         return None, e.one_line()
-    except Exception as e:  # noqa: BLE001 - a broken library must not stop the robot
+    except Exception as e:  # noqa: BLE001
         return None, f"cannot open library {db_path}: {type(e).__name__}: {e}"
 
 
 def _close_library(lib) -> None:
-    close = getattr(lib, "close", None)
-    if close is not None:
+    if lib is not None:
         try:
-            close()
+            lib.close()
         except Exception:  # noqa: BLE001
             pass
 
@@ -311,15 +284,12 @@ def _memorize_process_main(db_path: str, in_q, out_q) -> None:
 class Memorizer:
     """Memorizes closed actions off the control loop and emits one ``action`` event each.
 
-    ``mode="process"`` (default with a real library): a separate process owns the library,
-    so a long ``memorize`` (hundreds of ms of Python and SQLite) never holds the control
-    loop's GIL. ``mode="thread"``: a worker thread (used with an injected ``opener``, or
-    without a library).
+    A library opened by path lives in its own process, so a long ``memorize`` (hundreds of ms of
+    Python and SQLite) never holds the control loop's GIL; an injected ``opener`` (tests) or no
+    library at all runs on a worker thread.
     """
 
-    def __init__(self, db_path: str | None, events: EventLog, opener=None, mode: str = "process") -> None:
-        if mode not in ("process", "thread"):
-            raise ValueError(f"mode must be 'process' or 'thread', got {mode!r}")
+    def __init__(self, db_path: str | None, events: EventLog, opener=None) -> None:
         self.db_path = db_path
         self.opener = opener  # callable(db_path) -> library; None = keyclone.library.Library.open
         self.events = events
@@ -327,7 +297,7 @@ class Memorizer:
         self.submitted = 0
         self._pending: dict[int, dict] = {}  # idx -> summary, until its result is emitted
         self._lock = threading.Lock()
-        self.mode = "thread" if (opener is not None or db_path is None) else mode
+        self.mode = "thread" if (opener is not None or db_path is None) else "process"
         if self.mode == "process":
             import multiprocessing as mp
 
@@ -484,9 +454,7 @@ class RobotServer:
             except OSError as e:
                 raise InputError(f"cannot write the command log ({e})", path=cfg.log_commands) from e
         try:
-            self.receiver = PacketReceiver(
-                cfg.key, cfg.listen, window=cfg.window, max_clock_skew_s=cfg.max_clock_skew_s
-            )
+            self.receiver = PacketReceiver(cfg.key, cfg.listen, max_clock_skew_s=cfg.max_clock_skew_s)
         except OSError as e:
             if log is not None:
                 log.close()
@@ -500,7 +468,7 @@ class RobotServer:
             raise
         self.safety = SafetyLayer(self.backend, cfg.safety, log)
         self.emulator = Emulator(self.safety, cfg.emulation)
-        self.memorizer = Memorizer(cfg.db_path, self.events, self._library_opener, cfg.memorize_in)
+        self.memorizer = Memorizer(cfg.db_path, self.events, self._library_opener)
         host, port = self.address
         sched = set_realtime_priority(cfg.realtime_priority) if cfg.realtime_priority else "normal"
         self.events.emit(
@@ -539,8 +507,8 @@ class RobotServer:
     def _loop(self) -> None:
         cfg, rx, emu = self.config, self.receiver, self.emulator
         sock = rx.sock
-        tick_s = cfg.tick_ms / 1000.0
-        work = np.empty(cfg.work_samples)
+        tick_s = TICK_S
+        work = np.empty(WORK_SAMPLES)
         n_work = 0
         last_update = last_valid = time.monotonic()
         closed_total = 0
