@@ -34,29 +34,19 @@ from .base import PAPER_NAMES, ActionData, DemoConfig, Progress
 TABLE2_GROUP_ID_BYTES = 3000  # paper Table 2: "about 3 KB" an action stored as group IDs
 TABLE2_MOTOR_COUNTS_BYTES = 100_000  # paper Table 2: "about 100 KB" an action stored as motor counts
 RAW_BYTES_PER_FRAME = 2 * N_JOINTS  # six uint16 counts
+EVENTS = ("robot-events.jsonl", "robot-commands.jsonl")
+_OUTPUTS = ("library.sqlite", "library.sqlite-wal", "library.sqlite-shm", *EVENTS, "robot.log", "demo.key")
+_OUTPUTS += ("summary.json", "report.html", "replay.mp4")
 
 
-# ---------------------------------------------------------------- subprocess helpers
-
-
-def _keyclone_cmd(*args: str) -> list[str]:
-    return [sys.executable, "-m", "keyclone.cli.main", *args]
-
-
-def _child_env() -> dict:
-    env = dict(os.environ)
+def _keyclone(*args: str, **kw) -> subprocess.Popen:
+    """A ``keyclone`` subprocess with this checkout's sources, in its own session (stopped by ``_stop``)."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.setdefault("MUJOCO_GL", "egl")
-    env["PYTHONUNBUFFERED"] = "1"
     src = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return env
-
-
-def _run(args: list[str], what: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
-    p = subprocess.run(_keyclone_cmd(*args), capture_output=True, text=True, timeout=timeout_s, env=_child_env())
-    if p.returncode != 0:
-        raise KeycloneError(f"{what} failed (exit {p.returncode}): {(p.stderr or p.stdout).strip()[-800:]}")
-    return p
+    cmd = [sys.executable, "-m", "keyclone.cli.main", *args]
+    return subprocess.Popen(cmd, env=env, start_new_session=True, **kw)
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
@@ -71,41 +61,24 @@ def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
     return proc.returncode
 
 
-# ---------------------------------------------------------------- PC-side data for the figures
-
-
 def load_actions(cfg: DemoConfig) -> list[ActionData]:
     """The demonstrations (skeleton -> counts) as the PC side computes them."""
-    from ..kinematics import ik
+    from ..kinematics import solve
     from ..source import load
 
     out = []
-    if cfg.inputs:
-        for p in cfg.inputs:
-            skel = load(str(p))
-            traj = ik.solve(skel)
-            out.append(ActionData(p.stem, str(p), skel, traj.counts, traj.times_s))
-    else:
-        for n in cfg.names:
-            src = f"demo:{n}:{cfg.seed}"  # the same spec the stream process loads
-            skel = load(src)
-            traj = ik.solve(skel)
-            out.append(ActionData(n, src, skel, traj.counts, traj.times_s))
+    # the demonstrator spec is the one the stream process loads
+    for name, src in [(p.stem, str(p)) for p in cfg.inputs] or [(n, f"demo:{n}:{cfg.seed}") for n in cfg.names]:
+        skel = load(src)
+        traj = solve(skel)
+        out.append(ActionData(name, src, skel, traj.counts, traj.times_s))
     return out
 
 
-# ---------------------------------------------------------------- the two processes
-
-
-def _read_events(path: Path, kind: str = "action") -> list[dict]:
+def _read_events(path: Path, kind: str) -> list[dict]:
     """The robot's JSON-lines events of one kind ("ready", "action", "stats", ...)."""
-    if not path.is_file():
-        return []
     events = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.strip()
-        if not line.startswith("{"):
-            continue
+    for line in path.read_text(encoding="utf-8").splitlines() if path.is_file() else []:
         try:
             ev = json.loads(line)
         except json.JSONDecodeError:
@@ -115,162 +88,98 @@ def _read_events(path: Path, kind: str = "action") -> list[dict]:
     return events
 
 
-def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> dict:
-    """Keygen, the robot process, one stream process for all actions; returns link facts.
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
 
-    Fills ``action.event`` with the robot's decision for that action (read from the
-    robot's events file, one JSON line per memorized action).
-    """
+
+def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> dict:
+    """A key, the robot process, one stream process for all actions (one session, as from one PC);
+    returns the link's facts and fills each ``action.event`` with the robot's decision on it."""
+    from ..link.packet import write_key
+
     out = cfg.out_dir
-    key = out / "demo.key"
-    db = out / "library.sqlite"
-    events_path = out / "robot-events.jsonl"
-    commands = out / "robot-commands.jsonl"
-    robot_log = out / "robot.log"
-    _run(["keygen", str(key)], "keyclone keygen")
+    key, events_path, commands, robot_log = (out / n for n in ("demo.key", *EVENTS, "robot.log"))
+    write_key(key)
     # port 0: the robot binds any free port and names it in its "ready" event (no race)
-    robot_args = [
-        "robot",
-        "--listen",
-        f"127.0.0.1:{cfg.port}",
-        "--key",
-        str(key),
-        "--backend",
-        "sim",
-        "--db",
-        str(db),
-        "--log-commands",
-        str(commands),
-        "--events",
-        str(events_path),
-    ]
+    robot_args = ["robot", "--listen", f"127.0.0.1:{cfg.port}", "--key", str(key), "--backend", "sim"]
+    robot_args += ["--db", str(out / "library.sqlite"), "--log-commands", str(commands), "--events", str(events_path)]
     progress.step("robot side: keyclone robot --backend sim (simulated humanoid, fresh library)")
-    log_f = open(robot_log, "w", encoding="utf-8")
-    robot = subprocess.Popen(
-        _keyclone_cmd(*robot_args), stdout=log_f, stderr=subprocess.STDOUT, env=_child_env(), start_new_session=True
-    )
     facts = {
         "mode": "two processes, authenticated UDP on 127.0.0.1",
         "robot_command": "keyclone " + " ".join(robot_args),
     }
-    try:
-        ready = _wait_ready(robot, events_path, robot_log, timeout_s=30.0)
-        port = int(str(ready.get("listen", "")).rpartition(":")[2] or cfg.port)
-        facts["port"] = port
-        progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
-        # ONE stream process for all actions (one session; each input is one action), so the
-        # robot sees the demonstrations back to back as from one PC.
-        stream_args = [
-            "stream",
-            *[a.source for a in actions],
-            "--to",
-            f"127.0.0.1:{port}",
-            "--key",
-            str(key),
-            "--pace",
-            cfg.pace,
-        ]
-        facts["stream_command"] = "keyclone " + " ".join(stream_args)
-        progress.step(f"PC side: keyclone stream ({len(actions)} actions, pace {cfg.pace}); robot emulates live")
-        stream = subprocess.Popen(
-            _keyclone_cmd(*stream_args),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=_child_env(),
-            start_new_session=True,
-        )
-        deadline = time.monotonic() + cfg.action_timeout_s * len(actions)
-        seen = 0
+    with open(robot_log, "w", encoding="utf-8") as log_f:
+        robot = _keyclone(*robot_args, stdout=log_f, stderr=subprocess.STDOUT)
         try:
-            while seen < len(actions):
-                evs = _read_events(events_path, "action")
-                for act, ev in zip(actions[seen:], evs[seen:]):
-                    act.event = ev
-                    sim = ev.get("similarity")
-                    progress.done(
-                        f"action {act.name}: {ev.get('decision')}"
-                        + (f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else "")
-                        + (f" (similarity {sim:.2f})" if isinstance(sim, float) else "")
-                    )
-                seen = max(seen, min(len(evs), len(actions)))
-                if seen >= len(actions):
-                    break
+            deadline = time.monotonic() + 30.0
+            while not (ready := _read_events(events_path, "ready")):
                 if robot.poll() is not None:
-                    raise KeycloneError(
-                        f"keyclone robot exited ({robot.returncode}) before deciding on "
-                        f"action {actions[seen].name}; see {robot_log}"
-                    )
-                if stream.poll() not in (None, 0):
-                    raise KeycloneError(
-                        f"keyclone stream failed (exit {stream.returncode}): {stream.stderr.read().strip()[-800:]}"
-                    )
+                    tail = robot_log.read_text(encoding="utf-8")[-800:]
+                    raise KeycloneError(f"keyclone robot exited ({robot.returncode}) at start: {tail}")
                 if time.monotonic() > deadline:
-                    raise KeycloneError(
-                        f"no memorization decision for action {actions[seen].name} in time; "
-                        f"see {robot_log} and {events_path}"
-                    )
+                    raise KeycloneError(f"keyclone robot did not report it listens within 30 s; see {robot_log}")
                 time.sleep(0.05)
-            out_s, err_s = stream.communicate(timeout=30)
-        finally:
-            if stream.poll() is None:
+            port = int(str(ready[0].get("listen", "")).rpartition(":")[2] or cfg.port)
+            facts["port"] = port
+            progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
+            stream_args = ["stream", *[a.source for a in actions], "--to", f"127.0.0.1:{port}", "--key", str(key)]
+            stream_args += ["--pace", cfg.pace]
+            facts["stream_command"] = "keyclone " + " ".join(stream_args)
+            progress.step(f"PC side: keyclone stream ({len(actions)} actions, pace {cfg.pace}); robot emulates live")
+            stream = _keyclone(*stream_args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                _await_decisions(cfg, actions, robot, stream, events_path, robot_log, progress)
+                out_s, _ = stream.communicate(timeout=30)
+            finally:
                 _stop(stream)
-        streamed = [json.loads(x) for x in out_s.splitlines() if x.startswith("{")]
-        if streamed:
-            facts["stream"] = {k: v for k, v in streamed[-1].items() if isinstance(v, (int, float, str))}
-    finally:
-        facts["robot_exit"] = _stop(robot)
-        log_f.close()
+            streamed = [json.loads(x) for x in out_s.splitlines() if x.startswith("{")]
+            if streamed:
+                facts["stream"] = {k: v for k, v in streamed[-1].items() if isinstance(v, (int, float, str))}
+        finally:
+            facts["robot_exit"] = _stop(robot)
     facts["commands_logged"] = sum(1 for _ in open(commands, encoding="utf-8")) if commands.is_file() else 0
-    stats = _read_events(events_path, "stats")
-    if stats:
+    if stats := _read_events(events_path, "stats"):
         facts["robot_stats"] = {
             k: v
             for k, v in _flatten(stats[-1]).items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("t",)
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "t"
         }
     return facts
 
 
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def _wait_ready(robot: subprocess.Popen, events: Path, log: Path, timeout_s: float) -> dict:
-    """Wait for the robot's "ready" event (it listens, its backend is connected); returns it."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+def _await_decisions(cfg, actions, robot, stream, events_path: Path, robot_log: Path, progress: Progress) -> None:
+    """Wait for the robot's memorization decision on every action (its ``action`` events, in order)."""
+    deadline = time.monotonic() + cfg.action_timeout_s * len(actions)
+    seen = 0
+    while True:
+        evs = _read_events(events_path, "action")
+        for act, ev in zip(actions[seen:], evs[seen:]):
+            act.event = ev
+            sim = ev.get("similarity")
+            progress.done(
+                f"action {act.name}: {ev.get('decision')}"
+                + (f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else "")
+                + (f" (similarity {sim:.2f})" if isinstance(sim, float) else "")
+            )
+        seen = max(seen, min(len(evs), len(actions)))
+        if seen >= len(actions):
+            return
+        name = actions[seen].name
         if robot.poll() is not None:
             raise KeycloneError(
-                f"keyclone robot exited ({robot.returncode}) at start: {log.read_text(encoding='utf-8')[-800:]}"
+                f"keyclone robot exited ({robot.returncode}) before deciding on action {name}; see {robot_log}"
             )
-        ready = _read_events(events, "ready")
-        if ready:
-            return ready[0]
+        if stream.poll() not in (None, 0):
+            err = stream.stderr.read().strip()[-800:]
+            raise KeycloneError(f"keyclone stream failed (exit {stream.returncode}): {err}")
+        if time.monotonic() > deadline:
+            raise KeycloneError(
+                f"no memorization decision for action {name} in time; see {robot_log} and {events_path}"
+            )
         time.sleep(0.05)
-    raise KeycloneError(f"keyclone robot did not report it listens within {timeout_s:.0f} s; see {log}")
-
-
-# ---------------------------------------------------------------- the run
-
-_OUTPUTS = (
-    "library.sqlite",
-    "library.sqlite-wal",
-    "library.sqlite-shm",
-    "robot-events.jsonl",
-    "robot-commands.jsonl",
-    "robot.log",
-    "demo.key",
-    "summary.json",
-    "report.html",
-    "replay.mp4",
-)
 
 
 def _prepare_out(out: Path) -> None:
