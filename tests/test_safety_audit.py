@@ -1,4 +1,4 @@
-"""Safety and robustness audit (engineer R): each test pins a hole that was found and fixed.
+"""Safety and robustness audit: each test pins a way the robot side could fail unsafely.
 
 What is checked here: a hardware failure in the middle of a run is reported as itself
 (not hidden by a later error) and the robot still stops cleanly; a calibrated servo

@@ -144,8 +144,8 @@ class ActionPipeline:
 
 
 class FallbackDetector:
-    """A minimal stand-in detector (``--algorithm fallback``; used by the link tests so they do
-    not depend on keypose tuning, and if ``keyclone.keypose.get_detector`` is missing): a frame
+    """A minimal stand-in detector (``--algorithm fallback``; the link tests use it so they do
+    not depend on keypose tuning): a frame
     is a key pose where some joint reverses direction or starts/stops moving (deadband in
     counts/frame). Decides frame i when frame i+1 arrives (delay_frames = 1)."""
 
@@ -172,29 +172,19 @@ class FallbackDetector:
 
 
 def make_detector(name: str | None = None):
-    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (engineer B).
-
-    ``name=None`` = keypose's default; ``"fallback"`` = :class:`FallbackDetector`, which is
-    also used when keyclone.keypose has no ``get_detector`` in this build. Raises
-    ``KeyError`` (unknown name) or ``ValueError`` (no streaming form).
-    """
+    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (None = keypose's
+    default; "fallback" = :class:`FallbackDetector`). Raises ``KeyError`` (unknown name) or
+    ``ValueError`` (no streaming form)."""
     if name == "fallback":
         return FallbackDetector()
-    try:
-        from ..keypose import DEFAULT_ALGORITHM, get_detector
-    except ImportError:
-        if not name:
-            return FallbackDetector()
-        raise ValueError(
-            f"detector {name!r} unavailable: keyclone.keypose.get_detector is not in this build; "
-            "use --algorithm fallback"
-        ) from None
+    from ..keypose import DEFAULT_ALGORITHM, get_detector
+
     det = get_detector(name or DEFAULT_ALGORITHM)
-    if hasattr(det, "stream"):
-        if not getattr(det, "streaming", True):
-            raise ValueError(f"detector {det.name!r} needs the whole action; pick one with a streaming form")
-        return det.stream()
-    return det
+    if not hasattr(det, "stream"):
+        return det
+    if not getattr(det, "streaming", True):
+        raise ValueError(f"detector {det.name!r} needs the whole action; pick one with a streaming form")
+    return det.stream()
 
 
 # --- pacing onto the socket ---------------------------------------------------------

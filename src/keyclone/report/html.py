@@ -352,21 +352,12 @@ def render_report(
     parts.append(_tables(summary))
     if video is not None and Path(video).is_file():
         v = Path(video)
-        mime = "video/mp4" if v.suffix == ".mp4" else ("video/webm" if v.suffix == ".webm" else None)
         parts.append(f"<h2>Video: the robot replays Action {_esc(rep_name)} beside the demonstration (Figure 14)</h2>")
-        if v.suffix == ".gif":
-            src = _data_uri(v, "image/gif") if v.stat().st_size <= MAX_EMBED_VIDEO_BYTES else v.name
-            parts.append(f"<figure><img id='video' class='fig' src='{src}' alt='replay video'>")
-        else:
-            if v.stat().st_size <= MAX_EMBED_VIDEO_BYTES:
-                src = _data_uri(v, mime)
-            else:
-                src = (
-                    v.name if out_dir is None else str(v.relative_to(out_dir)) if v.is_relative_to(out_dir) else v.name
-                )
-            parts.append(
-                f"<figure><video id='video' controls muted loop playsinline preload='auto' src='{src}'></video>"
-            )
+        if v.stat().st_size <= MAX_EMBED_VIDEO_BYTES:
+            src = _data_uri(v, "video/mp4")
+        else:  # linked beside the report
+            src = str(v.relative_to(out_dir)) if out_dir is not None and v.is_relative_to(out_dir) else v.name
+        parts.append(f"<figure><video id='video' controls muted loop playsinline preload='auto' src='{src}'></video>")
         parts.append(
             f"<figcaption>Left: the demonstrator's skeleton as the camera saw it. Right: the simulated "
             f"robot (MuJoCo) replaying Action {_esc(rep_name)} from the library with the continuous bit. The file is "

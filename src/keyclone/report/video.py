@@ -11,7 +11,6 @@ This module only draws and encodes; it must never command a backend.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -229,16 +228,13 @@ def side_by_side_video(
     fps: float = 15.0,
     panel_w: int = 480,
     panel_h: int = 400,
-    render_robot: Callable[[np.ndarray], np.ndarray] | None = None,
-    robot_label: str = "simulated robot",
     robot_frames: list | None = None,
-    max_duration_s: float | None = None,
 ) -> Path:
-    """Write the side-by-side MP4: skeleton frame at time t (left), robot pose at time t (right).
+    """Write the side-by-side MP4: skeleton frame at time t (left), robot at time t (right).
 
-    ``robot_t_s`` (M,) and ``robot_counts`` (M, 6) are the robot's measured positions during
-    the replay. ``render_robot(counts) -> RGB`` renders one robot pose (e.g. MuJoCo); None =
-    the stick-figure fallback. Both clocks start at 0; the video lasts the longer of the two.
+    ``robot_t_s`` (M,) and ``robot_counts`` (M, 6) are the robot's measured positions during the
+    replay; ``robot_frames``: its MuJoCo renders at ``fps`` (None = the stick-figure fallback).
+    Both clocks start at 0; the video lasts the longer of the two.
     """
     rt = np.asarray(robot_t_s, dtype=np.float64)
     rc = np.asarray(robot_counts)
@@ -246,13 +242,11 @@ def side_by_side_video(
     dur = max(float(st[-1]) if len(st) else 0.0, float(rt[-1]) if len(rt) else 0.0)
     if robot_frames:
         dur = max(dur, (len(robot_frames) - 1) / fps)
-    if max_duration_s is not None:
-        dur = min(dur, max_duration_s)
     n = max(1, int(np.floor(dur * fps)) + 1)
     painter = SkeletonPainter(skel, panel_w, panel_h)
     who = "demonstrator" if str(skel.source).startswith("demo") else "person (recording)"
-    stick = None if (render_robot is not None or robot_frames) else StickRobotPainter(panel_w, panel_h)
-    header = _label_strip(f"{robot_label} (MuJoCo)", panel_w) if robot_frames or render_robot else None
+    stick = None if robot_frames else StickRobotPainter(panel_w, panel_h)
+    header = _label_strip("simulated robot (MuJoCo)", panel_w) if robot_frames else None
 
     def frames():
         for k in range(n):
@@ -263,11 +257,8 @@ def side_by_side_video(
             if robot_frames:
                 img = np.asarray(robot_frames[min(k, len(robot_frames) - 1)], dtype=np.uint8)
                 right = _fit(np.concatenate([header, img], axis=0), panel_h, panel_w)
-            elif render_robot is not None:
-                img = np.asarray(render_robot(rc[j]), dtype=np.uint8)
-                right = _fit(np.concatenate([header, img], axis=0), panel_h, panel_w)
             else:
-                right = stick.frame(rc[j], f"{robot_label}  t = {t:5.2f} s")
+                right = stick.frame(rc[j], f"simulated robot  t = {t:5.2f} s")
             yield np.concatenate([_fit(left, panel_h, panel_w), right], axis=1)
 
     return write_mp4(frames(), out_path, fps)
