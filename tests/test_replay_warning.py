@@ -28,12 +28,12 @@ def test_keypose_distance_is_the_rms_at_the_key_poses_times():
 
 @pytest.mark.shared_data
 def test_on_held_out_msr_people_the_margin_separates_own_recordings_from_others(msr_dir, tmp_path):
-    """Measured on s05 (people nothing was tuned on), with the key poses as the library stores them: no
-    action warns against its own recording, and nearly every other recording that passes the duration
-    check is warned about (docs/benchmarks/replay.md)."""
+    """Measured on s04-s05 (people nothing was tuned on), with the key poses as the library stores them:
+    no action warns against its own recording, and nearly every other recording that passes the
+    duration check is warned about (docs/benchmarks/replay.md)."""
     lib = Library.open(tmp_path / "s05.db")
     recs = []
-    for p in sorted(msr_dir.glob("*_s05_*_skeleton3D.txt")):
+    for p in sorted(msr_dir.glob("*_s0[45]_*_skeleton3D.txt")):
         try:
             c, t = load_recording(str(p))
         except InputError:
@@ -50,6 +50,6 @@ def test_on_held_out_msr_people_the_margin_separates_own_recordings_from_others(
             if i != j and not duration_mismatch(float(t[-1] - t[0]), float(kt[-1] - kt[0]))
         ]
     )
-    assert len(own) > 40 and len(other) > 1000
+    assert len(own) > 90 and len(other) > 4000
     assert own.max() < KEYPOSE_WARN_DEG / 2
     assert (other > KEYPOSE_WARN_DEG).mean() > 0.9
