@@ -17,8 +17,6 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..link.packet import PACKET_BYTES, Packet, PacketCodec
-from ..link.sender import PacketSender
 
 BASE = (2000, 1500, 2500, 1800, 2000, 1000)  # the pose genuine packets vary around
 FILTER_GRID = (
@@ -122,6 +120,8 @@ def _stop(srv, th, *senders) -> dict:
 
 def mutate(rng: random.Random, good: list[bytes]) -> bytes:
     """A datagram made from a genuine one: random bytes, cut, extended, replayed, re-tagged or bit-flipped."""
+    from ..link.packet import PACKET_BYTES
+
     g = bytearray(rng.choice(good))
     kind = rng.randrange(8)
     if kind == 0:
@@ -146,9 +146,7 @@ def mutate(rng: random.Random, good: list[bytes]) -> bytes:
     return bytes(g)
 
 
-def send_fuzz_batch(
-    tx: PacketSender, rng: random.Random, good: list[bytes], count: int, p_genuine: float, genuine: int
-) -> int:
+def send_fuzz_batch(tx, rng: random.Random, good: list[bytes], count: int, p_genuine: float, genuine: int) -> int:
     """Send ``count`` datagrams: a genuine packet near BASE with probability ``p_genuine`` (always
     while none was sent yet; kept in ``good``), else a :func:`mutate` of an earlier genuine one.
     ``genuine`` is how many genuine ones were sent before; returns the new count."""
@@ -167,6 +165,7 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
     import numpy as np
 
     from ..kinematics.joints import within_limits
+    from ..link.sender import PacketSender
 
     key = os.urandom(32)
     srv, th, mock = _server(key, log_commands=log_path)
@@ -203,6 +202,9 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
 
 
 def bench_auth(n: int = 1000) -> dict:
+    from ..link.packet import Packet, PacketCodec
+    from ..link.sender import PacketSender
+
     key = os.urandom(32)
     srv, th, mock = _server(key)
     tx = PacketSender(key, srv.address)
@@ -235,40 +237,48 @@ def bench_auth(n: int = 1000) -> dict:
     }
 
 
-class LossySender(PacketSender):
-    """Drops ``loss`` of the datagrams; delays ``reorder`` of the rest by 1-3 places."""
+class LossySender:
+    """A ``PacketSender`` that drops ``loss`` of the datagrams and delays ``reorder`` of the rest by 1-3 places."""
 
-    def __init__(self, *a, loss=0.3, reorder=0.3, seed=0, **kw):
-        super().__init__(*a, **kw)
+    def __init__(self, key: bytes, to, *, loss=0.3, reorder=0.3, seed=0):
+        from ..link.sender import PacketSender
+
+        self.tx = PacketSender(key, to)
+        self.session_id = self.tx.session_id
         self.rng = random.Random(seed)
         self.loss, self.reorder = loss, reorder
         self.held: list[list] = []
         self.last_counts = None
         self.dropped = self.reordered = 0
 
-    def build(self, counts, **f):
-        p = super().build(counts, **f)
+    def send(self, counts, **fields):
+        p = self.tx.build(counts, **fields)
         self.last_counts = p.counts
-        return p
+        data = self.tx.codec.encode(p)
+        self._send_raw(data)
+        return p, data
 
-    def send_raw(self, data):
+    def _send_raw(self, data: bytes) -> None:
         for h in self.held:
             h[1] -= 1
         for h in [h for h in self.held if h[1] <= 0]:
             self.held.remove(h)
-            super().send_raw(h[0])
+            self.tx.send_raw(h[0])
         if self.rng.random() < self.loss:
             self.dropped += 1
         elif self.rng.random() < self.reorder:
             self.reordered += 1
             self.held.append([data, self.rng.randrange(1, 4)])
         else:
-            super().send_raw(data)
+            self.tx.send_raw(data)
 
-    def flush(self):
+    def flush(self) -> None:
         for h in self.held:
-            super().send_raw(h[0])
+            self.tx.send_raw(h[0])
         self.held = []
+
+    def close(self) -> None:
+        self.tx.close()
 
 
 def bench_loss(frames: int = 600, seeds=(0, 1, 2, 3, 4)) -> dict:
@@ -320,6 +330,7 @@ def bench_latency(
 
     from ..link.pacing import RatePacer
     from ..link.packet import write_key
+    from ..link.sender import PacketSender
     from ..robot.server import set_realtime_priority
 
     with tempfile.TemporaryDirectory() as d:
