@@ -30,18 +30,12 @@ FILTER_GRID = (
     (3.5, 0.0),
 )
 DESCRIPTION = """\
-The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md); one JSON
-object on stdout, progress on stderr, exit 1 when a check fails (field "ok").
-
-  fuzz     --datagrams random and mutated datagrams (and a trickle of genuine ones) at a
-           running robot with the mock backend: nothing crashes, exactly the genuine
-           packets are accepted, no command leaves the joint limits
-  auth     unauthenticated, forged and replayed packets: every one rejected
-  loss     a stream of --loss-frames frames through 30 % loss with reordering
-  latency  --latency-packets packets to a `keyclone robot` subprocess: send time to the
-           logged motor command (median / p99) and the robot's own work per packet
-  filter   jitter and lag of the stream's One Euro filter on MSR Action3D (s01-s03
-           tuning, s04-s05 held out); skipped without the data or with --no-filter"""
+The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md): one JSON object on
+stdout, progress on stderr, exit 1 when a check fails (field "ok"). fuzz: --datagrams random and
+mutated datagrams at a running robot (mock backend); auth: unauthenticated, forged and replayed
+packets; loss: --loss-frames frames through 30 % loss with reordering; latency: --latency-packets
+packets to a `keyclone robot` subprocess; filter: the One Euro filter's jitter and lag on MSR
+Action3D (skipped without the data or with --no-filter)."""
 
 
 def register(bench_sub) -> None:
@@ -50,8 +44,7 @@ def register(bench_sub) -> None:
         help="fuzz, authentication, loss and latency figures of the link",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=DESCRIPTION,
-        epilog="examples:\n  keyclone bench link --msr ../shared/data/msr-action3d --out link.json   # the documented run\n"
-        "  keyclone bench link --datagrams 20000 --no-filter                        # a quick look",
+        epilog="a quick look: keyclone bench link --datagrams 20000 --no-filter",
     )
     p.add_argument("--datagrams", type=int, default=1_000_000, help="random and mutated datagrams (default 1000000)")
     p.add_argument("--latency-packets", type=int, default=3000, help="packets timed end to end (default 3000, >= 10)")
