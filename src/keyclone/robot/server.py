@@ -69,21 +69,15 @@ class RobotConfig:
 
 
 # what an operator should do about each kind of rejected packet (link.packet.REJECT_REASONS)
+_OTHER = "is another program sending to this port? pick another --listen port"
+_FAULTY = "the sender is faulty: report it with its version"
+_CLOCK = "synchronise the PC's and the robot's clocks (NTP, chrony) or raise --max-clock-skew-s"
 REJECT_HINTS = {
     "tag": ("authentication failed", "wrong key? the PC and robot must use the same key file"),
-    "clock": (
-        "sent at a time too far from this robot's clock",
-        "synchronise the PC's and the robot's clocks (NTP, chrony) or raise --max-clock-skew-s",
-    ),
+    "clock": ("sent at a time too far from this robot's clock", _CLOCK),
     "version": ("of another packet version", "run the same keyclone version on the PC and the robot"),
-    "length": (
-        "not keyclone packets (wrong size)",
-        "is another program sending to this port? pick another --listen port",
-    ),
-    "magic": (
-        "not keyclone packets (no KC magic)",
-        "is another program sending to this port? pick another --listen port",
-    ),
+    "length": ("not keyclone packets (wrong size)", _OTHER),
+    "magic": ("not keyclone packets (no KC magic)", _OTHER),
     "replay": (
         "already received (the same session and sequence number)",
         "two senders share a session, or packets are being replayed: restart the sender",
@@ -92,8 +86,8 @@ REJECT_HINTS = {
         "too old for the replay window of their session",
         "packets arrive far out of order, or an old session resumed: restart the sender",
     ),
-    "flags": ("authentic but malformed (reserved flags)", "the sender is faulty: report it with its version"),
-    "counts": ("authentic but with counts outside 0..4095", "the sender is faulty: report it with its version"),
+    "flags": ("authentic but malformed (reserved flags)", _FAULTY),
+    "counts": ("authentic but with counts outside 0..4095", _FAULTY),
 }
 
 
