@@ -17,7 +17,6 @@ from keyclone.robot.replay import (
     plan_replay,
     run_replay,
     tracking_rms_deg,
-    uniform_keyposes,
 )
 from keyclone.robot.safety import SafetyLayer
 
@@ -30,6 +29,11 @@ KP = np.array(
     ]
 )
 KT = np.array([0.0, 1.0, 2.0, 2.5])
+
+
+def every_5th(n: int) -> np.ndarray:
+    """Every 5th frame as a key pose, first and last included."""
+    return np.unique(np.r_[np.arange(0, n, 5), n - 1])
 
 
 def test_speed_is_distance_over_time():
@@ -152,7 +156,7 @@ def _wave(seconds=6.0, fps=15):
 
 def _replay(backend, cb, **cfg):
     t, counts = _wave()
-    idx = uniform_keyposes(len(t), 5)
+    idx = every_5th(len(t))
     plan = plan_replay(counts[idx], t[idx], continuous=cb)
     backend.connect()
     safety = SafetyLayer(backend)
@@ -177,7 +181,7 @@ def test_replay_log_positions(tmp_path):
     path = tmp_path / "pos.jsonl"
     with open(path, "w") as f:
         t, counts = _wave(2.0)
-        idx = uniform_keyposes(len(t), 5)
+        idx = every_5th(len(t))
         plan = plan_replay(counts[idx], t[idx])
         b = PointServo()
         b.connect()
@@ -187,12 +191,6 @@ def test_replay_log_positions(tmp_path):
     assert set(lines[0]) == {"t", "counts"} and len(lines[0]["counts"]) == 6
     assert lines[1]["t"] == pytest.approx(0.02)
     assert rep.tracking_reference.startswith("key poses")
-
-
-def test_uniform_keyposes():
-    assert uniform_keyposes(11, 5).tolist() == [0, 5, 10]
-    assert uniform_keyposes(12, 5).tolist() == [0, 5, 10, 11]
-    assert uniform_keyposes(1).tolist() == [0]
 
 
 def test_turning_joint_is_not_a_standstill_but_a_real_stop_is():
@@ -283,7 +281,7 @@ def test_track_goal_leads_with_cb_and_stops_at_the_key_pose_without():
 
 def test_track_replay_commands_every_step_through_the_safety_layer():
     t, counts = _wave(3.0)
-    idx = uniform_keyposes(len(t), 5)
+    idx = every_5th(len(t))
     cfg = ReplayConfig(advance="track")
     plan = cfg.plan(counts[idx], t[idx])
     b = PointServo()

@@ -6,15 +6,15 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from keyclone.robot.replay import ReplayConfig, plan_replay, run_replay, uniform_keyposes  # noqa: E402
+from keyclone.robot.replay import ReplayConfig, plan_replay, run_replay  # noqa: E402
 from keyclone.robot.safety import SafetyLayer  # noqa: E402
 from keyclone.robot.sim import SimBackend  # noqa: E402
-from test_replay import _wave  # noqa: E402
+from test_replay import _wave, every_5th  # noqa: E402
 
 
 def _run(cb):
     t, counts = _wave(6.0)
-    idx = uniform_keyposes(len(t), 5)
+    idx = every_5th(len(t))
     b = SimBackend()
     b.connect()
     plan = plan_replay(counts[idx], t[idx], continuous=cb)

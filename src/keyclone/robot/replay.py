@@ -585,11 +585,3 @@ def _measure(t_arr, m_arr, plan: ReplayPlan, cfg: ReplayConfig, reference, **fie
         backend=fields["backend"],
         per_joint_rms_deg={name: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, name in enumerate(JOINT_NAMES)},
     )
-
-
-def uniform_keyposes(n_frames: int, every: int = 5) -> np.ndarray:
-    """Every ``every``-th frame as a key pose, first and last included."""
-    if n_frames < 1:
-        raise InputError("a recording needs at least one frame")
-    idx = np.arange(0, n_frames, max(1, int(every)))
-    return (idx if idx[-1] == n_frames - 1 else np.append(idx, n_frames - 1)).astype(np.int64)
