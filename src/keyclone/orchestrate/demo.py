@@ -468,6 +468,7 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
         progress.step("video: the robot replays Action I beside the demonstrator (replay.mp4)")
         video = make_video(cfg, rep, replays["continuous"], degraded)
         timings["video_s"] = time.monotonic() - t4
+    lib.close()
     summary["degraded"] = degraded
     summary["elapsed_s"] = round(time.monotonic() - t0, 2)
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
