@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..library.evaluate import short_name
-from .figures import _plt, _save
+from .figures import pyplot, save_figure
 
 GOAL_PRECISION, GOAL_F1 = 0.90, 0.85
 
@@ -43,7 +43,7 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
     """One PNG of precision against recall per method, by threshold (see the module docstring)."""
     if not methods:
         raise ValueError("no methods to plot")
-    plt = _plt()
+    plt = pyplot()
     groups = [g for g in ("train", "held_out") if any(g in c for m in methods for c in m["pr_curve"])] or ["all"]
     labels = {"train": "training people (thresholds tuned here)", "held_out": "held-out people", "all": "every person"}
     fig, axes = plt.subplots(1, len(groups), figsize=(6.4 * len(groups), 5.4), squeeze=False)
@@ -76,4 +76,4 @@ def plot_dedupe_curves(methods: list[dict], out_png, *, title: str = "") -> Path
     axes[0][-1].plot([], [], "ks", mfc="none", label="shipped threshold (filled when it is the tuned one)")
     axes[0][-1].legend(fontsize=7, loc="lower left")
     fig.suptitle(title or "Duplicate decisions: precision against recall as the threshold moves", fontsize=11)
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)

@@ -19,7 +19,8 @@ from ..kinematics.joints import DEG_PER_COUNT, JOINTS, N_JOINTS
 _DPI = 90
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -28,11 +29,12 @@ def _plt():
     return plt
 
 
-def _save(fig, out_png: str | Path) -> Path:
+def save_figure(fig, out_png: str | Path) -> Path:
+    """Write ``fig`` as a PNG (its folder made) and close it."""
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=_DPI, bbox_inches="tight")
-    _plt().close(fig)
+    pyplot().close(fig)
     return out
 
 
@@ -49,7 +51,7 @@ def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]]
     """
     from ..kinematics.joints import counts_to_angles
 
-    plt = _plt()
+    plt = pyplot()
     n = max(1, len(actions))
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
@@ -71,7 +73,7 @@ def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]]
         axes[k // cols, k % cols].set_axis_off()
     h, lb = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lb, loc="lower center", ncol=N_JOINTS, fontsize=8, bbox_to_anchor=(0.5, -0.03))
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_png, *, title: str = "") -> Path:
@@ -82,7 +84,7 @@ def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_pn
     the paper's group-ID-only storage would replay). Lines between points are the motion
     a replay makes (linear in time).
     """
-    plt = _plt()
+    plt = pyplot()
     c = np.asarray(counts, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
     kc = np.asarray(kp_counts, dtype=np.float64).reshape(-1, N_JOINTS)
@@ -100,7 +102,7 @@ def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_pn
     for ax in axes[3:]:
         ax.set_xlabel("time (s)")
     axes[0].legend(fontsize=7, loc="best")
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def _pca_2d(x: np.ndarray) -> np.ndarray:
@@ -122,7 +124,7 @@ def plot_groups(
     """
     from scipy.cluster.hierarchy import dendrogram, linkage
 
-    plt = _plt()
+    plt = pyplot()
     kp = np.asarray(keyposes_counts, dtype=np.float64).reshape(-1, N_JOINTS)
     gid = np.asarray(group_ids, dtype=np.int64).reshape(-1)
     cen = np.asarray(centroids_counts, dtype=np.float64).reshape(-1, N_JOINTS)
@@ -166,7 +168,7 @@ def plot_groups(
     else:
         a1.text(0.5, 0.5, "fewer than two key poses: no tree to draw", ha="center", va="center")
         a1.set_axis_off()
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: str = "") -> Path:
@@ -178,7 +180,7 @@ def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: s
     ``reference`` = (times_s, counts) of the demonstration, drawn faintly.
     One row per run, one column per joint.
     """
-    plt = _plt()
+    plt = pyplot()
     labels = list(runs)
     rows = max(1, len(labels))
     fig, axes = plt.subplots(rows, N_JOINTS, figsize=(16, 2.9 * rows), sharex=True, squeeze=False)
@@ -221,7 +223,7 @@ def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: s
         fontsize=8,
         bbox_to_anchor=(0.5, -0.02),
     )
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: str = "") -> Path:
@@ -229,7 +231,7 @@ def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: st
 
     ``joint`` None = the joint that moves most in the first run.
     """
-    plt = _plt()
+    plt = pyplot()
     labels = list(runs)
     if joint is None:
         m0 = np.asarray(runs[labels[0]]["measured_counts"], dtype=np.float64).reshape(-1, N_JOINTS)
@@ -254,7 +256,7 @@ def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: st
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def plot_stored_action(
@@ -268,7 +270,7 @@ def plot_stored_action(
     ka = counts_to_angles(np.asarray(kp_counts))
     if reference is not None:
         rt, rc = np.asarray(reference[0], dtype=np.float64), counts_to_angles(np.asarray(reference[1]))
-    plt = _plt()
+    plt = pyplot()
     fig, axes = _joint_axes(plt, title)
     for j, ax in enumerate(axes):
         if reference is not None:
@@ -282,4 +284,4 @@ def plot_stored_action(
         if j % 3 == 0:
             ax.set_ylabel("angle (deg)", fontsize=8)
     axes[0].legend(fontsize=7, loc="best")
-    return _save(fig, out_png)
+    return save_figure(fig, out_png)
