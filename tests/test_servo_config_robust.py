@@ -263,13 +263,18 @@ def test_scan_function_refuses_a_bad_baud_before_opening(tmp_path):
 
 
 def test_scan_ids_parse():
-    from keyclone.cli.replay import SCAN_BAUD_RATES
     from keyclone.robot.dynamixel.config import parse_ids
 
     assert parse_ids("1-3,2,7") == [1, 2, 3, 7]
     assert parse_ids(" 4 , 0-1") == [4, 0, 1]
     assert parse_ids("0-252") == list(range(253))
-    assert SCAN_BAUD_RATES == BAUD_RATES
+
+
+def test_scan_offers_the_rates_the_servo_config_accepts(capsys):
+    with pytest.raises(SystemExit):
+        main(["servos", "scan", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"one of {', '.join(map(str, BAUD_RATES))} " in text
 
 
 def test_scan_help_shows_the_defaults(capsys):
