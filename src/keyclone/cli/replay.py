@@ -28,25 +28,13 @@ SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --laten
 
 
 def add_track_args(p) -> None:
-    p.add_argument(
-        "--track-lead-ms",
-        type=float,
-        default=None,
-        metavar="MS",
-        help="--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 (default 50)",
-    )
-    p.add_argument(
-        "--track-speed",
-        choices=("arrive", "max"),
-        default=None,
-        help="--advance track: moving speed that reaches the goal on time, or the no-load speed",
-    )
+    lead = "--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 (default 50)"
+    p.add_argument("--track-lead-ms", type=float, metavar="MS", help=lead)
+    p.add_argument("--track-speed", choices=("arrive", "max"), help="--advance track: reach the goal on time, or max")
     p.add_argument(
         "--track-anticipate",
         action=argparse.BooleanOptionalAction,
-        default=None,
-        help="--advance track: follow the 55 rpm-feasible version of the motion, starting too-fast "
-        "moves early (default: on)",
+        help="--advance track: follow the 55 rpm-feasible motion, starting too-fast moves early (default: on)",
     )
 
 
@@ -73,12 +61,7 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
     p.add_argument("action_id", nargs="?", type=int, metavar="ACTION_ID", help="stored action (with --db)")
     p.add_argument("--db", metavar="PATH", help="action library (keyclone library)")
     p.add_argument("--input", metavar="FILE", help="a recording (or demo:NAME) to replay / to compare against")
-    p.add_argument(
-        "--keyposes",
-        default=None,
-        metavar="ALG",
-        help="key-pose detector for --input (keyclone.keypose; default its default)",
-    )
+    p.add_argument("--keyposes", metavar="ALG", help="key-pose detector for --input (default keyclone.keypose's)")
     if backend:
         p.add_argument("--backend", choices=BACKENDS, default="sim", help="default %(default)s")
         p.add_argument("--config", metavar="FILE", help="dynamixel: servo config (.json/.toml, docs/hardware.md)")
@@ -86,26 +69,12 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
         p.add_argument("--baud", type=int, help="dynamixel: baud rate (overrides the config)")
         p.add_argument("--protocol", type=int, choices=(1, 2), help="dynamixel: protocol (overrides the config)")
     p.add_argument("--no-continuous", action="store_true", help="replay without the continuous bit")
-    p.add_argument(
-        "--speed",
-        type=float,
-        default=1.0,
-        metavar="F",
-        help="speed factor, 0.05..20 (2 = twice as fast; default %(default)g)",
-    )
-    p.add_argument(
-        "--push-counts",
-        type=int,
-        default=None,
-        metavar="N",
-        help="continuous-bit constant: how far beyond a key pose the goal is pushed, counts >= 0 (default 120)",
-    )
-    p.add_argument(
-        "--push-policy",
-        choices=("same_direction", "always"),
-        default="same_direction",
-        help="push only joints that keep their direction, or every moving joint (default %(default)s)",
-    )
+    speed = "speed factor, 0.05..20 (2 = twice as fast; default %(default)g)"
+    p.add_argument("--speed", type=float, default=1.0, metavar="F", help=speed)
+    push = "continuous-bit constant: how far beyond a key pose the goal is pushed, counts >= 0 (default 120)"
+    p.add_argument("--push-counts", type=int, metavar="N", help=push)
+    policy = "push only joints that keep their direction, or every moving joint (default %(default)s)"
+    p.add_argument("--push-policy", choices=("same_direction", "always"), default="same_direction", help=policy)
     p.add_argument(
         "--advance",
         choices=ADVANCES,
@@ -116,13 +85,8 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
         "taken without (the paper's robot without it)",
     )
     add_track_args(p)
-    p.add_argument(
-        "--control-period-ms",
-        type=float,
-        default=20.0,
-        metavar="MS",
-        help="one control step (read the servos, decide, command), 1..1000 ms (default %(default)g)",
-    )
+    period = "one control step (read the servos, decide, command), 1..1000 ms (default %(default)g)"
+    p.add_argument("--control-period-ms", type=float, default=20.0, metavar="MS", help=period)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--log-positions", metavar="FILE", help="JSON line per control step: t, measured counts")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
@@ -139,16 +103,10 @@ def register(sub, bench_sub) -> None:
     _add_replay_args(p, backend=False)
     p.add_argument("--out", metavar="FILE.mp4", help="the video file")
     p.add_argument("--frames", metavar="DIR", help="also write one PNG per frame here")
-    p.add_argument(
-        "--fps",
-        type=float,
-        default=30.0,
-        help=f"frames per second of simulated time, {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
-        "(default %(default)g; rendering time grows with it)",
-    )
-    p.add_argument(
-        "--size", default="640x480", metavar="WxH", help="frame size in pixels, 16x16 .. 1280x720 (default %(default)s)"
-    )
+    fps = f"frames per second of simulated time, {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} (default %(default)g)"
+    p.add_argument("--fps", type=float, default=30.0, help=fps)
+    size = "frame size in pixels, 16x16 .. 1280x720 (default %(default)s)"
+    p.add_argument("--size", default="640x480", metavar="WxH", help=size)
     p.add_argument("--camera", default="oblique", choices=("oblique", "front"), help="viewpoint (default %(default)s)")
     p.set_defaults(func=cmd_render)
 
@@ -162,30 +120,14 @@ def register(sub, bench_sub) -> None:
         "--latency-ms 16: each silent ID waits out its status timeout)",
     )
     s.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-    s.add_argument(
-        "--baud",
-        type=int,
-        default=1000000,
-        help=f"bus speed in bps, one of {', '.join(map(str, SCAN_BAUD_RATES))} (default %(default)s)",
-    )
-    s.add_argument(
-        "--protocol",
-        type=int,
-        choices=(1, 2),
-        default=1,
-        help="1 = MX-28 firmware (Protocol 1.0), 2 = MX-28 (2.0) firmware (default %(default)s)",
-    )
-    s.add_argument(
-        "--ids",
-        default="0-252",
-        help="IDs to ping, within 0..252: a range 1-20, a list 1,2,3 or both 1-6,10 (default %(default)s)",
-    )
-    s.add_argument(
-        "--latency-ms",
-        type=float,
-        default=16.0,
-        help="USB latency timer used for status timeouts, > 0 and <= 100 ms (default %(default)g)",
-    )
+    baud = f"bus speed in bps, one of {', '.join(map(str, SCAN_BAUD_RATES))} (default %(default)s)"
+    s.add_argument("--baud", type=int, default=1000000, help=baud)
+    protocol = "1 = MX-28 firmware (Protocol 1.0), 2 = MX-28 (2.0) firmware (default %(default)s)"
+    s.add_argument("--protocol", type=int, choices=(1, 2), default=1, help=protocol)
+    ids = "IDs to ping, within 0..252: a range 1-20, a list 1,2,3 or both 1-6,10 (default %(default)s)"
+    s.add_argument("--ids", default="0-252", help=ids)
+    latency = "USB latency timer used for status timeouts, > 0 and <= 100 ms (default %(default)g)"
+    s.add_argument("--latency-ms", type=float, default=16.0, help=latency)
     s.add_argument("--json", action="store_true", help="print what answered as JSON")
     s.set_defaults(func=cmd_servos_scan)
     r = ss.add_parser("read", help="read each joint's present position (torque untouched): for calibration")
@@ -194,7 +136,7 @@ def register(sub, bench_sub) -> None:
     r.add_argument("--baud", type=int)
     r.add_argument("--protocol", type=int, choices=(1, 2))
     r.add_argument(
-        "--latency-ms", type=float, help="USB latency timer used for timeouts, > 0 and <= 100 ms (overrides the config)"
+        "--latency-ms", type=float, help="USB latency timer for timeouts, > 0 and <= 100 ms (default: config's)"
     )
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_servos_read)
