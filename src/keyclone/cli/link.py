@@ -48,43 +48,20 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--source", metavar="SPEC", help="live source: camera:INDEX, video:PATH, realsense[:SERIAL]")
     p.add_argument("--to", required=True, metavar="HOST:PORT", help="the robot's --listen address")
     p.add_argument("--key", required=True, metavar="FILE", help="link key (keyclone keygen FILE)")
-    p.add_argument(
-        "--pace",
-        choices=("realtime", "fast"),
-        default="realtime",
-        help="realtime: at the source's own frame times; fast: --fast-rate-hz datagrams a second",
-    )
-    p.add_argument(
-        "--fast-rate-hz",
-        type=float,
-        default=1000.0,
-        metavar="HZ",
-        help="--pace fast: datagrams a second, > 0 (default %(default)g; the robot's socket buffer is finite)",
-    )
-    p.add_argument(
-        "--algorithm",
-        metavar="NAME",
-        default=None,
-        help="streaming key-pose detector (keyclone.keypose); 'fallback' = built-in stand-in",
-    )
+    pace = "realtime: at the source's own frame times; fast: --fast-rate-hz datagrams a second"
+    p.add_argument("--pace", choices=("realtime", "fast"), default="realtime", help=pace)
+    rate = "--pace fast: datagrams a second, > 0 (default %(default)g; the robot's socket buffer is finite)"
+    p.add_argument("--fast-rate-hz", type=float, default=1000.0, metavar="HZ", help=rate)
+    algorithm = "streaming key-pose detector (keyclone.keypose); 'fallback' = built-in stand-in"
+    p.add_argument("--algorithm", metavar="NAME", help=algorithm)
     p.add_argument(
         "--filter", choices=("one-euro", "none"), default="one-euro", help="jitter filter (default %(default)s)"
     )
     p.add_argument("--db", metavar="PATH", help="action library whose codebook gives group IDs")
-    p.add_argument(
-        "--rest-s",
-        type=float,
-        default=1.0,
-        metavar="S",
-        help="--pace realtime: seconds of pause between two actions, >= 0 (default %(default)g)",
-    )
-    p.add_argument(
-        "--end-repeats",
-        type=int,
-        default=4,
-        metavar="N",
-        help="extra copies of each action's END packet, >= 0 (default %(default)s)",
-    )
+    rest = "--pace realtime: seconds of pause between two actions, >= 0 (default %(default)g)"
+    p.add_argument("--rest-s", type=float, default=1.0, metavar="S", help=rest)
+    repeats = "extra copies of each action's END packet, >= 0 (default %(default)s)"
+    p.add_argument("--end-repeats", type=int, default=4, metavar="N", help=repeats)
     p.set_defaults(func=cmd_stream)
 
     p = sub.add_parser("robot", help="robot side: emulate, memorize, hold on silence; only authentic packets move it")
@@ -99,56 +76,28 @@ def register(sub, bench_sub) -> None:
         help="--backend dynamixel: servo config file (.json/.toml: bus and servos, docs/hardware.md); "
         "--config is the same option, as in replay and servos read",
     )
-    p.add_argument(
-        "--backend-option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="extra backend constructor option (repeatable; numbers and true/false parsed)",
-    )
+    option = "extra backend constructor option (repeatable; numbers and true/false parsed)"
+    p.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE", help=option)
     p.add_argument("--db", metavar="PATH", help="action library for memorization (omit: emulate only)")
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
-    p.add_argument(
-        "--log-time",
-        choices=("relative", "monotonic"),
-        default="relative",
-        help='"t" in --log-commands: seconds since the robot started (relative) or the raw '
-        "monotonic clock, to line up with other logs (default %(default)s)",
+    log_time = (
+        '"t" in --log-commands: seconds since the robot started (relative) or the raw monotonic clock, '
+        "to line up with other logs (default %(default)s)"
     )
+    p.add_argument("--log-time", choices=("relative", "monotonic"), default="relative", help=log_time)
     p.add_argument("--events", metavar="FILE", help="JSON-lines events (default: stdout)")
-    p.add_argument(
-        "--on-stop",
-        choices=("hold", "torque-off"),
-        default="hold",
-        help="at Ctrl-C / SIGTERM / exit: hold the last position, or relax the motors (default %(default)s)",
-    )
+    on_stop = "at Ctrl-C / SIGTERM / exit: hold the last position, or relax the motors (default %(default)s)"
+    p.add_argument("--on-stop", choices=("hold", "torque-off"), default="hold", help=on_stop)
     p.add_argument("--max-actions", type=int, metavar="N", help="exit after N actions")
     p.add_argument("--exit-after-idle", type=float, metavar="S", help="exit after S seconds without a valid packet")
-    p.add_argument(
-        "--watchdog-ms",
-        type=float,
-        default=500.0,
-        help="hold after this long without a valid packet, > 0 (default %(default)g)",
-    )
-    p.add_argument(
-        "--max-step-counts",
-        type=int,
-        default=400,
-        help="largest goal change per command, >= 0 (0 = off; default %(default)s)",
-    )
-    p.add_argument(
-        "--max-clock-skew-s",
-        type=float,
-        default=0.0,
-        help="reject packets whose send time is this far from the robot's clock (0 = off, the default)",
-    )
-    p.add_argument(
-        "--realtime-priority",
-        type=int,
-        default=0,
-        metavar="N",
-        help="run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)",
-    )
+    watchdog = "hold after this long without a valid packet, > 0 (default %(default)g)"
+    p.add_argument("--watchdog-ms", type=float, default=500.0, help=watchdog)
+    step = "largest goal change per command, >= 0 (0 = off; default %(default)s)"
+    p.add_argument("--max-step-counts", type=int, default=400, help=step)
+    skew = "reject packets whose send time is this far from the robot's clock (0 = off, the default)"
+    p.add_argument("--max-clock-skew-s", type=float, default=0.0, help=skew)
+    rt = "run the control loop SCHED_FIFO at priority N (Linux, needs CAP_SYS_NICE; 0 = off)"
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N", help=rt)
     p.set_defaults(func=cmd_robot)
 
 
