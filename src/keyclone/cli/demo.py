@@ -31,23 +31,13 @@ def register(subparsers, bench_subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", default="demo-out", metavar="DIR", help="output folder (default: demo-out)")
-    p.add_argument(
-        "--input",
-        nargs="+",
-        default=None,
-        metavar="FILE",
-        help="real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator",
-    )
-    p.add_argument(
-        "--pace", choices=("realtime", "fast"), default="fast", help="frame pacing of the PC side (default: fast)"
-    )
+    inputs = "real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator"
+    p.add_argument("--input", nargs="+", metavar="FILE", help=inputs)
+    pace = "frame pacing of the PC side (default: fast)"
+    p.add_argument("--pace", choices=("realtime", "fast"), default="fast", help=pace)
     p.add_argument("--seed", type=int, default=0, help="demonstrator seed (default 0)")
-    p.add_argument(
-        "--actions",
-        default="I,II,III,IV",
-        metavar="LIST",
-        help="demonstrator actions in order, comma-separated (default I,II,III,IV)",
-    )
+    actions = "demonstrator actions in order, comma-separated (default I,II,III,IV)"
+    p.add_argument("--actions", default="I,II,III,IV", metavar="LIST", help=actions)
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
     p.add_argument("--port", type=int, default=0, help="robot UDP port on 127.0.0.1 (default: a free one)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
@@ -63,17 +53,8 @@ def summary_table(summary: dict):
     thr = (summary.get("match") or {}).get("threshold")
 
     t = Table(title="What the robot learned (Table 7, memorization, Table 2)")
-    for col in (
-        "action",
-        "frames → key poses",
-        "paper",
-        "decision",
-        "matched",
-        "similarity",
-        "bytes",
-        "raw counts",
-        "paper's decision",
-    ):
+    cols = ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes", "raw counts")
+    for col in (*cols, "paper's decision"):
         t.add_column(col, justify="right" if col in ("similarity", "bytes", "raw counts") else "left")
     for a in summary.get("actions", []):
         paper = PAPER_TABLE7.get(a["name"])
