@@ -1,9 +1,7 @@
 """One shared loop timer with absolute deadlines (relative sleeps drift and jitter).
 
-``Pacer`` waits until ``t0 + offset_s`` on the monotonic clock, where ``offset_s`` is
-the source's own time of the frame (or ``k * period``). Being late never accumulates:
-the next deadline is still measured from ``t0``. This module must never busy-wait on
-more than the last ~0.2 ms of a wait.
+``Pacer`` waits until ``t0 + offset_s`` on the monotonic clock (``offset_s``: the frame's source
+time, or ``k * period``), so being late never accumulates; only the last 0.2 ms are spun.
 """
 
 from __future__ import annotations

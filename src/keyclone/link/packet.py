@@ -1,31 +1,11 @@
 """The keyclone link packet: the paper's Figure 2 fields, made safe to act on.
 
-One UDP datagram per processed frame, PC -> robot. Fixed 64-byte layout, network byte
-order, documented byte by byte in ``docs/packet-format.md``::
-
-    off size field            meaning
-      0   2  magic            b"KC"
-      2   1  version          PACKET_VERSION (1)
-      3   1  flags            bit0 KP, bit1 CB, bit2 ACTION_START, bit3 ACTION_END; bits 4-7 zero
-      4   4  session_id       u32, random per sender run
-      8   4  seq              u32, +1 per datagram of the session
-     12   8  send_time_us     u64, sender wall clock (unix microseconds) when sent
-     20   4  action           u32, number of the action within the session (0 = between actions)
-     24   4  frame_time_ms    u32, source time of this frame, ms since the action's first frame
-     28  12  counts           6 x u16 motor counts, joint order of kinematics.joints.JOINT_NAMES
-     40   4  group_id         u32, codebook group of this key pose; NO_GROUP when unknown / KP=0
-     44   4  interval_ms      u32, Figure 2 "Time" (see below); 0 when KP=0
-     48  16  tag              HMAC-SHA256(key, bytes 0..47) truncated to 16 bytes
-
-``interval_ms`` on a key pose is the time from the previous key pose of the action to
-this one (0 on the first key pose): the paper's "time interval needed by the pose".
-A streaming sender cannot know the time to the *next* key pose when it sends this one;
-the receiver gets it by shifting the series by one key pose (``intervals_to_next``).
-
-Decoding is strict and never raises on wire data: :class:`PacketCodec` returns a
-:class:`Packet` or a rejection reason (one of ``REJECT_REASONS``). Counts outside
-0..4095 are rejected here; the Table 6 limits are enforced again by ``robot.safety``.
-This module must never accept a datagram whose tag does not verify.
+One UDP datagram per processed frame, PC -> robot: a fixed 64-byte layout in network byte order
+(``_BODY``, documented byte by byte in ``docs/packet-format.md``), 48 bytes of fields and a 16-byte
+truncated HMAC-SHA256 tag. ``interval_ms`` on a key pose is the time from the previous key pose
+(the receiver shifts the series by one: ``intervals_to_next``). Decoding is strict and never raises
+on wire data: :class:`PacketCodec` returns a :class:`Packet` or a rejection reason
+(``REJECT_REASONS``); counts outside 0..4095 are rejected here, Table 6 again by ``robot.safety``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
 """Robot side of the link: read datagrams, keep only authentic, fresh, well-formed packets.
 
-``PacketReceiver.accept(data)`` is the pure gate (decode + replay window + optional
-clock check), used by the socket loop and by tests. Every rejection is counted by
-reason; nothing a datagram contains can raise out of ``accept`` or ``poll``.
-This module must never pass on a packet whose tag did not verify or whose
-(session, seq) was already accepted.
+``PacketReceiver.accept(data)`` is the pure gate (decode, replay window, optional clock check):
+every rejection is counted by reason, and nothing a datagram contains can raise out of it.
 """
 
 from __future__ import annotations

@@ -1,8 +1,6 @@
 """PC side of the link: turn processed frames into authenticated datagrams on a UDP socket.
 
-``PacketSender`` numbers the datagrams of one session, stamps them and sends them. It
-knows nothing of sources, IK or detectors (``link.stream`` composes those) and must
-never send a packet that its own codec could not decode.
+``PacketSender`` numbers the datagrams of one session, stamps, tags and sends them.
 """
 
 from __future__ import annotations

@@ -1,14 +1,10 @@
 """PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets.
 
-``ActionPipeline`` is the pure per-action core: it is pushed one frame of motor counts
-at a time and returns the frames that are ready to send, each with its Figure 2 fields
-(KP bit, CB bit, group ID, interval). A frame is ready once the detector has decided on
-it (``delay_frames`` later), so the KP bit on the wire is final. ``stream_actions``
-paces those frames onto a :class:`~keyclone.link.sender.PacketSender` with absolute
-deadlines at the source's own rate (or as fast as ``fast_rate_hz`` allows).
-
-The detector and the group lookup are handed in (they live above this package); this
-module never opens a library or a camera itself.
+``ActionPipeline`` is the pure per-action core: pushed one frame of motor counts at a time, it
+returns the frames ready to send with their Figure 2 fields (KP, CB, group ID, interval); a frame
+is ready once the detector has decided on it, so the KP bit on the wire is final.
+``stream_actions`` paces them onto a ``PacketSender`` with absolute deadlines at the source's own
+rate (or ``fast_rate_hz``). The detector and the group lookup are handed in.
 """
 
 from __future__ import annotations

@@ -1,17 +1,12 @@
 """``keyclone demo``: the paper's experiment end to end, callable from tests.
 
-Runs, in order: a key (``keyclone keygen``), the robot side (``keyclone robot``, sim
-backend, a fresh SQLite library in the output folder) and the PC side (``keyclone
-stream``) as two separate processes linked by authenticated UDP on 127.0.0.1; the
-demonstrator (or ``--input`` recordings) performs the actions; the robot emulates and
-memorizes each one; then Action I is replayed from the library on the simulated robot
-with and without the continuous bit. The results go to ``summary.json``, the figures,
-``replay.mp4`` and ``report.html`` in the output folder.
-
-The orchestration reads what the parts report (the robot's decision events, the
-library, the replay reports); it never decides an outcome itself. This module must
-never hard-code or adjust a result: if the parts do not give the paper's outcome, the
-summary says so.
+A link key, the robot side (``keyclone robot``, sim backend, a fresh library in the output folder)
+and the PC side (``keyclone stream``) as two processes linked by authenticated UDP on 127.0.0.1;
+the demonstrator (or ``--input`` recordings) performs the actions, the robot emulates and memorizes
+each; then Action I is replayed from the library on the simulated robot with and without the
+continuous bit. ``summary.json``, the figures, ``replay.mp4`` and ``report.html`` go to the output
+folder. The outcome is what the parts report (decision events, library, replay reports), never
+adjusted: if it is not the paper's, the summary says so.
 """
 
 from __future__ import annotations

@@ -1,12 +1,6 @@
-"""The demo's self-contained HTML report (``demo-out/report.html``).
-
-Builds one HTML file from the demo summary (the dict written to ``summary.json``), a
-list of figures (PNG files, embedded as base64 data URIs) and an optional video
-(embedded as a data URI when small enough, else referenced by its relative name beside
-the report). The page needs no network: no scripts, fonts or styles from elsewhere.
-
-This module only formats; it must never compute a result or change the summary.
-"""
+"""The demo's self-contained HTML report (``demo-out/report.html``): the summary (``summary.json``'s
+dict), the figures (PNGs embedded as data URIs) and the video (embedded when small enough, else
+linked beside the report). No scripts, fonts or styles from the network; it only formats."""
 
 from __future__ import annotations
 

@@ -1,12 +1,6 @@
-"""The demo video: the demonstrator's skeleton beside the simulated robot replaying an action.
-
-Left panel: the skeleton drawn with matplotlib (front view, as the camera saw it).
-Right panel: RGB frames of the robot, from ``robot.render`` (MuJoCo, EGL) when a
-renderer is handed in, else a plain matplotlib stick figure of the six joints (marked
-as such on the frame). Frames are written as H.264 MP4 (yuv420p, plays in Chromium and
-browsers) with the ffmpeg binary of imageio-ffmpeg.
-
-This module only draws and encodes; it must never command a backend.
+"""The demo video: the demonstrator's skeleton (left, front view, matplotlib) beside the simulated
+robot replaying an action (right: MuJoCo frames from ``robot.render``, else a stick figure of the six
+joints), written as H.264 MP4 (yuv420p, plays in browsers) with imageio-ffmpeg's ffmpeg.
 """
 
 from __future__ import annotations

@@ -1,8 +1,5 @@
-"""``make_backend(name, **options)``: the one place that turns a backend name into an object.
-
-Each backend module is imported only when asked for, so ``mock`` works without
-MuJoCo or a serial port. This module must never import a backend it was not asked for.
-"""
+"""``make_backend(name, **options)``: a backend name to an object, importing only that backend's
+module (``mock`` works without MuJoCo or a serial port)."""
 
 from __future__ import annotations
 
@@ -32,10 +29,7 @@ def make_backend(name: str, **options) -> MotorBackend:
         mod = importlib.import_module(mod_name)
     except ModuleNotFoundError as e:
         raise InputError(f"backend {name!r} is not available ({e}); it needs {needs}") from e
-    cls = getattr(mod, cls_name, None)
-    if cls is None:
-        raise InputError(f"backend {name!r}: {mod_name} has no {cls_name} yet")
     try:
-        return cls(**options)
+        return getattr(mod, cls_name)(**options)
     except TypeError as e:
         raise InputError(f"backend {name!r}: bad options {sorted(options)} ({e})") from e

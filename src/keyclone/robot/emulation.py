@@ -1,12 +1,9 @@
 """Live emulation and action buffering on the robot side (section 2.3.1), without sockets.
 
-``Emulator`` is handed accepted packets (already authenticated and de-duplicated by
-``link.receiver``) and the time; it turns each newer packet of the followed session
-into a goal for the six motors through the ``SafetyLayer`` (speed chosen to arrive by
-the next frame), holds position when the link goes quiet (watchdog), and collects the
-frames of each action until it ends, to be memorized. It must never write to a backend
-except through the safety layer, and never move the arm backwards in time on a
-reordered packet.
+``Emulator`` is handed accepted packets (authenticated and de-duplicated by ``link.receiver``) and
+the time; each newer packet of the followed session becomes a goal through the ``SafetyLayer`` (at
+the speed that arrives by the next frame; a reordered older packet never moves the arm), the arm
+holds when the link goes quiet (watchdog), and each action's frames are collected to be memorized.
 """
 
 from __future__ import annotations

@@ -1,10 +1,8 @@
 """``MockBackend``: six servos that record every command and move at the commanded speed.
 
-For tests and benchmarks. It behaves like position-controlled servos: ``update(dt_s)``
-moves each joint toward its goal by at most ``speed * dt_s`` (the maximum speed when
-none was given) and stops exactly on the goal. It also checks what it was told:
-any goal outside Table 6 or not an integer is counted in ``violations`` (the safety
-layer must keep that at zero). It never talks to hardware.
+For tests and benchmarks: ``update(dt_s)`` moves each joint toward its goal by at most
+``speed * dt_s`` and stops exactly on it; any goal outside Table 6 or not an integer is counted in
+``violations`` (the safety layer must keep that at zero).
 """
 
 from __future__ import annotations

@@ -1,12 +1,8 @@
 """Headless rendering of the simulated robot: PNG frames and MP4 video.
 
-Uses MuJoCo's offscreen renderer with ``MUJOCO_GL=egl`` (set before mujoco is imported;
-``osmesa`` works too when EGL is missing: ``apt install libosmesa6`` and
-``MUJOCO_GL=osmesa``). MP4 is written by imageio with its bundled ffmpeg
-(imageio-ffmpeg). Frames are captured in *simulated* time, so a video plays at the
+MuJoCo's offscreen renderer with ``MUJOCO_GL=egl`` (or ``osmesa``: ``apt install libosmesa6``);
+MP4 through imageio's ffmpeg. Frames are captured in *simulated* time, so a video plays at the
 speed of the replay whatever the machine's speed.
-
-This module only looks at a model; it never moves a joint.
 """
 
 from __future__ import annotations

@@ -1,10 +1,5 @@
-"""Measuring a replay: the recorded motion at any instant, standstills, tracking error, and
-the two floors (a 55 rpm rate limiter, causal; the closest 55 rpm-feasible trajectory, with
-foresight).
-
-For: ``keyclone.robot.replay`` (which re-exports them), its report and the benchmarks.
-Must never: talk to a backend, read files or keep state -- plain functions of arrays.
-"""
+"""Measuring a replay, as plain functions of arrays: the recorded motion at any instant, standstills,
+tracking error, a 55 rpm rate limiter (causal) and the closest 55 rpm-feasible trajectory (foresight)."""
 
 from __future__ import annotations
 
@@ -32,23 +27,15 @@ def count_standstills(
     reversal_exempt: bool = True,
     settle_counts: int = 0,
 ) -> tuple[int, float]:
-    """Standstills: maximal runs of control periods in which every joint moved at most
-    ``still_counts`` while the recorded motion (``ref``: the key poses at their recorded
-    times, linear in between -- what the robot was told to do) moved more than
-    ``moving_counts`` in some joint over the same period, within the recording's duration.
+    """Standstills -> ``(number of runs, total seconds)``: maximal runs of control periods in which
+    every joint moved at most ``still_counts`` while the recorded motion (``ref``: the key poses at
+    their recorded times, linear in between) moved more than ``moving_counts`` in some joint, within
+    the recording and before the robot is within ``final_tol_counts`` of the last key pose.
 
-    ``moving_counts`` > ``still_counts`` keeps count quantization from making a joint
-    that tracks a slow segment look still. A robot already within ``final_tol_counts``
-    of the last key pose has finished (arrived a little early), it is not standing still
-    mid-action. With ``reversal_exempt``, a joint that moved one way in the period before
-    and the other way in the period after is turning (it must pass through zero speed;
-    sampled once a period that looks like a stop), not still; a stop at a turning point
-    that lasts two periods or more is still counted. With ``settle_counts`` > 0, the
-    recorded motion of a joint already within that many counts of the key pose it is heading
-    for does not count (the last fraction of a degree into a key pose, inside a loaded
-    servo's compliance: gravity droop plus backlash). ``reversal_exempt=False,
-    settle_counts=0`` is the strict count. Returns ``(number of runs, total seconds)``.
-    Reference implementation, plain loops.
+    With ``reversal_exempt`` a joint turning round (one way the period before, the other way after)
+    is not still for that period; with ``settle_counts`` > 0 the recorded motion of a joint already
+    that close to the key pose it heads for does not count (a loaded servo's compliance).
+    ``reversal_exempt=False, settle_counts=0`` is the strict count (docs/benchmarks/replay.md).
     """
     t = np.asarray(t_s, dtype=np.float64)
     pos = np.asarray(measured, dtype=np.float64)

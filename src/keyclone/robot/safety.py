@@ -1,12 +1,9 @@
 """The safety layer: the only way a goal reaches a motor backend.
 
-Whatever produced a goal (emulation, replay, a test), it passes here just before the
-backend: non-finite values are replaced by the last safe command, counts are rounded
-and clamped to the Table 6 limits, and the change per control step is bounded. Every
-intervention is counted. Optionally every command is logged as one JSON line
-(``--log-commands``): ``{"t": s, "counts": [6 ints], "source": "emulate"|"hold"|"replay"}``.
-
-This module must never let a value outside ``kinematics.joints`` limits through.
+Every goal (emulation, replay, hold) passes here just before the backend: non-finite values are
+replaced by the last safe command, counts are rounded and clamped to the Table 6 limits, and the
+change per command is bounded; every intervention is counted. ``CommandLog`` writes each command as
+one JSON line (``--log-commands``): ``{"t": s, "counts": [6 ints], "source": "emulate"|"hold"|...}``.
 """
 
 from __future__ import annotations

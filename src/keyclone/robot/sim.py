@@ -1,20 +1,11 @@
 """``sim``: the simulated ROBOTIS-OP2-like humanoid (MuJoCo), a :class:`MotorBackend`.
 
-Goals arrive in MX-28 counts; the backend converts them to joint radians through the
-joint table (sign included) and asks the MuJoCo model for every joint by name. Each
-MX-28 is modelled as (docs/sim-model.md):
-
-- a moving-speed profile like the MX-28's: the internal setpoint approaches the goal at
-  the commanded moving speed (capped at the 55 rpm no-load speed) and, inside the last
-  ``approach_time_s x speed`` of the way, slows down as a proportional controller does
-  (exponential approach) -- this is what makes a servo stop at every key pose;
-- a PD actuator with velocity feed-forward tracking that setpoint, force-limited to the
-  stall torque, with the motor's back-EMF as joint damping (so it cannot outrun 55 rpm);
-- gear backlash (a passive joint in series): the measured position is the output horn.
-
-``update(dt_s)`` steps the physics; ``read_positions()`` returns the simulated (measured)
-positions in counts. This module never decides what is safe (``robot.safety`` does) and
-never opens a window: rendering is headless, in ``robot.render``.
+Goals arrive in MX-28 counts and become joint radians through the joint table. Each MX-28 is a
+moving-speed profile (the setpoint approaches the goal at the commanded speed, capped at 55 rpm,
+and slows like a proportional controller over its last ``approach_time_s`` -- why a servo stops
+at every key pose), a force-limited PD actuator with back-EMF damping tracking it, and gear
+backlash (docs/sim-model.md). ``update(dt_s)`` steps the physics; ``read_positions()`` returns
+the measured positions in counts. Rendering is headless, in ``robot.render``.
 """
 
 from __future__ import annotations
