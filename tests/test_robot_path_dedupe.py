@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from keyclone.bench import dedupe as ev
-from keyclone.cli.replay import stream_counts
 from keyclone.kinematics import solve
 from keyclone.library import MatchConfig
+from keyclone.link.stream import stream_counts
 from keyclone.source import demo_action
 
 

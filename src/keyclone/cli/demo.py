@@ -1,7 +1,7 @@
 """``keyclone demo``: the paper's experiment in one command (what ``make demo`` runs).
 
-Thin: parses the options into a ``report.demo_run.DemoConfig``, shows progress with
-rich, prints the summary table. All the work is in ``keyclone.report.demo_run``.
+Parses the options into an ``orchestrate.DemoConfig``, shows progress with rich, prints the
+summary table; the work is in ``keyclone.orchestrate.demo``.
 """
 
 from __future__ import annotations
@@ -31,23 +31,13 @@ def register(subparsers, bench_subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", default="demo-out", metavar="DIR", help="output folder (default: demo-out)")
-    p.add_argument(
-        "--input",
-        nargs="+",
-        default=None,
-        metavar="FILE",
-        help="real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator",
-    )
-    p.add_argument(
-        "--pace", choices=("realtime", "fast"), default="fast", help="frame pacing of the PC side (default: fast)"
-    )
+    inputs = "real recordings (e.g. MSR *_skeleton3D.txt) instead of the demonstrator"
+    p.add_argument("--input", nargs="+", metavar="FILE", help=inputs)
+    pace = "frame pacing of the PC side (default: fast)"
+    p.add_argument("--pace", choices=("realtime", "fast"), default="fast", help=pace)
     p.add_argument("--seed", type=int, default=0, help="demonstrator seed (default 0)")
-    p.add_argument(
-        "--actions",
-        default="I,II,III,IV",
-        metavar="LIST",
-        help="demonstrator actions in order, comma-separated (default I,II,III,IV)",
-    )
+    actions = "demonstrator actions in order, comma-separated (default I,II,III,IV)"
+    p.add_argument("--actions", default="I,II,III,IV", metavar="LIST", help=actions)
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
     p.add_argument("--port", type=int, default=0, help="robot UDP port on 127.0.0.1 (default: a free one)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
@@ -63,17 +53,8 @@ def summary_table(summary: dict):
     thr = (summary.get("match") or {}).get("threshold")
 
     t = Table(title="What the robot learned (Table 7, memorization, Table 2)")
-    for col in (
-        "action",
-        "frames → key poses",
-        "paper",
-        "decision",
-        "matched",
-        "similarity",
-        "bytes",
-        "raw counts",
-        "paper's decision",
-    ):
+    cols = ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes", "raw counts")
+    for col in (*cols, "paper's decision"):
         t.add_column(col, justify="right" if col in ("similarity", "bytes", "raw counts") else "left")
     for a in summary.get("actions", []):
         paper = PAPER_TABLE7.get(a["name"])
@@ -130,7 +111,7 @@ def run(args) -> int:
 
     from rich.console import Console
 
-    from ..report.demo_run import DemoConfig, Progress, run_demo
+    from ..orchestrate.demo import DemoConfig, Progress, run_demo
 
     # progress on stderr with --json, so stdout is exactly the summary
     console = Console(width=max(Console().width, 120), stderr=bool(args.json))

@@ -1,14 +1,10 @@
 """PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets.
 
-``ActionPipeline`` is the pure per-action core: it is pushed one frame of motor counts
-at a time and returns the frames that are ready to send, each with its Figure 2 fields
-(KP bit, CB bit, group ID, interval). A frame is ready once the detector has decided on
-it (``delay_frames`` later), so the KP bit on the wire is final. ``stream_actions``
-paces those frames onto a :class:`~keyclone.link.sender.PacketSender` with absolute
-deadlines at the source's own rate (or as fast as ``fast_rate_hz`` allows).
-
-The detector and the group lookup are handed in (they live above this package); this
-module never opens a library or a camera itself.
+``ActionPipeline`` is the pure per-action core: pushed one frame of motor counts at a time, it
+returns the frames ready to send with their Figure 2 fields (KP, CB, group ID, interval); a frame
+is ready once the detector has decided on it, so the KP bit on the wire is final.
+``stream_actions`` paces them onto a ``PacketSender`` with absolute deadlines at the source's own
+rate (or ``fast_rate_hz``). The detector and the group lookup are handed in.
 """
 
 from __future__ import annotations
@@ -144,8 +140,8 @@ class ActionPipeline:
 
 
 class FallbackDetector:
-    """A minimal stand-in detector (``--algorithm fallback``; used by the link tests so they do
-    not depend on keypose tuning, and if ``keyclone.keypose.get_detector`` is missing): a frame
+    """A minimal stand-in detector (``--algorithm fallback``; the link tests use it so they do
+    not depend on keypose tuning): a frame
     is a key pose where some joint reverses direction or starts/stops moving (deadband in
     counts/frame). Decides frame i when frame i+1 arrives (delay_frames = 1)."""
 
@@ -172,29 +168,19 @@ class FallbackDetector:
 
 
 def make_detector(name: str | None = None):
-    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (engineer B).
-
-    ``name=None`` = keypose's default; ``"fallback"`` = :class:`FallbackDetector`, which is
-    also used when keyclone.keypose has no ``get_detector`` in this build. Raises
-    ``KeyError`` (unknown name) or ``ValueError`` (no streaming form).
-    """
+    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (None = keypose's
+    default; "fallback" = :class:`FallbackDetector`). Raises ``KeyError`` (unknown name) or
+    ``ValueError`` (no streaming form)."""
     if name == "fallback":
         return FallbackDetector()
-    try:
-        from ..keypose import DEFAULT_ALGORITHM, get_detector
-    except ImportError:
-        if not name:
-            return FallbackDetector()
-        raise ValueError(
-            f"detector {name!r} unavailable: keyclone.keypose.get_detector is not in this build; "
-            "use --algorithm fallback"
-        ) from None
+    from ..keypose import DEFAULT_ALGORITHM, get_detector
+
     det = get_detector(name or DEFAULT_ALGORITHM)
-    if hasattr(det, "stream"):
-        if not getattr(det, "streaming", True):
-            raise ValueError(f"detector {det.name!r} needs the whole action; pick one with a streaming form")
-        return det.stream()
-    return det
+    if not hasattr(det, "stream"):
+        return det
+    if not getattr(det, "streaming", True):
+        raise ValueError(f"detector {det.name!r} needs the whole action; pick one with a streaming form")
+    return det.stream()
 
 
 # --- pacing onto the socket ---------------------------------------------------------
@@ -309,3 +295,15 @@ def _frame_period(pipe: ActionPipeline) -> float:
         if math.isfinite(p) and p > 0:
             return min(p, 0.5)
     return 1.0 / 15
+
+
+def stream_counts(counts, times_s) -> np.ndarray:
+    """The counts ``keyclone stream`` puts on the wire for one action by default (``ActionPipeline``
+    with the default ``StreamConfig``: the One Euro filter, rounded and clipped to Table 6).
+    Only the counts matter here, so the stand-in detector is enough. -> (N, 6) int64, one row a frame."""
+    pipe = ActionPipeline(FallbackDetector(), StreamConfig())
+    frames = []
+    for c, t in zip(np.asarray(counts), np.asarray(times_s, dtype=np.float64)):
+        frames.extend(pipe.push(c, float(t)))
+    frames.extend(pipe.finish())
+    return np.array([f.counts for f in sorted(frames, key=lambda f: f.index)], dtype=np.int64)

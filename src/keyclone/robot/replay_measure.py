@@ -1,10 +1,5 @@
-"""Measuring a replay: the recorded motion at any instant, standstills, tracking error, and
-the two floors (a 55 rpm rate limiter, causal; the closest 55 rpm-feasible trajectory, with
-foresight).
-
-For: ``keyclone.robot.replay`` (which re-exports every name here) and the benchmarks.
-Must never: talk to a backend, read files or keep state -- plain functions of arrays.
-"""
+"""Measuring a replay, as plain functions of arrays: the recorded motion at any instant, standstills,
+tracking error, a 55 rpm rate limiter (causal) and the closest 55 rpm-feasible trajectory (foresight)."""
 
 from __future__ import annotations
 
@@ -32,23 +27,15 @@ def count_standstills(
     reversal_exempt: bool = True,
     settle_counts: int = 0,
 ) -> tuple[int, float]:
-    """Standstills: maximal runs of control periods in which every joint moved at most
-    ``still_counts`` while the recorded motion (``ref``: the key poses at their recorded
-    times, linear in between -- what the robot was told to do) moved more than
-    ``moving_counts`` in some joint over the same period, within the recording's duration.
+    """Standstills -> ``(number of runs, total seconds)``: maximal runs of control periods in which
+    every joint moved at most ``still_counts`` while the recorded motion (``ref``: the key poses at
+    their recorded times, linear in between) moved more than ``moving_counts`` in some joint, within
+    the recording and before the robot is within ``final_tol_counts`` of the last key pose.
 
-    ``moving_counts`` > ``still_counts`` keeps count quantization from making a joint
-    that tracks a slow segment look still. A robot already within ``final_tol_counts``
-    of the last key pose has finished (arrived a little early), it is not standing still
-    mid-action. With ``reversal_exempt``, a joint that moved one way in the period before
-    and the other way in the period after is turning (it must pass through zero speed;
-    sampled once a period that looks like a stop), not still; a stop at a turning point
-    that lasts two periods or more is still counted. With ``settle_counts`` > 0, the
-    recorded motion of a joint already within that many counts of the key pose it is heading
-    for does not count (the last fraction of a degree into a key pose, inside a loaded
-    servo's compliance: gravity droop plus backlash). ``reversal_exempt=False,
-    settle_counts=0`` is the strict count. Returns ``(number of runs, total seconds)``.
-    Reference implementation, plain loops.
+    With ``reversal_exempt`` a joint turning round (one way the period before, the other way after)
+    is not still for that period; with ``settle_counts`` > 0 the recorded motion of a joint already
+    that close to the key pose it heads for does not count (a loaded servo's compliance).
+    ``reversal_exempt=False, settle_counts=0`` is the strict count (docs/benchmarks/replay.md).
     """
     t = np.asarray(t_s, dtype=np.float64)
     pos = np.asarray(measured, dtype=np.float64)
@@ -112,21 +99,6 @@ def _feasible_window(ref: np.ndarray, lim: np.ndarray) -> np.ndarray:
     return a @ sol.x
 
 
-def speed_feasible_reference(t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float) -> np.ndarray:
-    """Plain reference for :func:`speed_feasible`: one bounded least-squares problem over the
-    whole trajectory per joint (dense, O(n^2) memory: only for short motions and tests)."""
-    t = np.asarray(t_s, dtype=np.float64)
-    ref = interpolate_counts(ref_t_s, ref_counts, t)
-    if len(t) < 2:
-        return ref.copy()
-    lim = max_speed_counts_per_s * np.diff(t)
-    out = ref.copy()
-    for j in range(ref.shape[1]):
-        if np.any(np.abs(np.diff(ref[:, j])) > lim + 1e-9):
-            out[:, j] = _feasible_window(ref[:, j], lim)
-    return out
-
-
 def speed_feasible(
     t_s, ref_t_s, ref_counts, max_speed_counts_per_s: float, margin_s: float = 1.5, max_window: int = 400
 ) -> np.ndarray:
@@ -139,8 +111,7 @@ def speed_feasible(
     is solved per window (each too-fast stretch plus ``margin_s`` and the time its excess needs
     at full speed, either side; at most ``max_window`` steps) and equals the reference
     elsewhere; a last pass clips any step still too fast at a window's edge, so the result is
-    always feasible. Long actions cost what their too-fast parts cost, not O(n^2).
-    :func:`speed_feasible_reference` solves the whole trajectory at once (tests compare them)."""
+    always feasible. Long actions cost what their too-fast parts cost, not O(n^2)."""
     t = np.asarray(t_s, dtype=np.float64)
     ref = interpolate_counts(ref_t_s, ref_counts, t)
     n = len(t)

@@ -1,20 +1,11 @@
 """``sim``: the simulated ROBOTIS-OP2-like humanoid (MuJoCo), a :class:`MotorBackend`.
 
-Goals arrive in MX-28 counts; the backend converts them to joint radians through the
-joint table (sign included) and asks the MuJoCo model for every joint by name. Each
-MX-28 is modelled as (docs/sim-model.md):
-
-- a moving-speed profile like the MX-28's: the internal setpoint approaches the goal at
-  the commanded moving speed (capped at the 55 rpm no-load speed) and, inside the last
-  ``approach_time_s x speed`` of the way, slows down as a proportional controller does
-  (exponential approach) -- this is what makes a servo stop at every key pose;
-- a PD actuator with velocity feed-forward tracking that setpoint, force-limited to the
-  stall torque, with the motor's back-EMF as joint damping (so it cannot outrun 55 rpm);
-- gear backlash (a passive joint in series): the measured position is the output horn.
-
-``update(dt_s)`` steps the physics; ``read_positions()`` returns the simulated (measured)
-positions in counts. This module never decides what is safe (``robot.safety`` does) and
-never opens a window: rendering is headless, in ``robot.render``.
+Goals arrive in MX-28 counts and become joint radians through the joint table. Each MX-28 is a
+moving-speed profile (the setpoint approaches the goal at the commanded speed, capped at 55 rpm,
+and slows like a proportional controller over its last ``approach_time_s`` -- why a servo stops
+at every key pose), a force-limited PD actuator with back-EMF damping tracking it, and gear
+backlash (docs/sim-model.md). ``update(dt_s)`` steps the physics; ``read_positions()`` returns
+the measured positions in counts. Rendering is headless, in ``robot.render``.
 """
 
 from __future__ import annotations
@@ -118,7 +109,6 @@ class SimBackend(MotorBackend):
         self,
         model_path: str | Path | None = None,
         timestep_s: float = 0.002,
-        render: bool = False,
         approach_time_s: float = 0.05,
         max_speed_counts_per_s: float = MX28_MAX_SPEED_COUNTS_PER_S,
         initial_counts=None,
@@ -132,7 +122,6 @@ class SimBackend(MotorBackend):
             raise ValueError(f"max_speed_counts_per_s must be > 0, got {max_speed_counts_per_s}")
         self.model_path = Path(model_path) if model_path is not None else default_model_path()
         self.timestep_s = float(timestep_s)
-        self.render = bool(render)  # True: keep a headless renderer for frames / video
         self.approach_time_s = float(approach_time_s)  # P-band of the servo's approach (s)
         self.max_speed_rad_s = float(max_speed_counts_per_s) * RAD_PER_COUNT
         init = REST_COUNTS if initial_counts is None else np.asarray(initial_counts, dtype=np.float64)
@@ -143,7 +132,7 @@ class SimBackend(MotorBackend):
         self.data = None
         self.time_s = 0.0
         self._residual_s = 0.0
-        self.recorder = None  # robot.render.FrameRecorder when a video is being written
+        self.recorder = None  # robot.render.attach_recorder sets it while a video is written
         self._torque = False
 
     # -- model access by name -------------------------------------------------------------
@@ -221,10 +210,6 @@ class SimBackend(MotorBackend):
         self.time_s = 0.0
         self._residual_s = 0.0
         self._connected = True
-        if self.render and self.recorder is None:
-            from .render import FrameRecorder
-
-            self.recorder = FrameRecorder(self.model, self.data)
 
     def set_torque(self, on: bool) -> None:
         self._torque = on
@@ -290,9 +275,3 @@ class SimBackend(MotorBackend):
             self.time_s += dt
             if self.recorder is not None:
                 self.recorder.maybe_capture(self.time_s)
-
-    # -- helpers for tests and rendering -------------------------------------------------
-    def setpoint_counts(self) -> np.ndarray:
-        """The servo profiles' current setpoints, in counts (float)."""
-        self._require_connected()
-        return radians_to_counts_float(self._sp)
