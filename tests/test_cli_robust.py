@@ -5,12 +5,12 @@ unknown options are reported on the right subcommand. Network: real UDP on 127.0
 from __future__ import annotations
 
 import json
-import socket
 import time
 
 import pytest
 
 from keyclone.cli.main import build_parser, main
+from keyclone.link.receiver import PacketReceiver
 from keyclone.link.sender import PacketSender
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.server import RejectWarner, RobotConfig, RobotServer
@@ -46,18 +46,18 @@ def test_port_0_is_not_a_destination(key, capsys):
 
 
 def test_sender_reports_the_first_send_error_once():
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.close()  # every sendto fails (EBADF)
     seen = []
-    tx = PacketSender(KEY, ("127.0.0.1", 9), sock=sock, on_first_error=seen.append)
+    tx = PacketSender(KEY, ("255.255.255.255", 9), on_first_error=seen.append)  # no SO_BROADCAST: sendto fails
+    assert tx.on_reply(PacketReceiver(KEY).answer(tx.hello()))  # the handshake, without the network
     for i in range(5):
         tx.send(BASE, action=1, frame_time_ms=i)
     assert tx.stats.send_errors == 5 and tx.stats.sent == 0
     assert len(seen) == 1 and isinstance(seen[0], OSError) and tx.first_error is seen[0]
+    tx.close()
 
 
-def test_stream_where_every_send_fails_warns_once_and_exits_3(key, capsys):
-    """Broadcast without SO_BROADCAST: the kernel refuses every sendto (nothing leaves the host)."""
+def test_stream_where_every_send_fails_says_so_in_one_line_and_exits_3(key, capsys):
+    """Broadcast without SO_BROADCAST: the kernel refuses every sendto (no HELLO leaves the host)."""
     capsys.readouterr()
     rc = main(
         [
@@ -75,17 +75,14 @@ def test_stream_where_every_send_fails_warns_once_and_exits_3(key, capsys):
         ]
     )
     out, err = capsys.readouterr()
-    assert rc == 3
-    res = json.loads(out.strip().splitlines()[-1])
-    assert res["send_errors"] == res["packets"] > 0
-    warnings = [x for x in err.splitlines() if "cannot send" in x]
-    assert len(warnings) == 1 and "255.255.255.255" in warnings[0]
-    assert "none of the" in err
+    assert rc == 3 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert "255.255.255.255:9751 does not answer (cannot send: " in err and "same key" in err
 
 
 def test_stream_help_documents_exit_3():
     helptext = _sub(build_parser(), "stream").format_help()
-    assert "exit status" in helptext and "3 no datagram" in " ".join(helptext.split())
+    assert "exit status" in helptext and "3 no robot answered" in " ".join(helptext.split())
 
 
 # -- 2. robot: wrong key warns, rate-limited -----------------------------------------------
@@ -111,8 +108,8 @@ def test_robot_warns_once_on_stderr_when_packets_have_the_wrong_key(tmp_path, ca
     try:
         bad = PacketSender(OTHER_KEY, srv.address)
         for burst in range(3):
-            for i in range(10):
-                bad.send(BASE, action=1, frame_time_ms=100 * i, start=i == 0)
+            for _ in range(10):
+                bad.send_raw(bad.hello())  # its handshake fails the tag: another key
             t_end = time.monotonic() + 10
             while srv.receiver.stats.rejected.get("tag", 0) < 10 * (burst + 1) and time.monotonic() < t_end:
                 time.sleep(0.01)

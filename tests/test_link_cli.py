@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import errno
+import os
 import socket
 import stat
+import threading
 
 import pytest
 
 from keyclone.cli.main import main
+from keyclone.errors import InputError
+from keyclone.link.packet import read_key
 
 
 @pytest.fixture()
@@ -61,3 +66,50 @@ def test_missing_key_file_and_busy_port(tmp_path, key, capsys):
         assert "--listen" in capsys.readouterr().err
     finally:
         s.close()
+
+
+def test_keygen_to_a_full_disk_says_so_in_one_line_and_leaves_no_partial_key(tmp_path, key, capsys, monkeypatch):
+    capsys.readouterr()
+    assert main(["keygen", "--force", "/dev/full"]) == 2  # a device, not a key file: refused before writing
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "not a regular file" in err
+    old = key.read_text()
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)  # the disk fills while the new key is written
+    assert main(["keygen", "--force", str(key)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "No space left on device" in err and "nothing was changed" in err
+    assert key.read_text() == old and sorted(p.name for p in tmp_path.iterdir()) == ["k.key"]
+
+
+def test_keygen_never_writes_through_a_symlink_or_into_a_fifo(tmp_path, capsys):
+    target = tmp_path / "elsewhere.txt"
+    target.write_text("precious\n")
+    link = tmp_path / "link.key"
+    link.symlink_to(target)
+    assert main(["keygen", "--force", str(link)]) == 2
+    assert target.read_text() == "precious\n" and link.is_symlink()
+    fifo = tmp_path / "fifo.key"
+    os.mkfifo(fifo)
+    rc = []
+    t = threading.Thread(target=lambda: rc.append(main(["keygen", "--force", str(fifo)])), daemon=True)
+    t.start()
+    t.join(10)
+    assert rc == [2]  # refused at once; writing into it would wait for a reader for ever
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("not a regular file" in x for x in err)
+
+
+@pytest.mark.parametrize("hex_key", ["00" * 32, "ff" * 16, "0102" * 16])
+def test_a_key_without_entropy_is_refused(tmp_path, capsys, hex_key):
+    p = tmp_path / "weak.key"
+    p.write_text(hex_key + "\n")
+    p.chmod(0o600)
+    with pytest.raises(InputError, match="distinct byte values"):
+        read_key(p)
+    capsys.readouterr()
+    assert main(["stream", "--demo", "I", "--to", "127.0.0.1:9", "--key", str(p)]) == 2
+    assert "not a random key" in capsys.readouterr().err

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from keyclone.link.packet import Packet, PacketCodec, read_key, write_key
+from keyclone.link.packet import HELLO_MAGIC, Packet, PacketCodec, read_hello, read_key, session_key, write_key
 
 PY = [sys.executable, "-m", "keyclone.cli.main"]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -69,14 +69,15 @@ def write_msr(path: Path, n_frames: int = 90) -> Path:
 
 
 class HostileRelay:
-    """Forwards the genuine datagrams to the robot and mixes in its own attacks."""
+    """Forwards the genuine datagrams to the robot (and its handshake reply back) and mixes in its own attacks."""
 
     def __init__(self, robot_addr, key: bytes, seed: int = 11):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.2)
         self.robot = robot_addr
-        self.codec = PacketCodec(key)
+        self.key, self.hello, self.client = key, b"", None
+        self.codec: PacketCodec | None = None  # the session's, learnt from the handshake (the test knows the key)
         self.forger = PacketCodec(os.urandom(32))
         self.rng = random.Random(seed)
         self.genuine: dict[tuple[int, int], tuple[int, ...]] = {}  # (session, seq) -> counts
@@ -116,8 +117,18 @@ class HostileRelay:
     def _run(self) -> None:
         while not self.stop.is_set():
             try:
-                d = self.sock.recv(2048)
+                d, addr = self.sock.recvfrom(2048)
             except TimeoutError:
+                continue
+            if addr == self.robot:  # the reply to the HELLO
+                self.sock.sendto(d, self.client)
+                sid, nonce = read_hello(self.key, self.hello)
+                self.codec = PacketCodec(session_key(self.key, sid, nonce, d[24:40]))
+                continue
+            self.client = addr
+            if d[:2] == HELLO_MAGIC:
+                self.hello = d
+                self.sock.sendto(d, self.robot)
                 continue
             p = self.codec.decode(d)
             assert not isinstance(p, str), p

@@ -31,6 +31,7 @@ from keyclone.link.packet import (
     write_key,
 )
 from keyclone.link.receiver import PacketReceiver
+from keyclone.link.sender import PacketSender
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
@@ -129,7 +130,7 @@ def test_layout_is_64_bytes_and_fields_sit_where_documented():
     )
     d = PacketCodec(KEY).encode(p)
     assert len(d) == PACKET_BYTES == 64 and BODY_BYTES == 48
-    assert d[0:2] == b"KC" and d[2] == 1 and d[3] == 0x01 | 0x02 | 0x08
+    assert d[0:2] == b"KC" and d[2] == PACKET_VERSION == 2 and d[3] == 0x01 | 0x02 | 0x08
     assert d[4:8] == bytes.fromhex("01020304") and d[8:12] == bytes.fromhex("0a0b0c0d")
     assert d[12:20] == bytes.fromhex("1122334455667788")
     assert struct.unpack("!I", d[20:24])[0] == 3 and struct.unpack("!I", d[24:28])[0] == 1234
@@ -171,7 +172,7 @@ def test_each_rejection_reason():
     good = c.encode(pkt())
     assert c.decode(good[:-1]) == "length" and c.decode(good + b"\0") == "length" and c.decode(b"") == "length"
     assert c.decode(b"XC" + good[2:]) == "magic"
-    assert c.decode(good[:2] + b"\x02" + good[3:]) == "version"
+    assert c.decode(good[:2] + b"\x01" + good[3:]) == "version"  # a version 1 packet
     assert PacketCodec(OTHER_KEY).decode(good) == "tag"  # unauthenticated / wrong key
     assert c.decode(good[:-1] + bytes([good[-1] ^ 1])) == "tag"
     assert c.decode(good[:30] + bytes([good[30] ^ 0x40]) + good[31:]) == "tag"  # body changed, old tag
@@ -216,29 +217,40 @@ def test_replay_window_accepts_each_seq_once_and_tolerates_reordering():
 
 
 def test_replay_window_evicted_session_is_stale():
-    w = ReplayWindow(window=8, max_sessions=2)
-    for sess in (1, 2, 3):
+    w = ReplayWindow(window=8)
+    for sess in (1, 2):
         w.accept(sess, 1)
-    assert w.check(1, 2) == "stale" and w.check(3, 2) is None
+    w.evict(1)
+    assert w.check(1, 2) == "stale" and w.check(2, 2) is None
+
+
+def opened(rx: PacketReceiver, session: int = 7) -> PacketCodec:
+    """Open a session on ``rx`` as a sender does, without the network; its codec."""
+    tx = PacketSender(KEY, ("127.0.0.1", 9), session_id=session)
+    assert tx.on_reply(rx.answer(tx.hello()))
+    tx.close()
+    return tx.codec
 
 
 def test_receiver_counts_every_reason_and_accepts_only_once():
     rx = PacketReceiver(KEY)
-    c = PacketCodec(KEY)
+    c = opened(rx)
     good = c.encode(pkt(seq=1))
     assert rx.accept(good) is not None
     assert rx.accept(good) is None  # replayed
     assert rx.accept(PacketCodec(OTHER_KEY).encode(pkt(seq=2))) is None  # forged with another key
+    assert rx.accept(PacketCodec(KEY).encode(pkt(seq=3))) is None  # the pre-shared key is not the session's
+    assert rx.accept(c.encode(pkt(seq=4, session=8))) is None  # a session never opened
     assert rx.accept(good[:20]) is None
     assert rx.accept(os.urandom(64)) is None
-    assert rx.stats.accepted == 1 and rx.stats.datagrams == 5
+    assert rx.stats.accepted == 1 and rx.stats.datagrams == 7
     r = rx.stats.rejected
-    assert r["replay"] == 1 and r["length"] == 1 and r["tag"] >= 1 and sum(r.values()) == 4
+    assert r["replay"] == 1 and r["length"] == 1 and r["tag"] >= 2 and r["session"] == 1 and sum(r.values()) == 6
 
 
 def test_receiver_clock_check():
     rx = PacketReceiver(KEY, max_clock_skew_s=5.0)
-    c = PacketCodec(KEY)
+    c = opened(rx, session=1)
     p = Packet(session_id=1, seq=1, send_time_us=10**15, action=0, frame_time_ms=0, counts=(2000,) * 6)
     assert rx.accept(c.encode(p), now_wall_s=10**9 + 3) is not None
     p2 = Packet(session_id=1, seq=2, send_time_us=10**15, action=0, frame_time_ms=0, counts=(2000,) * 6)
@@ -262,15 +274,13 @@ def test_keygen_mode_and_read_back(tmp_path):
     assert read_key(p) != k
 
 
-def test_read_key_warns_or_refuses_when_others_can_read(tmp_path):
+def test_read_key_warns_when_others_can_read(tmp_path):
     p = write_key(tmp_path / "k.key")
     os.chmod(p, 0o644)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         read_key(p)
     assert any("chmod 600" in str(x.message) for x in w)
-    with pytest.raises(InputError, match="chmod 600"):
-        read_key(p, strict_mode=True)
 
 
 @pytest.mark.parametrize("content, match", [("zz\n", "not hex"), ("abcd\n", "at least")])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -17,6 +19,37 @@ from keyclone.link.stream import ActionPipeline, FallbackDetector, StreamConfig,
 
 KEY = os.urandom(32)
 BASE = np.array([2000, 1500, 2500, 1800, 2000, 1000])
+
+
+class Listening:
+    """A receiver answering handshakes and collecting packets on its own thread, as the robot does."""
+
+    def __init__(self, key: bytes) -> None:
+        self.rx = PacketReceiver(key, ("127.0.0.1", 0))
+        self.address = self.rx.address
+        self.got: list = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            if self.rx.wait(0.02):
+                self.got += [p for p, _ in self.rx.poll()]
+
+    def take(self) -> list:
+        """The packets so far, once none has arrived for 0.3 s."""
+        n = -1
+        while n != self.rx.stats.datagrams:
+            n = self.rx.stats.datagrams
+            time.sleep(0.3)
+        got, self.got = self.got, []
+        return got
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.rx.close()
 
 
 class ScriptedDetector:
@@ -90,16 +123,14 @@ def test_late_detector_decisions_are_counted_not_sent():
 
 
 def test_stream_actions_over_udp_numbers_actions_and_repeats_end():
-    rx = PacketReceiver(KEY, ("127.0.0.1", 0))
+    rx = Listening(KEY)
     cfg = StreamConfig(pace="fast", fast_rate_hz=2000, end_repeats=3)
     counts, t = motion(25)
     with PacketSender(KEY, rx.address) as tx:
         res = stream_actions(
             [(counts, t), (counts[:10], t[:10])], tx, lambda: ActionPipeline(FallbackDetector(), cfg), cfg
         )
-    got = []
-    while rx.wait(0.2):
-        got += [p for p, _ in rx.poll()]
+    got = rx.take()
     rx.close()
     assert res.actions == 2 and res.packets == 25 + 10 + 6 == len(got)
     assert [p.seq for p in got] == list(range(1, len(got) + 1))
@@ -164,7 +195,7 @@ def test_cli_stream_live_source_and_demo_reach_a_receiver(tmp_path, capsys):
     from keyclone.link.packet import read_key, write_key
 
     kp = write_key(tmp_path / "k.key")
-    rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
+    rx = Listening(read_key(kp))
     host, port = rx.address
     try:
         for src in (["--source", "demo:I"], ["--demo", "I"]):
@@ -186,9 +217,7 @@ def test_cli_stream_live_source_and_demo_reach_a_receiver(tmp_path, capsys):
                 == 0
             )
             res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-            got = []
-            while rx.wait(0.3):
-                got += [p for p, _ in rx.poll()]
+            got = rx.take()
             assert res["actions"] == 1 and len(got) == res["packets"] == res["frames"] + 4
             assert got[0].start and got[-1].end and sum(p.kp for p in got) >= 2
     finally:
@@ -208,7 +237,7 @@ def test_cli_stream_with_db_sends_group_ids(tmp_path, capsys):
     assert lib.memorize(tr.counts, tr.times_s, name="I").decision == "stored"
     lib.close()
     kp = write_key(tmp_path / "k.key")
-    rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
+    rx = Listening(read_key(kp))
     host, port = rx.address
     try:
         assert (
@@ -231,9 +260,7 @@ def test_cli_stream_with_db_sends_group_ids(tmp_path, capsys):
             )
             == 0
         )
-        got = []
-        while rx.wait(0.3):
-            got += [p for p, _ in rx.poll()]
+        got = rx.take()
     finally:
         rx.close()
     kps = [p for p in got if p.kp]
@@ -259,7 +286,7 @@ def test_cli_stream_warns_when_the_sensor_only_inferred_an_arm(tmp_path, capsys)
     conf[:40, sk.joint_names.index("elbow_left")] = 0.0  # two thirds of the frames: the left elbow was guessed
     write_csv(dataclasses.replace(sk, confidence=conf), guessed)
     kp = write_key(tmp_path / "k.key")
-    rx = PacketReceiver(read_key(kp), ("127.0.0.1", 0))
+    rx = Listening(read_key(kp))
     host, port = rx.address
     try:
         assert (
@@ -309,7 +336,7 @@ def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
     import dataclasses
 
     from keyclone.cli.main import main
-    from keyclone.link.packet import write_key
+    from keyclone.link.packet import read_key, write_key
     from keyclone.source import load, write_csv
 
     sk = load("demo:II", frames=(0, 89))
@@ -318,6 +345,7 @@ def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
     guessed = tmp_path / "guessed.csv"
     write_csv(dataclasses.replace(sk, confidence=conf), guessed)
     kp = write_key(tmp_path / "k.key")
+    rx = Listening(read_key(kp))
     assert (
         main(
             [
@@ -325,7 +353,7 @@ def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
                 "--source",
                 f"file:{guessed}",
                 "--to",
-                "127.0.0.1:9",
+                f"{rx.address[0]}:{rx.address[1]}",
                 "--key",
                 str(kp),
                 "--pace",
@@ -336,5 +364,6 @@ def test_cli_stream_live_source_warns_on_a_guessed_arm(tmp_path, capsys):
         )
         == 0
     )
+    rx.close()
     err = capsys.readouterr().err
     assert err.count("warning (last 2 s): the sensor only inferred an elbow or wrist") == 1

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from keyclone.link.packet import REJECT_REASONS, PacketCodec
+from keyclone.link.packet import REJECT_REASONS
 from keyclone.link.sender import PacketSender
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.server import REJECT_HINTS, RejectWarner, RobotConfig, RobotServer
@@ -50,8 +50,8 @@ def _wait(cond, timeout_s=10.0):
 def test_clock_skew_and_foreign_datagrams_are_warned_about_by_kind(tmp_path):
     srv, th, events, warned = _serve(tmp_path, max_clock_skew_s=2.0)
     try:
-        codec = PacketCodec(KEY)
-        snd = PacketSender(KEY, srv.address)
+        snd = PacketSender(KEY, srv.address).open()
+        codec = snd.codec
         for i in range(5):  # a PC whose clock is an hour ahead
             p = snd.build(BASE, action=1, frame_time_ms=100 * i, start=i == 0)
             snd.send_raw(codec.encode(dataclasses.replace(p, send_time_us=p.send_time_us + 3_600_000_000)))

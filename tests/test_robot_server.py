@@ -88,6 +88,7 @@ def test_genuine_moves_forged_unauthenticated_replayed_do_not(tmp_path):
     srv, th, mock = start(tmp_path, safety=SafetyConfig(max_step_counts=0))
     tx = PacketSender(KEY, srv.address)
     forger = PacketSender(os.urandom(32), srv.address, session_id=tx.session_id)
+    forger.codec = PacketCodec(os.urandom(32))  # no handshake: tx's session, a key of its own
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         _genuine_vs_attacks(srv, th, mock, tmp_path, tx, forger, raw)
@@ -106,7 +107,7 @@ def _genuine_vs_attacks(srv, th, mock, tmp_path, tx, forger, raw):
         raw.sendto(bytes(body), srv.address)
         raw.sendto(d, srv.address)  # replay of the genuine datagram
         time.sleep(0.002)
-    assert wait_for(lambda: srv.receiver.stats.datagrams >= 80)
+    assert wait_for(lambda: srv.receiver.stats.datagrams >= 81)  # and tx's HELLO
     time.sleep(0.05)
     summary = finish(srv, th)
     rej = summary["link"]["rejected"]
@@ -132,13 +133,16 @@ def test_fuzz_20000_random_and_mutated_datagrams(tmp_path):
         sent += 200
         assert wait_for(lambda: srv.receiver.stats.datagrams >= sent - 50, 20)
         assert th.is_alive()
-    assert wait_for(lambda: srv.receiver.stats.datagrams >= sent, 20)
+    assert wait_for(lambda: srv.receiver.stats.datagrams - srv.receiver.stats.handshakes >= sent, 20)
     summary = finish(srv, th)
     assert summary["link"]["accepted"] == n_genuine  # only valid packets accepted
     assert summary["emulation"]["applied"] + summary["emulation"]["late"] == n_genuine
     assert mock.violations == 0
     assert all(within_limits(c.counts) for c in mock.commands)
-    assert sum(summary["link"]["rejected"].values()) == summary["link"]["datagrams"] - n_genuine
+    link = summary["link"]
+    assert (
+        sum(link["rejected"].values()) == link["datagrams"] - n_genuine - link["handshakes"] and link["handshakes"] == 1
+    )
 
     def flush(self):
         for h in self.held:

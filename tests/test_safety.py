@@ -10,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from keyclone.kinematics.joints import MAX_COUNTS, MIN_COUNTS, N_JOINTS, within_limits
-from keyclone.link.packet import PACKET_BYTES, Packet, PacketCodec
+from keyclone.link.packet import PACKET_BYTES, Packet
 from keyclone.link.receiver import PacketReceiver
+from keyclone.link.sender import PacketSender
 from keyclone.robot.emulation import Emulator
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.safety import CommandLog, SafetyConfig, SafetyLayer, sanitize_fast
@@ -114,7 +115,10 @@ def test_corrupt_library_rows_replayed_never_leave_limits(rows):
 def test_arbitrary_packets_through_receiver_and_emulator(items, session):
     """Random datagrams and validly signed packets with any counts: only limits-respecting commands."""
     b, s = layer()
-    rx, em, codec = PacketReceiver(KEY), Emulator(s), PacketCodec(KEY)
+    rx, em, tx = PacketReceiver(KEY), Emulator(s), PacketSender(KEY, ("127.0.0.1", 9), session_id=session)
+    assert tx.on_reply(rx.answer(tx.hello()))  # the handshake, without the network
+    codec = tx.codec
+    tx.close()
     seq, t = 1, 0.0
     for it in items:
         if isinstance(it, bytes):

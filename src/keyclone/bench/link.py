@@ -132,7 +132,7 @@ def mutate(rng: random.Random, good: list[bytes]) -> bytes:
         g[28:40] = os.urandom(12)  # other counts, old tag
         return bytes(g)
     if kind == 6:
-        return b"KC\x01" + os.urandom(61)  # plausible header, random rest
+        return bytes(g[:3]) + os.urandom(61)  # plausible header, random rest
     for _ in range(rng.randrange(1, 6)):
         b = rng.randrange(PACKET_BYTES * 8)
         g[b // 8] ^= 1 << (b % 8)
@@ -173,7 +173,7 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
         sent += batch
         if not _wait(lambda: srv.receiver.stats.datagrams >= sent - 100, 30) or not th.is_alive():
             break
-    _wait(lambda: srv.receiver.stats.datagrams >= sent, 30)
+    _wait(lambda: srv.receiver.stats.datagrams - srv.receiver.stats.handshakes >= sent, 30)
     alive = th.is_alive()
     dt = time.perf_counter() - t0
     link = _stop(srv, th, tx)["link"]
@@ -190,7 +190,10 @@ def bench_fuzz(n: int, seed: int = 4, log_path: str | None = None) -> dict:
         "robot_alive_throughout": alive,
         "out_of_limit_commands": out_of_limits,
         "seconds": round(dt, 1),
-        "ok": alive and link["accepted"] == genuine and out_of_limits == 0 and link["datagrams"] == sent,
+        "ok": alive
+        and link["accepted"] == genuine
+        and out_of_limits == 0
+        and link["datagrams"] == sent + link["handshakes"],
     }
 
 
@@ -200,33 +203,39 @@ def bench_auth(n: int = 1000) -> dict:
 
     key = os.urandom(32)
     srv, th, mock = _server(key)
-    tx = PacketSender(key, srv.address)
-    other = PacketSender(os.urandom(32), srv.address, session_id=tx.session_id)
-    codec = PacketCodec(key)
-    genuine: list[bytes] = []
+    tx = PacketSender(key, srv.address).open()
+    other = PacketCodec(os.urandom(32))
+    genuine: list[bytes] = [tx.hello()]
     for i in range(n):
         genuine.append(tx.send([c + i % 50 for c in BASE], action=1, frame_time_ms=i * 66)[1])
         time.sleep(0.0002)
-    _wait(lambda: srv.receiver.stats.datagrams >= n, 10)
+    _wait(lambda: srv.receiver.stats.datagrams >= n + 1, 10)
     for i in range(n):
-        other.send(BASE, action=1, frame_time_ms=0)  # unauthenticated: another key
-        body = bytearray(genuine[i][:48])
+        tx.send_raw(other.encode(tx.build(BASE, action=1, frame_time_ms=0)))  # unauthenticated: another key
+        body = bytearray(genuine[i + 1][:48])
         body[28:30] = (4000).to_bytes(2, "big")  # forged: counts changed under the old tag
-        tx.send_raw(bytes(body) + genuine[i][48:])
+        tx.send_raw(bytes(body) + genuine[i + 1][48:])
         forged = Packet(tx.session_id, tx.seq + 10 + i, 0, 1, 0, (4000, 600, 4000, 1100, 3500, 100))
-        tx.send_raw(codec.encode(forged)[:48] + bytes(16))  # forged: zero tag
-        tx.send_raw(genuine[i])  # replayed
+        tx.send_raw(tx.codec.encode(forged)[:48] + bytes(16))  # forged: zero tag
+        tx.send_raw(genuine[i + 1])  # replayed
         if i % 100 == 99:
             _wait(lambda: srv.receiver.stats.datagrams >= n + 4 * (i + 1) - 50, 10)
-    _wait(lambda: srv.receiver.stats.datagrams >= 5 * n, 10)
-    link = _stop(srv, th, tx, other)["link"]
+    _wait(lambda: srv.receiver.stats.datagrams >= 5 * n + 1, 10)
+    link = _stop(srv, th, tx)["link"]
+    srv, th, _ = _server(key)  # the robot restarted: the whole capture, HELLO first, replayed into it
+    replay = PacketSender(key, srv.address)
+    for d in genuine:
+        replay.send_raw(d)
+    _wait(lambda: srv.receiver.stats.datagrams >= len(genuine), 10)
+    after = _stop(srv, th, replay)["link"]
     rej = link["rejected"]
     return {
-        "sent": {"unauthenticated": n, "forged": 2 * n, "replayed": n},
+        "sent": {"unauthenticated": n, "forged": 2 * n, "replayed": n, "replayed_after_restart": n},
         "accepted": link["accepted"],
         "genuine": n,
         "rejected": rej,
-        "ok": link["accepted"] == n and sum(rej.values()) == 4 * n,
+        "after_restart": {"accepted": after["accepted"], "rejected": after["rejected"]},
+        "ok": link["accepted"] == n and sum(rej.values()) == 4 * n and after["rejected"].get("tag") == n,
     }
 
 
@@ -236,7 +245,7 @@ class LossySender:
     def __init__(self, key: bytes, to, *, loss=0.3, reorder=0.3, seed=0):
         from ..link.sender import PacketSender
 
-        self.tx = PacketSender(key, to)
+        self.tx = PacketSender(key, to).open()  # the handshake goes through; the frames get the losses
         self.session_id = self.tx.session_id
         self.rng = random.Random(seed)
         self.loss, self.reorder = loss, reorder
@@ -347,7 +356,7 @@ def bench_latency(
             if realtime_priority > 0:
                 old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
                 sender_sched = set_realtime_priority(realtime_priority)
-            tx = PacketSender(key, (host, int(port)))
+            tx = PacketSender(key, (host, int(port))).open()
             pacer = RatePacer(rate_hz)
             t_send = {}
             amp = np.random.default_rng(0).uniform(100, 400, (n // action_frames + 1, 6))

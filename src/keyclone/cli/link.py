@@ -12,7 +12,7 @@ from ..errors import InputError
 from .common import check_options, check_parent
 
 DEMO_ACTIONS = ("I", "II", "III", "IV")
-EXIT_NOTHING_SENT = 3  # `keyclone stream`: every datagram failed to send (documented in its --help)
+EXIT_NO_ROBOT = 3  # `keyclone stream`: no robot answered the handshake (documented in its --help)
 
 # option checks worded as typed: (attribute, option, lo, hi, lo exclusive, unit)
 STREAM_CHECKS = (
@@ -40,8 +40,8 @@ def register(sub, bench_sub) -> None:
         "stream",
         help="PC side: send a recording, the demonstrator or a live source to the robot",
         epilog=f"exit status: 0 streamed; 2 bad input (an unresolvable --to host, a missing file, "
-        f"...); {EXIT_NOTHING_SENT} no datagram could be sent at all (every send failed: "
-        "no route, unreachable network, ...)",
+        f"...); {EXIT_NO_ROBOT} no robot answered the handshake within 2 s (none listening at --to, "
+        "another key, no route): nothing was streamed",
     )
     p.add_argument("inputs", nargs="*", metavar="INPUT", help="skeleton files; each one is one action")
     p.add_argument("--demo", metavar="NAME", help=f"a demonstrator action ({', '.join(DEMO_ACTIONS)}) or 'all'")
@@ -200,7 +200,7 @@ def _live_action(spec: str, stop: threading.Event, fast: bool = False):
 
 
 def cmd_stream(args) -> int:
-    from ..link.sender import PacketSender, parse_hostport, resolve_destination
+    from ..link.sender import NoAnswerError, PacketSender, parse_hostport, resolve_destination
     from ..link.stream import ActionPipeline, StreamConfig, make_detector, stream_actions
 
     chosen = [bool(args.inputs), args.demo is not None, args.source is not None]
@@ -246,7 +246,7 @@ def cmd_stream(args) -> int:
                 flush=True,
             )
 
-        with PacketSender(key, to, on_first_error=first_error) as sender:
+        with PacketSender(key, to, on_first_error=first_error) as sender:  # the first send makes the handshake
             res = stream_actions(
                 actions,
                 sender,
@@ -256,17 +256,14 @@ def cmd_stream(args) -> int:
                 should_stop=(lambda: stop.is_set() and not live),
             )
             res_d = {**res.as_dict(), "send_errors": sender.stats.send_errors}
+    except NoAnswerError as e:
+        print(f"keyclone: error: {e}", file=sys.stderr)
+        return EXIT_NO_ROBOT
     finally:
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
     print(json.dumps({"event": "streamed", "to": args.to, **res_d}))
     errors, sent = res_d["send_errors"], sender.stats.sent
-    if errors and not sent:
-        print(
-            f"keyclone: error: none of the {errors} datagrams could be sent to {args.to} (exit {EXIT_NOTHING_SENT})",
-            file=sys.stderr,
-        )
-        return EXIT_NOTHING_SENT
     if errors:
         print(
             f"keyclone: warning: {errors} of {errors + sent} datagrams could not be sent to {args.to}", file=sys.stderr

@@ -2,9 +2,12 @@
 
 One UDP datagram per processed frame, PC -> robot: a fixed 64-byte layout in network byte order
 (``_BODY``, documented byte by byte in ``docs/packet-format.md``), 48 bytes of fields and a 16-byte
-truncated HMAC-SHA256 tag. ``interval_ms`` on a key pose is the time from the previous key pose
-(the receiver shifts the series by one: ``intervals_to_next``). Decoding is strict and never raises
-on wire data: :class:`PacketCodec` returns a :class:`Packet` or a rejection reason
+truncated HMAC-SHA256 tag under the session's key. A session opens with a handshake: the sender's
+HELLO and the robot's reply, each tagged with the pre-shared key and carrying a fresh random nonce;
+the session key is ``session_key`` of both nonces, so packets captured in another session or robot
+run never verify. ``interval_ms`` on a key pose is the time from the previous key pose (the
+receiver shifts the series by one: ``intervals_to_next``). Decoding is strict and never raises on
+wire data: :class:`PacketCodec` returns a :class:`Packet` or a rejection reason
 (``REJECT_REASONS``); counts outside 0..4095 are rejected here, Table 6 again by ``robot.safety``.
 """
 
@@ -15,6 +18,7 @@ import hmac
 import os
 import stat
 import struct
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,10 +27,13 @@ from ..errors import InputError
 from ..kinematics.joints import MAX_COUNT, N_JOINTS
 
 MAGIC = b"KC"
-PACKET_VERSION = 1
+HELLO_MAGIC, REPLY_MAGIC, SESSION_LABEL = b"KH", b"KR", b"KS"
+PACKET_VERSION = 2
+NONCE_BYTES = 16
 TAG_BYTES = 16  # truncated HMAC-SHA256 (RFC 2104 advises >= half the hash: 16 bytes)
 KEY_BYTES = 32  # keygen writes 32 random bytes (256 bits)
 MIN_KEY_BYTES = 16
+MIN_KEY_VALUES = 8  # distinct byte values in a key file (16 random bytes have fewer with p ~ 1e-12)
 NO_GROUP = 0xFFFFFFFF
 
 FLAG_KP = 0x01  # key pose bit (Figure 2 KP_bit)
@@ -39,23 +46,28 @@ _BODY = struct.Struct("!2sBBIIQII6HII")
 BODY_BYTES = _BODY.size  # 48
 PACKET_BYTES = BODY_BYTES + TAG_BYTES  # 64
 assert BODY_BYTES == 48
+_HELLO = struct.Struct("!2sBxI16s")  # magic, version, 0, session_id, sender nonce; then the tag
+_REPLY = struct.Struct("!2sBxI16s16s")  # magic, version, 0, session_id, sender nonce, robot nonce; tag
+HELLO_BYTES = _HELLO.size + TAG_BYTES  # 40
+REPLY_BYTES = _REPLY.size + TAG_BYTES  # 56
 
 REJECT_REASONS = (
     "length",  # datagram is not PACKET_BYTES long
     "magic",  # does not start with b"KC"
     "version",  # unknown version byte
     "tag",  # HMAC does not verify: unauthenticated or forged or corrupted
+    "session",  # no handshake opened this session in this robot run (captured earlier, or the robot restarted)
     "flags",  # reserved flag bits set, or Time != 0 with KP = 0
     "counts",  # a count outside 0..4095
     "replay",  # this (session, seq) was already accepted
-    "stale",  # seq older than the replay window of its session
+    "stale",  # seq older than the replay window of its session, or its session was evicted
     "clock",  # send_time_us too far from the receiver's clock (when checked)
 )
 
 
 @dataclass(frozen=True)
 class Packet:
-    session_id: int  # u32 random per sender run
+    session_id: int  # u32 random per sender session
     seq: int  # u32 datagram number in the session
     send_time_us: int  # u64 sender wall clock at send, unix microseconds
     action: int  # u32 action number in the session (0 = between actions)
@@ -98,21 +110,73 @@ class Packet:
         )
 
 
-def _check_key(key: bytes) -> bytes:
+def check_key(key: bytes) -> bytes:
     key = bytes(key)
     if len(key) < MIN_KEY_BYTES:
         raise ValueError(f"the link key must have at least {MIN_KEY_BYTES} bytes, got {len(key)}")
     return key
 
 
+def _tag(key: bytes, body: bytes) -> bytes:
+    return hmac.digest(key, body, hashlib.sha256)[:TAG_BYTES]
+
+
+def _header_reason(data: bytes, size: int, magic: bytes) -> str | None:
+    if len(data) != size:
+        return "length"
+    if data[:2] != magic:
+        return "magic"
+    return "version" if data[2] != PACKET_VERSION else None
+
+
+def frame_session(data: bytes) -> int | str:
+    """The session id of a datagram framed as a packet (length, magic, version), else the reason."""
+    return _header_reason(data, PACKET_BYTES, MAGIC) or int.from_bytes(data[4:8], "big")
+
+
+def hello(key: bytes, session_id: int, nonce: bytes) -> bytes:
+    """The sender's HELLO opening ``session_id`` with its fresh ``nonce``, tagged with the pre-shared key."""
+    body = _HELLO.pack(HELLO_MAGIC, PACKET_VERSION, session_id, nonce)
+    return body + _tag(key, body)
+
+
+def read_hello(key: bytes, data: bytes) -> tuple[int, bytes] | str:
+    """(session_id, sender nonce) of an authentic HELLO, else the rejection reason."""
+    reason = _header_reason(data, HELLO_BYTES, HELLO_MAGIC)
+    if reason is None and not hmac.compare_digest(_tag(key, data[: _HELLO.size]), data[_HELLO.size :]):
+        reason = "tag"
+    return reason or _HELLO.unpack(data[: _HELLO.size])[2:]
+
+
+def reply(key: bytes, session_id: int, nonce: bytes, robot_nonce: bytes) -> bytes:
+    """The robot's answer to a HELLO: its own fresh nonce, tagged with the pre-shared key."""
+    body = _REPLY.pack(REPLY_MAGIC, PACKET_VERSION, session_id, nonce, robot_nonce)
+    return body + _tag(key, body)
+
+
+def read_reply(key: bytes, data: bytes, session_id: int, nonce: bytes) -> bytes | None:
+    """The robot's nonce from an authentic reply to our HELLO (``session_id``, ``nonce``), else None."""
+    if _header_reason(data, REPLY_BYTES, REPLY_MAGIC) or not hmac.compare_digest(
+        _tag(key, data[: _REPLY.size]), data[_REPLY.size :]
+    ):
+        return None
+    _, _, sid, echoed, robot_nonce = _REPLY.unpack(data[: _REPLY.size])
+    return robot_nonce if sid == session_id and echoed == nonce else None
+
+
+def session_key(key: bytes, session_id: int, nonce: bytes, robot_nonce: bytes) -> bytes:
+    """The key of one session's packets: HMAC-SHA256 of the pre-shared key over the session and both nonces."""
+    return hmac.digest(key, SESSION_LABEL + session_id.to_bytes(4, "big") + nonce + robot_nonce, hashlib.sha256)
+
+
 class PacketCodec:
-    """Encode and strictly decode packets under one pre-shared key (no replay state)."""
+    """Encode and strictly decode packets under one key (a session's: ``session_key``), no replay state."""
 
     def __init__(self, key: bytes) -> None:
-        self._key = _check_key(key)
+        self._key = check_key(key)
 
     def tag(self, body: bytes) -> bytes:
-        return hmac.digest(self._key, body, hashlib.sha256)[:TAG_BYTES]
+        return _tag(self._key, body)
 
     def encode(self, p: Packet) -> bytes:
         body = _BODY.pack(
@@ -132,13 +196,10 @@ class PacketCodec:
 
     def decode(self, data: bytes) -> Packet | str:
         """A :class:`Packet`, or the rejection reason (a string in ``REJECT_REASONS``)."""
-        if len(data) != PACKET_BYTES:
-            return "length"
+        reason = _header_reason(data, PACKET_BYTES, MAGIC)
+        if reason is not None:
+            return reason
         body = data[:BODY_BYTES]
-        if body[:2] != MAGIC:
-            return "magic"
-        if body[2] != PACKET_VERSION:
-            return "version"
         if not hmac.compare_digest(self.tag(body), data[BODY_BYTES:]):
             return "tag"
         (_, version, flags, session, seq, send_us, action, ftime, c0, c1, c2, c3, c4, c5, gid, interval) = _BODY.unpack(
@@ -173,21 +234,19 @@ class ReplayWindow:
     """Per-session sliding window of accepted sequence numbers (like IPsec's, RFC 4303).
 
     A seq is accepted once: newer than the highest seen, or inside the window and not
-    yet seen. Sessions are kept in insertion order up to ``max_sessions``; an evicted
-    session's packets are then rejected as stale (its floor is remembered).
+    yet seen. An evicted session's packets are rejected as stale for ever after.
     """
 
-    def __init__(self, window: int = 1024, max_sessions: int = 256) -> None:
-        if window < 1 or max_sessions < 1:
-            raise ValueError("window and max_sessions must be >= 1")
+    def __init__(self, window: int = 1024) -> None:
+        if window < 1:
+            raise ValueError("window must be >= 1")
         self.window = window
-        self.max_sessions = max_sessions
         self._sessions: dict[int, list[int]] = {}  # session -> [highest seq, bitmask of seen below highest]
-        self._evicted: set[int] = set()
+        self.evicted: set[int] = set()
 
     def check(self, session: int, seq: int) -> str | None:
         """None when (session, seq) would be accepted, else "replay" or "stale". No state change."""
-        if session in self._evicted:
+        if session in self.evicted:
             return "stale"
         st = self._sessions.get(session)
         if st is None:
@@ -206,10 +265,6 @@ class ReplayWindow:
         """Record (session, seq) as accepted (call only after ``check`` returned None)."""
         st = self._sessions.get(session)
         if st is None:
-            if len(self._sessions) >= self.max_sessions:
-                old = next(iter(self._sessions))
-                del self._sessions[old]
-                self._evicted.add(old)
             self._sessions[session] = [seq, 1]
             return
         hi, mask = st
@@ -220,9 +275,9 @@ class ReplayWindow:
         else:
             st[1] = mask | (1 << (hi - seq))
 
-    def highest(self, session: int) -> int | None:
-        st = self._sessions.get(session)
-        return None if st is None else st[0]
+    def evict(self, session: int) -> None:
+        self._sessions.pop(session, None)
+        self.evicted.add(session)
 
 
 def intervals_to_next(times_ms: list[int]) -> list[int]:
@@ -234,26 +289,35 @@ def intervals_to_next(times_ms: list[int]) -> list[int]:
 
 
 def write_key(path: str | Path, *, overwrite: bool = False) -> Path:
-    """Write a new random key (hex, one line) readable by its owner only (mode 0600)."""
+    """Write a new random key (hex, one line) readable by its owner only (mode 0600), atomically:
+    a temporary file in the same folder, synced, then renamed over ``path`` (never written through)."""
     p = Path(path)
-    if p.is_dir():
-        raise InputError(f"is a directory; give a file path for the key, e.g. {p / 'link.key'}", path=str(p))
     if not p.parent.is_dir():
         raise InputError(f"folder {p.parent} does not exist: create it first", path=str(p))
-    if p.exists() and not overwrite:
+    mode = p.lstat().st_mode if os.path.lexists(p) else None
+    if mode is not None and stat.S_ISDIR(mode):
+        raise InputError(f"is a directory; give a file path for the key, e.g. {p / 'link.key'}", path=str(p))
+    if mode is not None and not stat.S_ISREG(mode):
+        raise InputError("is not a regular file (a symlink, FIFO or device): give a plain file path", path=str(p))
+    if mode is not None and not overwrite:
         raise InputError("key file exists; pass --force to replace it (both sides need the new key)", path=str(p))
-    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
-    fd = os.open(p, flags, 0o600)
+    tmp = None
     try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, (os.urandom(KEY_BYTES).hex() + "\n").encode("ascii"))
-    finally:
-        os.close(fd)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")  # mode 0600
+        with os.fdopen(fd, "w", encoding="ascii") as f:
+            f.write(os.urandom(KEY_BYTES).hex() + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except OSError as e:
+        if tmp is not None and os.path.lexists(tmp):
+            os.unlink(tmp)
+        raise InputError(f"cannot write the key file ({e.strerror or e}); nothing was changed", path=str(p)) from None
     return p
 
 
-def read_key(path: str | Path, *, strict_mode: bool = False) -> bytes:
-    """Read a key written by ``write_key`` (hex). Warns (or, strict, refuses) if others can read it."""
+def read_key(path: str | Path) -> bytes:
+    """Read a key written by ``write_key`` (hex). Warns if others can read it."""
     p = Path(path)
     try:
         st = p.stat()
@@ -263,18 +327,17 @@ def read_key(path: str | Path, *, strict_mode: bool = False) -> bytes:
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"cannot read the key file ({e}); recreate it with `keyclone keygen FILE`", path=str(p)) from e
     if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        msg = f"{p}: key file is accessible by group/others (mode {stat.S_IMODE(st.st_mode):o}); run `chmod 600 {p}`"
-        if strict_mode:
-            raise InputError(msg.split(": ", 1)[1], path=str(p))
-        warnings.warn(msg, stacklevel=2)
+        mode = stat.S_IMODE(st.st_mode)
+        warnings.warn(f"{p}: key file is accessible by group/others (mode {mode:o}); run `chmod 600 {p}`", stacklevel=2)
     try:
         key = bytes.fromhex(text)
     except ValueError:
         raise InputError("key file is not hex; recreate it with `keyclone keygen FILE`", path=str(p), line=1) from None
-    if len(key) < MIN_KEY_BYTES:
-        raise InputError(
-            f"key has {len(key)} bytes, need at least {MIN_KEY_BYTES}; recreate it with `keyclone keygen FILE`",
-            path=str(p),
-            line=1,
+    if len(key) < MIN_KEY_BYTES or len(set(key)) < MIN_KEY_VALUES:
+        why = (
+            f"{len(key)} bytes, need at least {MIN_KEY_BYTES}"
+            if len(key) < MIN_KEY_BYTES
+            else f"only {len(set(key))} distinct byte values (all zeros or a pattern, not a random key)"
         )
+        raise InputError(f"key has {why}; recreate it with `keyclone keygen FILE`", path=str(p), line=1)
     return key

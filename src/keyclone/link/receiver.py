@@ -1,32 +1,46 @@
-"""Robot side of the link: read datagrams, keep only authentic, fresh, well-formed packets.
+"""Robot side of the link: answer handshakes, keep only authentic, fresh, well-formed packets.
 
-``PacketReceiver.accept(data)`` is the pure gate (decode, replay window, optional clock check):
-every rejection is counted by reason, and nothing a datagram contains can raise out of it.
+``PacketReceiver.accept(data, addr)`` is the gate: a HELLO opens a session (``answer``, replied to
+``addr``); a packet is decoded under its session's key, then the replay window and the optional
+clock check. Every rejection is counted by reason, and nothing a datagram contains can raise out of it.
 """
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-from .packet import Packet, PacketCodec, ReplayWindow
+from .packet import (
+    HELLO_MAGIC,
+    NONCE_BYTES,
+    Packet,
+    PacketCodec,
+    ReplayWindow,
+    check_key,
+    frame_session,
+    read_hello,
+    reply,
+    session_key,
+)
 
 
 @dataclass
 class ReceiverStats:
     datagrams: int = 0
     accepted: int = 0
+    handshakes: int = 0  # HELLOs answered (datagrams = accepted + handshakes + every rejected)
     rejected: Counter = field(default_factory=Counter)  # reason -> count (packet.REJECT_REASONS + "socket")
 
     def as_dict(self) -> dict:
-        return {"datagrams": self.datagrams, "accepted": self.accepted, "rejected": dict(self.rejected)}
+        return {**self.__dict__, "rejected": dict(self.rejected)}
 
 
 class PacketReceiver:
-    """Strict packet gate; with ``bind`` it also owns a non-blocking UDP socket."""
+    """Strict packet gate; with ``bind`` it also owns a non-blocking UDP socket (and replies on it)."""
 
     def __init__(
         self,
@@ -36,10 +50,11 @@ class PacketReceiver:
         window: int = 1024,
         max_sessions: int = 256,
         max_clock_skew_s: float = 0.0,
-        rcvbuf_bytes: int = 1 << 21,
     ) -> None:
-        self.codec = PacketCodec(key)
-        self.window = ReplayWindow(window, max_sessions)
+        self.key = check_key(key)
+        self.window = ReplayWindow(window)
+        self.max_sessions = max_sessions
+        self.sessions: dict[int, tuple[bytes, bytes, PacketCodec]] = {}  # id -> (its HELLO, our reply, codec)
         self.max_clock_skew_s = max_clock_skew_s  # 0 = do not compare send_time_us with our clock
         self.stats = ReceiverStats()
         self.sock: socket.socket | None = None
@@ -47,7 +62,7 @@ class PacketReceiver:
             fam = socket.AF_INET6 if ":" in bind[0] else socket.AF_INET
             self.sock = socket.socket(fam, socket.SOCK_DGRAM)
             try:
-                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
             except OSError:
                 pass
             self.sock.bind(bind)
@@ -58,11 +73,54 @@ class PacketReceiver:
         assert self.sock is not None
         return self.sock.getsockname()[:2]
 
-    def accept(self, data: bytes, now_wall_s: float | None = None) -> Packet | None:
-        """The packet if it passes every check (and mark it seen), else None (reason counted)."""
+    def answer(self, data: bytes) -> bytes | None:
+        """The reply to a HELLO, opening its session with a fresh nonce of ours; the same reply to
+        the same HELLO again (the sender retries); else None, the reason counted."""
+        got = read_hello(self.key, data)
+        if isinstance(got, str):
+            self.stats.rejected[got] += 1
+            return None
+        sid, nonce = got
+        known = self.sessions.get(sid)
+        if known is not None and known[0] == data:
+            self.stats.handshakes += 1
+            return known[1]
+        if known is not None or sid in self.window.evicted:
+            self.stats.rejected["replay" if known else "stale"] += 1
+            return None
+        if len(self.sessions) >= self.max_sessions:
+            old = next(iter(self.sessions))
+            del self.sessions[old]
+            self.window.evict(old)
+        robot_nonce = os.urandom(NONCE_BYTES)
+        out = reply(self.key, sid, nonce, robot_nonce)
+        self.sessions[sid] = (bytes(data), out, PacketCodec(session_key(self.key, sid, nonce, robot_nonce)))
+        self.stats.handshakes += 1
+        return out
+
+    def decode(self, data: bytes) -> Packet | str:
+        """The packet under its session's key, or the rejection reason (no replay or clock check)."""
+        sid = frame_session(data)
+        if isinstance(sid, str):
+            return sid
+        if sid not in self.sessions:
+            return "stale" if sid in self.window.evicted else "session"
+        return self.sessions[sid][2].decode(data)
+
+    def accept(self, data: bytes, addr=None, now_wall_s: float | None = None) -> Packet | None:
+        """The packet if it passes every check (and mark it seen), else None (reason counted).
+        A HELLO is answered to ``addr`` on our socket (and gives None)."""
         self.stats.datagrams += 1
         try:
-            p = self.codec.decode(data)
+            if data[:2] == HELLO_MAGIC:
+                out = self.answer(data)
+                if out is not None and addr is not None and self.sock is not None:
+                    self.sock.sendto(out, addr)
+                return None
+            p = self.decode(data)
+        except OSError:
+            self.stats.rejected["socket"] += 1
+            return None
         except Exception:  # noqa: BLE001 - defensive: the codec is not supposed to raise
             self.stats.rejected["decoder"] += 1
             return None
@@ -96,14 +154,14 @@ class PacketReceiver:
         out = []
         for _ in range(max_datagrams):
             try:
-                data = self.sock.recv(2048)
+                data, addr = self.sock.recvfrom(2048)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 self.stats.rejected["socket"] += 1
                 break
             t = time.monotonic()
-            p = self.accept(data)
+            p = self.accept(data, addr)
             if p is not None:
                 out.append((p, t))
         return out

@@ -1,18 +1,27 @@
 """PC side of the link: turn processed frames into authenticated datagrams on a UDP socket.
 
-``PacketSender`` numbers the datagrams of one session, stamps, tags and sends them.
+``PacketSender`` opens a session with the robot (``open``: HELLO, the robot's reply, the session
+key), then numbers the datagrams of the session, stamps, tags and sends them.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..errors import InputError
-from .packet import NO_GROUP, Packet, PacketCodec
+from ..errors import InputError, KeycloneError
+from .packet import NO_GROUP, NONCE_BYTES, Packet, PacketCodec, check_key, hello, read_reply, session_key
+
+HELLO_TIMEOUT_S = 2.0  # the sender gives up on a robot that has not answered its HELLO within this
+HELLO_RETRY_S = 0.25  # and sends the HELLO again this often until then
+
+
+class NoAnswerError(KeycloneError):
+    """No authentic reply to the HELLO: no robot listening, another key, or no route."""
 
 
 def parse_hostport(spec: str, *, what: str = "--to") -> tuple[str, int]:
@@ -53,7 +62,8 @@ class SenderStats:
 
 
 class PacketSender:
-    """One session: ``send(...)`` builds, tags and sends the next datagram."""
+    """One session: ``open()`` (or the first ``send``) makes the handshake; ``send(...)`` builds, tags
+    and sends the next datagram."""
 
     def __init__(
         self,
@@ -62,20 +72,58 @@ class PacketSender:
         *,
         session_id: int | None = None,
         sock: socket.socket | None = None,
-        first_seq: int = 1,
         on_first_error: Callable[[OSError], None] | None = None,
     ) -> None:
         """``on_first_error``: called once, with the error, the first time a datagram cannot be sent
         (the stream goes on; ``stats.send_errors`` counts them all)."""
-        self.codec = PacketCodec(key)
+        self.key = check_key(key)
         self.to = to
         self.session_id = int.from_bytes(os.urandom(4), "big") if session_id is None else session_id
-        self.seq = first_seq
+        self.nonce = os.urandom(NONCE_BYTES)
+        self.codec: PacketCodec | None = None  # the session's, once the robot answered
+        self.seq = 1
         self._own_sock = sock is None
         self.sock = sock or socket.socket(socket.AF_INET6 if ":" in to[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self.stats = SenderStats()
         self.first_error: OSError | None = None
         self._on_first_error = on_first_error
+
+    def hello(self) -> bytes:
+        return hello(self.key, self.session_id, self.nonce)
+
+    def on_reply(self, data: bytes) -> bool:
+        """Take a datagram from the robot: True (the session key set) when it answers our HELLO."""
+        robot_nonce = read_reply(self.key, data, self.session_id, self.nonce)
+        if robot_nonce is not None:
+            self.codec = PacketCodec(session_key(self.key, self.session_id, self.nonce, robot_nonce))
+        return robot_nonce is not None
+
+    def open(self, timeout_s: float = HELLO_TIMEOUT_S) -> PacketSender:
+        """Send the HELLO every ``HELLO_RETRY_S`` until the robot's authentic reply; NoAnswerError
+        after ``timeout_s``."""
+        t_end, error = time.monotonic() + timeout_s, None
+        while self.codec is None and time.monotonic() < t_end:
+            try:
+                self.sock.sendto(self.hello(), self.to)
+            except OSError as e:
+                error = e
+            t_retry = min(t_end, time.monotonic() + HELLO_RETRY_S)
+            while (
+                self.codec is None
+                and (left := t_retry - time.monotonic()) > 0
+                and select.select([self.sock], [], [], left)[0]
+            ):
+                try:
+                    self.on_reply(self.sock.recv(2048))
+                except OSError:
+                    pass
+        if self.codec is None:
+            why = f" (cannot send: {error.strerror or error})" if error else ""
+            raise NoAnswerError(
+                f"the robot at {self.to[0]}:{self.to[1]} does not answer{why}: "
+                "is `keyclone robot` running with the same key?"
+            )
+        return self
 
     def build(
         self,
@@ -108,6 +156,8 @@ class PacketSender:
         return p
 
     def send(self, counts, **fields) -> tuple[Packet, bytes]:
+        if self.codec is None:
+            self.open()
         p = self.build(counts, **fields)
         data = self.codec.encode(p)
         self.send_raw(data)

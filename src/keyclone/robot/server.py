@@ -78,6 +78,10 @@ REJECT_HINTS = {
     "version": ("of another packet version", "run the same keyclone version on the PC and the robot"),
     "length": ("not keyclone packets (wrong size)", _OTHER),
     "magic": ("not keyclone packets (no KC magic)", _OTHER),
+    "session": (
+        "of a session this robot run never opened",
+        "the robot restarted (restart the sender), or packets captured earlier are replayed",
+    ),
     "replay": (
         "already received (the same session and sequence number)",
         "two senders share a session, or packets are being replayed: restart the sender",
@@ -515,7 +519,7 @@ class RobotServer:
             if readable:
                 for _ in range(256):
                     try:
-                        data = sock.recv(2048)
+                        data, addr = sock.recvfrom(2048)
                     except (BlockingIOError, InterruptedError):
                         break
                     except OSError:
@@ -523,7 +527,7 @@ class RobotServer:
                         break
                     t_rx = time.monotonic()
                     w0 = time.perf_counter()
-                    p = rx.accept(data)
+                    p = rx.accept(data, addr)
                     if p is None:
                         continue
                     last_valid = t_rx
