@@ -178,19 +178,21 @@ def test_a_capture_never_moves_the_arm_after_a_restart_or_from_another_session()
     tx = PacketSender(KEY, relay.address)
     send_action(tx, 30, 0)
     assert wait_for(lambda: srv.receiver.stats.accepted == 30)
+    n = len(relay.captured)  # the HELLO and 30 packets
     relay.replay()  # the same robot run: every one already seen
-    assert wait_for(lambda: srv.receiver.stats.datagrams >= 62)
+    assert wait_for(lambda: srv.receiver.stats.datagrams >= 2 * n)
     first = finish(srv, th)
     assert first["link"]["accepted"] == 30 and first["link"]["rejected"] == {"replay": 30}
     srv, th = serve()  # the robot restarts, same key: the whole capture, HELLO first, replayed into it
     relay.robot = srv.address
     relay.replay()
-    assert wait_for(lambda: srv.receiver.stats.datagrams >= 31)
+    assert wait_for(lambda: srv.receiver.stats.datagrams >= n)
     genuine = PacketSender(KEY, srv.address)  # a new session works beside it
     send_action(genuine, 10, 300)
-    assert wait_for(lambda: srv.receiver.stats.accepted == 10)
+    assert wait_for(lambda: srv.receiver.stats.accepted >= 10)
+    base = srv.receiver.stats.datagrams
     relay.replay()  # again, into the same robot run, while another session streams
-    assert wait_for(lambda: srv.receiver.stats.datagrams >= 73)
+    assert wait_for(lambda: srv.receiver.stats.datagrams >= base + n)
     second = finish(srv, th)
     relay.close()
     tx.close()
@@ -201,10 +203,6 @@ def test_a_capture_never_moves_the_arm_after_a_restart_or_from_another_session()
 
 
 def test_no_answer_ends_the_sender_with_one_line_and_exit_3(tmp_path, capsys):
-    srv, th = serve()
-    with pytest.raises(NoAnswerError, match="same key"):
-        PacketSender(os.urandom(32), srv.address).open(timeout_s=0.6)  # another key: its HELLOs fail the tag
-    assert finish(srv, th)["link"]["rejected"]["tag"] >= 2
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -215,3 +213,7 @@ def test_no_answer_ends_the_sender_with_one_line_and_exit_3(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert out == "" and len(err.strip().splitlines()) == 1
     assert f"the robot at 127.0.0.1:{port} does not answer: is `keyclone robot` running with the same key?" in err
+    srv, th = serve()
+    with pytest.raises(NoAnswerError, match="same key"):
+        PacketSender(os.urandom(32), srv.address).open(timeout_s=0.6)  # another key: its HELLOs fail the tag
+    assert finish(srv, th)["link"]["rejected"]["tag"] >= 2
