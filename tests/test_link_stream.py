@@ -170,7 +170,6 @@ class FakeClock:
 def test_pacer_absolute_deadlines_do_not_drift():
     clk = FakeClock()
     p = RatePacer(10.0, clock=clk, sleep=clk.sleep)
-    p.start()
     for _ in range(100):
         p.tick()
     # relative sleeps of 0.1 s would end at 100 + 100 * 0.103; absolute deadlines end within one oversleep
@@ -180,14 +179,12 @@ def test_pacer_absolute_deadlines_do_not_drift():
 def test_pacer_reanchors_after_a_stall():
     clk = FakeClock()
     p = Pacer(clock=clk, sleep=clk.sleep, reanchor_after_s=0.05)
-    p.start()
+    p.wait_until(0.0)
     clk.t += 1.0  # a one-second stall
     assert p.wait_until(0.1) == pytest.approx(0.9)
     t = clk.t
     p.wait_until(0.2)  # the schedule moved: this waits ~0.1 s instead of firing at once
     assert clk.t - t == pytest.approx(0.1, abs=0.004)
-    with pytest.raises(ValueError):
-        Pacer(speed=0)
 
 
 def test_cli_stream_live_source_and_demo_reach_a_receiver(tmp_path, capsys):

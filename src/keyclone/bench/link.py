@@ -34,9 +34,10 @@ DESCRIPTION = """\
 The link's figures on real UDP sockets on 127.0.0.1 (docs/benchmarks/link.md): one JSON object on
 stdout, progress on stderr, exit 1 when a check fails (field "ok"). fuzz: --datagrams random and
 mutated datagrams at a running robot (mock backend); auth: unauthenticated, forged and replayed
-packets, and the whole capture replayed into a restarted robot; loss: --loss-frames frames through 30 % loss with reordering; latency: --latency-packets
-packets to a `keyclone robot` subprocess; filter: the One Euro filter's jitter and lag on MSR
-Action3D (skipped without the data or with --no-filter)."""
+packets, and the whole capture replayed into a restarted robot; loss: --loss-frames frames
+through 30 % loss with reordering; latency: --latency-packets packets to a `keyclone robot`
+subprocess; filter: the One Euro filter's jitter and lag on MSR Action3D (skipped without the
+data or with --no-filter)."""
 
 
 def register(bench_sub) -> None:

@@ -12,43 +12,29 @@ from dataclasses import dataclass
 
 @dataclass
 class PacerStats:
-    waits: int = 0
     late: int = 0  # deadlines already passed when asked
     max_late_s: float = 0.0
 
 
 class Pacer:
-    """Absolute-deadline timer. ``wait_until(offset_s)`` sleeps until ``t0 + offset_s / speed``."""
+    """Absolute-deadline timer. ``wait_until(offset_s)`` sleeps until ``t0 + offset_s`` (``t0``: the first call)."""
 
     SPIN_S = 0.0002  # the last 0.2 ms are spun for precision
 
-    def __init__(
-        self, *, speed: float = 1.0, reanchor_after_s: float | None = None, clock=time.monotonic, sleep=time.sleep
-    ) -> None:
+    def __init__(self, *, reanchor_after_s: float | None = None, clock=time.monotonic, sleep=time.sleep) -> None:
         """``reanchor_after_s``: when a deadline is missed by more than this, move ``t0`` forward
         so later deadlines do not fire in a burst (None = keep the schedule, catch up)."""
-        if not speed > 0:
-            raise ValueError(f"speed must be > 0, got {speed}")
-        self.speed = speed
         self.reanchor_after_s = reanchor_after_s
         self._clock = clock
         self._sleep = sleep
         self.t0: float | None = None
         self.stats = PacerStats()
 
-    def start(self, t0: float | None = None) -> float:
-        self.t0 = self._clock() if t0 is None else t0
-        return self.t0
-
-    def deadline(self, offset_s: float) -> float:
-        if self.t0 is None:
-            self.start()
-        return self.t0 + offset_s / self.speed
-
     def wait_until(self, offset_s: float) -> float:
         """Block until the deadline of ``offset_s``; returns how late we were (s, >= 0)."""
-        target = self.deadline(offset_s)
-        self.stats.waits += 1
+        if self.t0 is None:
+            self.t0 = self._clock()
+        target = self.t0 + offset_s
         now = self._clock()
         if now >= target:
             late = now - target

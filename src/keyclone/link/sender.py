@@ -71,19 +71,17 @@ class PacketSender:
         to: tuple[str, int],
         *,
         session_id: int | None = None,
-        sock: socket.socket | None = None,
         on_first_error: Callable[[OSError], None] | None = None,
     ) -> None:
-        """``on_first_error``: called once, with the error, the first time a datagram cannot be sent
-        (the stream goes on; ``stats.send_errors`` counts them all)."""
+        """``on_first_error``: called once, with the error, the first time a packet cannot be sent
+        (the stream goes on; ``stats.send_errors`` counts them all; ``open`` names a HELLO's send error instead)."""
         self.key = check_key(key)
         self.to = to
         self.session_id = int.from_bytes(os.urandom(4), "big") if session_id is None else session_id
         self.nonce = os.urandom(NONCE_BYTES)
         self.codec: PacketCodec | None = None  # the session's, once the robot answered
         self.seq = 1
-        self._own_sock = sock is None
-        self.sock = sock or socket.socket(socket.AF_INET6 if ":" in to[0] else socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock = socket.socket(socket.AF_INET6 if ":" in to[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self.stats = SenderStats()
         self.first_error: OSError | None = None
         self._on_first_error = on_first_error
@@ -175,8 +173,7 @@ class PacketSender:
                     self._on_first_error(e)
 
     def close(self) -> None:
-        if self._own_sock:
-            self.sock.close()
+        self.sock.close()
 
     def __enter__(self) -> PacketSender:
         return self

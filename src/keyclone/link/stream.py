@@ -200,9 +200,6 @@ class StreamResult:
         return dict(self.__dict__)
 
 
-Action = tuple[np.ndarray, np.ndarray]  # (counts (N, 6), times_s (N,)) or an iterator of (counts, t_s)
-
-
 def _frames(action) -> Iterator[tuple[np.ndarray, float]]:
     if isinstance(action, tuple) and len(action) == 2 and isinstance(action[0], np.ndarray):
         counts, times = action
