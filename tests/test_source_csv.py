@@ -63,7 +63,7 @@ def test_empty_cells_mean_not_tracked(tmp_path):
         (lambda ls: ls.__setitem__(3, ls[3].rsplit(",", 2)[0]), "truncated", 4),
         (lambda ls: ls.__setitem__(3, ls[3].replace(ls[3].split(",")[4], "nan", 1)), "finite", 4),
         (lambda ls: ls.__setitem__(3, ls[3].replace(ls[3].split(",")[4], "1.2.3", 1)), "not a number", 4),
-        (lambda ls: ls.__setitem__(4, "0.0" + ls[4][ls[4].index(",") :]), "does not increase", 5),
+        (lambda ls: ls.__setitem__(4, "0.0" + ls[4][ls[4].index(",") :]), "is not after the previous", 5),
         (lambda ls: ls.__setitem__(1, ls[1] + ",elbow_knob_x"), "unknown CSV column", 2),
         (lambda ls: ls.__setitem__(1, ls[1].replace("wrist_left_z", "time_s")), "duplicate", 2),
     ],

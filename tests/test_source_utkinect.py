@@ -25,7 +25,7 @@ def demo_rows(n=40):
     return sk.positions_m[:n]
 
 
-def test_ids_give_timestamps_and_duplicates_keep_first(tmp_path):
+def test_ids_give_timestamps_and_duplicates_keep_first(tmp_path, capsys):
     pos = demo_rows(6)
     ids = [100, 103, 103, 108, 110, 116]
     pos[2] += 0.5  # the duplicate row: must be dropped
@@ -35,7 +35,7 @@ def test_ids_give_timestamps_and_duplicates_keep_first(tmp_path):
     np.testing.assert_allclose(sk.times_s, (np.array([100, 103, 108, 110, 116]) - 100) / 30.0)
     np.testing.assert_allclose(sk.positions_m[1], pos[1], atol=1e-5)
     assert sk.rate_hz == UTK_CAMERA_HZ and sk.joint_names == KINECT_JOINTS
-    assert sk.meta["duplicate_ids_dropped"] == 1
+    assert f"warning: {p}:3: frame id 103 repeats (1 repeated rows dropped" in capsys.readouterr().err
 
 
 def test_frames_select_by_id_inclusive(tmp_path):
@@ -75,7 +75,7 @@ def test_zero_rows_trimmed_and_short_gaps_filled(tmp_path):
         (lambda l: l.rsplit(" ", 5)[0], "truncated"),
         (lambda l: l.replace(l.split()[3], "nan", 1), "finite"),
         (lambda l: l.replace(l.split()[3], "x1", 1), "not a number"),
-        (lambda l: "2.5 " + l.split(" ", 1)[1], "not a non-negative integer"),
+        (lambda l: "2.5 " + l.split(" ", 1)[1], "is not an integer in 0.."),
     ],
 )
 def test_bad_rows_rejected_with_line(tmp_path, mutate, msg):

@@ -1,11 +1,12 @@
 """keyclone.source: skeleton readers (MSR Action3D, UTKinect, CSV), the built-in demonstrator.
 
 Every source yields a ``Skeleton``; ``load(path, fmt="auto", frames=None, max_gap_frames=3)``
-picks the reader.
+picks the reader; a recording longer than ``MAX_FRAMES`` frames is refused.
 """
 
 from .csvsrc import write_csv
 from .loader import FORMATS, detect_format, load, parse_frames
+from .reader import MAX_FRAMES
 from .skeleton import IK_JOINTS, KINECT_JOINTS, Skeleton
 
 __all__ = [
@@ -13,6 +14,7 @@ __all__ = [
     "FORMATS",
     "IK_JOINTS",
     "KINECT_JOINTS",
+    "MAX_FRAMES",
     "Skeleton",
     "demo_action",
     "detect_format",

@@ -7,19 +7,19 @@ text or time going backwards is an ``InputError`` naming the file and line.
 from __future__ import annotations
 
 import os
-from pathlib import Path
+from collections.abc import Iterable
 
 import numpy as np
 
 from ..errors import InputError
-from .reader import NEEDED_JOINTS, Parsed, parse_float, read_text
+from .reader import NEEDED_JOINTS, Parsed, frame_ids, parse_float, table
 from .skeleton import KINECT_JOINTS, Skeleton
 
 # Settings a CSV may carry as "# key = value" comment lines (kept in Skeleton.meta).
 _META_KEYS = ("ik_roll_offset_deg",)
 
 
-def _header(fields: list[str], path: Path, line: int):
+def _header(fields: list[str], path: str, line: int):
     """Header -> (time column, frame_id column or None, {joint: (ix, iy, iz, ic or None)})."""
 
     def bad(msg: str) -> InputError:
@@ -56,70 +56,53 @@ def _header(fields: list[str], path: Path, line: int):
     return names.index("time_s"), names.index("frame_id") if "frame_id" in names else None, joints
 
 
-def read_csv(path: Path) -> Parsed:
-    """Read a generic skeleton CSV (see the module docstring)."""
-    lines = read_text(path)
+def read_csv(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
+    """Read a generic skeleton CSV's ``(line number, text)`` lines (see the module docstring)."""
     meta: dict = {"format": "csv"}
-    for i, l in enumerate(lines, 1):  # "# key = value" comments: the settings a recording may carry
-        key, eq, val = l.lstrip().lstrip("#").partition("=")
-        if l.lstrip().startswith("#") and eq and key.strip() in _META_KEYS:
-            meta[key.strip()] = parse_float(val.strip(), path, i, key.strip())
-    it = ((i, l) for i, l in enumerate(lines, 1) if l.strip() and not l.lstrip().startswith("#"))
-    try:
-        hline, htext = next(it)
-    except StopIteration:
-        raise InputError("empty file: no CSV header", path=str(path)) from None
-    header = htext.split(",")
+
+    def data():  # "# key = value" comments carry settings; other comments and blank lines are skipped
+        for i, line in lines:
+            if line.lstrip().startswith("#"):
+                key, eq, val = line.lstrip().lstrip("#").partition("=")
+                if eq and key.strip() in _META_KEYS:
+                    meta[key.strip()] = parse_float(val.strip(), path, i, key.strip())
+            elif line.strip():
+                yield i, line.rstrip("\r\n").split(",")
+
+    it = data()
+    hline, header = next(it, (None, None))
+    if header is None:
+        raise InputError("empty file: no CSV header", path=path)
     ti, fi, joints = _header(header, path, hline)
-    names = tuple(joints)
-    nfield = len(header)
-    times, ids, lnos, pos_rows, conf_rows, miss_rows = [], [], [], [], [], []
-    for i, line in it:
-        f = line.split(",")
-        if len(f) != nfield:
-            msg = f"expected {nfield} comma-separated fields as in the header, found {len(f)}"
-            raise InputError(msg + (" (truncated row?)" if len(f) < nfield else ""), path=str(path), line=i)
-        t = parse_float(f[ti], path, i, "time_s")
-        if times and t <= times[-1]:
-            raise InputError(f"time_s {t} does not increase (previous row {times[-1]})", path=str(path), line=i)
-        times.append(t)
-        if fi is not None:
-            v = parse_float(f[fi], path, i, "frame_id")
-            if v != int(v):
-                raise InputError(f"frame_id {f[fi]!r} is not an integer", path=str(path), line=i)
-            ids.append(int(v))
-        p = np.zeros((len(names), 3))
-        c = np.ones(len(names))
-        m = np.zeros(len(names), dtype=bool)
-        for k, j in enumerate(names):
-            ix, iy, iz, ic = joints[j]
-            cells = [f[ix].strip(), f[iy].strip(), f[iz].strip()]
-            if not any(cells):  # an empty triple: joint not tracked in this row
-                m[k] = True
-                c[k] = 0.0
-                continue
-            if not all(cells):
-                raise InputError(f"joint {j}: x, y and z must all be given or all be empty", path=str(path), line=i)
-            p[k] = [parse_float(v, path, i, f"{j} coordinate") for v in cells]
-            m[k] = not p[k].any()
-            if ic is not None and f[ic].strip():
-                cv = parse_float(f[ic], path, i, f"{j}_c")
-                if not 0.0 <= cv <= 1.0:
-                    raise InputError(f"{j}_c = {cv} outside [0, 1]", path=str(path), line=i)
-                c[k] = cv
-        pos_rows.append(p)
-        conf_rows.append(c)
-        miss_rows.append(m)
-        lnos.append(i)
-    if not times:
-        raise InputError("no data rows after the CSV header", path=str(path), line=hline)
-    t = np.asarray(times)
-    if fi is not None and np.any(np.diff(ids) <= 0):
-        k = int(np.flatnonzero(np.diff(ids) <= 0)[0]) + 1
-        raise InputError("frame_id does not increase", path=str(path), line=lnos[k])
-    rate = float(1.0 / np.median(np.diff(t))) if len(t) > 1 else 0.0
-    fids = np.asarray(ids if fi is not None else range(len(t)), dtype=np.int64)
-    return Parsed(np.asarray(pos_rows), names, np.asarray(conf_rows), np.asarray(miss_rows), fids, t, lnos, rate, meta)
+    names, nj = tuple(joints), len(joints)
+    cols = [ti, fi if fi is not None else ti] + [k for j in names for k in joints[j][:3]]
+    cols += [-1 if joints[j][3] is None else joints[j][3] for j in names]  # -1: no confidence column (empty)
+
+    def rows():
+        for i, f in it:
+            if len(f) != len(header):
+                msg = f"expected {len(header)} comma-separated fields as in the header, found {len(f)}"
+                raise InputError(msg + (" (truncated row?)" if len(f) < len(header) else ""), path=path, line=i)
+            f.append("")
+            yield i, [f[k].strip() for k in cols]
+
+    v, e, ln = table(rows(), path)
+
+    def refuse(mask: np.ndarray, msg) -> None:  # the first row where mask holds, as msg(row, column)
+        if mask.any():
+            k, c = np.argwhere(mask)[0]
+            raise InputError(msg(k, c), path=path, line=int(ln[k]))
+
+    refuse(e[:, :2], lambda k, c: f"{'time_s' if c == 0 else 'frame_id'} is empty")
+    ids = frame_ids(v[:, 1], ln, path, "frame_id") if fi is not None else np.arange(len(v), dtype=np.int64)
+    refuse(np.r_[False, np.diff(ids) <= 0][:, None], lambda k, c: "frame_id does not increase")
+    pos, ep = v[:, 2 : 2 + 3 * nj].reshape(-1, nj, 3), e[:, 2 : 2 + 3 * nj].reshape(-1, nj, 3)
+    refuse(ep.any(2) & ~ep.all(2), lambda k, c: f"joint {names[c]}: x, y and z must all be given or all be empty")
+    conf, ec = v[:, 2 + 3 * nj :], e[:, 2 + 3 * nj :]
+    refuse(~ec & ~((conf >= 0) & (conf <= 1)), lambda k, c: f"{names[c]}_c = {conf[k, c]:g} outside [0, 1]")
+    missing = ep.all(2) | ~pos.any(2)
+    conf = np.where(missing, 0.0, np.where(ec, 1.0, conf))
+    return Parsed(pos, names, conf, missing, ids, v[:, 0], ln, 0.0, meta)
 
 
 def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:

@@ -9,10 +9,12 @@ the 0-based data row; demo: the 0-based frame index.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from itertools import chain
 from pathlib import Path
 
 from ..errors import InputError
-from .reader import finish
+from .reader import finish, read_lines
 from .skeleton import Skeleton
 
 FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
@@ -30,11 +32,38 @@ def parse_frames(text: str) -> tuple[int, int]:
     return start, end
 
 
-def _check_file(p: Path, s: str) -> None:
-    if p.is_dir():
-        raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
-    if not p.is_file():
-        raise InputError("no such file (expected a skeleton recording or demo:NAME)", path=s)
+def _by_name(s: str) -> str | None:
+    name = Path(s).name.lower()
+    if name.endswith("_skeleton3d.txt"):
+        return "msr"
+    if name.startswith("joints_") and name.endswith(".txt"):
+        return "utkinect"
+    return "csv" if name.endswith(".csv") else None
+
+
+def _by_content(lines: Iterator[tuple[int, str]], s: str) -> tuple[str, Iterator[tuple[int, str]]]:
+    """The format from the first data line, and the lines with the ones read put back (a pipe reads once)."""
+    head = []
+    for i, text in lines:
+        head.append((i, text))
+        if text.strip() and not text.lstrip().startswith("#"):
+            break
+    else:
+        raise InputError("empty file: no skeleton frames", path=s)
+    text = text.strip()
+    tokens = text.replace(",", " ").split()
+    if text.lower().startswith("time_s"):
+        kind = "csv"
+    elif len(tokens) in (4, 61):
+        kind = "msr" if len(tokens) == 4 else "utkinect"
+    else:
+        raise InputError(
+            f"unknown skeleton format: first data line has {len(tokens)} fields "
+            "(MSR has 4, UTKinect 61, CSV starts with a time_s header); pass --format msr|utkinect|csv",
+            path=s,
+            line=i,
+        )
+    return kind, chain(head, lines)
 
 
 def detect_format(path: str | os.PathLike) -> str:
@@ -42,39 +71,14 @@ def detect_format(path: str | os.PathLike) -> str:
     s = str(path)
     if s.startswith("demo:"):
         return "demo"
-    name = Path(s).name.lower()
-    if name.endswith("_skeleton3d.txt"):
-        return "msr"
-    if name.startswith("joints_") and name.endswith(".txt"):
-        return "utkinect"
-    if name.endswith(".csv"):
-        return "csv"
-    _check_file(Path(s), s)
-    try:
-        with open(s, encoding="utf-8", errors="replace") as fh:
-            lineno, head = next(((i, ln.strip()) for i, ln in enumerate(fh, 1) if ln.strip()), (0, ""))
-    except OSError as e:
-        raise InputError(f"cannot read file: {e.strerror}", path=s) from e
-    if not head:
-        raise InputError("empty file: no skeleton frames", path=s)
-    if head.lower().startswith("time_s"):
-        return "csv"
-    tokens = head.replace(",", " ").split()
-    if len(tokens) in (4, 61):
-        return "msr" if len(tokens) == 4 else "utkinect"
-    raise InputError(
-        f"unknown skeleton format: first data line has {len(tokens)} fields "
-        "(MSR has 4, UTKinect 61, CSV starts with a time_s header); pass --format msr|utkinect|csv",
-        path=s,
-        line=lineno,
-    )
+    return _by_name(s) or _by_content(read_lines(s), s)[0]
 
 
 def load(
     path: str | os.PathLike, fmt: str = "auto", frames: tuple[int, int] | None = None, max_gap_frames: int = 3
 ) -> Skeleton:
-    """Read a skeleton sequence. ``max_gap_frames``: the longest run of lost-tracking frames inside the
-    sequence that is filled by interpolation; a longer one is an ``InputError``."""
+    """Read a skeleton sequence (from a file or a pipe). ``max_gap_frames``: the longest run of lost-tracking
+    frames inside the sequence that is filled by interpolation; a longer one is an ``InputError``."""
     s = str(path)
     if fmt not in FORMATS:
         raise InputError(f"unknown format {fmt!r}; expected one of {', '.join(FORMATS)}", path=s)
@@ -82,16 +86,17 @@ def load(
         raise InputError(f"max_gap_frames must be >= 0, got {max_gap_frames}", path=s)
     if frames is not None and (len(frames) != 2 or frames[0] < 0 or frames[1] < frames[0]):
         raise InputError(f"frames must be (START, END) with 0 <= START <= END, got {frames}", path=s)
-    kind = detect_format(path) if fmt == "auto" else fmt
+    kind = fmt if fmt != "auto" else "demo" if s.startswith("demo:") else _by_name(s)
     if kind == "demo":
         from .demonstrator import load_demo
 
         return load_demo(s if s.startswith("demo:") else "demo:" + s, frames=frames)
-    _check_file(Path(s), s)
-    if kind == "msr":
-        from .msr import read_msr as read
-    elif kind == "utkinect":
-        from .utkinect import read_utkinect as read
-    else:
-        from .csvsrc import read_csv as read
-    return finish(path=Path(s), frames=frames, max_gap_frames=max_gap_frames, **read(Path(s))._asdict())
+    lines = read_lines(s)
+    if kind is None:
+        kind, lines = _by_content(lines, s)
+    from .csvsrc import read_csv
+    from .msr import read_msr
+    from .utkinect import read_utkinect
+
+    read = {"msr": read_msr, "utkinect": read_utkinect, "csv": read_csv}[kind]
+    return finish(path=s, frames=frames, max_gap_frames=max_gap_frames, **read(lines, s)._asdict())

@@ -1,17 +1,18 @@
 """MSR Action3D ``*_skeleton3D.txt`` reader (real-world coordinates version): 4 numbers a row (``x y z
-c``, metres, Kinect camera frame, ``c`` = tracking confidence), 20 rows a frame in ``MSR_JOINT_ORDER`` (the
-dataset README's), 15 Hz; ``frame_ids`` are the 0-based frame numbers. A non-numeric, NaN, short or
-truncated row is an ``InputError`` naming the file and the line.
+c``, metres, Kinect camera frame, ``c`` = tracking confidence in [0, 1]), 20 rows a frame in
+``MSR_JOINT_ORDER`` (the dataset README's), 15 Hz; ``frame_ids`` are the 0-based frame numbers. A
+non-numeric, NaN, short or truncated row, or a confidence outside [0, 1], is an ``InputError`` naming the
+file and the line.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from collections.abc import Iterable
 
 import numpy as np
 
 from ..errors import InputError
-from .reader import Parsed, read_text, rows_to_array
+from .reader import Parsed, table
 from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0
@@ -25,39 +26,31 @@ N_MSR_JOINTS = len(MSR_JOINT_ORDER)
 _TO_KINECT = np.array([MSR_JOINT_ORDER.index(n) for n in KINECT_JOINTS])
 
 
-def parse_msr_lines(lines: list[str], path: Path | str) -> tuple[np.ndarray, np.ndarray]:
-    """Lines -> ``(rows (n, 4) float64, line number of each row)``; blank lines are skipped."""
-    rows: list[list[str]] = []
-    linenos: list[int] = []
-    for i, line in enumerate(lines, 1):
-        tok = line.split()
-        if not tok:
-            continue
-        if len(tok) != 4:
-            raise InputError(
-                f"expected 4 numbers 'x y z confidence' on each row of an MSR skeleton file, found {len(tok)}",
-                path=str(path),
-                line=i,
-            )
-        rows.append(tok)
-        linenos.append(i)
-    arr = rows_to_array(rows, linenos, path)
-    return arr, np.asarray(linenos, dtype=np.int64)
+def _rows(lines: Iterable[tuple[int, str]], path: str):
+    for i, line in lines:
+        if tok := line.split():
+            if len(tok) != 4:
+                msg = f"expected 4 numbers 'x y z confidence' on each row of an MSR skeleton file, found {len(tok)}"
+                raise InputError(msg, path=path, line=i)
+            yield i, tok
 
 
-def read_msr(path: Path) -> Parsed:
-    """Read one MSR Action3D skeleton file (see the module docstring)."""
-    path = Path(path)
-    arr, linenos = parse_msr_lines(read_text(path), path)
+def read_msr(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
+    """Read one MSR Action3D skeleton file's ``(line number, text)`` lines (see the module docstring)."""
+    arr, _, linenos = table(_rows(lines, path), path, N_MSR_JOINTS)
     n = arr.shape[0]
     if n % N_MSR_JOINTS:
         k = n % N_MSR_JOINTS
         raise InputError(
             f"file truncated: the last frame has {k} of {N_MSR_JOINTS} joint rows "
             f"({n} rows in all, not a multiple of {N_MSR_JOINTS})",
-            path=str(path),
+            path=path,
             line=int(linenos[n - k]),
         )
+    off = ~((arr[:, 3] >= 0.0) & (arr[:, 3] <= 1.0))
+    if off.any():
+        k = int(np.argmax(off))
+        raise InputError(f"confidence {arr[k, 3]:g} outside [0, 1]", path=path, line=int(linenos[k]))
     nf = n // N_MSR_JOINTS
     a = arr.reshape(nf, N_MSR_JOINTS, 4)[:, _TO_KINECT, :]
     pos = a[:, :, :3]

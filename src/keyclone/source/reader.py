@@ -1,8 +1,14 @@
-"""What every skeleton reader shares: reading text with line numbers, parsing numbers, and ``finish``,
-the rules applied to the parsed arrays (selection, trimming, gap filling, re-based times)."""
+"""What every skeleton reader shares: reading text one line at a time, turning token rows into arrays
+(both refusing what is no recording, with the line), and ``finish``, the rules applied to the parsed
+arrays (selection, trimming, gap filling, re-based times)."""
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
+import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -18,9 +24,23 @@ NEEDED_JOINTS: tuple[str, ...] = tuple(
 )
 GAP_CHECKED_JOINTS: tuple[str, ...] = NEEDED_JOINTS + ("hip_left", "hip_right")
 
+#: Longest recording a reader accepts (55 minutes at 30 Hz); the library refuses longer actions too.
+MAX_FRAMES = 100_000
+#: Largest frame id (UTKinect's id column, a CSV's frame_id).
+MAX_FRAME_ID = 2**31 - 1
+#: Longest line of a recording (a row of 20 joints' x, y, z, c takes about 1,000).
+MAX_LINE_CHARS = 1 << 16
+#: Largest coordinate magnitude a source may hold (metres; millimetre data still fits).
+MAX_ABS_COORD_M = 1e4
+#: Shortest step between two frames (no skeleton tracker runs at 1 kHz) and the longest pause.
+MIN_FRAME_STEP_S, MAX_FRAME_GAP_S = 1e-3, 60.0
+#: A frame whose arm joints (``NEEDED_JOINTS``) all lie within this of each other holds no person.
+MIN_ARM_SPAN_M = 0.01
+_CHUNK_ROWS = 4096
+
 
 class Parsed(NamedTuple):
-    """What a reader parses from a file, before ``finish`` (see there)."""
+    """What a reader parses from a file, before ``finish`` (see there; ``rate_hz`` 0: from the times)."""
 
     positions_m: np.ndarray
     joint_names: tuple[str, ...]
@@ -33,48 +53,105 @@ class Parsed(NamedTuple):
     meta: dict
 
 
-def read_text(path: Path) -> list[str]:
-    """The file's lines (for line-numbered errors); ``InputError`` when unreadable."""
+def read_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
+    """``(line number, text)`` of each line, read one at a time from a file or a pipe (a FIFO,
+    ``<(...)``); ``InputError`` for anything else, undecodable text or an overlong line. A UTF-8 BOM is
+    skipped."""
+    s = str(path)
     try:
-        with open(path, encoding="utf-8", errors="strict") as fh:
-            return fh.read().splitlines()
-    except UnicodeDecodeError as e:
-        raise InputError("not a text file (cannot decode as UTF-8)", path=str(path)) from e
+        mode = os.stat(s).st_mode
     except OSError as e:
-        raise InputError(f"cannot read file: {e.strerror}", path=str(path)) from e
+        why = {
+            errno.ENOENT: "no such file (expected a skeleton recording or demo:NAME)",
+            errno.ELOOP: "a symlink loop (its links point at each other)",
+        }
+        raise InputError(why.get(e.errno, f"cannot open: {e.strerror}"), path=s) from None
+    if stat.S_ISDIR(mode):
+        raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
+    if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+        raise InputError("not a file or a pipe (a device?); expected a skeleton recording", path=s)
+    return _lines(s)
 
 
-def parse_float(token: str, path: Path, line: int, what: str = "value") -> float:
+def _lines(s: str) -> Iterator[tuple[int, str]]:
+    i = 0
+    try:
+        with open(s, encoding="utf-8-sig") as fh:
+            while line := fh.readline(MAX_LINE_CHARS):
+                i += 1
+                if len(line) == MAX_LINE_CHARS and not line.endswith("\n"):
+                    raise InputError(f"line longer than {MAX_LINE_CHARS} characters: not a recording", path=s, line=i)
+                yield i, line
+    except UnicodeDecodeError:
+        raise InputError("not a text file (cannot decode as UTF-8)", path=s) from None
+    except OSError as e:
+        raise InputError(f"cannot read file: {e.strerror}", path=s) from e
+
+
+def warn(message: str, path: str, line: int | None = None) -> None:
+    """One warning line on stderr: what a reader fixed in a recording it still reads."""
+    print(f"keyclone: warning: {InputError(message, path=path, line=line).one_line()}", file=sys.stderr)
+
+
+def parse_float(token: str, path: str, line: int, what: str = "value") -> float:
     """One finite float, or an ``InputError`` naming the line."""
     try:
         v = float(token)
     except ValueError:
-        raise InputError(f"{what} {token!r} is not a number", path=str(path), line=line) from None
+        raise InputError(f"{what} {token!r} is not a number", path=path, line=line) from None
     if not np.isfinite(v):
-        raise InputError(f"{what} is {token!r}; expected a finite number", path=str(path), line=line)
+        raise InputError(f"{what} is {token!r}; expected a finite number", path=path, line=line)
     return v
 
 
-def rows_to_array(rows: list[list[str]], linenos: list[int], path: Path, what: str = "value") -> np.ndarray:
-    """Token rows -> a float array; a non-numeric or non-finite token -> ``InputError`` naming its line."""
-    if not rows:
-        raise InputError("empty file: no skeleton rows", path=str(path))
-    try:
-        arr = np.array(rows, dtype=np.float64)
-    except ValueError:
-        arr = None
-    if arr is None or not np.isfinite(arr).all():
-        for tok, i in zip(rows, linenos):  # find the first bad value to name its line
-            for t in tok:
-                parse_float(t, path, i, what)
-        raise AssertionError("unreachable: a bad value was found but not located")
-    return arr
+def table(
+    rows: Iterable[tuple[int, list[str]]], path: str, rows_per_frame: int = 1, what: str = "value"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(line, tokens)`` rows, all of one length -> ``(values (n, k) float64, empty (n, k) bool, lines
+    (n,))``; an empty token reads 0 and is marked in ``empty``. Refuses a non-numeric or non-finite token
+    and more than ``MAX_FRAMES`` frames (``rows_per_frame`` rows each) before storing them."""
+    vals, empty, lines, buf, at = [], [], [], [], []
+
+    def convert() -> None:
+        a = np.array(buf, dtype=str)
+        e = a == ""
+        a[e] = "0"
+        try:
+            v = a.astype(np.float64)
+        except ValueError:
+            v = None
+        if v is None or not np.isfinite(v).all():
+            for tok, i in zip(buf, at):  # find the first bad value to name its line
+                for t in tok:
+                    parse_float(t or "0", path, i, what)
+        vals.append(v), empty.append(e), lines.append(np.asarray(at, dtype=np.int64))
+        buf.clear(), at.clear()
+
+    limit = MAX_FRAMES * rows_per_frame
+    for n, (i, tok) in enumerate(rows):
+        if n == limit:
+            raise InputError(
+                f"longer than {MAX_FRAMES} frames (the limit, 55 minutes at 30 Hz): split the recording",
+                path=path,
+                line=i,
+            )
+        buf.append(tok), at.append(i)
+        if len(buf) == _CHUNK_ROWS:
+            convert()
+    if buf:
+        convert()
+    if not lines:
+        raise InputError("empty: no skeleton frames in the file", path=path)
+    return np.concatenate(vals), np.concatenate(empty), np.concatenate(lines)
 
 
-#: Largest coordinate magnitude a source may hold (metres; millimetre data still fits).
-MAX_ABS_COORD_M = 1e4
-#: Longest pause between two consecutive frames of one recording (seconds).
-MAX_FRAME_GAP_S = 60.0
+def frame_ids(ids: np.ndarray, lines: np.ndarray, path: str, what: str) -> np.ndarray:
+    """Float ids -> int64, refusing one that is not a whole number in 0..``MAX_FRAME_ID`` (with its line)."""
+    bad = ~((ids >= 0) & (ids <= MAX_FRAME_ID) & (ids == np.floor(ids)))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InputError(f"{what} {ids[k]:g} is not an integer in 0..{MAX_FRAME_ID}", path=path, line=int(lines[k]))
+    return ids.astype(np.int64)
 
 
 def finish(
@@ -93,14 +170,14 @@ def finish(
     meta: dict | None = None,
 ) -> Skeleton:
     """The rules every reader shares, applied to parsed arrays (``Parsed``'s fields). ``missing`` (frames,
-    joints) marks joints not tracked; a frame with every joint missing is lost; ``lines`` holds each frame's
-    first line for errors. Selection by ``frames`` (ids, inclusive) comes first; then leading and trailing
-    lost frames are trimmed; inner gaps up to ``max_gap_frames`` are interpolated in time (confidence 0) and
-    longer ones of ``GAP_CHECKED_JOINTS`` are rejected; other joints are always filled."""
+    joints) marks joints not tracked; a frame with every joint missing, or its arm joints at one point, is
+    lost; ``lines`` holds each frame's first line for errors. Selection by ``frames`` (ids, inclusive) comes
+    first; then leading and trailing lost frames are trimmed; inner gaps up to ``max_gap_frames`` are
+    interpolated in time (confidence 0) and longer ones of ``GAP_CHECKED_JOINTS`` are rejected; other joints
+    are always filled."""
     path = str(path)
     pos = np.asarray(positions_m, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
-    miss = np.asarray(missing, dtype=bool)
     ids = np.asarray(frame_ids, dtype=np.int64)
     t = np.asarray(times_s, dtype=np.float64)
     ln = np.asarray(lines, dtype=np.int64)
@@ -115,6 +192,8 @@ def finish(
         f, j, k = (int(x[0]) for x in np.nonzero(far))
         what = f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres"
         raise bad(f"{what} (|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line", f)
+    arm = pos[:, [joint_names.index(n) for n in NEEDED_JOINTS]]
+    miss = np.asarray(missing, dtype=bool) | (np.ptp(arm, axis=1).max(axis=1) < MIN_ARM_SPAN_M)[:, None]
     if frames is not None:
         sel = (ids >= frames[0]) & (ids <= frames[1])
         if not sel.any():
@@ -123,17 +202,20 @@ def finish(
     lost = miss.all(axis=1)
     if lost.all():
         what = "the selected frames are" if frames is not None else "the file is"
-        raise bad(f"{what} all zeros: no tracked skeleton", 0)
+        raise bad(f"{what} all zeros or arm joints at one point: no person tracked", 0)
     keep = np.flatnonzero(~lost)
     a, b = int(keep[0]), int(keep[-1]) + 1
     pos, conf, miss, ids, t, ln = pos[a:b].copy(), conf[a:b].copy(), miss[a:b], ids[a:b], t[a:b], ln[a:b]
     lost = lost[a:b]
-    _check_runs(lost, max_gap_frames, ln, path, "frames lost (all zeros)")
+    _check_runs(lost, max_gap_frames, ln, path, "frames lost (no person: all zeros or arm joints at one point)")
     dt = np.diff(t)
-    if dt.size and not np.all(dt > 0):  # (a Skeleton's times increase: say where, not a ValueError)
-        k = int(np.argmax(~(dt > 0)))
+    if dt.size and not np.all(dt >= MIN_FRAME_STEP_S):  # (a Skeleton's times increase: say where, not a ValueError)
+        k = int(np.argmax(~(dt >= MIN_FRAME_STEP_S)))
+        what = "is not after" if not dt[k] > 0 else f"is only {dt[k]:.3g} s after"
         raise bad(
-            f"frame time {t[k + 1]:g} s is not after the previous frame's ({t[k]:g} s); times must increase", k + 1
+            f"frame time {t[k + 1]:g} s {what} the previous frame's ({t[k]:g} s); times must increase, "
+            f"by at least {MIN_FRAME_STEP_S * 1e3:g} ms (no skeleton tracker runs at 1 kHz)",
+            k + 1,
         )
     if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
         k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
@@ -154,8 +236,8 @@ def finish(
         for k in range(3):
             pos[m, j, k] = np.interp(t[m], t[good], pos[good, j, k])
         conf[m, j] = 0.0
-    np.clip(conf, 0.0, 1.0, out=conf)
-    return Skeleton(pos, tuple(joint_names), t - t[0], conf, path, float(rate_hz), ids, dict(meta or {}))
+    rate = rate_hz or (float(1.0 / np.median(dt)) if dt.size else 0.0)
+    return Skeleton(pos, tuple(joint_names), t - t[0], conf, path, rate, ids, dict(meta or {}))
 
 
 def _check_runs(mask: np.ndarray, max_gap: int, lines: np.ndarray, path: str, what: str) -> None:

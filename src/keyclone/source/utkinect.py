@@ -1,54 +1,53 @@
 """UTKinect-Action3D ``joints_sXX_eYY.txt`` reader: one row a frame, ``frame_id`` then 20 joints ``x y
 z`` in ``KINECT_JOINTS`` order, metres, the ``Skeleton`` axes. Ids count 30 Hz camera frames but rows arrive
-2-8 ids apart: times are ``(id - first_id) / 30``. A repeated id keeps its first row; rows are put in id
-order. No confidence column: tracked joints get 1, untracked (all-zero) ones 0.
+2-8 ids apart: times are ``(id - first_id) / 30``. Rows out of id order are put in order and a repeated id
+keeps its first row, each with a warning line on stderr. No confidence column: tracked joints get 1,
+untracked (all-zero) ones 0.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from collections.abc import Iterable
 
 import numpy as np
 
 from ..errors import InputError
-from .reader import Parsed, parse_float, read_text, rows_to_array
+from .reader import Parsed, frame_ids, table, warn
 from .skeleton import KINECT_JOINTS
 
 UTK_CAMERA_HZ = 30.0
 N_FIELDS = 1 + 3 * len(KINECT_JOINTS)
 
 
-def read_utkinect(path: Path) -> Parsed:
-    """Read one UTKinect skeleton file (see the module docstring)."""
-    ids: list[int] = []
-    rows: list[list[str]] = []
-    linenos: list[int] = []
-    for i, line in enumerate(read_text(path), 1):
-        tok = line.replace(",", " ").split()
-        if not tok:
-            continue
-        if len(tok) != N_FIELDS:
-            raise InputError(
-                f"expected {N_FIELDS} fields (frame id + 20 joints x y z) on each UTKinect row, found {len(tok)}"
-                + (" (truncated row?)" if len(tok) < N_FIELDS else ""),
-                path=str(path),
-                line=i,
-            )
-        fid = parse_float(tok[0], path, i, "frame id")
-        if fid != int(fid) or fid < 0:
-            raise InputError(f"frame id {tok[0]!r} is not a non-negative integer", path=str(path), line=i)
-        ids.append(int(fid))
-        rows.append(tok[1:])
-        linenos.append(i)
-    arr = rows_to_array(rows, linenos, path, "coordinate")
-    id_arr = np.asarray(ids, dtype=np.int64)
-    ln = np.asarray(linenos, dtype=np.int64)
-    # keep the first row of each id, in id order (np.unique returns first occurrences)
-    uniq, first = np.unique(id_arr, return_index=True)
-    n_dupes = len(id_arr) - len(uniq)
-    reordered = bool(np.any(np.diff(id_arr) < 0))
-    pos = arr[first].reshape(len(uniq), len(KINECT_JOINTS), 3)
+def _rows(lines: Iterable[tuple[int, str]], path: str):
+    for i, line in lines:
+        if tok := line.replace(",", " ").split():
+            if len(tok) != N_FIELDS:
+                raise InputError(
+                    f"expected {N_FIELDS} fields (frame id + 20 joints x y z) on each UTKinect row, found {len(tok)}"
+                    + (" (truncated row?)" if len(tok) < N_FIELDS else ""),
+                    path=path,
+                    line=i,
+                )
+            yield i, tok
+
+
+def read_utkinect(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
+    """Read one UTKinect skeleton file's ``(line number, text)`` lines (see the module docstring)."""
+    arr, _, ln = table(_rows(lines, path), path, what="coordinate")
+    ids = frame_ids(arr[:, 0], ln, path, "frame id")
+    uniq, first = np.unique(ids, return_index=True)  # first occurrences, in id order
+    if (back := np.diff(ids) < 0).any():
+        k = int(np.argmax(back)) + 1
+        warn(f"frame id {ids[k]} comes after {ids[k - 1]}: rows put in id order", path, int(ln[k]))
+    if len(uniq) < len(ids):
+        k = int(np.setdiff1d(np.arange(len(ids)), first)[0])
+        warn(
+            f"frame id {ids[k]} repeats ({len(ids) - len(uniq)} repeated rows dropped, each id keeps its first)",
+            path,
+            int(ln[k]),
+        )
+    pos = arr[first, 1:].reshape(len(uniq), len(KINECT_JOINTS), 3)
     missing = np.all(pos == 0.0, axis=2)
-    meta = {"format": "utkinect", "duplicate_ids_dropped": int(n_dupes), "reordered": reordered}
     conf, t = np.where(missing, 0.0, 1.0), (uniq - uniq[0]) / UTK_CAMERA_HZ
-    return Parsed(pos, KINECT_JOINTS, conf, missing, uniq, t, ln[first], UTK_CAMERA_HZ, meta)
+    return Parsed(pos, KINECT_JOINTS, conf, missing, uniq, t, ln[first], UTK_CAMERA_HZ, {"format": "utkinect"})
