@@ -161,7 +161,7 @@ def test_utkinect_rows_out_of_order_are_read_with_a_warning_line(tmp_path, capsy
     sk = load(p)
     np.testing.assert_array_equal(sk.frame_ids, [0, 2, 4, 6, 8, 10])
     err = capsys.readouterr().err.splitlines()
-    assert err == [f"keyclone: warning: {p}:4: frame id 4 comes after 8: rows put in id order"]
+    assert err == [f"keyclone: warning: {p}:4: frame id 4 follows 8: rows sorted by id, repeated ids dropped (0 rows)"]
     p.write_text(utk_text([0, 2, 4, 6, 8, 10]))
     load(p)
     assert capsys.readouterr().err == ""

@@ -35,7 +35,10 @@ def test_ids_give_timestamps_and_duplicates_keep_first(tmp_path, capsys):
     np.testing.assert_allclose(sk.times_s, (np.array([100, 103, 108, 110, 116]) - 100) / 30.0)
     np.testing.assert_allclose(sk.positions_m[1], pos[1], atol=1e-5)
     assert sk.rate_hz == UTK_CAMERA_HZ and sk.joint_names == KINECT_JOINTS
-    assert f"warning: {p}:3: frame id 103 repeats (1 repeated rows dropped" in capsys.readouterr().err
+    assert (
+        f"warning: {p}:3: frame id 103 follows 103: rows sorted by id, repeated ids dropped (1 rows)"
+        in capsys.readouterr().err
+    )
 
 
 def test_frames_select_by_id_inclusive(tmp_path):

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ..errors import InputError
-from .reader import NEEDED_JOINTS, Parsed, frame_ids, parse_float, table
+from .reader import NEEDED_JOINTS, Parsed, frame_ids, parse_float, refuse, table
 from .skeleton import KINECT_JOINTS, Skeleton
 
 # Settings a CSV may carry as "# key = value" comment lines (kept in Skeleton.meta).
@@ -20,7 +20,7 @@ _META_KEYS = ("ik_roll_offset_deg",)
 
 
 def _header(fields: list[str], path: str, line: int):
-    """Header -> (time column, frame_id column or None, {joint: (ix, iy, iz, ic or None)})."""
+    """Header -> (time column, frame_id column or None, {joint: (ix, iy, iz, ic or -1)})."""
 
     def bad(msg: str) -> InputError:
         return InputError(msg, path=str(path), line=line)
@@ -47,7 +47,7 @@ def _header(fields: list[str], path: str, line: int):
         lack = [a for a in ("x", "y", "z") if a not in c]
         if lack:
             raise bad(f"joint {j} lacks column(s) {', '.join(j + '_' + a for a in lack)}")
-        joints[j] = (c["x"], c["y"], c["z"], c.get("c"))
+        joints[j] = (c["x"], c["y"], c["z"], c.get("c", -1))
     need = [j for j in NEEDED_JOINTS if j not in joints]
     if need:
         raise bad(f"CSV lacks the joints the inverse kinematics needs: {', '.join(need)}")
@@ -75,8 +75,7 @@ def read_csv(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
         raise InputError("empty file: no CSV header", path=path)
     ti, fi, joints = _header(header, path, hline)
     names, nj = tuple(joints), len(joints)
-    cols = [ti, fi if fi is not None else ti] + [k for j in names for k in joints[j][:3]]
-    cols += [-1 if joints[j][3] is None else joints[j][3] for j in names]  # -1: no confidence column (empty)
+    cols = [ti, ti if fi is None else fi] + [k for j in names for k in joints[j][:3]] + [joints[j][3] for j in names]
 
     def rows():
         for i, f in it:
@@ -88,18 +87,14 @@ def read_csv(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
 
     v, e, ln = table(rows(), path)
 
-    def refuse(mask: np.ndarray, msg) -> None:  # the first row where mask holds, as msg(row, column)
-        if mask.any():
-            k, c = np.argwhere(mask)[0]
-            raise InputError(msg(k, c), path=path, line=int(ln[k]))
-
-    refuse(e[:, :2], lambda k, c: f"{'time_s' if c == 0 else 'frame_id'} is empty")
+    refuse(e[:, :2], ln, path, lambda k, c: f"{'time_s' if c == 0 else 'frame_id'} is empty")
     ids = frame_ids(v[:, 1], ln, path, "frame_id") if fi is not None else np.arange(len(v), dtype=np.int64)
-    refuse(np.r_[False, np.diff(ids) <= 0][:, None], lambda k, c: "frame_id does not increase")
+    refuse(np.r_[False, np.diff(ids) <= 0], ln, path, lambda k: "frame_id does not increase")
     pos, ep = v[:, 2 : 2 + 3 * nj].reshape(-1, nj, 3), e[:, 2 : 2 + 3 * nj].reshape(-1, nj, 3)
-    refuse(ep.any(2) & ~ep.all(2), lambda k, c: f"joint {names[c]}: x, y and z must all be given or all be empty")
+    msg = "x, y and z must all be given or all be empty"
+    refuse(ep.any(2) & ~ep.all(2), ln, path, lambda k, c: f"joint {names[c]}: {msg}")
     conf, ec = v[:, 2 + 3 * nj :], e[:, 2 + 3 * nj :]
-    refuse(~ec & ~((conf >= 0) & (conf <= 1)), lambda k, c: f"{names[c]}_c = {conf[k, c]:g} outside [0, 1]")
+    refuse(~ec & ~((conf >= 0) & (conf <= 1)), ln, path, lambda k, c: f"{names[c]}_c = {conf[k, c]:g} outside [0, 1]")
     missing = ep.all(2) | ~pos.any(2)
     conf = np.where(missing, 0.0, np.where(ec, 1.0, conf))
     return Parsed(pos, names, conf, missing, ids, v[:, 0], ln, 0.0, meta)

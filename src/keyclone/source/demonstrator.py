@@ -93,29 +93,23 @@ _IV: list[Step] = _IV_OWN + [(_I_LATE[0][0], dict(_JOIN_DEG))] + _I_LATE[1:]
 
 
 def _script(name: str, rng: np.random.Generator) -> list[Step]:
-    if name == "I":
-        return _I_EARLY + _I_LATE
-    if name == "II":
-        return list(_II)
-    if name == "IV":
-        return list(_IV)
-    if name == "III":  # I again, with natural variation in timing and amplitude
-        steps = []
-        for dur, tgt in _I_EARLY + _I_LATE:
-            scale = rng.uniform(0.85, 1.15)
-            new = {}
-            for k, v in tgt.items():
-                rest = REST_DEG[k]
-                amp = rng.uniform(0.9, 1.08)
-                v2 = v if v == rest else rest + (v - rest) * amp + rng.normal(0, 2.0)  # rest stays rest
-                lo, hi = _SAFE_DEG[k]
-                new[k] = float(np.clip(v2, lo, hi))
-            steps.append((dur * scale, new))
-        total = sum(d for d, _ in steps)
-        ref = sum(d for d, _ in _I_EARLY + _I_LATE)
-        k = ref / total * rng.uniform(0.96, 1.04)  # about the same length overall
-        return [(d * k, t) for d, t in steps]
-    raise InputError(f"unknown demo action {name!r}; expected one of {', '.join(DEMO_ACTIONS)}")
+    if name != "III":
+        return list({"I": _I_EARLY + _I_LATE, "II": _II, "IV": _IV}[name])
+    steps = []  # III: I again, with natural variation in timing and amplitude
+    for dur, tgt in _I_EARLY + _I_LATE:
+        scale = rng.uniform(0.85, 1.15)
+        new = {}
+        for k, v in tgt.items():
+            rest = REST_DEG[k]
+            amp = rng.uniform(0.9, 1.08)
+            v2 = v if v == rest else rest + (v - rest) * amp + rng.normal(0, 2.0)  # rest stays rest
+            lo, hi = _SAFE_DEG[k]
+            new[k] = float(np.clip(v2, lo, hi))
+        steps.append((dur * scale, new))
+    total = sum(d for d, _ in steps)
+    ref = sum(d for d, _ in _I_EARLY + _I_LATE)
+    k = ref / total * rng.uniform(0.96, 1.04)  # about the same length overall
+    return [(d * k, t) for d, t in steps]
 
 
 def script_angles(steps: list[Step], rate_hz: float) -> np.ndarray:
@@ -132,15 +126,13 @@ def script_angles(steps: list[Step], rate_hz: float) -> np.ndarray:
             nxt[_K[k]] = v
         knots_t.append(knots_t[-1] + dur)
         knots.append(nxt)
-    out = np.empty((n, 6))
     seg = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(steps) - 1)
     t0 = np.asarray(knots_t)[seg]
     d = np.asarray(knots_t)[seg + 1] - t0
     tau = np.clip((t - t0) / np.where(d > 0, d, 1.0), 0.0, 1.0)
     s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
     a = np.asarray(knots)
-    out[:] = a[seg] + (a[seg + 1] - a[seg]) * s[:, None]
-    return out
+    return a[seg] + (a[seg + 1] - a[seg]) * s[:, None]
 
 
 # Body in the torso frame (forward, left, up), metres, relative to the hips midpoint;

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ..errors import InputError
-from .reader import Parsed, table
+from .reader import Parsed, refuse, table
 from .skeleton import KINECT_JOINTS
 
 MSR_RATE_HZ = 15.0
@@ -48,9 +48,7 @@ def read_msr(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
             line=int(linenos[n - k]),
         )
     off = ~((arr[:, 3] >= 0.0) & (arr[:, 3] <= 1.0))
-    if off.any():
-        k = int(np.argmax(off))
-        raise InputError(f"confidence {arr[k, 3]:g} outside [0, 1]", path=path, line=int(linenos[k]))
+    refuse(off, linenos, path, lambda k: f"confidence {arr[k, 3]:g} outside [0, 1]")
     nf = n // N_MSR_JOINTS
     a = arr.reshape(nf, N_MSR_JOINTS, 4)[:, _TO_KINECT, :]
     pos = a[:, :, :3]

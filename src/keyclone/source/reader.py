@@ -7,8 +7,7 @@ from __future__ import annotations
 import errno
 import os
 import stat
-import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -55,26 +54,17 @@ class Parsed(NamedTuple):
 
 def read_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
     """``(line number, text)`` of each line, read one at a time from a file or a pipe (a FIFO,
-    ``<(...)``); ``InputError`` for anything else, undecodable text or an overlong line. A UTF-8 BOM is
-    skipped."""
-    s = str(path)
+    ``<(...)``), a UTF-8 BOM skipped; ``InputError`` for anything else, undecodable text or an overlong line."""
+    s, i = str(path), 0
     try:
         mode = os.stat(s).st_mode
     except OSError as e:
-        why = {
-            errno.ENOENT: "no such file (expected a skeleton recording or demo:NAME)",
-            errno.ELOOP: "a symlink loop (its links point at each other)",
-        }
+        why = {errno.ENOENT: "no such file (expected a skeleton recording or demo:NAME)", errno.ELOOP: "a symlink loop"}
         raise InputError(why.get(e.errno, f"cannot open: {e.strerror}"), path=s) from None
     if stat.S_ISDIR(mode):
         raise InputError("is a directory; expected a skeleton recording file (or demo:NAME)", path=s)
     if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
         raise InputError("not a file or a pipe (a device?); expected a skeleton recording", path=s)
-    return _lines(s)
-
-
-def _lines(s: str) -> Iterator[tuple[int, str]]:
-    i = 0
     try:
         with open(s, encoding="utf-8-sig") as fh:
             while line := fh.readline(MAX_LINE_CHARS):
@@ -88,9 +78,12 @@ def _lines(s: str) -> Iterator[tuple[int, str]]:
         raise InputError(f"cannot read file: {e.strerror}", path=s) from e
 
 
-def warn(message: str, path: str, line: int | None = None) -> None:
-    """One warning line on stderr: what a reader fixed in a recording it still reads."""
-    print(f"keyclone: warning: {InputError(message, path=path, line=line).one_line()}", file=sys.stderr)
+def refuse(mask: np.ndarray, lines: np.ndarray, path: str, message: Callable[..., str]) -> None:
+    """``InputError`` on the line of the first row where ``mask`` (rows, ...) holds, saying
+    ``message(row, *other indices)``."""
+    if mask.any():
+        k, *rest = (int(x) for x in np.argwhere(mask)[0])
+        raise InputError(message(k, *rest), path=path, line=int(lines[k]))
 
 
 def parse_float(token: str, path: str, line: int, what: str = "value") -> float:
@@ -105,7 +98,7 @@ def parse_float(token: str, path: str, line: int, what: str = "value") -> float:
 
 
 def table(
-    rows: Iterable[tuple[int, list[str]]], path: str, rows_per_frame: int = 1, what: str = "value"
+    rows: Iterable[tuple[int, list[str]]], path: str, rows_per_frame: int = 1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(line, tokens)`` rows, all of one length -> ``(values (n, k) float64, empty (n, k) bool, lines
     (n,))``; an empty token reads 0 and is marked in ``empty``. Refuses a non-numeric or non-finite token
@@ -123,7 +116,7 @@ def table(
         if v is None or not np.isfinite(v).all():
             for tok, i in zip(buf, at):  # find the first bad value to name its line
                 for t in tok:
-                    parse_float(t or "0", path, i, what)
+                    parse_float(t or "0", path, i)
         vals.append(v), empty.append(e), lines.append(np.asarray(at, dtype=np.int64))
         buf.clear(), at.clear()
 
@@ -148,9 +141,7 @@ def table(
 def frame_ids(ids: np.ndarray, lines: np.ndarray, path: str, what: str) -> np.ndarray:
     """Float ids -> int64, refusing one that is not a whole number in 0..``MAX_FRAME_ID`` (with its line)."""
     bad = ~((ids >= 0) & (ids <= MAX_FRAME_ID) & (ids == np.floor(ids)))
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise InputError(f"{what} {ids[k]:g} is not an integer in 0..{MAX_FRAME_ID}", path=path, line=int(lines[k]))
+    refuse(bad, lines, path, lambda k: f"{what} {ids[k]:g} is not an integer in 0..{MAX_FRAME_ID}")
     return ids.astype(np.int64)
 
 
@@ -185,13 +176,9 @@ def finish(
     def bad(msg: str, frame: int | None = None) -> InputError:  # on the first line of that frame
         return InputError(msg, path=path, line=None if frame is None else int(ln[frame]))
 
-    if pos.shape[0] == 0:
-        raise InputError("no skeleton frames in the file", path=path)
-    far = ~(np.abs(pos) <= MAX_ABS_COORD_M)
-    if far.any():  # overflow in the IK's norms, a unit or exponent typo: not a person
-        f, j, k = (int(x[0]) for x in np.nonzero(far))
-        what = f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} is not a position in metres"
-        raise bad(f"{what} (|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line", f)
+    far = ~(np.abs(pos) <= MAX_ABS_COORD_M)  # overflow in the IK's norms, a unit or exponent typo: not a person
+    where = f"is not a position in metres (|value| > {MAX_ABS_COORD_M:g}) in the frame starting on this line"
+    refuse(far, ln, path, lambda f, j, k: f"joint {joint_names[j]} coordinate {pos[f, j, k]:g} {where}")
     arm = pos[:, [joint_names.index(n) for n in NEEDED_JOINTS]]
     miss = np.asarray(missing, dtype=bool) | (np.ptp(arm, axis=1).max(axis=1) < MIN_ARM_SPAN_M)[:, None]
     if frames is not None:
@@ -208,19 +195,18 @@ def finish(
     pos, conf, miss, ids, t, ln = pos[a:b].copy(), conf[a:b].copy(), miss[a:b], ids[a:b], t[a:b], ln[a:b]
     lost = lost[a:b]
     _check_runs(lost, max_gap_frames, ln, path, "frames lost (no person: all zeros or arm joints at one point)")
-    dt = np.diff(t)
-    if dt.size and not np.all(dt >= MIN_FRAME_STEP_S):  # (a Skeleton's times increase: say where, not a ValueError)
-        k = int(np.argmax(~(dt >= MIN_FRAME_STEP_S)))
-        what = "is not after" if not dt[k] > 0 else f"is only {dt[k]:.3g} s after"
-        raise bad(
-            f"frame time {t[k + 1]:g} s {what} the previous frame's ({t[k]:g} s); times must increase, "
-            f"by at least {MIN_FRAME_STEP_S * 1e3:g} ms (no skeleton tracker runs at 1 kHz)",
-            k + 1,
+    dt = np.diff(t)  # (a Skeleton's times increase: say where, not a ValueError)
+
+    def too_close(k: int) -> str:
+        how = "not" if not dt[k] > 0 else f"only {dt[k]:.3g} s"
+        rule = f"by at least {MIN_FRAME_STEP_S * 1e3:g} ms (no skeleton tracker runs at 1 kHz)"
+        return (
+            f"frame time {t[k + 1]:g} s is {how} after the previous frame's ({t[k]:g} s); times must increase, {rule}"
         )
-    if dt.size and not np.all(dt <= MAX_FRAME_GAP_S):  # stream/replay would wait that long
-        k = int(np.argmax(~(dt <= MAX_FRAME_GAP_S)))
-        what = f"{dt[k]:g} s pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s)"
-        raise bad(f"{what}; cut the recording with --frames", k + 1)
+
+    refuse(~(dt >= MIN_FRAME_STEP_S), ln[1:], path, too_close)
+    msg = f"pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s); cut the recording with --frames"
+    refuse(~(dt <= MAX_FRAME_GAP_S), ln[1:], path, lambda k: f"{dt[k]:g} s {msg}")  # stream/replay would wait that long
     for j, name in enumerate(joint_names):
         m = miss[:, j]
         if not m.any():

@@ -7,12 +7,13 @@ untracked (all-zero) ones 0.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable
 
 import numpy as np
 
 from ..errors import InputError
-from .reader import Parsed, frame_ids, table, warn
+from .reader import Parsed, frame_ids, table
 from .skeleton import KINECT_JOINTS
 
 UTK_CAMERA_HZ = 30.0
@@ -34,19 +35,13 @@ def _rows(lines: Iterable[tuple[int, str]], path: str):
 
 def read_utkinect(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
     """Read one UTKinect skeleton file's ``(line number, text)`` lines (see the module docstring)."""
-    arr, _, ln = table(_rows(lines, path), path, what="coordinate")
+    arr, _, ln = table(_rows(lines, path), path)
     ids = frame_ids(arr[:, 0], ln, path, "frame id")
     uniq, first = np.unique(ids, return_index=True)  # first occurrences, in id order
-    if (back := np.diff(ids) < 0).any():
-        k = int(np.argmax(back)) + 1
-        warn(f"frame id {ids[k]} comes after {ids[k - 1]}: rows put in id order", path, int(ln[k]))
-    if len(uniq) < len(ids):
-        k = int(np.setdiff1d(np.arange(len(ids)), first)[0])
-        warn(
-            f"frame id {ids[k]} repeats ({len(ids) - len(uniq)} repeated rows dropped, each id keeps its first)",
-            path,
-            int(ln[k]),
-        )
+    if (back := np.flatnonzero(np.diff(ids) <= 0)).size:  # say what was fixed, at the first such row
+        k, n = back[0] + 1, len(ids) - len(uniq)
+        msg = f"frame id {ids[k]} follows {ids[k - 1]}: rows sorted by id, repeated ids dropped ({n} rows)"
+        print(f"keyclone: warning: {path}:{ln[k]}: {msg}", file=sys.stderr)
     pos = arr[first, 1:].reshape(len(uniq), len(KINECT_JOINTS), 3)
     missing = np.all(pos == 0.0, axis=2)
     conf, t = np.where(missing, 0.0, 1.0), (uniq - uniq[0]) / UTK_CAMERA_HZ
