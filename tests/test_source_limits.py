@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import threading
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -165,3 +166,38 @@ def test_utkinect_rows_out_of_order_are_read_with_a_warning_line(tmp_path, capsy
     p.write_text(utk_text([0, 2, 4, 6, 8, 10]))
     load(p)
     assert capsys.readouterr().err == ""
+
+
+def test_record_stops_at_the_length_limit_and_keeps_no_images(tmp_path, monkeypatch):
+    import io
+
+    import keyclone.source.record as record
+    from keyclone.source.livebase import LiveFrame, LiveSource
+
+    class Camera(LiveSource):  # an endless camera with a 1 MB image a frame
+        spec, joint_names, rate_hz = "camera:0", demo_action("I").joint_names, 30.0
+
+        def frames(self):
+            sk = demo_action("I", noise=False)
+            for k in range(10**9):
+                img = np.zeros((480, 640, 3), np.uint8)
+                yield LiveFrame(k / 30, sk.positions_m[k % sk.n_frames], sk.confidence[0], img, np.zeros((20, 2)))
+
+    monkeypatch.setattr(record, "MAX_FRAMES", 100)
+    out, shown = io.StringIO(), []
+    preview = type(
+        "Preview", (), {"show": lambda self, f: shown.append(f.image_rgb.shape) is None, "close": lambda self: None}
+    )
+    monkeypatch.setattr(record, "Preview", lambda err: preview())
+    cfg = record.RecordConfig(source="camera:0", out=tmp_path / "a.csv", preview=True)
+    tracemalloc.start()
+    try:
+        assert record.run_record(cfg, open_source=lambda s, **o: Camera(), out=out, err=io.StringIO()) == 0
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(shown) == 100 and peak < 20e6  # the 100 images (92 MB) went to the preview, not into memory
+    assert "100 frames" in out.getvalue() and "(stopped at the 100-frame limit)" in out.getvalue()
+    assert load(tmp_path / "a.csv").n_frames == 100
+    with pytest.raises(InputError, match="--max-frames must be 0..100"):
+        record.RecordConfig(source="camera:0", out=tmp_path / "b.csv", max_frames=101)

@@ -194,7 +194,7 @@ def finish(
     a, b = int(keep[0]), int(keep[-1]) + 1
     pos, conf, miss, ids, t, ln = pos[a:b].copy(), conf[a:b].copy(), miss[a:b], ids[a:b], t[a:b], ln[a:b]
     lost = lost[a:b]
-    _check_runs(lost, max_gap_frames, ln, path, "frames lost (no person: all zeros or arm joints at one point)")
+    _check_runs(lost, max_gap_frames, ln, path, "frames lost (all zeros or arm joints at one point)")
     dt = np.diff(t)  # (a Skeleton's times increase: say where, not a ValueError)
 
     def too_close(k: int) -> str:

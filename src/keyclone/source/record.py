@@ -1,6 +1,7 @@
 """``keyclone record``: a live source (camera, video, RealSense, replay) saved as a generic CSV, which the
-readers load back like any recording. Stops after ``seconds`` of capture time, ``max_frames`` frames, at the
-end of a video, on ``q`` in the preview or on Ctrl-C (what was captured is still written)."""
+readers load back like any recording. Stops after ``seconds`` of capture time, ``max_frames`` frames (at most
+the readers' ``MAX_FRAMES``), at the end of a video, on ``q`` in the preview or on Ctrl-C (what was captured
+is still written)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from typing import TextIO
 import numpy as np
 
 from ..errors import InputError
+from .reader import MAX_FRAMES
 
 PREVIEW_WINDOW = "keyclone record (q to stop)"
 
@@ -24,13 +26,13 @@ class RecordConfig:
     out: Path  # CSV file to write (parent folders are created)
     seconds: float = 0.0  # stop after this much capture time (0 = until the source ends / Ctrl-C)
     preview: bool = False  # show the colour image with the joints (skipped without a display)
-    max_frames: int = 0  # stop after this many recorded frames (0 = no limit)
+    max_frames: int = 0  # stop after this many recorded frames (0 = MAX_FRAMES, the readers' limit)
 
     def __post_init__(self) -> None:
         if not self.seconds >= 0:
             raise InputError(f"--seconds must be >= 0, got {self.seconds}")
-        if self.max_frames < 0:
-            raise InputError(f"--max-frames must be >= 0, got {self.max_frames}")
+        if not 0 <= self.max_frames <= MAX_FRAMES:
+            raise InputError(f"--max-frames must be 0..{MAX_FRAMES} (the readers' limit), got {self.max_frames}")
         if Path(self.out).suffix.lower() != ".csv":
             raise InputError("--out must name a .csv file (the generic skeleton format)", path=str(self.out))
 
@@ -123,10 +125,10 @@ def run_record(
                 for f in src.frames():
                     if cfg.seconds and f.t_s > cfg.seconds:
                         break
-                    frames.append(f)
+                    frames.append(replace(f, image_rgb=None, pixels=None))  # the images only for the preview
                     if preview is not None and not preview.show(f):
                         break
-                    if cfg.max_frames and len(frames) >= cfg.max_frames:
+                    if len(frames) >= (cfg.max_frames or MAX_FRAMES):
                         break
             except KeyboardInterrupt:
                 interrupted = True
@@ -147,9 +149,14 @@ def run_record(
     ik = [skel.joint_names.index(j) for j in IK_JOINTS if j in skel.joint_names]
     good = float(np.mean(skel.confidence[:, ik] >= 0.5)) if ik else 0.0
     dur = float(skel.times_s[-1]) if skel.n_frames else 0.0
+    why = (
+        " (stopped by Ctrl-C)"
+        if interrupted
+        else f" (stopped at the {MAX_FRAMES}-frame limit)" * (len(frames) == MAX_FRAMES)
+    )
     print(
         f"{path}: {skel.n_frames} frames over {dur:.2f} s from {src.spec}; "
-        f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + (" (stopped by Ctrl-C)" if interrupted else ""),
+        f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + why,
         file=out,
     )
     return 0
