@@ -14,8 +14,11 @@ from itertools import chain
 from pathlib import Path
 
 from ..errors import InputError
+from .csvsrc import read_csv
+from .msr import read_msr
 from .reader import finish, read_lines
 from .skeleton import Skeleton
+from .utkinect import read_utkinect
 
 FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
 
@@ -51,14 +54,11 @@ def _by_content(lines: Iterator[tuple[int, str]], s: str) -> tuple[str, Iterator
     else:
         raise InputError("empty file: no skeleton frames", path=s)
     text = text.strip()
-    tokens = text.replace(",", " ").split()
-    if text.lower().startswith("time_s"):
-        kind = "csv"
-    elif len(tokens) in (4, 61):
-        kind = "msr" if len(tokens) == 4 else "utkinect"
-    else:
+    n = len(text.replace(",", " ").split())
+    kind = "csv" if text.lower().startswith("time_s") else {4: "msr", 61: "utkinect"}.get(n)
+    if kind is None:
         raise InputError(
-            f"unknown skeleton format: first data line has {len(tokens)} fields "
+            f"unknown skeleton format: first data line has {n} fields "
             "(MSR has 4, UTKinect 61, CSV starts with a time_s header); pass --format msr|utkinect|csv",
             path=s,
             line=i,
@@ -94,9 +94,5 @@ def load(
     lines = read_lines(s)
     if kind is None:
         kind, lines = _by_content(lines, s)
-    from .csvsrc import read_csv
-    from .msr import read_msr
-    from .utkinect import read_utkinect
-
     read = {"msr": read_msr, "utkinect": read_utkinect, "csv": read_csv}[kind]
     return finish(path=s, frames=frames, max_gap_frames=max_gap_frames, **read(lines, s)._asdict())
