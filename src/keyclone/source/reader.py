@@ -228,18 +228,9 @@ def finish(
 
 def _check_runs(mask: np.ndarray, max_gap: int, lines: np.ndarray, path: str, what: str) -> None:
     """``InputError`` at the first run of True longer than ``max_gap``."""
-    if not mask.any():
-        return
-    m = np.concatenate([[False], mask, [False]])
-    d = np.diff(m.astype(np.int8))
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1)
-    for s, e in zip(starts, ends):
-        if e - s > max_gap:
-            raise InputError(
-                f"{e - s} consecutive {what} from here (at most {max_gap} are filled by interpolation; "
-                "cut the recording around it with --frames A:B; in Python, load(..., max_gap_frames=N) "
-                "fills longer gaps)",
-                path=path,
-                line=int(lines[s]),
-            )
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    fill = f"at most {max_gap} are filled by interpolation; cut the recording around it with --frames A:B"
+    fill += "; in Python, load(..., max_gap_frames=N) fills longer gaps"
+    n = ends - starts
+    refuse(n > max_gap, lines[starts], path, lambda k: f"{n[k]} consecutive {what} from here ({fill})")

@@ -110,11 +110,8 @@ class RealSenseSource(LiveSource):
                 "check the USB 3 connection, the serial (rs-enumerate-devices) and the stream size"
             ) from e
         self._depth_scale_m = float(profile.get_device().first_depth_sensor().get_depth_scale())
-        self._align, self._pipeline, self._lift = (
-            rs.align(rs.stream.color),
-            pipeline,
-            c.lift_config(self._depth_scale_m),
-        )
+        self._align, self._pipeline = rs.align(rs.stream.color), pipeline
+        self._lift = c.lift_config(self._depth_scale_m)
         self._intr: Intrinsics | None = None
 
     def close(self) -> None:
