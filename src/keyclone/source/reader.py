@@ -8,7 +8,6 @@ import errno
 import os
 import stat
 from collections.abc import Callable, Iterable, Iterator
-from itertools import islice
 from pathlib import Path
 from typing import NamedTuple
 
@@ -104,12 +103,10 @@ def table(
     """``(line, tokens)`` rows, all of one length -> ``(values (n, k) float64, empty (n, k) bool, lines
     (n,))``; an empty token reads 0 and is marked in ``empty``. Refuses a non-numeric or non-finite token
     and more than ``MAX_FRAMES`` frames (``rows_per_frame`` rows each) before storing them."""
-    vals, empty, lines, it, limit = [], [], [], iter(rows), MAX_FRAMES * rows_per_frame
-    while chunk := list(islice(it, _CHUNK_ROWS)):
-        if (past := limit - len(lines) * _CHUNK_ROWS) < len(chunk):  # every chunk but the last is full
-            msg = f"longer than {MAX_FRAMES} frames (the limit, 55 minutes at 30 Hz): split the recording"
-            raise InputError(msg, path=path, line=chunk[past][0])
-        a = np.array([tok for _, tok in chunk], dtype=str)
+    vals, empty, lines, buf, at = [], [], [], [], []
+
+    def convert() -> None:
+        a = np.array(buf, dtype=str)
         e = a == ""
         a[e] = "0"
         try:
@@ -117,10 +114,25 @@ def table(
         except ValueError:
             v = None
         if v is None or not np.isfinite(v).all():
-            for i, tok in chunk:  # find the first bad value to name its line
+            for tok, i in zip(buf, at):  # find the first bad value to name its line
                 for t in tok:
                     parse_float(t or "0", path, i)
-        vals.append(v), empty.append(e), lines.append(np.array([i for i, _ in chunk], dtype=np.int64))
+        vals.append(v), empty.append(e), lines.append(np.asarray(at, dtype=np.int64))
+        buf.clear(), at.clear()
+
+    limit = MAX_FRAMES * rows_per_frame
+    for n, (i, tok) in enumerate(rows):
+        if n == limit:
+            raise InputError(
+                f"longer than {MAX_FRAMES} frames (the limit, 55 minutes at 30 Hz): split the recording",
+                path=path,
+                line=i,
+            )
+        buf.append(tok), at.append(i)
+        if len(buf) == _CHUNK_ROWS:
+            convert()
+    if buf:
+        convert()
     if not lines:
         raise InputError("empty: no skeleton frames in the file", path=path)
     return np.concatenate(vals), np.concatenate(empty), np.concatenate(lines)
