@@ -20,12 +20,10 @@ class DemoConfig:
     names: tuple[str, ...] = PAPER_NAMES  # demonstrator actions, in order (ignored with inputs)
     pace: str = "fast"  # "realtime": frames at the source's rate; "fast": as fast as the link allows
     seed: int = 0  # demonstrator seed (noise and natural variation)
-    replay_action: str = "I"  # the action replayed from the library
     video: bool = True  # write replay.mp4 (skeleton beside the simulated robot)
     report: bool = True  # write the figures and report.html
     video_fps: float = 15.0  # frames a second of replay.mp4
     port: int = 0  # robot UDP port on 127.0.0.1; 0 = pick a free one
-    action_timeout_s: float = 60.0  # longest wait for the robot's decision on one action
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -42,8 +40,6 @@ class DemoConfig:
             bad = [n for n in self.names if n not in PAPER_NAMES]
             if bad or not self.names:
                 raise InputError(f"demonstrator actions are {', '.join(PAPER_NAMES)}; got {', '.join(bad) or 'none'}")
-        if not (1 <= self.video_fps <= 60):
-            raise InputError(f"video_fps must be in 1..60, got {self.video_fps}")
         if not (0 <= self.port <= 65535):
             raise InputError(f"port must be in 0..65535, got {self.port}")
 
@@ -66,5 +62,4 @@ class Progress:
     def step(self, text: str) -> None:  # a new stage begins
         pass
 
-    def done(self, text: str) -> None:  # a stage finished (one line of result)
-        pass
+    done = step  # a stage finished (one line of result)

@@ -1,12 +1,8 @@
 """``keyclone demo``: the paper's experiment end to end, callable from tests.
 
-A link key, the robot side (``keyclone robot``, sim backend, a fresh library in the output folder)
-and the PC side (``keyclone stream``) as two processes linked by authenticated UDP on 127.0.0.1;
-the demonstrator (or ``--input`` recordings) performs the actions, the robot emulates and memorizes
-each; then Action I is replayed from the library on the simulated robot with and without the
-continuous bit. ``summary.json``, the figures, ``replay.mp4`` and ``report.html`` go to the output
-folder. The outcome is what the parts report (decision events, library, replay reports), never
-adjusted: if it is not the paper's, the summary says so.
+The robot side (``keyclone robot``, sim backend, a fresh library) and the PC side (``keyclone stream``)
+run as two processes over authenticated UDP on 127.0.0.1; then Action I is replayed from the library on
+sim with and without the continuous bit. The outcome is what the parts report, never adjusted.
 """
 
 from __future__ import annotations
@@ -29,6 +25,7 @@ from .base import PAPER_NAMES, ActionData, DemoConfig, Progress
 TABLE2_GROUP_ID_BYTES = 3000  # paper Table 2: "about 3 KB" an action stored as group IDs
 TABLE2_MOTOR_COUNTS_BYTES = 100_000  # paper Table 2: "about 100 KB" an action stored as motor counts
 RAW_BYTES_PER_FRAME = 2 * N_JOINTS  # six uint16 counts
+ACTION_TIMEOUT_S = 60.0  # longest wait for the robot's decision on one action
 EVENTS = ("robot-events.jsonl", "robot-commands.jsonl")
 _OUTPUTS = ("library.sqlite", "library.sqlite-wal", "library.sqlite-shm", *EVENTS, "robot.log", "demo.key")
 _OUTPUTS += ("summary.json", "report.html", "replay.mp4")
@@ -36,12 +33,10 @@ _OUTPUTS += ("summary.json", "report.html", "replay.mp4")
 
 def _keyclone(*args: str, **kw) -> subprocess.Popen:
     """A ``keyclone`` subprocess with this checkout's sources, in its own session (stopped by ``_stop``)."""
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    env.setdefault("MUJOCO_GL", "egl")
+    env = {"MUJOCO_GL": "egl", **os.environ, "PYTHONUNBUFFERED": "1"}
     src = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    cmd = [sys.executable, "-m", "keyclone.cli.main", *args]
-    return subprocess.Popen(cmd, env=env, start_new_session=True, **kw)
+    return subprocess.Popen([sys.executable, "-m", "keyclone.cli.main", *args], env=env, start_new_session=True, **kw)
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
@@ -62,7 +57,6 @@ def load_actions(cfg: DemoConfig) -> list[ActionData]:
     from ..source import load
 
     out = []
-    # the demonstrator spec is the one the stream process loads
     for name, src in [(p.stem, str(p)) for p in cfg.inputs] or [(n, f"demo:{n}:{cfg.seed}") for n in cfg.names]:
         skel = load(src)
         traj = solve(skel)
@@ -91,8 +85,8 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 
 
 def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> dict:
-    """A key, the robot process, one stream process for all actions (one session, as from one PC);
-    returns the link's facts and fills each ``action.event`` with the robot's decision on it."""
+    """The robot process and one stream process for all actions; returns the link's facts and fills
+    each ``action.event`` with the robot's decision on it."""
     from ..link.packet import write_key
 
     out = cfg.out_dir
@@ -117,8 +111,7 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
                 if time.monotonic() > deadline:
                     raise KeycloneError(f"keyclone robot did not report it listens within 30 s; see {robot_log}")
                 time.sleep(0.05)
-            port = int(str(ready[0].get("listen", "")).rpartition(":")[2] or cfg.port)
-            facts["port"] = port
+            port = facts["port"] = int(str(ready[0].get("listen", "")).rpartition(":")[2] or cfg.port)
             progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
             stream_args = ["stream", *[a.source for a in actions], "--to", f"127.0.0.1:{port}", "--key", str(key)]
             stream_args += ["--pace", cfg.pace]
@@ -126,37 +119,32 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
             progress.step(f"PC side: keyclone stream ({len(actions)} actions, pace {cfg.pace}); robot emulates live")
             stream = _keyclone(*stream_args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             try:
-                _await_decisions(cfg, actions, robot, stream, events_path, robot_log, progress)
+                _await_decisions(actions, robot, stream, events_path, robot_log, progress)
                 out_s, _ = stream.communicate(timeout=30)
             finally:
                 _stop(stream)
-            streamed = [json.loads(x) for x in out_s.splitlines() if x.startswith("{")]
-            if streamed:
+            if streamed := [json.loads(x) for x in out_s.splitlines() if x.startswith("{")]:
                 facts["stream"] = {k: v for k, v in streamed[-1].items() if isinstance(v, (int, float, str))}
         finally:
             facts["robot_exit"] = _stop(robot)
     facts["commands_logged"] = sum(1 for _ in open(commands, encoding="utf-8")) if commands.is_file() else 0
     if stats := _read_events(events_path, "stats"):
-        facts["robot_stats"] = {
-            k: v
-            for k, v in _flatten(stats[-1]).items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "t"
-        }
+        flat = _flatten(stats[-1]).items()
+        facts["robot_stats"] = {k: v for k, v in flat if type(v) in (int, float) and k != "t"}
     return facts
 
 
-def _await_decisions(cfg, actions, robot, stream, events_path: Path, robot_log: Path, progress: Progress) -> None:
+def _await_decisions(actions, robot, stream, events_path: Path, robot_log: Path, progress: Progress) -> None:
     """Wait for the robot's memorization decision on every action (its ``action`` events, in order)."""
-    deadline = time.monotonic() + cfg.action_timeout_s * len(actions)
+    deadline = time.monotonic() + ACTION_TIMEOUT_S * len(actions)
     seen = 0
     while True:
         evs = _read_events(events_path, "action")
         for act, ev in zip(actions[seen:], evs[seen:]):
-            act.event = ev
-            sim = ev.get("similarity")
+            act.event, sim = ev, ev.get("similarity")
+            as_ = f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else ""
             progress.done(
-                f"action {act.name}: {ev.get('decision')}"
-                + (f" as action {ev.get('matched_id')}" if ev.get("decision") == "duplicate" else "")
+                f"action {act.name}: {ev.get('decision')}{as_}"
                 + (f" (similarity {sim:.2f})" if isinstance(sim, float) else "")
             )
         seen = max(seen, min(len(evs), len(actions)))
@@ -168,8 +156,9 @@ def _await_decisions(cfg, actions, robot, stream, events_path: Path, robot_log: 
                 f"keyclone robot exited ({robot.returncode}) before deciding on action {name}; see {robot_log}"
             )
         if stream.poll() not in (None, 0):
-            err = stream.stderr.read().strip()[-800:]
-            raise KeycloneError(f"keyclone stream failed (exit {stream.returncode}): {err}")
+            raise KeycloneError(
+                f"keyclone stream failed (exit {stream.returncode}): {stream.stderr.read().strip()[-800:]}"
+            )
         if time.monotonic() > deadline:
             raise KeycloneError(
                 f"no memorization decision for action {name} in time; see {robot_log} and {events_path}"
@@ -177,33 +166,22 @@ def _await_decisions(cfg, actions, robot, stream, events_path: Path, robot_log: 
         time.sleep(0.05)
 
 
-def _prepare_out(out: Path) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    for name in _OUTPUTS:  # only what a previous demo wrote; never anything else in the folder
-        (out / name).unlink(missing_ok=True)
-    shutil.rmtree(out / "figures", ignore_errors=True)
-
-
 def _num(x):
-    if x is None:
-        return None
-    if isinstance(x, (np.integer,)):
+    if isinstance(x, np.integer):
         return int(x)
     if isinstance(x, (np.floating, float)):
-        return None if not np.isfinite(x) else round(float(x), 4)
+        return round(float(x), 4) if np.isfinite(x) else None
     return x
 
 
 def summarize_actions(actions: list[ActionData]) -> list[dict]:
     """The ``actions`` list of summary.json, from the robot's decisions (names from the order of actions)."""
-    id_to_name = {}
-    rows = []
+    id_to_name, rows = {}, []
     for act in actions:
         ev = act.event or {}
         if ev.get("decision") == "stored" and ev.get("action_id") is not None:
             id_to_name[ev["action_id"]] = act.name
-        matched_id = ev.get("matched_id")
-        dup = ev.get("decision") == "duplicate"
+        mid, dup = ev.get("matched_id"), ev.get("decision") == "duplicate"
         rows.append(
             {
                 "name": act.name,
@@ -212,12 +190,10 @@ def summarize_actions(actions: list[ActionData]) -> list[dict]:
                 "duration_s": _num(float(act.times_s[-1] - act.times_s[0])) if len(act.times_s) else 0.0,
                 "decision": ev.get("decision"),
                 "action_id": ev.get("action_id"),
-                "matched": id_to_name.get(matched_id, None if matched_id is None else str(matched_id)) if dup else None,
-                "matched_id": matched_id if dup else None,
-                "best_match": id_to_name.get(matched_id) if not dup and matched_id is not None else None,
-                "similarity": _num(ev.get("similarity")),
-                "keyposes": _num(ev.get("keyposes")),
-                "bytes": _num(ev.get("bytes")),
+                "matched": id_to_name.get(mid, None if mid is None else str(mid)) if dup else None,
+                "matched_id": mid if dup else None,
+                "best_match": id_to_name.get(mid) if not dup and mid is not None else None,
+                **{k: _num(ev.get(k)) for k in ("similarity", "keyposes", "bytes")},
                 "raw_bytes": int(len(act.counts)) * RAW_BYTES_PER_FRAME,
                 "reason": ev.get("reason") or "",
             }
@@ -231,19 +207,12 @@ def paper_outcome(rows: list[dict]) -> tuple[bool | None, list[str]]:
     if not all(n in by for n in PAPER_NAMES):
         return None, []
     notes = []
-    for n in ("I", "II", "IV"):
-        if by[n]["decision"] != "stored":
-            notes.append(
-                f"Action {n} was {by[n]['decision']}"
-                + (f" as {by[n]['matched']}" if by[n].get("matched") else "")
-                + f" (similarity {by[n]['similarity']}); the paper stores it."
-            )
-    if by["III"]["decision"] != "duplicate" or by["III"]["matched"] != "I":
-        notes.append(
-            f"Action III was {by['III']['decision']}"
-            + (f" as {by['III']['matched']}" if by["III"].get("matched") else "")
-            + f" (similarity {by['III']['similarity']}); the paper recognises it as Action I."
-        )
+    for n in ("I", "II", "IV", "III"):
+        r = by[n]
+        if not (r["decision"] == "stored" if n != "III" else r["decision"] == "duplicate" and r["matched"] == "I"):
+            as_ = f" as {r['matched']}" if r.get("matched") else ""
+            paper = "recognises it as Action I" if n == "III" else "stores it"
+            notes.append(f"Action {n} was {r['decision']}{as_} (similarity {r['similarity']}); the paper {paper}.")
     return not notes, notes
 
 
@@ -251,35 +220,22 @@ def _standstill_starts(t_s, measured, ref_t_s, ref_counts, still_counts: int = 1
     """Start times of the standstill runs, by the definition of ``robot.replay.count_standstills``."""
     from ..robot.replay import interpolate_counts
 
-    t = np.asarray(t_s, dtype=np.float64)
-    pos = np.asarray(measured, dtype=np.float64)
+    t, pos = np.asarray(t_s, dtype=np.float64), np.asarray(measured, dtype=np.float64)
     if len(t) < 2:
         return []
     ref = interpolate_counts(ref_t_s, ref_counts, t)
     still = np.all(np.abs(np.diff(pos, axis=0)) <= still_counts, axis=1)
     ref_moves = np.any(np.abs(np.diff(ref, axis=0)) > still_counts, axis=1)
     run = still & ref_moves & (t[1:] <= float(np.asarray(ref_t_s)[-1]) + 1e-9)
-    starts = np.flatnonzero(run & ~np.r_[False, run[:-1]]) + 1
-    return [float(t[k]) for k in starts]
+    return [float(t[k]) for k in np.flatnonzero(run & ~np.r_[False, run[:-1]]) + 1]
 
 
-def replay_on_sim(
-    kp_counts,
-    kp_t_s,
-    ref: ActionData,
-    continuous: bool,
-    *,
-    video_fps: float | None = None,
-    size_px: tuple[int, int] = (480, 360),
-) -> dict:
-    """Replay key poses on a fresh simulated robot (``robot.replay`` through the safety layer).
-
-    Returns the replay report's fields plus the time series for the figures: ``t_s``,
-    ``goal_counts`` (the goal in force at each control step), ``measured_counts``,
-    ``standstill_t_s``; with ``video_fps``, ``frames``: RGB renders of the robot at that
-    rate of simulated time (None when no OpenGL context can be had, with ``render_error``).
-    """
+def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video_fps: float | None = None) -> dict:
+    """Replay key poses on a fresh simulated robot (``robot.replay`` through the safety layer): the replay
+    report's fields plus ``t_s``, ``goal_counts`` (the goal in force at each step), ``measured_counts``,
+    ``standstill_t_s``; with ``video_fps``, ``frames`` (None when no OpenGL context, with ``render_error``)."""
     import io
+    from types import SimpleNamespace
 
     from ..robot.replay import ReplayConfig, plan_replay, run_replay
     from ..robot.safety import SafetyLayer
@@ -287,102 +243,78 @@ def replay_on_sim(
 
     kp = np.asarray(kp_counts)
     backend = SimBackend(initial_counts=kp[0])  # starts on the first key pose: replay clock = sim clock
-
-    class _GoalRecorder(SafetyLayer):
-        """The safety layer, noting each goal it sends with the simulated time."""
-
-        goals: list = []
-
-        def command(self, counts, speeds_counts_per_s=None, *, source: str):
-            out = super().command(counts, speeds_counts_per_s, source=source)
-            self.goals.append((backend.time_s, out.copy()))
-            return out
-
     backend.connect()
-    frames, render_error = None, None
+    frames, render_error, goals = None, None, []
     if video_fps:
         from ..robot.render import FrameRecorder
 
         try:
-            w, h = size_px
-            backend.recorder = FrameRecorder(
-                backend.model, backend.data, w, h, camera="front", fps=video_fps, keep=True, light=True
+            rec = FrameRecorder(
+                backend.model, backend.data, 480, 360, camera="front", fps=video_fps, keep=True, light=True
             )
+            backend.recorder = rec
         except Exception as e:  # no EGL / OSMesa: the video uses the stick figure
             render_error = str(e)
-    safety = _GoalRecorder(backend)
-    safety.goals = []
+    goal_log = SimpleNamespace(write=lambda counts, source, extra=None: goals.append((backend.time_s, list(counts))))
     log = io.StringIO()
     try:
-        plan = plan_replay(kp, kp_t_s, continuous=continuous)
         report = run_replay(
             backend,
-            safety,
-            plan,
+            SafetyLayer(backend, log=goal_log),
+            plan_replay(kp, kp_t_s, continuous=continuous),
             ReplayConfig(continuous=continuous),
             reference_counts=ref.counts,
             reference_t_s=ref.times_s,
             log_positions=log,
             go_to_start=False,
         )
-        if backend.recorder is not None:
-            frames = backend.recorder.kept
+        frames = backend.recorder.kept if backend.recorder is not None else None
     finally:
         backend.disconnect()
     rows = [json.loads(x) for x in log.getvalue().splitlines() if x.strip()]
     t = np.array([r["t"] for r in rows], dtype=np.float64)
     meas = np.array([r["counts"] for r in rows], dtype=np.int64).reshape(-1, N_JOINTS)
-    gt = np.array([g[0] for g in safety.goals])
-    gc = np.array([g[1] for g in safety.goals]).reshape(-1, N_JOINTS)
+    gt = np.array([g[0] for g in goals])
+    gc = np.array([g[1] for g in goals]).reshape(-1, N_JOINTS)
     # the goal in force at each logged instant (commands are sent right after the reading)
     gi = np.clip(np.searchsorted(gt, t + 1e-9, side="right") - 1, 0, max(len(gt) - 1, 0))
-    out = report.to_dict()
-    out.update(
-        {
-            "t_s": t,
-            "measured_counts": meas,
-            "goal_counts": gc[gi] if len(gc) else None,
-            "standstill_t_s": _standstill_starts(t, meas, ref.times_s - ref.times_s[0], ref.counts),
-            "frames": frames,
-            "render_error": render_error,
-        }
-    )
-    return out
-
-
-def replay_both(lib, action_id, ref: ActionData, cfg: DemoConfig) -> dict[str, dict]:
-    """Replay a stored action on sim with and without the continuous bit: {"continuous": .., "no_continuous": ..}."""
-    from .figures import stored_action
-
-    kp, kt, _ = stored_action(lib, action_id)
     return {
-        "continuous": replay_on_sim(kp, kt, ref, True, video_fps=cfg.video_fps if cfg.video else None),
-        "no_continuous": replay_on_sim(kp, kt, ref, False),
+        **report.to_dict(),
+        "t_s": t,
+        "measured_counts": meas,
+        "goal_counts": gc[gi] if len(gc) else None,
+        "standstill_t_s": _standstill_starts(t, meas, ref.times_s - ref.times_s[0], ref.counts),
+        "frames": frames,
+        "render_error": render_error,
     }
 
 
 def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     """Run the whole demo; returns the summary (also written to ``out_dir/summary.json``)."""
     from .. import __version__
-    from .figures import clustering_errors, keypose_comparison, make_figures, make_video
+    from ..library import Library
+    from .figures import clustering_errors, keypose_comparison, make_figures, make_video, stored_action
 
     progress = progress or Progress()
     t0 = time.monotonic()
-    _prepare_out(cfg.out_dir)
+    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    for name in _OUTPUTS:  # only what a previous demo wrote; never anything else in the folder
+        (cfg.out_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(cfg.out_dir / "figures", ignore_errors=True)
     degraded: list[str] = []  # what ran in a reduced form here (e.g. no OpenGL: stick-figure video)
     progress.step("PC side: demonstrations -> joint angles -> motor counts")
     actions = load_actions(cfg)
     timings = {"prepare_s": time.monotonic() - t0}
-
     t1 = time.monotonic()
     link = run_link(cfg, actions, progress)
     timings["actions_s"] = time.monotonic() - t1
-    from ..library import Library
-
     lib = Library.open(str(cfg.out_dir / "library.sqlite"), create=False)
     rows = summarize_actions(actions)
     as_paper, notes = paper_outcome(rows) if not cfg.inputs else (None, [])
     stored = [r for r in rows if r["decision"] == "stored"]
+    all_bytes = stored and all(r["bytes"] is not None for r in stored)
+    st = lib.stats()
+    m = lib.config.match
     summary: dict = {
         "keyclone_version": __version__,
         "created": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -399,70 +331,57 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
         "storage": {
             "table2_group_id_bytes": TABLE2_GROUP_ID_BYTES,
             "table2_motor_counts_bytes": TABLE2_MOTOR_COUNTS_BYTES,
-            "bytes_per_action_mean": _num(float(np.mean([r["bytes"] for r in stored])))
-            if stored and all(r["bytes"] is not None for r in stored)
-            else None,
+            "bytes_per_action_mean": _num(float(np.mean([r["bytes"] for r in stored]))) if all_bytes else None,
             "raw_counts_bytes_per_action_mean": _num(float(np.mean([r["raw_bytes"] for r in stored])))
             if stored
             else None,
+            **{k: _num(v) for k, v in st.items() if isinstance(v, (int, float, np.number))},
+            "breakdown": st.get("breakdown", {}),
+        },
+        "match": {
+            **{k: getattr(m, k) for k in ("threshold", "series", "normaliser", "match_tolerance_deg")},
+            "note": "similarity is the best stored match at or above the threshold; 0.0 means no stored action reached it",
         },
     }
-    m = lib.config.match
-    summary["match"] = {
-        "threshold": m.threshold,
-        "series": m.series,
-        "normaliser": m.normaliser,
-        "match_tolerance_deg": m.match_tolerance_deg,
-        "note": "similarity is the best stored match at or above the threshold; 0.0 means no stored action reached it",
-    }
-    st = lib.stats()
-    summary["storage"].update({k: _num(v) for k, v in st.items() if isinstance(v, (int, float, np.number))})
-    summary["storage"]["breakdown"] = st.get("breakdown", {})
-
-    # Replay the chosen action (the first stored one with inputs).
-    rep = next((a for a in actions if a.name == cfg.replay_action and a.event.get("decision") == "stored"), None)
-    rep = rep or next((a for a in actions if a.event.get("decision") == "stored"), None)
-    replays = {}
+    # replay Action I (else the first stored action)
+    stored_acts = [a for a in actions if a.event.get("decision") == "stored"]
+    rep = next((a for a in stored_acts if a.name == "I"), stored_acts[0] if stored_acts else None)
+    figs, video = [], None
     if rep is not None:
+        rep_id = rep.event["action_id"]
         t2 = time.monotonic()
         progress.step(f"replay Action {rep.name} from the library on sim, with and without the continuous bit")
-        replays = replay_both(lib, rep.event["action_id"], rep, cfg)
-        again = (
-            f"keyclone replay {rep.event['action_id']} --db {cfg.out_dir / 'library.sqlite'} --backend sim "
-            f"--input {rep.source} --json [--no-continuous]"
-        )  # the same replay from the command line
+        kp, kt, _ = stored_action(lib, rep_id)
+        replays = {
+            "continuous": replay_on_sim(kp, kt, rep, True, video_fps=cfg.video_fps if cfg.video else None),
+            "no_continuous": replay_on_sim(kp, kt, rep, False),
+        }
+        fields = ("standstills", "tracking_rms_deg", "duration_s", "commands")
         summary["replay"] = {
             "action": rep.name,
-            "action_id": rep.event["action_id"],
-            "command": again,
-            **{
-                k: {f: _num(v[f]) for f in ("standstills", "tracking_rms_deg", "duration_s", "commands") if f in v}
-                for k, v in replays.items()
-            },
+            "action_id": rep_id,
+            "command": f"keyclone replay {rep_id} --db {cfg.out_dir / 'library.sqlite'} --backend sim "
+            f"--input {rep.source} --json [--no-continuous]",
+            **{k: {f: _num(v[f]) for f in fields if f in v} for k, v in replays.items()},
         }
-        progress.done(
-            "replay: standstills {} without / {} with the continuous bit".format(
-                replays["no_continuous"]["standstills"], replays["continuous"]["standstills"]
-            )
-        )
+        nc, c = replays["no_continuous"]["standstills"], replays["continuous"]["standstills"]
+        progress.done(f"replay: standstills {nc} without / {c} with the continuous bit")
         timings["replay_s"] = time.monotonic() - t2
-    if rep is not None:
-        summary["table5"] = clustering_errors(lib, rep.event["action_id"], rep)
+        summary["table5"] = clustering_errors(lib, rep_id, rep)
         comparison = keypose_comparison(rep, int(rep.event.get("keyposes") or 0))
         summary["table3"] = [
             {"algorithm": algo, "keyposes": int(len(k.indices)), "error_deg": _num(k.error_deg)}
             for _, algo, _, k in comparison
         ]
-    figs, video = [], None
-    if cfg.report and rep is not None:
-        t3 = time.monotonic()
-        figs = make_figures(cfg, actions, lib, replays, rep, rep.event["action_id"], comparison, degraded, progress)
-        timings["figures_s"] = time.monotonic() - t3
-    if cfg.video and rep is not None:
-        t4 = time.monotonic()
-        progress.step("video: the robot replays Action I beside the demonstrator (replay.mp4)")
-        video = make_video(cfg, rep, replays["continuous"], degraded)
-        timings["video_s"] = time.monotonic() - t4
+        if cfg.report:
+            t3 = time.monotonic()
+            figs = make_figures(cfg.out_dir / "figures", actions, lib, replays, rep, comparison, progress)
+            timings["figures_s"] = time.monotonic() - t3
+        if cfg.video:
+            t4 = time.monotonic()
+            progress.step("video: the robot replays Action I beside the demonstrator (replay.mp4)")
+            video = make_video(cfg, rep, replays["continuous"], degraded)
+            timings["video_s"] = time.monotonic() - t4
     lib.close()
     summary["degraded"] = degraded
     summary["elapsed_s"] = round(time.monotonic() - t0, 2)

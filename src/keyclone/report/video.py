@@ -5,6 +5,7 @@ joints), written as H.264 MP4 (yuv420p, plays in browsers) with imageio-ffmpeg's
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -13,38 +14,15 @@ from ..kinematics.joints import counts_to_angles, joint_index
 from ..source.skeleton import Skeleton
 
 # Bones of the Kinect skeleton (names from source.skeleton.KINECT_JOINTS); missing joints are skipped.
-BONES: tuple[tuple[str, str], ...] = (
-    ("hip_center", "spine"),
-    ("spine", "shoulder_center"),
-    ("shoulder_center", "head"),
-    ("shoulder_center", "shoulder_left"),
-    ("shoulder_left", "elbow_left"),
-    ("elbow_left", "wrist_left"),
-    ("wrist_left", "hand_left"),
-    ("shoulder_center", "shoulder_right"),
-    ("shoulder_right", "elbow_right"),
-    ("elbow_right", "wrist_right"),
-    ("wrist_right", "hand_right"),
-    ("hip_center", "hip_left"),
-    ("hip_left", "knee_left"),
-    ("knee_left", "ankle_left"),
-    ("ankle_left", "foot_left"),
-    ("hip_center", "hip_right"),
-    ("hip_right", "knee_right"),
-    ("knee_right", "ankle_right"),
-    ("ankle_right", "foot_right"),
+_CHAIN = "hip_center spine shoulder_center head"
+_LIMBS = ("shoulder_center shoulder elbow wrist hand", "hip_center hip knee ankle foot")
+BONES: tuple[tuple[str, str], ...] = tuple(zip(_CHAIN.split()[:-1], _CHAIN.split()[1:])) + tuple(
+    (a if a.endswith("center") else f"{a}_{side}", f"{b}_{side}")
+    for limb in _LIMBS
+    for side in ("left", "right")
+    for a, b in zip(limb.split()[:-1], limb.split()[1:])
 )
-
-_ARM_JOINTS = {
-    "shoulder_left",
-    "elbow_left",
-    "wrist_left",
-    "hand_left",
-    "shoulder_right",
-    "elbow_right",
-    "wrist_right",
-    "hand_right",
-}
+_ARM_JOINTS = {f"{j}_{side}" for j in ("shoulder", "elbow", "wrist", "hand") for side in ("left", "right")}
 
 
 class _Canvas:
@@ -205,8 +183,7 @@ def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
     )
     writer.send(None)
     try:
-        writer.send(np.ascontiguousarray(first, dtype=np.uint8).tobytes())
-        for f in it:
+        for f in itertools.chain([first], it):
             writer.send(np.ascontiguousarray(f, dtype=np.uint8).tobytes())
     finally:
         writer.close()

@@ -1,20 +1,8 @@
-"""Replay of a stored action: key poses at their recorded intervals, with the continuous bit.
+"""Replay of a stored action (section 2.3.3): key poses at their recorded intervals, with the continuous bit.
 
-Section 2.3.3 of the paper. Between two key poses every joint moves at ``speed = distance / time``
-over the recorded interval. Without help a servo slows down and stops at each key pose (Figure 4).
-The *continuous bit* (CB) fixes that (Figure 7): CB = 1 while any joint is moving; then the goal of
-a moving joint is pushed a constant (``push_counts``) beyond the key pose in its direction of motion,
-so the motor keeps its speed, and once the key pose is *taken* (reached or passed) the goal is set to
-the true next key pose -- or, at the last key pose or a reversal, to the true key pose itself.
-
-:func:`plan_replay` is pure (key poses and times in, a :class:`ReplayPlan` out); :func:`run_replay`
-drives a backend through ``SafetyLayer.command(..., source="replay")`` (never the backend directly)
-and returns a :class:`ReplayReport`. When a joint goes on to its next key pose is one strategy per
-``advance`` mode: :class:`TakenAdvance`, :class:`JointAdvance`, :class:`TimedAdvance`,
-:class:`TrackAdvance`; ``"auto"`` (default) is track with the CB and taken without
-(docs/benchmarks/replay.md compares them). In the key-pose modes each segment's speed is the
-distance left over the time left to its scheduled end (``lock_schedule``), so the replay keeps the
-recording's clock. This module never reads files (``robot.session`` does).
+:func:`plan_replay` is pure; :func:`run_replay` drives a backend only through ``SafetyLayer.command(...,
+source="replay")`` and measures the run. When a joint goes on to its next key pose is one strategy per
+``advance`` mode (docs/replay.md). This module never reads files (``robot.session`` does).
 """
 
 from __future__ import annotations
@@ -52,18 +40,14 @@ class ReplayConfig:
     push_counts: int = 120  # the CB constant: how far beyond the key pose the goal is pushed (counts)
     push_policy: str = "same_direction"  # push only joints that keep their direction ("always": every moving joint)
     control_period_s: float = 0.02  # one control step (read, decide, command)
-    advance: str = "auto"  # "taken": next key pose once every joint took this one; "joint": each joint
-    #                         on its own; "timed": on the clock; "track": time-aligned goals;
-    #                         "auto": track with CB, taken without
+    advance: str = "auto"  # one of ADVANCE_MODES; "auto": track with CB, taken without
     arrive_tol_counts: int = 3  # a joint within this of its key pose has taken it
     still_counts: int = 1  # a joint that moved at most this in one control period stands still
     moving_counts: int = 3  # the recorded motion moves when some joint moves more than this in one period
     settle_counts: int = 8  # ... and is more than this short of its key pose (servo compliance, 0.7 deg)
-    lead_s: float = 0.0  # a moving joint this close in time (plus one period) to its key pose turns there
     max_early_s: float = 0.1  # a joint takes a key pose at most this long before its recorded time
     droop_counts: int = 20  # a joint stopped this close to its key pose has taken it (load, backlash)
     max_wait_s: float = 1.0  # give up waiting for a key pose this long after its scheduled time
-    lock_schedule: bool = True  # a late/early segment sets its speed from the time left to its scheduled end
     start_speed_counts_per_s: float = 600.0  # speed of the unrecorded move to the first key pose
     start_timeout_s: float = 5.0  # longest wait for the first key pose before the clock starts
     track_lead_s: float = 0.05  # advance="track": goal = the key-pose trajectory this far ahead (servo lag; s01-s03)
@@ -92,18 +76,10 @@ class ReplayConfig:
             raise ValueError(f"advance must be one of {ADVANCE_MODES}, got {self.advance!r}")
         if not (np.isfinite(self.control_period_s) and 0.001 <= self.control_period_s <= 1.0):
             raise ValueError(f"control_period_s must be in [0.001, 1.0] s, got {self.control_period_s}")
-        if self.arrive_tol_counts < 0 or self.still_counts < 0 or self.moving_counts < self.still_counts:
-            raise ValueError("need arrive_tol_counts >= 0 and 0 <= still_counts <= moving_counts")
-        if not (0 <= self.max_early_s <= 10.0):
-            raise ValueError(f"max_early_s must be within 0..10 s, got {self.max_early_s}")
-        if not (0 <= self.lead_s <= 1.0):
-            raise ValueError(f"lead_s must be within 0..1 s, got {self.lead_s}")
         if not (0 < self.track_lead_s <= 1.0):
             raise ValueError(f"track_lead_s must be within 0..1 s (> 0), got {self.track_lead_s}")
         if self.track_speed not in TRACK_SPEEDS:
             raise ValueError(f"track_speed must be one of {TRACK_SPEEDS}, got {self.track_speed!r}")
-        if not (self.max_wait_s >= 0 and self.start_timeout_s >= 0 and self.start_speed_counts_per_s > 0):
-            raise ValueError("max_wait_s, start_timeout_s must be >= 0 and start_speed_counts_per_s > 0")
 
 
 @dataclass(frozen=True)
@@ -140,14 +116,9 @@ def plan_replay(
     max_speed_counts_per_s: float = MX28_NO_LOAD_COUNTS_PER_S,
     deadband_counts: int = 2,
 ) -> ReplayPlan:
-    """Plan the replay of key poses ``kp_counts`` (K, 6) recorded at ``kp_t_s`` (K,).
-
-    Speed per joint and segment = |distance| / (interval / speed_factor), at most
-    ``max_speed_counts_per_s`` (MX-28 no-load speed); an interval of 0 gets that maximum.
-    With ``continuous``, a moving joint's goal is ``target + direction * push_counts``
-    (clipped to Table 6) when CB = 1 and, for ``push_policy="same_direction"``, the joint
-    keeps its direction into the next segment; the last segment is never pushed.
-    """
+    """Plan the replay of key poses ``kp_counts`` (K, 6) recorded at ``kp_t_s`` (K,): speed = distance /
+    (interval / speed_factor), at most the MX-28's; with ``continuous`` a moving joint's goal is pushed
+    ``push_counts`` beyond its key pose while CB = 1 (``same_direction``: if it keeps its way), never the last."""
     kp = np.asarray(kp_counts)
     t = np.asarray(kp_t_s, dtype=np.float64).reshape(-1)
     if kp.ndim != 2 or kp.shape[1] != N_JOINTS or kp.shape[0] < 1:
@@ -160,10 +131,6 @@ def plan_replay(
     if np.any(np.diff(t) < 0):
         i = int(np.argmax(np.diff(t) < 0))
         raise InputError(f"key-pose times must not decrease (key pose {i + 1} at {t[i + 1]} s after {t[i]} s)")
-    if not (np.isfinite(speed_factor) and 0.05 <= speed_factor <= 20.0):
-        raise InputError(f"speed factor must be in [0.05, 20] (20x slower to 20x faster), got {speed_factor}")
-    if push_policy not in PUSH_POLICIES:
-        raise InputError(f"push policy must be one of {', '.join(PUSH_POLICIES)}, got {push_policy!r}")
     kpi = np.clip(np.rint(kpf), MIN_COUNTS, MAX_COUNTS).astype(np.int64)  # the safety layer would anyway
     tt = (t - t[0]) / float(speed_factor)
     delta = np.diff(kpi, axis=0)
@@ -177,11 +144,7 @@ def plan_replay(
     cb = moving.any(axis=1).astype(np.int64)
     pushed = np.zeros_like(moving)
     if continuous and len(delta) > 1:
-        if push_policy == "always":
-            pushed[:-1] = moving[:-1]
-        else:
-            pushed[:-1] = moving[:-1] & (direction[1:] == direction[:-1])
-        pushed &= cb[:, None].astype(bool)
+        pushed[:-1] = moving[:-1] & ((direction[1:] == direction[:-1]) | (push_policy == "always"))
     goal = np.clip(kpi[1:] + np.where(pushed, direction * int(push_counts), 0), MIN_COUNTS, MAX_COUNTS)
     return ReplayPlan(
         keyposes_counts=kpi,
@@ -233,9 +196,7 @@ class _Clock:
     """Absolute deadlines for hardware; simulated backends advance by ``update`` instead."""
 
     def __init__(self, backend: MotorBackend, period_s: float) -> None:
-        self.backend, self.period = backend, period_s
-        self.t0 = time.monotonic()
-        self.k = 0
+        self.backend, self.period, self.t0, self.k = backend, period_s, time.monotonic(), 0
 
     def tick(self) -> None:
         self.k += 1
@@ -268,12 +229,9 @@ class _Steps:
     the goal and speed in force, the joints whose segment just changed, the key poses given up on."""
 
     def __init__(self, plan: ReplayPlan, prev: np.ndarray) -> None:
-        self.seg = np.zeros(N_JOINTS, dtype=np.int64)
-        self.fresh = np.ones(N_JOINTS, dtype=bool)
-        self.goal = plan.keyposes_counts[-1].copy()
-        self.speed = np.full(N_JOINTS, np.nan)
-        self.prev = prev
-        self.late = 0
+        self.seg, self.fresh = np.zeros(N_JOINTS, dtype=np.int64), np.ones(N_JOINTS, dtype=bool)
+        self.goal, self.speed = plan.keyposes_counts[-1].copy(), np.full(N_JOINTS, np.nan)
+        self.prev, self.late = prev, 0
 
 
 class TimedAdvance:
@@ -394,9 +352,7 @@ class TakenAdvance(TimedAdvance):
 
     on_clock = False
 
-    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
-        super().__init__(plan, cfg)
-        self.lock_schedule = cfg.lock_schedule
+    lock_schedule = True
 
     def reach(self, st: _Steps, s_, target, moving):
         return self.cfg.arrive_tol_counts
@@ -446,7 +402,7 @@ class JointAdvance(TakenAdvance):
         nxt = np.minimum(s_ + 1, K - 1)
         after = np.where(s_ + 1 < K, np.abs(plan.target[nxt, cols] - target), np.inf)
         v_seg = np.where(st.fresh, plan.speed_counts_per_s[s_, cols], np.nan_to_num(st.speed))
-        lead = np.minimum(v_seg * (cfg.control_period_s + cfg.lead_s), 0.5 * after)
+        lead = np.minimum(v_seg * cfg.control_period_s, 0.5 * after)
         return np.where(moving, np.maximum(cfg.arrive_tol_counts, lead), cfg.arrive_tol_counts)
 
     def step(self, st: _Steps, taken, timeout, active):
