@@ -1,8 +1,4 @@
-"""``keyclone demo``: the paper's experiment in one command (what ``make demo`` runs).
-
-Parses the options into an ``orchestrate.DemoConfig``, shows progress with rich, prints the
-summary table; the work is in ``keyclone.orchestrate.demo``.
-"""
+"""``keyclone demo``: the paper's experiment in one command (``make demo``); the work is in ``orchestrate.demo``."""
 
 from __future__ import annotations
 
@@ -50,57 +46,62 @@ def summary_table(summary: dict):
 
     from ..report.html import PAPER_EXPECTED, PAPER_TABLE7, similarity_text
 
-    thr = (summary.get("match") or {}).get("threshold")
+    def table(title: str, cols, rows, left=()) -> Table:
+        t = Table(title=title)
+        for col in cols:
+            t.add_column(col, justify="left" if col in left else "right")
+        for r in rows:
+            t.add_row(*r)
+        return t
 
-    t = Table(title="What the robot learned (Table 7, memorization, Table 2)")
+    def num(x, fmt: str, unit: str = "") -> str:
+        return "–" if x is None else f"{x:{fmt}}{unit}"
+
+    thr = (summary.get("match") or {}).get("threshold")
     cols = ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes", "raw counts")
-    for col in (*cols, "paper's decision"):
-        t.add_column(col, justify="right" if col in ("similarity", "bytes", "raw counts") else "left")
-    for a in summary.get("actions", []):
-        paper = PAPER_TABLE7.get(a["name"])
-        t.add_row(
+    rows = [
+        (
             a["name"],
             f"{a.get('frames')} → {a.get('keyposes')}",
-            f"250 → {paper}" if paper else "–",
+            f"250 → {PAPER_TABLE7[a['name']]}" if a["name"] in PAPER_TABLE7 else "–",
             str(a.get("decision")),
             a.get("matched") or "–",
             similarity_text(a, thr),
-            "–" if a.get("bytes") is None else str(a["bytes"]),
+            num(a.get("bytes"), ""),
             str(a.get("raw_bytes")),
             PAPER_EXPECTED.get(a["name"], "–"),
         )
-    tables = [t]
+        for a in summary.get("actions", [])
+    ]
+    left = ("action", "frames → key poses", "paper", "decision", "matched", "paper's decision")
+    tables = [table("What the robot learned (Table 7, memorization, Table 2)", (*cols, "paper's decision"), rows, left)]
     st = summary.get("storage", {})
-    s = Table(title="Storage per action against the paper's Table 2")
-    s.add_column("")
-    s.add_column("group IDs", justify="right")
-    s.add_column("motor counts", justify="right")
-    s.add_row("paper (Table 2)", "about 3 KB", "about 100 KB")
-    bpa = st.get("bytes_per_action_mean")
-    raw = st.get("raw_counts_bytes_per_action_mean")
-    s.add_row(
-        "this run, mean of stored actions",
-        "–" if bpa is None else f"{bpa:.0f} B",
-        "–" if raw is None else f"{raw:.0f} B (uint16, every frame)",
+    rows = [
+        ("paper (Table 2)", "about 3 KB", "about 100 KB"),
+        (
+            "this run, mean of stored actions",
+            num(st.get("bytes_per_action_mean"), ".0f", " B"),
+            num(st.get("raw_counts_bytes_per_action_mean"), ".0f", " B (uint16, every frame)"),
+        ),
+    ]
+    tables.append(
+        table("Storage per action against the paper's Table 2", ("", "group IDs", "motor counts"), rows, ("",))
     )
-    tables.append(s)
-    rp = summary.get("replay")
-    if rp:
-        r = Table(title=f"Replay of Action {rp.get('action')} on the simulated robot (Figures 4 and 7)")
-        for col in ("continuous bit", "standstills", "tracking RMS (deg)", "duration (s)", "commands"):
-            r.add_column(col, justify="left" if col == "continuous bit" else "right")
-        for key, label in (("no_continuous", "off"), ("continuous", "on")):
-            v = rp.get(key) or {}
-            rms = v.get("tracking_rms_deg")
-            dur = v.get("duration_s")
-            r.add_row(
+    if rp := summary.get("replay"):
+        rows = [
+            (
                 label,
                 str(v.get("standstills")),
-                "–" if rms is None else f"{rms:.2f}",
-                "–" if dur is None else f"{dur:.1f}",
+                num(v.get("tracking_rms_deg"), ".2f"),
+                num(v.get("duration_s"), ".1f"),
                 str(v.get("commands")),
             )
-        tables.append(r)
+            for key, label in (("no_continuous", "off"), ("continuous", "on"))
+            for v in [rp.get(key) or {}]
+        ]
+        cols = ("continuous bit", "standstills", "tracking RMS (deg)", "duration (s)", "commands")
+        title = f"Replay of Action {rp.get('action')} on the simulated robot (Figures 4 and 7)"
+        tables.append(table(title, cols, rows, ("continuous bit",)))
     return tables
 
 
@@ -126,18 +127,15 @@ def run(args) -> int:
     )
 
     class RichProgress(Progress):
-        def __init__(self, status):
-            self.status = status
-
         def step(self, text: str) -> None:
-            self.status.update(f"[bold]{text}[/bold]")
+            status.update(f"[bold]{text}[/bold]")
             console.log(text)
 
         def done(self, text: str) -> None:
             console.log(f"[green]{text}[/green]")
 
     with console.status("starting ...") as status:
-        summary = run_demo(cfg, RichProgress(status))
+        summary = run_demo(cfg, RichProgress())
     acts = summary.get("actions") or []
     nothing = not any(a.get("decision") == "stored" for a in acts)
     if nothing:  # e.g. every input rejected (too short, all-zero): the report has nothing to replay

@@ -1,6 +1,6 @@
 """keyclone.kinematics: the joint table, inverse kinematics and joint trajectories."""
 
-from .ik import (
+from .ik import (  # noqa: F401 - the package API
     DEFAULT_CONFIG,
     LIMITS_HIGH_DEG,
     LIMITS_LOW_DEG,
@@ -16,7 +16,7 @@ from .ik import (
     to_trajectory,
     torso_frames,
 )
-from .joints import (
+from .joints import (  # noqa: F401 - the package API
     CENTER_COUNT,
     DEG_PER_COUNT,
     JOINT_NAMES,
@@ -27,29 +27,3 @@ from .joints import (
     counts_to_angles,
     joint_index,
 )
-
-__all__ = [
-    "CENTER_COUNT",
-    "DEG_PER_COUNT",
-    "DEFAULT_CONFIG",
-    "FrameSolver",
-    "IKConfig",
-    "JOINTS",
-    "JOINT_NAMES",
-    "JointTrajectory",
-    "LIMITS_HIGH_DEG",
-    "LIMITS_LOW_DEG",
-    "N_JOINTS",
-    "angles_to_counts_float",
-    "clamp_counts",
-    "config_for",
-    "counts_to_angles",
-    "joint_index",
-    "forward_arms",
-    "limit_excess_deg",
-    "solve",
-    "solve_angles",
-    "solve_frame",
-    "to_trajectory",
-    "torso_frames",
-]

@@ -1,12 +1,6 @@
-"""The demo report's figures (paper Figures 3, 4, 7 and 12, and an overview of the actions).
-
-Every function takes plain arrays (counts in the joint order of
-``kinematics.joints.JOINT_NAMES``, times in seconds) and writes one PNG; nothing here
-runs a detector, opens a library or moves a robot. The per-joint key-pose plot of
-Figures 9-11 is ``report.keypose_plots.plot_keyposes``.
-
-This module must never import a backend or open a socket.
-"""
+"""The demo report's figures (paper Figures 3, 4, 7 and 12, an overview of the actions, a stored action): each
+function takes plain arrays (counts in ``JOINT_NAMES`` order, seconds) and writes one PNG. It never runs a
+detector, opens a library, imports a backend or opens a socket."""
 
 from __future__ import annotations
 
@@ -45,10 +39,7 @@ def _joint_axes(plt, title: str, rows: int = 2, cols: int = 3, height: float = 5
 
 
 def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]], out_png, *, title: str = "") -> Path:
-    """The demonstrations side by side: one panel per action, the six joint angles over time.
-
-    ``actions``: ``[(name, times_s (N,), counts (N, 6), verdict text)]``.
-    """
+    """One panel per action ``(name, times_s (N,), counts (N, 6), verdict text)``: its six joint angles over time."""
     from ..kinematics.joints import counts_to_angles
 
     plt = pyplot()
@@ -77,13 +68,8 @@ def plot_actions_overview(actions: list[tuple[str, np.ndarray, np.ndarray, str]]
 
 
 def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_png, *, title: str = "") -> Path:
-    """Figure 12: the key poses without clustering (exact counts) and with it (group centroids).
-
-    ``kp_counts`` (K, 6) at ``kp_t_s`` (K,) are the key poses as the library replays them;
-    ``clustered_counts`` (K, 6) the same key poses replaced by their group's centroid (what
-    the paper's group-ID-only storage would replay). Lines between points are the motion
-    a replay makes (linear in time).
-    """
+    """Figure 12: the key poses ``kp_counts`` (K, 6) at ``kp_t_s`` as the library replays them and
+    ``clustered_counts`` (K, 6), each replaced by its group's centroid (what group IDs alone would replay)."""
     plt = pyplot()
     c = np.asarray(counts, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)
@@ -115,13 +101,9 @@ def _pca_2d(x: np.ndarray) -> np.ndarray:
 def plot_groups(
     keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float | None = None, title: str = ""
 ) -> Path:
-    """Figure 3: the groups.
-
-    Left: every stored key pose projected on the two main directions of joint space
-    (PCA), coloured by group, with each group's centroid as a red dot. Right: the
-    agglomerative clustering tree (scipy dendrogram, complete linkage on the largest joint
-    difference, in degrees) of those key poses, cut at the codebook tolerance when known.
-    """
+    """Figure 3: the stored key poses on the two main directions of joint space (PCA) coloured by group, with
+    the centroids; beside it their clustering tree (complete linkage on the largest joint difference), cut at
+    the codebook tolerance."""
     from scipy.cluster.hierarchy import dendrogram, linkage
 
     plt = pyplot()
@@ -147,8 +129,6 @@ def plot_groups(
     a0.legend(fontsize=8)
     a0.grid(alpha=0.3)
     if len(kp) >= 2:
-        # The agglomerative clustering of the key poses themselves (complete linkage on the largest
-        # joint difference, as the codebook builds its groups); a cut at the tolerance gives groups.
         z = linkage(kp * DEG_PER_COUNT, method="complete", metric="chebyshev")
         kw = {}
         if tolerance_deg is not None:
@@ -172,14 +152,8 @@ def plot_groups(
 
 
 def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: str = "") -> Path:
-    """Figures 4 and 7: commanded and measured positions over time, with and without CB.
-
-    ``runs`` maps a label (e.g. "without continuous bit") to a dict with ``t_s`` (M,),
-    ``goal_counts`` (M, 6) (may be None), ``measured_counts`` (M, 6) and
-    ``standstill_t_s`` (instants where every joint stood still mid-action).
-    ``reference`` = (times_s, counts) of the demonstration, drawn faintly.
-    One row per run, one column per joint.
-    """
+    """Figures 4 and 7: one row per run (label -> ``t_s`` (M,), ``goal_counts`` (M, 6) or None,
+    ``measured_counts`` (M, 6), ``standstill_t_s``), one column per joint; ``reference`` = (times_s, counts)."""
     plt = pyplot()
     labels = list(runs)
     rows = max(1, len(labels))
@@ -210,27 +184,18 @@ def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: s
             ax.grid(alpha=0.3)
             if r == rows - 1:
                 ax.set_xlabel("time (s)", fontsize=8)
-    handles, lbls = axes[0, 0].get_legend_handles_labels()
-    seen = dict(zip(lbls, handles))
+    seen = {}
     for r in range(rows):
         h, lb = axes[r, 0].get_legend_handles_labels()
         seen.update(zip(lb, h))
     fig.legend(
-        list(seen.values()),
-        list(seen.keys()),
-        loc="lower center",
-        ncol=len(seen),
-        fontsize=8,
-        bbox_to_anchor=(0.5, -0.02),
+        list(seen.values()), list(seen), loc="lower center", ncol=len(seen), fontsize=8, bbox_to_anchor=(0.5, -0.02)
     )
     return save_figure(fig, out_png)
 
 
 def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: str = "") -> Path:
-    """One joint, both runs overlaid: where the robot halts (Figure 4) and where it does not (Figure 7).
-
-    ``joint`` None = the joint that moves most in the first run.
-    """
+    """One joint (None: the one that moves most), both runs overlaid: where the robot halts (Figure 4) and not (7)."""
     plt = pyplot()
     labels = list(runs)
     if joint is None:

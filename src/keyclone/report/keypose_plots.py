@@ -1,10 +1,5 @@
-"""Figures 9-11 of the paper for one recording: per joint, motor counts over time, the
-original against the motion rebuilt from the key poses, key poses marked.
-
-Uses matplotlib's Agg canvas directly (no pyplot global state, no display needed), so
-the CLI, the demo report and tests can call it from any thread. Writes only the PNG it
-is asked to write.
-"""
+"""Figures 9-11 of the paper for one recording: per joint, the original counts against the motion rebuilt from
+the key poses. matplotlib's Agg canvas without pyplot's global state, so any thread may call it."""
 
 from __future__ import annotations
 
@@ -26,12 +21,8 @@ def plot_keyposes(
     score_label: str = "dissimilarity",
     dpi: int = 110,
 ) -> Path:
-    """Draw the 6 joints (and, when ``score`` is given, a top panel with it) to ``out_png``.
-
-    ``counts`` (frames, 6) in the joint-table order, ``times_s`` (frames,),
-    ``keypose_indices`` sorted frame indices including the first and last frame.
-    Returns the path written.
-    """
+    """Draw the six joints of ``counts`` (frames, 6) with the key poses marked (and, with ``score``, a top
+    panel of it) to ``out_png``; returns the path."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

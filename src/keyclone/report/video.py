@@ -201,12 +201,8 @@ def side_by_side_video(
     panel_h: int = 400,
     robot_frames: list | None = None,
 ) -> Path:
-    """Write the side-by-side MP4: skeleton frame at time t (left), robot at time t (right).
-
-    ``robot_t_s`` (M,) and ``robot_counts`` (M, 6) are the robot's measured positions during the
-    replay; ``robot_frames``: its MuJoCo renders at ``fps`` (None = the stick-figure fallback).
-    Both clocks start at 0; the video lasts the longer of the two.
-    """
+    """The side-by-side MP4 at ``fps``: the skeleton (left) and the robot (right: ``robot_frames``, its MuJoCo
+    renders, else a stick figure of ``robot_counts`` (M, 6) at ``robot_t_s``); as long as the longer clock."""
     rt = np.asarray(robot_t_s, dtype=np.float64)
     rc = np.asarray(robot_counts)
     st = np.asarray(skel.times_s, dtype=np.float64)

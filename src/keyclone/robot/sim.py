@@ -1,12 +1,5 @@
-"""``sim``: the simulated ROBOTIS-OP2-like humanoid (MuJoCo), a :class:`MotorBackend`.
-
-Goals arrive in MX-28 counts and become joint radians through the joint table. Each MX-28 is a
-moving-speed profile (the setpoint approaches the goal at the commanded speed, capped at 55 rpm,
-and slows like a proportional controller over its last ``approach_time_s`` -- why a servo stops
-at every key pose), a force-limited PD actuator with back-EMF damping tracking it, and gear
-backlash (docs/sim-model.md). ``update(dt_s)`` steps the physics; ``read_positions()`` returns
-the measured positions in counts. Rendering is headless, in ``robot.render``.
-"""
+"""``sim``: the simulated ROBOTIS-OP2-like humanoid (MuJoCo), a :class:`MotorBackend`. Each MX-28 is a
+moving-speed profile, a force-limited PD actuator and gear backlash (docs/sim-model.md)."""
 
 from __future__ import annotations
 
@@ -45,13 +38,8 @@ GL_FAILURE: str | None = None
 
 
 def import_mujoco():
-    """``import mujoco``, surviving a MUJOCO_GL backend that is not installed.
-
-    mujoco picks its GL library at import time and fails to import at all when, say,
-    ``MUJOCO_GL=osmesa`` names a library that is missing. Physics needs no GL: import it
-    again with rendering disabled, remember why (``GL_FAILURE``; ``robot.render`` reports
-    it), and go on.
-    """
+    """``import mujoco``, surviving a MUJOCO_GL library that is missing (mujoco then fails to import at all):
+    physics needs no GL, so import it again with rendering disabled and remember why in ``GL_FAILURE``."""
     global GL_FAILURE
     import sys
     import warnings
@@ -105,40 +93,29 @@ class SimBackend(MotorBackend):
     name = "sim"
     simulated = True
 
-    def __init__(
-        self,
-        model_path: str | Path | None = None,
-        timestep_s: float = 0.002,
-        approach_time_s: float = 0.05,
-        max_speed_counts_per_s: float = MX28_MAX_SPEED_COUNTS_PER_S,
-        initial_counts=None,
-    ) -> None:
+    timestep_s = 0.002  # one physics step
+    approach_time_s = 0.05  # P-band of the servo's approach: it slows like a P controller over its last 50 ms
+    max_speed_rad_s = MX28_MAX_SPEED_COUNTS_PER_S * RAD_PER_COUNT
+
+    def __init__(self, model_path: str | Path | None = None, initial_counts=None) -> None:
         super().__init__()
-        if not (timestep_s > 0 and math.isfinite(timestep_s)):
-            raise ValueError(f"timestep_s must be > 0, got {timestep_s}")
-        if not approach_time_s > 0:
-            raise ValueError(f"approach_time_s must be > 0, got {approach_time_s}")
-        if not max_speed_counts_per_s > 0:
-            raise ValueError(f"max_speed_counts_per_s must be > 0, got {max_speed_counts_per_s}")
         self.model_path = Path(model_path) if model_path is not None else default_model_path()
-        self.timestep_s = float(timestep_s)
-        self.approach_time_s = float(approach_time_s)  # P-band of the servo's approach (s)
-        self.max_speed_rad_s = float(max_speed_counts_per_s) * RAD_PER_COUNT
         init = REST_COUNTS if initial_counts is None else np.asarray(initial_counts, dtype=np.float64)
         if init.shape != (N_JOINTS,) or not np.all(np.isfinite(init)):
             raise ValueError(f"initial_counts must be {N_JOINTS} finite counts, got {initial_counts!r}")
-        self.initial_counts = init
-        self.model = None
-        self.data = None
-        self.time_s = 0.0
-        self._residual_s = 0.0
-        self.recorder = None  # robot.render.attach_recorder sets it while a video is written
-        self._torque = False
+        self.initial_counts, self.model, self.data, self.time_s, self._residual_s, self._torque = (
+            init,
+            None,
+            None,
+            0.0,
+            0.0,
+            False,
+        )
+        self.recorder = None  # a robot.render.FrameRecorder while a video is written
 
     # -- model access by name -------------------------------------------------------------
     def _load(self) -> None:
         mujoco = import_mujoco()
-
         if not self.model_path.is_file():
             raise InputError(
                 "MuJoCo model file not found; pass an MJCF path or reinstall keyclone", path=str(self.model_path)
@@ -164,10 +141,7 @@ class SimBackend(MotorBackend):
             act.append(aid)
             bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name + "_backlash")
             blq.append(model.jnt_qposadr[bid] if bid >= 0 else -1)
-        self._qadr = np.array(qadr)
-        self._dadr = np.array(dadr)
-        self._act = np.array(act)
-        self._blq = np.array(blq)
+        self._qadr, self._dadr, self._act, self._blq = map(np.array, (qadr, dadr, act, blq))
         # servo gains as the model states them: force = ctrl - kp q - kv qdot
         self._kp = -model.actuator_biasprm[self._act, 1].copy()
         self._kv = -model.actuator_biasprm[self._act, 2].copy()
@@ -203,13 +177,10 @@ class SimBackend(MotorBackend):
         q0 = counts_to_radians(self.initial_counts)
         self.data.qpos[self._qadr] = q0
         mj.mj_forward(self.model, self.data)
-        self._sp = q0.copy()  # profile setpoint (rad)
-        self._goal = q0.copy()
+        self._sp, self._goal = q0.copy(), q0.copy()  # profile setpoint and goal (rad)
         self._speed = np.full(N_JOINTS, self.max_speed_rad_s)
         self.set_torque(True)
-        self.time_s = 0.0
-        self._residual_s = 0.0
-        self._connected = True
+        self.time_s, self._residual_s, self._connected = 0.0, 0.0, True
 
     def set_torque(self, on: bool) -> None:
         self._torque = on

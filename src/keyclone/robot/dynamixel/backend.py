@@ -1,15 +1,8 @@
-"""``DynamixelBackend``: six MX-28 servos through the ROBOTIS ``dynamixel_sdk``.
-
-Protocol 1.0 (MX-28 firmware) or 2.0 (MX-28 (2.0) firmware), chosen in the config.
-``write_goals`` sends the six goal positions and speeds in ONE sync write;
-``read_positions`` reads each servo's present position. On a missing servo, a wrong
-model number, an error bit (overload, overheating, angle limit, ...) or a timeout it
-puts the robot in its safe state (hold the last good position, or torque off; always
-torque off after overload/overheating/voltage errors) and raises a ``HardwareError``
-naming the servo ID, its joint and what to check.
-
-This module never decides what goal is safe (``robot.safety`` does) and never opens a
-port other than the configured one.
+"""``DynamixelBackend``: six MX-28 servos (Protocol 1.0 or 2.0) through the ROBOTIS ``dynamixel_sdk``: the six
+goals and speeds in one sync write. On a missing servo, a wrong model, an error bit or a timeout it puts the
+robot in its safe state (hold the last good position, or torque off; always torque off after overload,
+overheating or voltage errors) and raises a ``HardwareError`` naming the servo ID, its joint and what to check.
+It never decides what goal is safe (``robot.safety`` does) and opens no port but the configured one.
 """
 
 from __future__ import annotations
@@ -345,11 +338,8 @@ class ScanResult:
 def scan(
     port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253), latency_timer_ms: float = 16.0, progress=None
 ) -> list[ScanResult]:
-    """Ping every ID in ``ids``; list what answers with its model and firmware.
-
-    ``progress(done, total, found)``, when given, is called after each ping (``found``: the
-    results so far; the last one is new when its ID is the one just pinged). Bad arguments
-    are an ``InputError`` before the port is opened."""
+    """Ping every ID in ``ids``; list what answers with its model and firmware. ``progress(done, total, found)``
+    is called after each ping. Bad arguments are an ``InputError`` before the port is opened."""
     ids = [int(i) for i in ids]
     if protocol not in (1, 2) or isinstance(protocol, bool):
         raise InputError(f"protocol must be 1 or 2, got {protocol}")
@@ -369,15 +359,8 @@ def scan(
             model, result, error = ph.ping(p, i)
             if result == COMM_SUCCESS:
                 fw, res, _ = ph.read1ByteTxRx(p, i, t.firmware_addr[0])
-                found.append(
-                    ScanResult(
-                        i,
-                        int(model),
-                        MODEL_NAMES.get(int(model), "unknown"),
-                        int(fw) if res == COMM_SUCCESS else None,
-                        int(error),
-                    )
-                )
+                fw = int(fw) if res == COMM_SUCCESS else None
+                found.append(ScanResult(i, int(model), MODEL_NAMES.get(int(model), "unknown"), fw, int(error)))
             if progress is not None:
                 progress(n, len(ids), found)
     finally:
@@ -386,11 +369,8 @@ def scan(
 
 
 def read_present(config: DynamixelConfig) -> list[dict]:
-    """Ping each configured servo and read its present position; torque is never touched.
-
-    For calibration: with the arms in keyclone's reference pose (hanging, elbows
-    straight = 2048 for every joint) ``raw - 2048`` is that joint's ``offset_counts``.
-    """
+    """Ping each configured servo and read its present position, torque untouched (calibration: in the
+    reference pose, arms hanging and elbows straight, ``raw - 2048`` is the joint's ``offset_counts``)."""
     b = DynamixelBackend(config=config)
     sdk = _sdk()
     b._port = open_port(config.port, config.baud, config.latency_timer_ms)

@@ -1,16 +1,8 @@
-"""Where the servos are: port, baud, protocol, and per joint its ID, direction and offset.
-
-Loaded from a JSON or TOML file (docs/hardware.md shows both). Defaults are the
-ROBOTIS OP2's: IDs from the joint table (1/2 right/left shoulder pitch, 3/4 right/left
-shoulder roll, 5/6 right/left elbow), 1 Mbps, Protocol 1.0, direction +1, offset 0.
-
-Mapping for one joint: ``raw = 2048 + direction * (counts - 2048) + offset_counts``,
-where ``counts`` is keyclone's (joint table) value and ``raw`` the servo's register.
-A file is refused at load (``InputError`` naming the file and the key) when a value has
-the wrong type (``check_model = "no"``, ``id = true``) or when a joint's direction and
-offset would map any goal inside its Table 6 range outside the servo's 0..4095
-(``allowed_offsets`` gives the range that is allowed); the backend's raw clip stays as
-the last line of defence. This module only reads a file; it never opens a port.
+"""Where the servos are: port, baud, protocol, and per joint its ID, direction and offset (a JSON or TOML file,
+docs/hardware.md; defaults are the ROBOTIS OP2's). One joint maps as ``raw = 2048 + direction * (counts - 2048)
++ offset_counts``. A file is refused at load (``InputError`` naming the file and the key) for a value of the
+wrong type or a direction / offset that maps part of a joint's Table 6 range outside the servo's 0..4095.
+This module only reads a file; it never opens a port.
 """
 
 from __future__ import annotations
@@ -211,17 +203,7 @@ def config_from_dict(d: dict, *, source: str = "<dict>") -> DynamixelConfig:
     maps a joint name to ``{id, direction, offset_counts}`` (missing joints keep defaults)."""
     if not isinstance(d, dict):
         raise InputError("expected a table/object at the top level", path=source)
-    known = {
-        "port",
-        "baud",
-        "protocol",
-        "joints",
-        "latency_timer_ms",
-        "check_model",
-        "safe_state",
-        "retries",
-        "read_mode",
-    }
+    known = {*TOP_KINDS, "joints"}
     unknown = set(d) - known
     if unknown:
         raise InputError(

@@ -1,9 +1,5 @@
-"""Dynamixel MX-28 control tables (data only): Protocol 1.0 and the MX-28 (2.0) firmware.
-
-Addresses and units from the ROBOTIS e-manual (MX-28 control table; MX-28 (2.0) control
-table). Every address is (address, size in bytes). This module holds no logic beyond
-unit conversions and naming error bits; it never talks to a port.
-"""
+"""Dynamixel MX-28 control tables, Protocol 1.0 and 2.0 (ROBOTIS e-manual); every address is (address, bytes).
+Data, unit conversion and error-bit names only; it never talks to a port."""
 
 from __future__ import annotations
 
