@@ -1,7 +1,5 @@
-"""Helpers shared by several command modules: inputs given as folders, and option checks whose
-errors name the option, its unit and the value as the user typed them (not a config field).
-
-Nothing here does I/O beyond looking at paths, and nothing imports a heavy module."""
+"""Helpers of several command modules: inputs given as folders, and option checks worded as the user typed
+them. No I/O beyond looking at paths, no heavy import."""
 
 from __future__ import annotations
 
@@ -50,9 +48,8 @@ def expand_inputs(inputs: list[str]) -> list[str]:
 def check_option(
     value, option: str, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False, unit: str = ""
 ) -> None:
-    """InputError naming the option as the user typed it (``--track-lead-ms must be > 0 and <= 1000 ms,
-    got -1000``) unless ``value`` is finite and within ``lo``..``hi`` (``lo_open``: ``> lo``).
-    ``value`` None (option not given) passes. The configs check again; this only words it for the CLI."""
+    """InputError naming the option as typed (``--track-lead-ms must be > 0 and <= 1000 ms, got -1000``) unless
+    ``value`` is None or finite and within ``lo``..``hi`` (``lo_open``: ``> lo``)."""
     if value is None:
         return
     import math
@@ -69,9 +66,7 @@ def check_option(
     else:
         rng = f"<= {hi:g}{u}"
     raise InputError(
-        f"{option} must be {rng}, got {value:g}"
-        if isinstance(value, (int, float))
-        else f"{option} must be {rng}, got {value!r}"
+        f"{option} must be {rng}, got " + (f"{value:g}" if isinstance(value, (int, float)) else repr(value))
     )
 
 
@@ -82,8 +77,7 @@ def check_options(args, specs) -> None:
 
 
 def check_parent(path: str | None, option: str) -> None:
-    """InputError unless the folder a file is to be written in exists (``folder X does not exist: create it
-    first``). Commands that create their output folder themselves do not call this."""
+    """InputError unless the folder a file is to be written in exists."""
     if not path:
         return
     parent = Path(path).expanduser().parent

@@ -14,20 +14,13 @@ def register(subparsers, bench_subparsers) -> None:
         "ik-report", help="inverse kinematics on recordings: clamps per joint (how often, how far), rest-pose reading"
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
+    formats = ("auto", "msr", "utkinect", "csv", "demo")
     p.add_argument(
-        "--format",
-        default="auto",
-        choices=("auto", "msr", "utkinect", "csv", "demo"),
-        help="input format (default: auto, by name and content)",
+        "--format", default="auto", choices=formats, help="input format (default: auto, by name and content)"
     )
     p.add_argument("--frames", default=None, metavar="START:END", help="frame ids to keep, inclusive")
-    p.add_argument(
-        "--first-frames",
-        type=int,
-        default=3,
-        metavar="N",
-        help="frames at the start averaged for the rest-pose reading (default 3)",
-    )
+    first = "frames at the start averaged for the rest-pose reading (default 3)"
+    p.add_argument("--first-frames", type=int, default=3, metavar="N", help=first)
     p.add_argument("--skip-bad", action="store_true", help="report unreadable inputs and go on (default: exit 2)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="one JSON object")

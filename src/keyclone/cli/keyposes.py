@@ -46,12 +46,8 @@ def _add_common(p, *, one_detector: bool = True) -> None:
     p.add_argument(
         "--format", default="auto", help="auto | msr | utkinect | csv | demo (default: auto, by name and content)"
     )
-    p.add_argument(
-        "--frames",
-        default=None,
-        metavar="A:B",
-        help="frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)",
-    )
+    frames = "frame ids A..B of each input, inclusive (key-pose frames are then counted from A's frame)"
+    p.add_argument("--frames", default=None, metavar="A:B", help=frames)
     if not one_detector:
         return
     p.add_argument(
@@ -84,27 +80,14 @@ def register(subparsers, bench_subparsers) -> None:
     )
     e.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
     _add_common(e, one_detector=False)
-    e.add_argument(
-        "--budget",
-        type=_fraction,
-        action="append",
-        metavar="FRACTION",
-        help=f"budget as a fraction of the frames (repeatable; default {', '.join(map(str, BUDGETS))})",
-    )
-    e.add_argument(
-        "--algorithm",
-        type=_algorithm_name,
-        action="append",
-        metavar="NAME",
-        help=f"detector (repeatable; default {', '.join(ALGORITHMS)})",
-    )
+    budget = f"budget as a fraction of the frames (repeatable; default {', '.join(map(str, BUDGETS))})"
+    e.add_argument("--budget", type=_fraction, action="append", metavar="FRACTION", help=budget)
+    algorithm = f"detector (repeatable; default {', '.join(ALGORITHMS)})"
+    e.add_argument("--algorithm", type=_algorithm_name, action="append", metavar="NAME", help=algorithm)
     e.add_argument("--sweep-threshold", action="store_true", help="Table 4: each detector over a grid of thresholds")
     e.add_argument("--thresholds", metavar="T1,T2,...", help="the grid for --sweep-threshold (default: per detector)")
-    e.add_argument(
-        "--stream-gap",
-        action="store_true",
-        help="the paper's detectors: running (streaming) against whole-action statistics, same threshold",
-    )
+    gap = "the paper's detectors: running (streaming) against whole-action statistics, same threshold"
+    e.add_argument("--stream-gap", action="store_true", help=gap)
     e.add_argument(
         "--tune",
         metavar="PARAM=V1,V2,...",
@@ -170,22 +153,12 @@ def cmd_keyposes(args) -> int:
         kp = _detect(traj, args)
         n, k = traj.n_frames, len(kp.indices)
         if args.json:
-            rec = {
-                "input": inp,
-                "frames": n,
-                "rate_hz": float(skel.rate_hz),
-                "joints": list(traj.joint_names),
-                "algorithm": kp.algorithm,
-                "keypose_frames": [int(i) for i in kp.indices],
-                "error_deg": round(float(kp.error_deg), 6),
-                "times_s": [round(float(x), 6) for x in traj.times_s],
-                "counts": traj.counts.astype(int).tolist(),
-                "clamped": traj.n_clamped,
-                "keyposes": k,
-                "params": kp.params,
-                "delay_frames": get_detector(kp.algorithm).delay_frames,
-                "frames_selected": args.frames,  # keypose_frames count from the selection's first frame
-            }
+            rec = dict(input=inp, frames=n, rate_hz=float(skel.rate_hz), joints=list(traj.joint_names))
+            rec.update(algorithm=kp.algorithm, keypose_frames=[int(i) for i in kp.indices])
+            rec.update(error_deg=round(float(kp.error_deg), 6), times_s=[round(float(x), 6) for x in traj.times_s])
+            rec.update(counts=traj.counts.astype(int).tolist(), clamped=traj.n_clamped, keyposes=k, params=kp.params)
+            # keypose_frames count from the first frame of frames_selected
+            rec.update(delay_frames=get_detector(kp.algorithm).delay_frames, frames_selected=args.frames)
             print(json.dumps(rec), flush=True)
             continue
         print(

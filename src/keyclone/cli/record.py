@@ -22,20 +22,11 @@ def register(subparsers, bench_subparsers) -> None:
         description="Record a live skeleton source into the generic CSV format. Sources: camera:INDEX, "
         "video:PATH, realsense[:SERIAL] (need the camera extra: make camera), file:PATH, demo:NAME.",
     )
-    p.add_argument(
-        "--source",
-        required=True,
-        metavar="SPEC",
-        help="camera:INDEX | video:PATH | realsense[:SERIAL] | file:PATH | demo:NAME",
-    )
+    spec = "camera:INDEX | video:PATH | realsense[:SERIAL] | file:PATH | demo:NAME"
+    p.add_argument("--source", required=True, metavar="SPEC", help=spec)
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
-    p.add_argument(
-        "--seconds",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="stop after S seconds of capture time (default: until the source ends or Ctrl-C)",
-    )
+    seconds = "stop after S seconds of capture time (default: until the source ends or Ctrl-C)"
+    p.add_argument("--seconds", type=float, default=0.0, metavar="S", help=seconds)
     p.add_argument("--max-frames", type=int, default=0, metavar="N", help="stop after N recorded frames")
     p.add_argument("--preview", action="store_true", help="show a preview window (skipped without a display)")
     p.set_defaults(func=cmd_record)

@@ -1,11 +1,6 @@
-"""Budget mode of the threshold detectors: exactly K key poses (docs/keypose.md, "Budget mode").
-
-1. Run the detector over a grid of its own thresholds; between neighbouring values whose counts bracket
-   K, bisect; keep the run whose count is closest to K (ties: the larger). The count of the paper's
-   detectors is not monotone in their threshold, hence the grid before the bisection.
-2. Fix up to exactly K with the detector's own per-frame score (never the error): drop the lowest-scoring
-   interior key poses or add the highest-scoring frames; how many is ``params["fixup_frames"]``. Pure.
-"""
+"""Budget mode of the threshold detectors: exactly K key poses. Search the detector's own threshold (a grid, then
+bisection: the count is not monotone in it), then fix up to K by the detector's own score, never the error
+(``params["fixup_frames"]``; docs/keypose.md). Pure."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""Equation 4 of the paper: the error of a key-pose set, in degrees.
-
-The robot's motion from key poses is the linear interpolation in time between consecutive kept frames (so
-irregular frame times, as in UTKinect, are honoured); the error is the mean over the joints and over all
-frames (kept ones count 0) of ``|reconstructed - original|`` counts, times ``DEG_PER_COUNT``. Pure.
-"""
+"""Equation 4 of the paper: the mean |error| in degrees of the motion rebuilt from key poses, linear in time
+between them (irregular frame times honoured). Pure."""
 
 from __future__ import annotations
 

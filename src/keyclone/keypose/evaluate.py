@@ -1,8 +1,5 @@
-"""Tables 3 and 4 of the paper on recorded actions: every detector against the exact optimum.
-
-Each function takes ``recordings``, an iterable of ``(name, counts (frames, 6), times_s)``, and
-returns plain rows (dicts, the fields of ``keyclone evaluate --json``). Pure; never reads files or prints.
-"""
+"""Tables 3 and 4 of the paper on recordings ``(name, counts (frames, 6), times_s)``: every detector against
+the exact optimum, as the rows of ``keyclone evaluate --json``. Pure."""
 
 from __future__ import annotations
 

@@ -1,14 +1,6 @@
-"""keyclone's own streaming key-pose detector: a Lagrangian DP with a fixed decision delay (docs/keypose.md).
-
-Minimise ``sum |error| + lam * (number of key poses)`` online, like a Viterbi decoder with a truncated
-traceback: ``F(b) = min over live a in [max(last, b - W), b) of F(a) + cost(a, b) + lam``. When frame b
-arrives the best path ending at b is traced back to ``last`` (the latest committed key pose) and frame
-``b - D`` is finalised: the path's key poses at or before it are committed (``push`` returns them), every
-other frame up to it stops being a predecessor. A segment never grows beyond ``W`` frames (frame b - D
-is then forced). ``cost`` is the equation-4 numerator, so with D and W unbounded the result is the exact
-optimum for its own number of key poses. Threshold mode: ``lam`` = the threshold in degrees summed over
-joints and frames. The numba kernel serves both the offline run and the streaming class. Pure.
-"""
+"""keyclone's own streaming key-pose detector: minimise ``sum |error| + lam * (key poses)`` online, a Lagrangian
+DP with a truncated traceback that decides frame i when frame i + D arrives; segments never exceed W frames
+(docs/keypose.md). One numba kernel serves the offline run and the streaming class. Pure."""
 
 from __future__ import annotations
 
@@ -43,7 +35,6 @@ class LookaheadConfig:
         return float(self.threshold) / DEG_PER_COUNT
 
 
-# ---------------------------------------------------------------- numba kernel
 @njit(cache=True)
 def _relax_nb(c, t, F, B, alive, last, q, lam, W):
     best = np.inf
@@ -152,15 +143,9 @@ class LookaheadStream:
     """Streaming form (``StreamingDetector``): decides frame i when frame i + D arrives."""
 
     def __init__(self, cfg: LookaheadConfig = LookaheadConfig(), n_joints: int = 6, capacity: int = 256):
-        self.cfg = cfg
-        self.delay_frames = cfg.delay_frames
-        self._lam = cfg.lam_counts
-        self._m = n_joints
+        self.cfg, self.delay_frames, self._lam, self._m = cfg, cfg.delay_frames, cfg.lam_counts, n_joints
         self._alloc(max(capacity, 8))
-        self._n = 0
-        self._st = np.zeros(1, dtype=np.int64)
-        self._done = False
-        self._last_t = 0.0  # time of the last frame pushed (check_frame)
+        self._n, self._st, self._done, self._last_t = 0, np.zeros(1, dtype=np.int64), False, 0.0
 
     def _alloc(self, cap: int) -> None:
         n = getattr(self, "_n", 0)

@@ -1,15 +1,5 @@
-"""The best possible key-pose set: exact dynamic programming on the equation-4 error.
-
-For a budget of exactly K key poses (first and last frame always kept) the set with
-the minimum equation-4 error (linear interpolation in time, ``error.py``) is found by
-
-    cost(a, b) = sum over frames a < i < b and joints j of |interp_ab(t_i)_j - c_ij|
-    E(1, 0) = 0;   E(k, b) = min_{a < b} E(k-1, a) + cost(a, b)
-    error = E(K, n-1) / (n * joints) * DEG_PER_COUNT
-
-It is the yardstick every detector is measured against: the cost matrix in numba, the DP in numpy
-(tests hold both to plain loops and to brute force). Pure.
-"""
+"""The best possible key-pose set: exact dynamic programming on the equation-4 error, the yardstick every
+detector is measured against (docs/keypose.md). The segment costs in numba, the DP in numpy. Pure."""
 
 from __future__ import annotations
 
@@ -22,8 +12,7 @@ from .error import check_inputs
 
 @njit(cache=True)
 def segment_cost_nb(c, t, a, b):
-    """Sum of |error| (counts) of frames a+1..b-1 against key poses a and b linear in time (numba;
-    also the lookahead detector's segment cost)."""
+    """Sum of |error| (counts) of frames a+1..b-1 against key poses a and b linear in time."""
     m = c.shape[1]
     s = 0.0
     inv = 1.0 / (t[b] - t[a])

@@ -1,13 +1,6 @@
-"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or equation 1 (``original``,
-ref [18]), the speed / direction ``condition`` detector (ref [17]) and ``uniform`` sampling.
-
-Angles are ``counts x DEG_PER_COUNT``; ``d[s] = a[s+1] - a[s]`` is step s's change. For each interior
-frame i, Algorithm 1 scores a dissimilarity rho_i (eq. 2 on the changes, eq. 1 on the poses; the exact
-readings are in docs/keypose.md), sets ``S_i = ACTION if rho_i >= threshold else STATIC`` (S_0 = STATIC)
-and keeps frame i where the state changes or where some joint's direction (``sign(d)`` beyond
-``deadband_deg``) reverses. ``condition`` keeps frame i where some joint starts, stops or reverses at
-``threshold`` deg/s. Both need frame i+1: streaming decides frame i one frame late. Pure.
-"""
+"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or 1 (``original``, ref [18]), the
+speed / direction ``condition`` detector (ref [17]) and ``uniform`` sampling; the exact readings of the equations
+are in docs/keypose.md. Streaming forms decide frame i when frame i+1 arrives. Pure."""
 
 from __future__ import annotations
 
@@ -114,9 +107,8 @@ def _sign(x: float) -> float:
 
 
 class Algorithm1Stream(FrameStream):
-    """Streaming Algorithm 1 with running statistics; decides frame i when frame i+1 arrives. Plain
-    Python floats on the six joints (numpy's per-call overhead dominates arrays this small), the offline
-    code's operations in its order: the result is ``algorithm1_indices(stats="running")``'s exactly."""
+    """Streaming Algorithm 1, exactly ``algorithm1_indices(stats="running")``: the offline operations in their
+    order on plain floats (numpy's per-call overhead dominates six values)."""
 
     def __init__(self, cfg: Algorithm1Config):
         super().__init__()

@@ -1,12 +1,5 @@
-"""The detector registry: one name -> one detector with a threshold mode, a budget mode and (where the
-algorithm allows) a streaming form (docs/keypose.md).
-
-``detect(counts, times_s, algorithm=..., count=K | budget=F | threshold=T)`` returns ``KeyPoses`` with the
-equation-4 error; with none of them the detector's default threshold is used. Budget mode: ``uniform``
-and ``optimal`` are exact by construction; every other detector searches its own threshold and fixes up
-by its own score (``budget.search_threshold``; ``params["fixup_frames"]``). The Algorithm-1 detectors keep
-their tuned deadband in budget mode; ``revised:search_deadband=1`` also searches it. Pure.
-"""
+"""The detector registry: one name -> a detector with a threshold mode, a budget mode (exactly K key poses) and,
+where the algorithm allows, a streaming form (docs/keypose.md). Pure."""
 
 from __future__ import annotations
 
@@ -61,8 +54,8 @@ def _quantile_grid(values: np.ndarray, n: int = 48) -> np.ndarray:
 
 
 class Detector:
-    """Base: a named detector. Subclasses define ``run``, ``grid`` and, where they have them, ``score``
-    (the budget fix-up's ranking) and ``stream``."""
+    """Subclasses define ``run``, ``grid`` and, where they have them, ``score`` (the budget fix-up's ranking)
+    and ``stream``."""
 
     name = ""
     delay_frames: int | None = None  # None: offline only
@@ -217,8 +210,7 @@ _VARIANT_PARAMS = {_Algorithm1: ("deadband_deg", "search_deadband"), _Keyclone: 
 
 
 def get_detector(name: str) -> Detector:
-    """The detector called ``name``, or a variant ``NAME:key=value,key=value`` for tuning and ablations
-    (``revised:deadband_deg=3``, ``keyclone:delay_frames=1``). ``KeyError`` lists the known names otherwise."""
+    """The detector ``name``, or a variant ``NAME:key=value,...`` (``revised:deadband_deg=3``); else a KeyError."""
     base_name, _, spec = str(name).partition(":")
     try:
         base = _DETECTORS[base_name]

@@ -33,8 +33,7 @@ class StreamingDetector(Protocol):
 
 
 def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) -> float:
-    """``float(t_s)`` once frame ``n`` passes the checks every stream makes (``n_joints`` counts in one axis,
-    a finite time after ``last_t_s``, the previous frame's); else a ValueError saying what was expected."""
+    """``float(t_s)`` when frame ``n`` has ``n_joints`` counts and a finite time after ``last_t_s``, else a ValueError."""
     try:
         ok = len(counts) == n_joints and getattr(counts, "ndim", 1) == 1
     except TypeError:
@@ -53,8 +52,7 @@ def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) 
 
 
 class FrameStream:
-    """Base of the streaming detectors on angles: the frame checks, the frame counter, ``finish`` (the last
-    frame is a key pose). Subclasses define ``_step(angles_deg list, t_s, frame index) -> decided indices``."""
+    """Base of the streaming detectors on angles; subclasses define ``_step(angles_deg, t_s, index) -> decided``."""
 
     delay_frames = 1
 

@@ -1,11 +1,7 @@
-"""Jitter filters for commanded motor counts (PC side, before the key-pose detector).
-
-The One Euro filter (Casiez, Roussel, Vogel, CHI 2012): an exponential low-pass whose cutoff rises
-with the speed of the signal, so a still arm stops trembling while a fast one is followed with little
-lag; ``OneEuroFilter`` runs it on the six joints frame by frame. Its output is a convex combination of
-its inputs, so it never leaves their range. Also the two measures of docs/benchmarks/link.md:
-``jitter_rms`` (RMS of the second difference) and ``lag_ms`` (best time shift). Pure.
-"""
+"""Jitter filters for commanded motor counts (PC side, before the key-pose detector): the One Euro filter
+(Casiez, Roussel, Vogel, CHI 2012), a low-pass whose cutoff rises with speed; its output is a convex
+combination of its inputs, so it never leaves their range. Also the measures ``jitter_rms`` and ``lag_ms``
+(docs/benchmarks/link.md). Pure."""
 
 from __future__ import annotations
 
@@ -45,8 +41,7 @@ class OneEuroFilter:
     """The One Euro filter on six joints at once: ``push(counts (6,), t_s) -> (6,) float``."""
 
     def __init__(self, config: OneEuroConfig = OneEuroConfig(), n: int = N_JOINTS) -> None:
-        self.cfg = config
-        self.n = n
+        self.cfg, self.n = config, n
         self.reset()
 
     def reset(self) -> None:
@@ -103,9 +98,6 @@ def filter_counts(
     return out
 
 
-# --- measures -----------------------------------------------------------------------
-
-
 def jitter_rms(counts: np.ndarray) -> float:
     """RMS over joints and frames of the second difference of a (N, 6) sequence (counts/frame^2)."""
     c = np.asarray(counts, dtype=np.float64)
@@ -118,10 +110,7 @@ def jitter_rms(counts: np.ndarray) -> float:
 def lag_ms(
     raw: np.ndarray, filtered: np.ndarray, times_s: np.ndarray, max_ms: float = 400.0, step_ms: float = 2.0
 ) -> float:
-    """The delay s minimising mean |filtered(t) - raw(t - s)| (raw linearly interpolated), in ms.
-
-    Only joints that move (range > 20 counts) count; 0.0 when nothing moves.
-    """
+    """The delay (ms) minimising mean |filtered(t) - raw(t - s)| over the joints that move (> 20 counts)."""
     r = np.asarray(raw, dtype=np.float64)
     f = np.asarray(filtered, dtype=np.float64)
     t = np.asarray(times_s, dtype=np.float64)

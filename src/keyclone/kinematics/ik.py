@@ -1,11 +1,6 @@
-"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, L/R shoulder roll and L/R elbow (the
-convention of ``joints.py``), then MX-28 counts through the joint table (every clamp counted, NaN/inf never
-passes). The geometry is in docs/kinematics.md: a torso frame from the body alone (so the camera's pose
-does not matter), the robot's pitch-then-roll shoulder chain with its two solutions per direction (the one
-nearest the previous pitch unless the other is clearly better inside Table 6), a held / blended pitch near
-the singular arm-out-sideways pose, and the elbow as the angle between upper arm and forearm.
-``solve_angles`` does a whole sequence, ``solve_frame`` / ``FrameSolver`` one live frame. Pure.
-"""
+"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, shoulder roll and elbow (``joints.py``'s
+convention), then MX-28 counts through the joint table (every clamp counted, NaN/inf never passes). The geometry
+(torso frame, the two shoulder solutions, the hold near the singular pose) is in docs/kinematics.md. Pure."""
 
 from __future__ import annotations
 
@@ -222,8 +217,8 @@ class FrameSolver:
 
 
 def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None = None) -> np.ndarray:
-    """Angles (frames, 6) for a whole sequence (frames, joints, 3); NaN where a frame is degenerate.
-    The same as ``solve_frame`` frame by frame, feeding back the previous finite answer per joint."""
+    """Angles (frames, 6) for a sequence (frames, joints, 3), NaN where a frame is degenerate: ``solve_frame``
+    frame by frame."""
     return _solve(np.asarray(positions_m, dtype=np.float64), tuple(joint_names), config or DEFAULT_CONFIG, None)
 
 
@@ -275,10 +270,9 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
 def forward_arms(
     angles_deg: np.ndarray, upper_arm_m: float = 0.28, forearm_m: float = 0.26, roll_offset_deg: float | None = None
 ) -> dict[str, np.ndarray]:
-    """Forward kinematics consistent with the IK: angles (frames, 6) -> ``{"elbow_left": (frames, 3),
-    "wrist_left", "elbow_right", "wrist_right"}``, offsets (forward, left, up) in metres from the shoulder.
-    Per arm: roll about forward (by ``roll + roll_offset_deg``, the IK's by default), then pitch about left;
-    the elbow bends the forearm towards the upper arm's forward side, with no upper-arm twist."""
+    """Forward kinematics consistent with the IK: angles (frames, 6) -> ``{"elbow_left": (frames, 3), "wrist_left",
+    ...}``, (forward, left, up) metres from the shoulder: roll about forward (plus ``roll_offset_deg``, the IK's
+    by default), then pitch about left; the elbow bends the forearm forward, no upper-arm twist."""
     a = np.asarray(angles_deg, dtype=np.float64)
     off = DEFAULT_CONFIG.roll_offset_deg if roll_offset_deg is None else roll_offset_deg
     out: dict[str, np.ndarray] = {}
@@ -316,10 +310,7 @@ def config_for(skel: Skeleton) -> IKConfig:
 
 
 def solve(skel: Skeleton, config: IKConfig | None = None) -> JointTrajectory:
-    """The whole pipeline for a sequence: ``Skeleton`` -> ``JointTrajectory`` (counts within limits).
-
-    Without ``config``: ``config_for(skel)`` (the defaults, or the source's declared roll offset).
-    """
+    """``Skeleton`` -> ``JointTrajectory`` (counts within limits); without ``config``, ``config_for(skel)``."""
     config = config or config_for(skel)
     try:
         angles = solve_angles(skel.positions_m, skel.joint_names, config)

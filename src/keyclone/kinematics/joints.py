@@ -1,9 +1,6 @@
-"""The one joint table: names, order, signs, limits and servo IDs of the six active joints; every JSON
-field, packet and array in keyclone holds the joints in ``JOINT_NAMES`` order. Conventions (docs/kinematics.md):
-0 deg = arm hanging, elbow straight; pitch > 0 raises the arm forward, roll > 0 sideways, elbow > 0 bends it;
-MX-28 ``counts = 2048 + sign * angle_deg / DEG_PER_COUNT``, signs mirrored left / right so that the paper's
-Table 6 limits hold the arm's working range.
-"""
+"""The one joint table: names, order, signs, Table 6 limits and servo IDs of the six joints; every JSON field,
+packet and array holds the joints in ``JOINT_NAMES`` order. ``counts = 2048 + sign * angle_deg / DEG_PER_COUNT``
+(conventions in docs/kinematics.md)."""
 
 from __future__ import annotations
 
@@ -15,6 +12,7 @@ COUNTS_PER_TURN = 4096
 CENTER_COUNT = 2048
 MAX_COUNT = COUNTS_PER_TURN - 1
 DEG_PER_COUNT = 360.0 / COUNTS_PER_TURN  # 0.0879 deg; the paper rounds it to 0.0878
+MX28_NO_LOAD_COUNTS_PER_S = 55.0 * COUNTS_PER_TURN / 60.0  # 55 rpm at 12 V (ROBOTIS e-manual, MX-28)
 
 
 @dataclass(frozen=True)

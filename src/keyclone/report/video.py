@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..kinematics.joints import counts_to_angles, joint_index
+from ..kinematics.ik import forward_arms
+from ..kinematics.joints import counts_to_angles
 from ..source.skeleton import Skeleton
 
 # Bones of the Kinect skeleton (names from source.skeleton.KINECT_JOINTS); missing joints are skipped.
@@ -85,27 +86,6 @@ class SkeletonPainter:
         return self.cv.rgb()
 
 
-def _arm_points(
-    shoulder: np.ndarray,
-    pitch_deg: float,
-    roll_deg: float,
-    elbow_deg: float,
-    side: float,
-    upper_m: float = 0.09,
-    fore_m: float = 0.13,
-) -> np.ndarray:
-    """Shoulder, elbow, hand of a 2-DOF shoulder + elbow arm (x: robot's left, y: up, z: forward)."""
-    p, r, e = np.radians([pitch_deg, roll_deg, elbow_deg])
-    d = np.array([side * np.sin(r), -np.cos(r), 0.0])  # roll: sideways, away from the body
-    d = np.array([d[0], d[1] * np.cos(p), -d[1] * np.sin(p)])  # pitch: forward
-    f = np.array([0.0, 0.0, 1.0])
-    n = f - (f @ d) * d
-    n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-6 else np.array([0.0, 1.0, 0.0])
-    fore = np.cos(e) * d + np.sin(e) * n
-    elbow = shoulder + upper_m * d
-    return np.stack([shoulder, elbow, elbow + fore_m * fore])
-
-
 class StickRobotPainter:
     """FALLBACK robot view (when no MuJoCo renderer is available): the six joints as a stick figure."""
 
@@ -124,18 +104,12 @@ class StickRobotPainter:
         ax.text(0, -0.28, "stick-figure view (MuJoCo renderer unavailable)", ha="center", fontsize=7, color="0.4")
 
     def frame(self, counts: np.ndarray, label: str = "") -> np.ndarray:
-        a = counts_to_angles(np.asarray(counts))
-        # Robot faces the viewer: its left arm is on the image's right.
-        for k, (side, pre) in enumerate(((+1.0, "l_"), (-1.0, "r_"))):
-            pts = _arm_points(
-                np.array([side * 0.07, 0.05, 0.0]),
-                a[joint_index(pre + "shoulder_pitch")],
-                a[joint_index(pre + "shoulder_roll")],
-                a[joint_index(pre + "elbow")],
-                side,
-            )
-            # oblique view so that forward motion shows: x' = x + 0.35 z, y' = y + 0.2 z
-            self.arms[k].set_data(pts[:, 0] + 0.35 * pts[:, 2], pts[:, 1] + 0.2 * pts[:, 2])
+        ends = forward_arms(counts_to_angles(np.asarray(counts))[None], 0.09, 0.13, roll_offset_deg=0.0)
+        # the robot faces the viewer (its left arm on the image's right), seen obliquely so forward motion shows
+        for line, (sign, side) in zip(self.arms, ((1, "left"), (-1, "right"))):
+            sh = np.array([0.0, sign * 0.07, 0.05])  # (forward, left, up)
+            pts = np.stack([sh, sh + ends[f"elbow_{side}"][0], sh + ends[f"wrist_{side}"][0]])
+            line.set_data(pts[:, 1] + 0.35 * pts[:, 0], pts[:, 2] + 0.2 * pts[:, 0])
         self.title.set_text(label)
         return self.cv.rgb()
 

@@ -1,9 +1,5 @@
-"""The one interface every motor backend implements (mock, sim, dynamixel).
-
-A backend only moves motors. It never decides what is safe: ``robot.safety`` clamps
-and bounds every goal before a backend sees it. All values are in the joint order of
-``kinematics.joints.JOINT_NAMES``.
-"""
+"""The one interface every motor backend implements (mock, sim, dynamixel), values in ``JOINT_NAMES`` order.
+A backend only moves motors; it never decides what is safe (``robot.safety`` clamps every goal before it)."""
 
 from __future__ import annotations
 
@@ -22,12 +18,8 @@ class MotorBackend(ABC):
     """connect / write goals / read positions / disconnect, usable as a context manager."""
 
     name: str = "backend"
-    #: True when ``update`` advances simulated time (mock, sim) and a caller may run
-    #: faster than real time; False for hardware, which moves by itself in wall-clock time.
-    simulated: bool = True
-    #: goal values the backend had to cut to its device's own range after its calibration (the Dynamixel
-    #: backend's raw 0..4095 after a servo config's direction/offset); 0 where there is no such mapping
-    raw_clipped_values: int = 0
+    simulated: bool = True  # ``update`` advances simulated time (a caller may run faster than real time)
+    raw_clipped_values: int = 0  # goals cut to the device's own range after its calibration (dynamixel)
 
     def __init__(self) -> None:
         self._connected = False
@@ -50,10 +42,7 @@ class MotorBackend(ABC):
 
     @abstractmethod
     def write_goals(self, counts: np.ndarray, speeds_counts_per_s: np.ndarray | None = None) -> None:
-        """Set the six goal positions (int counts, already within limits) and moving speeds.
-
-        ``speeds_counts_per_s`` None = the backend's maximum speed.
-        """
+        """Set the six goal positions (int counts, already within limits) and speeds (None: the maximum)."""
 
     @abstractmethod
     def read_positions(self) -> np.ndarray:

@@ -1,5 +1,4 @@
-"""``make_backend(name, **options)``: a backend name to an object, importing only that backend's
-module (``mock`` works without MuJoCo or a serial port)."""
+"""``make_backend(name, **options)``: a backend by name, importing only its module."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""``MockBackend``: six servos that record every command and move at the commanded speed.
-
-For tests and benchmarks: ``update(dt_s)`` moves each joint toward its goal by at most
-``speed * dt_s`` and stops exactly on it; any goal outside Table 6 or not an integer is counted in
-``violations`` (the safety layer must keep that at zero).
-"""
+"""``MockBackend``: six servos that record every command and move at the commanded speed (tests, benchmarks);
+a goal outside Table 6 or not an integer is refused and counted in ``violations``."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""Headless rendering of the simulated robot: PNG frames and MP4 video.
-
-MuJoCo's offscreen renderer with ``MUJOCO_GL=egl`` (or ``osmesa``: ``apt install libosmesa6``);
-MP4 through imageio's ffmpeg. Frames are captured in *simulated* time, so a video plays at the
-speed of the replay whatever the machine's speed.
-"""
+"""Headless rendering of the simulated robot (MuJoCo offscreen, ``MUJOCO_GL=egl`` or ``osmesa``): PNG frames and
+MP4 video, captured in simulated time, so a video plays at the replay's speed whatever the machine's."""
 
 from __future__ import annotations
 
@@ -78,7 +74,6 @@ class FrameRecorder:
         self.n_frames = 0
         self.video_path: Path | None = None
         self.progress: Callable[[int, float], None] | None = None  # (frames, simulated s so far), now and then
-        self.progress_every_s = self.PROGRESS_EVERY_S  # wall-clock seconds between two progress calls
         self._t_start: float | None = None  # simulated time of the first capture
         self._last_progress = time.monotonic()
 
@@ -113,13 +108,9 @@ class FrameRecorder:
             self._next_t += 1.0 / self.fps
         if self._t_start is None:
             self._t_start = t_s
-        if self.progress is not None and time.monotonic() - self._last_progress >= self.progress_every_s:
+        if self.progress is not None and time.monotonic() - self._last_progress >= self.PROGRESS_EVERY_S:
             self._last_progress = time.monotonic()
             self.progress(self.n_frames, t_s - self._t_start)
-
-    def start_at(self, t_s: float) -> None:
-        """The first frame is captured at simulated time ``t_s``."""
-        self._next_t = float(t_s)
 
     def capture(self) -> np.ndarray:
         img = self.render()
@@ -165,7 +156,6 @@ def attach_recorder(
         rec.open_video(video)
     if frames_dir is not None:
         rec.open_frames(frames_dir)
-    rec.start_at(backend.time_s)
-    rec.progress = progress
+    rec._next_t, rec.progress = float(backend.time_s), progress  # the first frame: now
     backend.recorder = rec
     return rec

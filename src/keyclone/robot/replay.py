@@ -16,7 +16,7 @@ from typing import IO
 import numpy as np
 
 from ..errors import InputError
-from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS
+from ..kinematics.joints import DEG_PER_COUNT, JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, MX28_NO_LOAD_COUNTS_PER_S, N_JOINTS
 from .backend import MotorBackend
 from .replay_measure import (  # noqa: F401 - the measuring functions, re-exported
     count_standstills,
@@ -28,7 +28,6 @@ from .replay_measure import (  # noqa: F401 - the measuring functions, re-export
 from .safety import SafetyLayer
 
 PUSH_POLICIES = ("same_direction", "always")
-MX28_NO_LOAD_COUNTS_PER_S = 55.0 * 4096 / 60.0  # 55 rpm at 12 V (ROBOTIS e-manual, MX-28)
 ADVANCE_MODES = ("auto", "taken", "joint", "timed", "track")
 TRACK_SPEEDS = ("arrive", "max")
 
@@ -56,14 +55,7 @@ class ReplayConfig:
 
     def plan(self, kp_counts, kp_t_s) -> ReplayPlan:
         """``plan_replay`` with this config's continuous bit, speed factor and push settings."""
-        return plan_replay(
-            kp_counts,
-            kp_t_s,
-            continuous=self.continuous,
-            speed_factor=self.speed_factor,
-            push_counts=self.push_counts,
-            push_policy=self.push_policy,
-        )
+        return plan_replay(kp_counts, kp_t_s, self.continuous, self.speed_factor, self.push_counts, self.push_policy)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.speed_factor) and 0.05 <= self.speed_factor <= 20.0):
@@ -184,10 +176,7 @@ class ReplayReport:
     per_joint_rms_deg: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        for k, v in d.items():
-            if isinstance(v, float):
-                d[k] = round(v, 4)
+        d = {k: round(v, 4) if isinstance(v, float) else v for k, v in asdict(self).items()}
         d["per_joint_rms_deg"] = {k: round(v, 4) for k, v in self.per_joint_rms_deg.items()}
         return d
 

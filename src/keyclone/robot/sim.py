@@ -12,10 +12,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.joints import (
-    COUNTS_PER_TURN,
     DEG_PER_COUNT,
     JOINT_NAMES,
     MAX_COUNT,
+    MX28_NO_LOAD_COUNTS_PER_S,
     N_JOINTS,
     angles_to_counts_float,
     counts_to_angles,
@@ -24,9 +24,7 @@ from .backend import MotorBackend
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless; must be set before mujoco is imported
 
-#: MX-28 no-load speed at 12 V: 55 rpm (ROBOTIS e-manual, MX-28 specifications).
-MX28_NO_LOAD_RPM = 55.0
-MX28_MAX_SPEED_COUNTS_PER_S = MX28_NO_LOAD_RPM * COUNTS_PER_TURN / 60.0  # 3754.7 counts/s
+MX28_MAX_SPEED_COUNTS_PER_S = MX28_NO_LOAD_COUNTS_PER_S  # 3754.7 counts/s
 RAD_PER_COUNT = math.radians(DEG_PER_COUNT)
 DEFAULT_MODEL = "op2_upper.xml"
 REST_COUNTS = np.full(N_JOINTS, 2048, dtype=np.int64)  # arms hanging, elbows straight (all in Table 6)

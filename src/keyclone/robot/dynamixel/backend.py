@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import HardwareError, InputError
-from ...kinematics.joints import MAX_COUNT, N_JOINTS
+from ...kinematics.joints import MAX_COUNT, MX28_NO_LOAD_COUNTS_PER_S, N_JOINTS
 from ..backend import MotorBackend
 from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
 from .tables import (
@@ -30,7 +30,6 @@ from .tables import (
 )
 
 COMM_SUCCESS = 0
-MX28_NO_LOAD_COUNTS_PER_S = 55.0 * 4096 / 60.0  # speed used when none is given
 
 
 def _sdk():
@@ -276,13 +275,12 @@ class DynamixelBackend(MotorBackend):
         want = np.array([js.to_raw(int(v)) for js, v in zip(self.config.joints, c)], dtype=np.int64)
         raw = np.clip(want, 0, MAX_COUNT)
         self.raw_clipped_values += int(np.count_nonzero(raw != want))
-        if speeds_counts_per_s is None:
-            sp = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
-        else:
-            sp = np.asarray(speeds_counts_per_s, dtype=np.float64).reshape(-1)
-        raw_sp = np.array(
-            [self.table.counts_per_s_to_raw(s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S) for s in sp]
-        )
+        sp = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S) if speeds_counts_per_s is None else speeds_counts_per_s
+        sp = [
+            s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S
+            for s in np.asarray(sp, dtype=np.float64).reshape(-1)
+        ]
+        raw_sp = np.array([self.table.counts_per_s_to_raw(s) for s in sp])
         self._guard(self._sync_write, raw.astype(np.int64), raw_sp)
 
     def read_positions(self) -> np.ndarray:

@@ -13,17 +13,14 @@ class ControlTable:
     protocol: int  # 1 or 2 (Dynamixel protocol version)
     model_name: str  # what a human calls it
     model_number: int  # value at address 0 (2 bytes) -- MX-28 = 29 (P1), MX-28(2.0) = 30
-    model_number_addr: tuple[int, int]
     firmware_addr: tuple[int, int]
     torque_enable_addr: tuple[int, int]
-    goal_position_addr: tuple[int, int]
-    speed_addr: tuple[int, int]  # P1 "Moving Speed"; P2 "Profile Velocity"
     present_position_addr: tuple[int, int]
     hardware_error_addr: tuple[int, int] | None  # P2 "Hardware Error Status"; P1 has none (error byte only)
     mode_addrs: tuple[tuple[int, int], ...]  # P1: CW, CCW angle limit (both 0 = wheel mode); P2: operating mode
     speed_unit_rpm: float  # one raw speed unit, rpm
     speed_max_raw: int  # largest raw speed keyclone sends
-    #: one sync write covers goal + speed: (start address, bytes per servo, goal-first?)
+    #: one sync write covers goal + speed (P1: goal 30, moving speed 32; P2: profile velocity 112, goal 116)
     sync_start: int
     sync_len: int
     goal_first: bool
@@ -40,11 +37,8 @@ MX28_P1 = ControlTable(
     protocol=1,
     model_name="MX-28",
     model_number=29,
-    model_number_addr=(0, 2),
     firmware_addr=(2, 1),
     torque_enable_addr=(24, 1),
-    goal_position_addr=(30, 2),
-    speed_addr=(32, 2),
     present_position_addr=(36, 2),
     hardware_error_addr=None,
     mode_addrs=((6, 2), (8, 2)),
@@ -61,11 +55,8 @@ MX28_P2 = ControlTable(
     protocol=2,
     model_name="MX-28(2.0)",
     model_number=30,
-    model_number_addr=(0, 2),
     firmware_addr=(6, 1),
     torque_enable_addr=(64, 1),
-    goal_position_addr=(116, 4),
-    speed_addr=(112, 4),
     present_position_addr=(132, 4),
     hardware_error_addr=(70, 1),
     mode_addrs=((11, 1),),
