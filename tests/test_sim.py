@@ -32,7 +32,7 @@ def test_joint_ranges_are_table6_through_the_joint_table(sim):
     for j in J.JOINTS:
         i = J.joint_index(j.name)
         ends = counts_to_radians(np.array([[j.min_count] * 6, [j.max_count] * 6]))[:, i]
-        lo, hi = sim.joint_range_rad(j.name)
+        lo, hi = sim.model.joint(j.name).range
         assert lo == pytest.approx(min(ends), abs=2e-6), j.name
         assert hi == pytest.approx(max(ends), abs=2e-6), j.name
 

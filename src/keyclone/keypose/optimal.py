@@ -7,6 +7,7 @@ import numpy as np
 from numba import njit
 
 from ..kinematics.joints import DEG_PER_COUNT
+from .budget import k_from_budget
 from .error import check_inputs
 
 
@@ -39,37 +40,6 @@ def segment_costs(counts: np.ndarray, times_s: np.ndarray) -> np.ndarray:
     return _segment_costs_nb(np.ascontiguousarray(c), np.ascontiguousarray(t))
 
 
-def _check_k(k: int, n: int) -> int:
-    k = int(k)
-    lo = 1 if n == 1 else 2
-    if not lo <= k <= n:
-        raise ValueError(f"key-pose count must be between {lo} and {n} for {n} frames, got {k}")
-    return k
-
-
-def _dp_tables(cost: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray]:
-    """best[k, b], back[k, b] for k = 0..k_max (rows 0 and 1 are the start)."""
-    n = cost.shape[0]
-    best = np.full((k_max + 1, n), np.inf)
-    back = np.full((k_max + 1, n), -1, dtype=np.int64)
-    best[1, 0] = 0.0
-    for kk in range(2, k_max + 1):
-        tot = best[kk - 1][:, None] + cost  # (a, b)
-        a = np.argmin(tot, axis=0)
-        best[kk] = tot[a, np.arange(n)]
-        back[kk] = a
-    return best, back
-
-
-def _trace(back: np.ndarray, k: int, n: int) -> np.ndarray:
-    out = np.empty(k, dtype=np.int64)
-    b = n - 1
-    for kk in range(k, 0, -1):
-        out[kk - 1] = b
-        b = back[kk, b]
-    return out
-
-
 def optimal_indices(counts: np.ndarray, times_s: np.ndarray, k: int) -> np.ndarray:
     """Exact minimum-error set of ``k`` key poses (sorted indices, first and last included)."""
     return optimal_many(counts, times_s, [k])[int(k)][0]
@@ -79,15 +49,23 @@ def optimal_many(counts: np.ndarray, times_s: np.ndarray, ks) -> dict[int, tuple
     """One DP for several budgets: ``{k: (indices, error_deg)}`` (the cost matrix is built once)."""
     c, t = check_inputs(counts, times_s)
     n, m = c.shape
-    ks = sorted({_check_k(k, n) for k in ks})
+    ks = sorted({k_from_budget(n, count=k) for k in ks})
     cost = segment_costs(c, t)
-    best, back = _dp_tables(cost, max(ks))
+    # best[k, b]: the least cost of k key poses ending at frame b; back[k, b]: the key pose before b
+    best = np.full((max(ks) + 1, n), np.inf)
+    back = np.full((max(ks) + 1, n), -1, dtype=np.int64)
+    best[1, 0] = 0.0
+    for kk in range(2, max(ks) + 1):
+        tot = best[kk - 1][:, None] + cost  # (a, b)
+        back[kk] = np.argmin(tot, axis=0)
+        best[kk] = tot[back[kk], np.arange(n)]
     out = {}
     for k in ks:
-        if k == n:
-            out[k] = (np.arange(n, dtype=np.int64), 0.0)
-            continue
-        out[k] = (_trace(back, k, n), float(best[k, n - 1]) / (n * m) * DEG_PER_COUNT)
+        idx, b = np.arange(n, dtype=np.int64), n - 1
+        if k < n:
+            for kk in range(k, 0, -1):
+                idx[kk - 1], b = b, back[kk, b]
+        out[k] = (idx[:k], 0.0 if k == n else float(best[k, n - 1]) / (n * m) * DEG_PER_COUNT)
     return out
 
 

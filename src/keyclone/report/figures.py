@@ -91,13 +91,6 @@ def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_pn
     return save_figure(fig, out_png)
 
 
-def _pca_2d(x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)
-    mu = x.mean(axis=0)
-    _, _, vt = np.linalg.svd(x - mu, full_matrices=False)
-    return vt[:2] if vt.shape[0] >= 2 else np.vstack([vt, np.zeros_like(vt)])[:2]
-
-
 def plot_groups(
     keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float | None = None, title: str = ""
 ) -> Path:
@@ -114,8 +107,8 @@ def plot_groups(
     fig.suptitle(title, fontsize=12)
     pts = np.vstack([kp, cen]) if len(cen) else kp
     if len(pts) >= 2:
-        basis = _pca_2d(pts * DEG_PER_COUNT)
         mu = (pts * DEG_PER_COUNT).mean(axis=0)
+        basis = np.linalg.svd(pts * DEG_PER_COUNT - mu, full_matrices=False)[2][:2]  # the two main directions
         p_kp = (kp * DEG_PER_COUNT - mu) @ basis.T
         a0.scatter(p_kp[:, 0], p_kp[:, 1], c=gid % 20, cmap="tab20", s=14, alpha=0.75, label="key poses")
         if len(cen):

@@ -71,10 +71,6 @@ def import_mujoco():
     raise InputError(f"mujoco could not be imported: {GL_FAILURE}")  # pragma: no cover
 
 
-def default_model_path() -> Path:
-    return Path(str(resources.files("keyclone.robot") / "assets" / DEFAULT_MODEL))
-
-
 def counts_to_radians(counts) -> np.ndarray:
     """Motor counts (..., 6) -> joint angles in radians (keyclone convention, joint table sign)."""
     return np.radians(counts_to_angles(counts))
@@ -97,7 +93,7 @@ class SimBackend(MotorBackend):
 
     def __init__(self, model_path: str | Path | None = None, initial_counts=None) -> None:
         super().__init__()
-        self.model_path = Path(model_path) if model_path is not None else default_model_path()
+        self.model_path = Path(model_path or str(resources.files("keyclone.robot") / "assets" / DEFAULT_MODEL))
         init = REST_COUNTS if initial_counts is None else np.asarray(initial_counts, dtype=np.float64)
         if init.shape != (N_JOINTS,) or not np.all(np.isfinite(init)):
             raise ValueError(f"initial_counts must be {N_JOINTS} finite counts, got {initial_counts!r}")
@@ -146,13 +142,6 @@ class SimBackend(MotorBackend):
         self._kff = model.dof_damping[self._dadr].copy()  # back-EMF compensated by feed-forward
         self._gain = model.actuator_gainprm[self._act, 0].copy()
         self._bias = model.actuator_biasprm[self._act].copy()
-
-    def joint_range_rad(self, name: str) -> tuple[float, float]:
-        """The model's range of one keyclone joint, by name."""
-        self._require_model()
-        jid = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_JOINT, name)
-        lo, hi = self.model.jnt_range[jid]
-        return float(lo), float(hi)
 
     def joint_angles_rad(self) -> np.ndarray:
         """Measured output angles (motor side + backlash), in ``JOINT_NAMES`` order."""

@@ -40,20 +40,15 @@ def _sdk():
     return dynamixel_sdk
 
 
-def make_port(name: str, latency_timer_ms: float):
-    """An SDK ``PortHandler`` whose status timeout uses ``latency_timer_ms`` (SDK: 16 ms fixed)."""
-    sdk = _sdk()
+def open_port(name: str, baud: int, latency_timer_ms: float):
+    """An open SDK ``PortHandler`` whose status timeout uses ``latency_timer_ms`` (the SDK's: 16 ms fixed)."""
 
-    class _Port(sdk.PortHandler):
+    class _Port(_sdk().PortHandler):
         def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
             self.packet_start_time = self.getCurrentTime()
             self.packet_timeout = self.tx_time_per_byte * packet_length + latency_timer_ms * 2.0 + 2.0
 
-    return _Port(name)
-
-
-def open_port(name: str, baud: int, latency_timer_ms: float):
-    port = make_port(name, latency_timer_ms)
+    port = _Port(name)
     hint = (
         "check the U2D2/USB2Dynamixel is plugged in, the device name (ls /dev/ttyUSB*), "
         "and that you may open it (group 'dialout')"

@@ -61,13 +61,6 @@ def _type_name(value) -> str:
     return type(value).__name__
 
 
-def _shown(value) -> str:
-    try:
-        return json.dumps(value, default=str)
-    except (TypeError, ValueError):  # pragma: no cover - json.dumps(default=str) takes anything parsed
-        return repr(value)
-
-
 def check_kind(value, kind: str, key: str, source: str) -> None:
     """InputError unless ``value`` (of setting ``key`` in file ``source``) is of ``kind`` (see ``_TYPES``)."""
     if _is_kind(value, kind):
@@ -77,7 +70,9 @@ def check_kind(value, kind: str, key: str, source: str) -> None:
         text = value.strip().lower()
         if (kind == "bool" and text in ("true", "false")) or (kind != "bool" and _parses(text, kind)):
             hint = f"; write {text} without quotes"
-    raise InputError(f"{key} must be {_TYPES[kind]}, got {_shown(value)} ({_type_name(value)}){hint}", path=source)
+    raise InputError(
+        f"{key} must be {_TYPES[kind]}, got {json.dumps(value, default=str)} ({_type_name(value)}){hint}", path=source
+    )
 
 
 def _parses(text: str, kind: str) -> bool:
