@@ -174,7 +174,7 @@ def small_report(tmp_path_factory) -> Path:
         "on": {"t_s": t, "goal_counts": None, "measured_counts": counts + 5, "standstill_t_s": []},
     }
     f4 = F.plot_replay(runs, out / "rp.png", reference=(t, counts))
-    f5 = F.plot_replay_zoom(runs, out / "rz.png")
+    f5 = F.plot_stored_action(t[idx], counts[idx], out / "sa.png", reference=(t, counts))
     f6 = plot_keyposes(counts, t, idx, out / "kp.png", title="test")
     figs = [Figure(f"f{i}", f"figure {i}", p, "caption") for i, p in enumerate((f1, f2, f3, f4, f5, f6))]
     frames = (np.full((96, 160, 3), 40 * k % 255, dtype=np.uint8) for k in range(20))

@@ -161,15 +161,6 @@ def make_figures(
             f"({nc['standstills']} standstills, red crosses). Bottom row with it: {c['standstills']} standstills.",
         )
     )
-    figs.append(
-        Figure(
-            "fig4_7_zoom",
-            "Figures 4 and 7, close up: one joint's position and speed",
-            F.plot_replay_zoom(runs, fig_dir / "fig4_7_zoom.png"),
-            "The joint that moves most, both replays overlaid. Where the speed drops to zero in the "
-            "middle of the motion, the robot stood still (vertical lines).",
-        )
-    )
     return figs
 
 

@@ -187,36 +187,6 @@ def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: s
     return save_figure(fig, out_png)
 
 
-def plot_replay_zoom(runs: dict, out_png, *, joint: int | None = None, title: str = "") -> Path:
-    """One joint (None: the one that moves most), both runs overlaid: where the robot halts (Figure 4) and not (7)."""
-    plt = pyplot()
-    labels = list(runs)
-    if joint is None:
-        m0 = np.asarray(runs[labels[0]]["measured_counts"], dtype=np.float64).reshape(-1, N_JOINTS)
-        joint = int(np.argmax(np.ptp(m0, axis=0))) if len(m0) else 0
-    fig, axes = plt.subplots(2, 1, figsize=(13, 5.4), sharex=True)
-    fig.suptitle(title or f"{JOINTS[joint].paper_name}: position and speed", fontsize=12)
-    colors = ["tab:red", "tab:green", "tab:purple", "tab:brown"]
-    for i, label in enumerate(labels):
-        run = runs[label]
-        t = np.asarray(run["t_s"], dtype=np.float64)
-        m = np.asarray(run["measured_counts"], dtype=np.float64).reshape(-1, N_JOINTS)[:, joint]
-        axes[0].plot(t, m, color=colors[i % 4], lw=1.2, label=label)
-        if len(t) > 1:
-            v = np.gradient(m, t)
-            axes[1].plot(t, np.abs(v), color=colors[i % 4], lw=1.0, label=label)
-        stills = np.asarray(run.get("standstill_t_s", []), dtype=np.float64).reshape(-1)
-        for s in stills:
-            axes[1].axvline(s, color=colors[i % 4], lw=0.6, alpha=0.5)
-    axes[0].set_ylabel("measured counts")
-    axes[1].set_ylabel("|speed| (counts/s)")
-    axes[1].set_xlabel("time (s)  (vertical lines: standstills)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    return save_figure(fig, out_png)
-
-
 def plot_stored_action(
     kp_t_s, kp_counts, out_png, *, reference: tuple[np.ndarray, np.ndarray] | None = None, title: str = ""
 ) -> Path:
