@@ -66,7 +66,6 @@ class IKConfig:
     # of limits. roll_offset_deg, subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm
     # inside the anatomical ones, so hanging arms read ~10 deg abducted (MSR s01-s03; docs/kinematics.md)
     roll_offset_deg: float = 10.0
-    elbow_offset_deg: float = 0.0  # subtracted from both elbows (a sensor's resting-elbow bias)
     up_from: str = "auto"  # pelvis point: "auto" (hips midpoint, else hip_center, else spine) or one of them
 
     def __post_init__(self) -> None:
@@ -76,10 +75,8 @@ class IKConfig:
             )
         if not (self.branch_hysteresis_deg >= 0.0):
             raise ValueError(f"branch_hysteresis_deg must be >= 0, got {self.branch_hysteresis_deg}")
-        for name in ("roll_offset_deg", "elbow_offset_deg"):
-            v = getattr(self, name)
-            if not math.isfinite(v) or abs(v) > 45.0:
-                raise ValueError(f"{name} must be finite and within +-45 deg, got {v}")
+        if not math.isfinite(self.roll_offset_deg) or abs(self.roll_offset_deg) > 45.0:
+            raise ValueError(f"roll_offset_deg must be finite and within +-45 deg, got {self.roll_offset_deg}")
         if self.up_from not in _UP_FROM:
             raise ValueError(f"up_from must be one of {', '.join(_UP_FROM)}, got {self.up_from!r}")
 
@@ -225,7 +222,7 @@ def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None =
 def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.ndarray | None) -> np.ndarray:
     out = np.full((p.shape[0], N_JOINTS), np.nan)
     for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, arm_vectors(p, names, torso_frames(p, names, cfg.up_from))):
-        out[:, ie] = elbow - cfg.elbow_offset_deg
+        out[:, ie] = elbow
         f, a, u = d[:, 0].tolist(), (s * d[:, 1]).tolist(), d[:, 2].tolist()
         prev = None if prev_deg is None or not np.isfinite(prev_deg[ip]) else float(prev_deg[ip])
         for k in np.flatnonzero(np.isfinite(np.arctan2(d[:, 0], -d[:, 2]))).tolist():
