@@ -23,13 +23,9 @@ class StreamingDetector(Protocol):
 
     delay_frames: int
 
-    def push(self, counts: np.ndarray, t_s: float) -> list[int]:
-        """Feed one frame (6 counts); return indices of frames now decided to be key poses."""
-        ...
+    def push(self, counts: np.ndarray, t_s: float) -> list[int]: ...  # one frame in: the frames now decided key poses
 
-    def finish(self) -> list[int]:
-        """End of the action: decide the frames still pending (the last is always a key pose)."""
-        ...
+    def finish(self) -> list[int]: ...  # end of the action: the pending frames decided (the last is a key pose)
 
 
 def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) -> float:

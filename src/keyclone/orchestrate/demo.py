@@ -150,19 +150,15 @@ def _await_decisions(actions, robot, stream, events_path: Path, robot_log: Path,
         seen = max(seen, min(len(evs), len(actions)))
         if seen >= len(actions):
             return
-        name = actions[seen].name
+        name, why = actions[seen].name, None
         if robot.poll() is not None:
-            raise KeycloneError(
-                f"keyclone robot exited ({robot.returncode}) before deciding on action {name}; see {robot_log}"
-            )
-        if stream.poll() not in (None, 0):
-            raise KeycloneError(
-                f"keyclone stream failed (exit {stream.returncode}): {stream.stderr.read().strip()[-800:]}"
-            )
-        if time.monotonic() > deadline:
-            raise KeycloneError(
-                f"no memorization decision for action {name} in time; see {robot_log} and {events_path}"
-            )
+            why = f"keyclone robot exited ({robot.returncode}) before deciding on action {name}; see {robot_log}"
+        elif stream.poll() not in (None, 0):
+            why = f"keyclone stream failed (exit {stream.returncode}): {stream.stderr.read().strip()[-800:]}"
+        elif time.monotonic() > deadline:
+            why = f"no memorization decision for action {name} in time; see {robot_log} and {events_path}"
+        if why:
+            raise KeycloneError(why)
         time.sleep(0.05)
 
 

@@ -3,6 +3,7 @@ MP4 video, captured in simulated time, so a video plays at the replay's speed wh
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -130,10 +131,8 @@ class FrameRecorder:
             self._writer.close()
             self._writer = None
         self._frames_dir = None
-        try:
+        with contextlib.suppress(Exception):  # the renderer may be gone already
             self._r.close()
-        except Exception:  # pragma: no cover - renderer already gone
-            pass
 
 
 def attach_recorder(

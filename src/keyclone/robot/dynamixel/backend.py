@@ -7,6 +7,7 @@ It never decides what goal is safe (``robot.safety`` does) and opens no port but
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,10 +167,8 @@ class DynamixelBackend(MotorBackend):
     def _torque_all(self, on: bool) -> None:
         addr, _ = self.table.torque_enable_addr
         for js in self.config.joints:
-            try:
+            with contextlib.suppress(Exception):  # best effort: the bus may be what failed
                 self._ph.write1ByteTxRx(self._port, js.servo_id, addr, 1 if on else 0)
-            except Exception:  # best effort: the bus may be what failed
-                pass
 
     def _safe_state(self, problems: list[str] | None = None) -> str:
         """Hold the last good position (or relax); returns what was done. Closes the port."""
@@ -187,10 +186,8 @@ class DynamixelBackend(MotorBackend):
         except Exception:
             pass
         finally:
-            try:
+            with contextlib.suppress(Exception):
                 self._port.closePort()
-            except Exception:
-                pass
             self._port = None
             self._connected = False
         return done
