@@ -264,12 +264,9 @@ class TimedAdvance:
 
 
 class TrackAdvance(TimedAdvance):
-    """advance="track": time-aligned goals. Each control step commands the key-pose trajectory (with
-    ``track_anticipate`` its 55 rpm-feasible version, :func:`speed_feasible`) ``track_lead_s`` ahead of
-    now, leading the servo by its lag, at the speed that gets there on time (``track_speed="arrive"``)
-    or flat out ("max"). With the continuous bit the goal runs on through key poses, pushed
-    ``push_counts`` on while the joint keeps its way, and a keep-moving guard; without it the goal
-    never passes the key pose its segment ends at before its time (the servo slows into each: Figure 4)."""
+    """advance="track": every step commands the key-pose trajectory (``track_anticipate``: its 55 rpm-feasible
+    version) ``track_lead_s`` ahead of now. With the continuous bit the goal runs on through key poses, pushed
+    while the joint keeps its way; without it the goal waits at each key pose until its time (Figure 4)."""
 
     def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
         super().__init__(plan, cfg)
@@ -414,14 +411,9 @@ def run_replay(
     log_positions: IO[str] | None = None,
     go_to_start: bool = True,
 ) -> ReplayReport:
-    """Play ``plan`` on a connected backend through ``safety``; measure it.
-
-    Standstills are counted against the plan (the recorded key poses and intervals: what the robot
-    was told to do), the tracking error against ``reference_counts`` (N, 6) / ``reference_t_s`` (N,),
-    the demonstration's original trajectory on its recorded clock (scaled by the speed factor here);
-    without them, against the key poses linear in time. ``log_positions``: an open text file; one
-    JSON line per control step, ``{"t": s, "counts": [6 measured ints]}``.
-    """
+    """Play ``plan`` on a connected backend through ``safety``; measure it: standstills against the plan, the
+    tracking error against ``reference_counts`` (N, 6) at ``reference_t_s`` (the demonstration on its clock;
+    without it, the key poses linear in time). ``log_positions``: one JSON line ``{"t", "counts"}`` a step."""
     cfg = config or ReplayConfig(continuous=plan.continuous, speed_factor=plan.speed_factor)
     if cfg.continuous != plan.continuous or not np.isclose(cfg.speed_factor, plan.speed_factor):
         raise ValueError(
