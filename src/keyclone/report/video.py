@@ -30,9 +30,6 @@ class _Canvas:
     """A reusable matplotlib figure rendered to RGB arrays of a fixed size."""
 
     def __init__(self, width_px: int, height_px: int, dpi: int = 80):
-        import matplotlib
-
-        matplotlib.use("Agg", force=True)
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
