@@ -23,18 +23,13 @@ class StreamingDetector(Protocol):
 
     delay_frames: int
 
-    def push(self, counts: np.ndarray, t_s: float) -> list[int]:
-        """Feed one frame (6 counts); return indices of frames now decided to be key poses."""
-        ...
+    def push(self, counts: np.ndarray, t_s: float) -> list[int]: ...  # one frame in: the frames now decided key poses
 
-    def finish(self) -> list[int]:
-        """End of the action: decide the frames still pending (the last is always a key pose)."""
-        ...
+    def finish(self) -> list[int]: ...  # end of the action: the pending frames decided (the last is a key pose)
 
 
 def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) -> float:
-    """``float(t_s)`` once frame ``n`` passes the checks every stream makes (``n_joints`` counts in one axis,
-    a finite time after ``last_t_s``, the previous frame's); else a ValueError saying what was expected."""
+    """``float(t_s)`` when frame ``n`` has ``n_joints`` counts and a finite time after ``last_t_s``, else a ValueError."""
     try:
         ok = len(counts) == n_joints and getattr(counts, "ndim", 1) == 1
     except TypeError:
@@ -53,8 +48,7 @@ def check_frame(counts, t_s: float, n: int, last_t_s: float, n_joints: int = 6) 
 
 
 class FrameStream:
-    """Base of the streaming detectors on angles: the frame checks, the frame counter, ``finish`` (the last
-    frame is a key pose). Subclasses define ``_step(angles_deg list, t_s, frame index) -> decided indices``."""
+    """Base of the streaming detectors on angles; subclasses define ``_step(angles_deg, t_s, index) -> decided``."""
 
     delay_frames = 1
 

@@ -1,11 +1,6 @@
-"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, L/R shoulder roll and L/R elbow (the
-convention of ``joints.py``), then MX-28 counts through the joint table (every clamp counted, NaN/inf never
-passes). The geometry is in docs/kinematics.md: a torso frame from the body alone (so the camera's pose
-does not matter), the robot's pitch-then-roll shoulder chain with its two solutions per direction (the one
-nearest the previous pitch unless the other is clearly better inside Table 6), a held / blended pitch near
-the singular arm-out-sideways pose, and the elbow as the angle between upper arm and forearm.
-``solve_angles`` does a whole sequence, ``solve_frame`` / ``FrameSolver`` one live frame. Pure.
-"""
+"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, shoulder roll and elbow (``joints.py``'s
+convention), then MX-28 counts through the joint table (every clamp counted, NaN/inf never passes). The geometry
+(torso frame, the two shoulder solutions, the hold near the singular pose) is in docs/kinematics.md. Pure."""
 
 from __future__ import annotations
 
@@ -71,7 +66,6 @@ class IKConfig:
     # of limits. roll_offset_deg, subtracted from both shoulder rolls: Kinect puts its shoulder joints ~5 cm
     # inside the anatomical ones, so hanging arms read ~10 deg abducted (MSR s01-s03; docs/kinematics.md)
     roll_offset_deg: float = 10.0
-    elbow_offset_deg: float = 0.0  # subtracted from both elbows (a sensor's resting-elbow bias)
     up_from: str = "auto"  # pelvis point: "auto" (hips midpoint, else hip_center, else spine) or one of them
 
     def __post_init__(self) -> None:
@@ -81,10 +75,8 @@ class IKConfig:
             )
         if not (self.branch_hysteresis_deg >= 0.0):
             raise ValueError(f"branch_hysteresis_deg must be >= 0, got {self.branch_hysteresis_deg}")
-        for name in ("roll_offset_deg", "elbow_offset_deg"):
-            v = getattr(self, name)
-            if not math.isfinite(v) or abs(v) > 45.0:
-                raise ValueError(f"{name} must be finite and within +-45 deg, got {v}")
+        if not math.isfinite(self.roll_offset_deg) or abs(self.roll_offset_deg) > 45.0:
+            raise ValueError(f"roll_offset_deg must be finite and within +-45 deg, got {self.roll_offset_deg}")
         if self.up_from not in _UP_FROM:
             raise ValueError(f"up_from must be one of {', '.join(_UP_FROM)}, got {self.up_from!r}")
 
@@ -222,15 +214,15 @@ class FrameSolver:
 
 
 def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None = None) -> np.ndarray:
-    """Angles (frames, 6) for a whole sequence (frames, joints, 3); NaN where a frame is degenerate.
-    The same as ``solve_frame`` frame by frame, feeding back the previous finite answer per joint."""
+    """Angles (frames, 6) for a sequence (frames, joints, 3), NaN where a frame is degenerate: ``solve_frame``
+    frame by frame."""
     return _solve(np.asarray(positions_m, dtype=np.float64), tuple(joint_names), config or DEFAULT_CONFIG, None)
 
 
 def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.ndarray | None) -> np.ndarray:
     out = np.full((p.shape[0], N_JOINTS), np.nan)
     for (s, ip, ir, ie, *_), (d, elbow) in zip(ARMS, arm_vectors(p, names, torso_frames(p, names, cfg.up_from))):
-        out[:, ie] = elbow - cfg.elbow_offset_deg
+        out[:, ie] = elbow
         f, a, u = d[:, 0].tolist(), (s * d[:, 1]).tolist(), d[:, 2].tolist()
         prev = None if prev_deg is None or not np.isfinite(prev_deg[ip]) else float(prev_deg[ip])
         for k in np.flatnonzero(np.isfinite(np.arctan2(d[:, 0], -d[:, 2]))).tolist():
@@ -275,10 +267,9 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
 def forward_arms(
     angles_deg: np.ndarray, upper_arm_m: float = 0.28, forearm_m: float = 0.26, roll_offset_deg: float | None = None
 ) -> dict[str, np.ndarray]:
-    """Forward kinematics consistent with the IK: angles (frames, 6) -> ``{"elbow_left": (frames, 3),
-    "wrist_left", "elbow_right", "wrist_right"}``, offsets (forward, left, up) in metres from the shoulder.
-    Per arm: roll about forward (by ``roll + roll_offset_deg``, the IK's by default), then pitch about left;
-    the elbow bends the forearm towards the upper arm's forward side, with no upper-arm twist."""
+    """Forward kinematics consistent with the IK: angles (frames, 6) -> ``{"elbow_left": (frames, 3), "wrist_left",
+    ...}``, (forward, left, up) metres from the shoulder: roll about forward (plus ``roll_offset_deg``, the IK's
+    by default), then pitch about left; the elbow bends the forearm forward, no upper-arm twist."""
     a = np.asarray(angles_deg, dtype=np.float64)
     off = DEFAULT_CONFIG.roll_offset_deg if roll_offset_deg is None else roll_offset_deg
     out: dict[str, np.ndarray] = {}
@@ -316,10 +307,7 @@ def config_for(skel: Skeleton) -> IKConfig:
 
 
 def solve(skel: Skeleton, config: IKConfig | None = None) -> JointTrajectory:
-    """The whole pipeline for a sequence: ``Skeleton`` -> ``JointTrajectory`` (counts within limits).
-
-    Without ``config``: ``config_for(skel)`` (the defaults, or the source's declared roll offset).
-    """
+    """``Skeleton`` -> ``JointTrajectory`` (counts within limits); without ``config``, ``config_for(skel)``."""
     config = config or config_for(skel)
     try:
         angles = solve_angles(skel.positions_m, skel.joint_names, config)

@@ -5,55 +5,31 @@ joints), written as H.264 MP4 (yuv420p, plays in browsers) with imageio-ffmpeg's
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
 
-from ..kinematics.joints import counts_to_angles, joint_index
+from ..kinematics.ik import forward_arms
+from ..kinematics.joints import counts_to_angles
 from ..source.skeleton import Skeleton
 
 # Bones of the Kinect skeleton (names from source.skeleton.KINECT_JOINTS); missing joints are skipped.
-BONES: tuple[tuple[str, str], ...] = (
-    ("hip_center", "spine"),
-    ("spine", "shoulder_center"),
-    ("shoulder_center", "head"),
-    ("shoulder_center", "shoulder_left"),
-    ("shoulder_left", "elbow_left"),
-    ("elbow_left", "wrist_left"),
-    ("wrist_left", "hand_left"),
-    ("shoulder_center", "shoulder_right"),
-    ("shoulder_right", "elbow_right"),
-    ("elbow_right", "wrist_right"),
-    ("wrist_right", "hand_right"),
-    ("hip_center", "hip_left"),
-    ("hip_left", "knee_left"),
-    ("knee_left", "ankle_left"),
-    ("ankle_left", "foot_left"),
-    ("hip_center", "hip_right"),
-    ("hip_right", "knee_right"),
-    ("knee_right", "ankle_right"),
-    ("ankle_right", "foot_right"),
+_CHAIN = "hip_center spine shoulder_center head"
+_LIMBS = ("shoulder_center shoulder elbow wrist hand", "hip_center hip knee ankle foot")
+BONES: tuple[tuple[str, str], ...] = tuple(zip(_CHAIN.split()[:-1], _CHAIN.split()[1:])) + tuple(
+    (a if a.endswith("center") else f"{a}_{side}", f"{b}_{side}")
+    for limb in _LIMBS
+    for side in ("left", "right")
+    for a, b in zip(limb.split()[:-1], limb.split()[1:])
 )
-
-_ARM_JOINTS = {
-    "shoulder_left",
-    "elbow_left",
-    "wrist_left",
-    "hand_left",
-    "shoulder_right",
-    "elbow_right",
-    "wrist_right",
-    "hand_right",
-}
+_ARM_JOINTS = {f"{j}_{side}" for j in ("shoulder", "elbow", "wrist", "hand") for side in ("left", "right")}
 
 
 class _Canvas:
     """A reusable matplotlib figure rendered to RGB arrays of a fixed size."""
 
     def __init__(self, width_px: int, height_px: int, dpi: int = 80):
-        import matplotlib
-
-        matplotlib.use("Agg", force=True)
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
@@ -107,27 +83,6 @@ class SkeletonPainter:
         return self.cv.rgb()
 
 
-def _arm_points(
-    shoulder: np.ndarray,
-    pitch_deg: float,
-    roll_deg: float,
-    elbow_deg: float,
-    side: float,
-    upper_m: float = 0.09,
-    fore_m: float = 0.13,
-) -> np.ndarray:
-    """Shoulder, elbow, hand of a 2-DOF shoulder + elbow arm (x: robot's left, y: up, z: forward)."""
-    p, r, e = np.radians([pitch_deg, roll_deg, elbow_deg])
-    d = np.array([side * np.sin(r), -np.cos(r), 0.0])  # roll: sideways, away from the body
-    d = np.array([d[0], d[1] * np.cos(p), -d[1] * np.sin(p)])  # pitch: forward
-    f = np.array([0.0, 0.0, 1.0])
-    n = f - (f @ d) * d
-    n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-6 else np.array([0.0, 1.0, 0.0])
-    fore = np.cos(e) * d + np.sin(e) * n
-    elbow = shoulder + upper_m * d
-    return np.stack([shoulder, elbow, elbow + fore_m * fore])
-
-
 class StickRobotPainter:
     """FALLBACK robot view (when no MuJoCo renderer is available): the six joints as a stick figure."""
 
@@ -146,18 +101,12 @@ class StickRobotPainter:
         ax.text(0, -0.28, "stick-figure view (MuJoCo renderer unavailable)", ha="center", fontsize=7, color="0.4")
 
     def frame(self, counts: np.ndarray, label: str = "") -> np.ndarray:
-        a = counts_to_angles(np.asarray(counts))
-        # Robot faces the viewer: its left arm is on the image's right.
-        for k, (side, pre) in enumerate(((+1.0, "l_"), (-1.0, "r_"))):
-            pts = _arm_points(
-                np.array([side * 0.07, 0.05, 0.0]),
-                a[joint_index(pre + "shoulder_pitch")],
-                a[joint_index(pre + "shoulder_roll")],
-                a[joint_index(pre + "elbow")],
-                side,
-            )
-            # oblique view so that forward motion shows: x' = x + 0.35 z, y' = y + 0.2 z
-            self.arms[k].set_data(pts[:, 0] + 0.35 * pts[:, 2], pts[:, 1] + 0.2 * pts[:, 2])
+        ends = forward_arms(counts_to_angles(np.asarray(counts))[None], 0.09, 0.13, roll_offset_deg=0.0)
+        # the robot faces the viewer (its left arm on the image's right), seen obliquely so forward motion shows
+        for line, (sign, side) in zip(self.arms, ((1, "left"), (-1, "right"))):
+            sh = np.array([0.0, sign * 0.07, 0.05])  # (forward, left, up)
+            pts = np.stack([sh, sh + ends[f"elbow_{side}"][0], sh + ends[f"wrist_{side}"][0]])
+            line.set_data(pts[:, 1] + 0.35 * pts[:, 0], pts[:, 2] + 0.2 * pts[:, 0])
         self.title.set_text(label)
         return self.cv.rgb()
 
@@ -205,8 +154,7 @@ def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
     )
     writer.send(None)
     try:
-        writer.send(np.ascontiguousarray(first, dtype=np.uint8).tobytes())
-        for f in it:
+        for f in itertools.chain([first], it):
             writer.send(np.ascontiguousarray(f, dtype=np.uint8).tobytes())
     finally:
         writer.close()
@@ -224,12 +172,8 @@ def side_by_side_video(
     panel_h: int = 400,
     robot_frames: list | None = None,
 ) -> Path:
-    """Write the side-by-side MP4: skeleton frame at time t (left), robot at time t (right).
-
-    ``robot_t_s`` (M,) and ``robot_counts`` (M, 6) are the robot's measured positions during the
-    replay; ``robot_frames``: its MuJoCo renders at ``fps`` (None = the stick-figure fallback).
-    Both clocks start at 0; the video lasts the longer of the two.
-    """
+    """The side-by-side MP4 at ``fps``: the skeleton (left) and the robot (right: ``robot_frames``, its MuJoCo
+    renders, else a stick figure of ``robot_counts`` (M, 6) at ``robot_t_s``); as long as the longer clock."""
     rt = np.asarray(robot_t_s, dtype=np.float64)
     rc = np.asarray(robot_counts)
     st = np.asarray(skel.times_s, dtype=np.float64)

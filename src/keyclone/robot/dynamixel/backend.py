@@ -1,19 +1,13 @@
-"""``DynamixelBackend``: six MX-28 servos through the ROBOTIS ``dynamixel_sdk``.
-
-Protocol 1.0 (MX-28 firmware) or 2.0 (MX-28 (2.0) firmware), chosen in the config.
-``write_goals`` sends the six goal positions and speeds in ONE sync write;
-``read_positions`` reads each servo's present position. On a missing servo, a wrong
-model number, an error bit (overload, overheating, angle limit, ...) or a timeout it
-puts the robot in its safe state (hold the last good position, or torque off; always
-torque off after overload/overheating/voltage errors) and raises a ``HardwareError``
-naming the servo ID, its joint and what to check.
-
-This module never decides what goal is safe (``robot.safety`` does) and never opens a
-port other than the configured one.
+"""``DynamixelBackend``: six MX-28 servos (Protocol 1.0 or 2.0) through the ROBOTIS ``dynamixel_sdk``: the six
+goals and speeds in one sync write. On a missing servo, a wrong model, an error bit or a timeout it puts the
+robot in its safe state (hold the last good position, or torque off; always torque off after overload,
+overheating or voltage errors) and raises a ``HardwareError`` naming the servo ID, its joint and what to check.
+It never decides what goal is safe (``robot.safety`` does) and opens no port but the configured one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import HardwareError, InputError
-from ...kinematics.joints import MAX_COUNT, N_JOINTS
+from ...kinematics.joints import MAX_COUNT, MX28_NO_LOAD_COUNTS_PER_S, N_JOINTS
 from ..backend import MotorBackend
 from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
 from .tables import (
@@ -37,7 +31,6 @@ from .tables import (
 )
 
 COMM_SUCCESS = 0
-MX28_NO_LOAD_COUNTS_PER_S = 55.0 * 4096 / 60.0  # speed used when none is given
 
 
 def _sdk():
@@ -48,20 +41,15 @@ def _sdk():
     return dynamixel_sdk
 
 
-def make_port(name: str, latency_timer_ms: float):
-    """An SDK ``PortHandler`` whose status timeout uses ``latency_timer_ms`` (SDK: 16 ms fixed)."""
-    sdk = _sdk()
+def open_port(name: str, baud: int, latency_timer_ms: float):
+    """An open SDK ``PortHandler`` whose status timeout uses ``latency_timer_ms`` (the SDK's: 16 ms fixed)."""
 
-    class _Port(sdk.PortHandler):
+    class _Port(_sdk().PortHandler):
         def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
             self.packet_start_time = self.getCurrentTime()
             self.packet_timeout = self.tx_time_per_byte * packet_length + latency_timer_ms * 2.0 + 2.0
 
-    return _Port(name)
-
-
-def open_port(name: str, baud: int, latency_timer_ms: float):
-    port = make_port(name, latency_timer_ms)
+    port = _Port(name)
     hint = (
         "check the U2D2/USB2Dynamixel is plugged in, the device name (ls /dev/ttyUSB*), "
         "and that you may open it (group 'dialout')"
@@ -179,10 +167,8 @@ class DynamixelBackend(MotorBackend):
     def _torque_all(self, on: bool) -> None:
         addr, _ = self.table.torque_enable_addr
         for js in self.config.joints:
-            try:
+            with contextlib.suppress(Exception):  # best effort: the bus may be what failed
                 self._ph.write1ByteTxRx(self._port, js.servo_id, addr, 1 if on else 0)
-            except Exception:  # best effort: the bus may be what failed
-                pass
 
     def _safe_state(self, problems: list[str] | None = None) -> str:
         """Hold the last good position (or relax); returns what was done. Closes the port."""
@@ -200,10 +186,8 @@ class DynamixelBackend(MotorBackend):
         except Exception:
             pass
         finally:
-            try:
+            with contextlib.suppress(Exception):
                 self._port.closePort()
-            except Exception:
-                pass
             self._port = None
             self._connected = False
         return done
@@ -283,13 +267,12 @@ class DynamixelBackend(MotorBackend):
         want = np.array([js.to_raw(int(v)) for js, v in zip(self.config.joints, c)], dtype=np.int64)
         raw = np.clip(want, 0, MAX_COUNT)
         self.raw_clipped_values += int(np.count_nonzero(raw != want))
-        if speeds_counts_per_s is None:
-            sp = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
-        else:
-            sp = np.asarray(speeds_counts_per_s, dtype=np.float64).reshape(-1)
-        raw_sp = np.array(
-            [self.table.counts_per_s_to_raw(s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S) for s in sp]
-        )
+        sp = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S) if speeds_counts_per_s is None else speeds_counts_per_s
+        sp = [
+            s if np.isfinite(s) and s > 0 else MX28_NO_LOAD_COUNTS_PER_S
+            for s in np.asarray(sp, dtype=np.float64).reshape(-1)
+        ]
+        raw_sp = np.array([self.table.counts_per_s_to_raw(s) for s in sp])
         self._guard(self._sync_write, raw.astype(np.int64), raw_sp)
 
     def read_positions(self) -> np.ndarray:
@@ -345,11 +328,8 @@ class ScanResult:
 def scan(
     port: str, baud: int = 1000000, protocol: int = 1, ids=range(0, 253), latency_timer_ms: float = 16.0, progress=None
 ) -> list[ScanResult]:
-    """Ping every ID in ``ids``; list what answers with its model and firmware.
-
-    ``progress(done, total, found)``, when given, is called after each ping (``found``: the
-    results so far; the last one is new when its ID is the one just pinged). Bad arguments
-    are an ``InputError`` before the port is opened."""
+    """Ping every ID in ``ids``; list what answers with its model and firmware. ``progress(done, total, found)``
+    is called after each ping. Bad arguments are an ``InputError`` before the port is opened."""
     ids = [int(i) for i in ids]
     if protocol not in (1, 2) or isinstance(protocol, bool):
         raise InputError(f"protocol must be 1 or 2, got {protocol}")
@@ -369,15 +349,8 @@ def scan(
             model, result, error = ph.ping(p, i)
             if result == COMM_SUCCESS:
                 fw, res, _ = ph.read1ByteTxRx(p, i, t.firmware_addr[0])
-                found.append(
-                    ScanResult(
-                        i,
-                        int(model),
-                        MODEL_NAMES.get(int(model), "unknown"),
-                        int(fw) if res == COMM_SUCCESS else None,
-                        int(error),
-                    )
-                )
+                fw = int(fw) if res == COMM_SUCCESS else None
+                found.append(ScanResult(i, int(model), MODEL_NAMES.get(int(model), "unknown"), fw, int(error)))
             if progress is not None:
                 progress(n, len(ids), found)
     finally:
@@ -386,11 +359,8 @@ def scan(
 
 
 def read_present(config: DynamixelConfig) -> list[dict]:
-    """Ping each configured servo and read its present position; torque is never touched.
-
-    For calibration: with the arms in keyclone's reference pose (hanging, elbows
-    straight = 2048 for every joint) ``raw - 2048`` is that joint's ``offset_counts``.
-    """
+    """Ping each configured servo and read its present position, torque untouched (calibration: in the
+    reference pose, arms hanging and elbows straight, ``raw - 2048`` is the joint's ``offset_counts``)."""
     b = DynamixelBackend(config=config)
     sdk = _sdk()
     b._port = open_port(config.port, config.baud, config.latency_timer_ms)
