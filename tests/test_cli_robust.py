@@ -198,7 +198,11 @@ def test_long_render_shows_progress(tmp_path, capsys, monkeypatch):
             "--end-repeats must be >= 0, got -1",
             "cb_speed",
         ),
-        (["robot", "--listen", "127.0.0.1:0", "--watchdog-ms", "0"], "--watchdog-ms must be > 0 ms", "watchdog_ms"),
+        (
+            ["robot", "--listen", "127.0.0.1:0", "--watchdog-ms", "0"],
+            "--watchdog-ms must be within 20..5000 ms",
+            "watchdog_ms",
+        ),
         (
             ["robot", "--listen", "127.0.0.1:0", "--realtime-priority", "100"],
             "--realtime-priority must be within 0..99",

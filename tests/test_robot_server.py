@@ -207,7 +207,7 @@ def test_memorization_events_and_max_actions(tmp_path):
     acts = [e for e in ev if e["event"] == "action"]
     assert [a["decision"] for a in acts] == ["stored", "duplicate"] and acts[1]["matched_id"] == 1
     assert acts[0]["frames"] == 30 and acts[0]["closed_by"] in ("end", "next_action")
-    c0, t0, name, source = libs[0].calls[0]
+    c0, t0, name, source = libs[-1].calls[0]  # libs[0]: the check before ready
     assert c0.shape == (30, 6) and np.allclose(t0, np.round(times, 3)) and source == "stream"
     assert ev[0]["event"] == "ready" and ev[-1]["event"] == "stats"
 
@@ -239,9 +239,14 @@ def test_stop_torque_off_and_idle_exit(tmp_path):
     assert [x["source"] for x in log] == ["emulate"]  # torque-off: no final hold command
 
 
-def test_library_failure_is_logged_not_fatal(tmp_path):
+def test_a_library_that_fails_while_running_is_logged_not_fatal(tmp_path):
+    libs = []
+
     def opener(p):
-        raise OSError("disk on fire")
+        libs.append(FakeLibrary(p))
+        if len(libs) > 1:  # the worker's, after the check before ready
+            libs[-1].memorize = lambda *a, **kw: (_ for _ in ()).throw(OSError("disk on fire"))
+        return libs[-1]
 
     srv, th, mock = start(tmp_path, db_path="x.db", library_opener=opener, max_actions=1)
     tx = PacketSender(KEY, srv.address)
@@ -250,7 +255,8 @@ def test_library_failure_is_logged_not_fatal(tmp_path):
     stream_actions([(counts, times)], tx, lambda: ActionPipeline(FallbackDetector(), cfg), cfg)
     th.join(10)
     acts = [e for e in read_jsonl(tmp_path / "events.jsonl") if e["event"] == "action"]
-    assert acts[0]["decision"] == "not_memorized" and "disk on fire" in acts[0]["reason"]
+    assert acts[0]["decision"] == "error" and "disk on fire" in acts[0]["reason"]
+    assert srv.summary["memorized"] == 0
 
 
 def test_config_validation():

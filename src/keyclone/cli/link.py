@@ -9,6 +9,7 @@ import sys
 import threading
 
 from ..errors import InputError
+from ..robot.emulation import WATCHDOG_MS
 from .common import check_options, check_parent
 
 DEMO_ACTIONS = ("I", "II", "III", "IV")
@@ -21,7 +22,7 @@ STREAM_CHECKS = (
     ("end_repeats", "--end-repeats", 0, None, False, ""),
 )
 ROBOT_CHECKS = (
-    ("watchdog_ms", "--watchdog-ms", 0.0, None, True, "ms"),
+    ("watchdog_ms", "--watchdog-ms", *WATCHDOG_MS, False, "ms"),
     ("max_step_counts", "--max-step-counts", 0, None, False, "counts"),
     ("max_clock_skew_s", "--max-clock-skew-s", 0.0, None, False, "s"),
     ("realtime_priority", "--realtime-priority", 0, 99, False, ""),
@@ -90,7 +91,9 @@ def register(sub, bench_sub) -> None:
     p.add_argument("--on-stop", choices=("hold", "torque-off"), default="hold", help=on_stop)
     p.add_argument("--max-actions", type=int, metavar="N", help="exit after N actions")
     p.add_argument("--exit-after-idle", type=float, metavar="S", help="exit after S seconds without a valid packet")
-    watchdog = "hold after this long without a valid packet, > 0 (default %(default)g)"
+    watchdog = (
+        f"hold after this long without a valid packet, {WATCHDOG_MS[0]:g}..{WATCHDOG_MS[1]:g} (default %(default)g)"
+    )
     p.add_argument("--watchdog-ms", type=float, default=500.0, help=watchdog)
     step = "largest goal change per command, >= 0 (0 = off; default %(default)s)"
     p.add_argument("--max-step-counts", type=int, default=400, help=step)

@@ -15,6 +15,10 @@ import numpy as np
 from ..link.packet import NO_GROUP, Packet
 from .safety import SafetyLayer
 
+# the watchdog's bounds (ms): below, a frame or two of network jitter holds the arm; above, a lost
+# link leaves it on its last goal for seconds (and 1e12 would turn the watchdog off)
+WATCHDOG_MS = (20.0, 5000.0)
+
 
 @dataclass
 class EmulationConfig:
@@ -30,8 +34,10 @@ class EmulationConfig:
     max_frames_per_action: int = 20_000  # frames buffered per action (~22 min at 15 Hz)
 
     def __post_init__(self) -> None:
-        if not self.watchdog_ms > 0:
-            raise ValueError(f"watchdog_ms must be > 0, got {self.watchdog_ms}")
+        if not WATCHDOG_MS[0] <= self.watchdog_ms <= WATCHDOG_MS[1]:
+            raise ValueError(
+                f"watchdog_ms must be within {WATCHDOG_MS[0]:g}..{WATCHDOG_MS[1]:g}, got {self.watchdog_ms}"
+            )
         if not self.hold_speed_counts_per_s > 0:
             raise ValueError(f"hold_speed_counts_per_s must be > 0, got {self.hold_speed_counts_per_s}")
         if not (0 < self.min_frame_interval_ms <= self.default_frame_interval_ms <= self.max_frame_interval_ms):

@@ -8,9 +8,13 @@ one JSON line (``--log-commands``): ``{"t": s, "counts": [6 ints], "source": "em
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from math import isfinite
 from pathlib import Path
@@ -64,13 +68,84 @@ def _json_value(v) -> str:
     return json.dumps(v)
 
 
-class CommandLog:
-    """JSON-lines record of every command sent to the motors (thread-safe, line-buffered)."""
+class LineLog:
+    """Appends lines to a file (thread-safe, unbuffered), or to stdout when ``path`` is None.
 
-    def __init__(self, path: str | Path, t0: float | None = None) -> None:
-        self._f: IO[str] = open(path, "a", buffering=1, encoding="utf-8")
-        self._t0 = time.monotonic() if t0 is None else t0
+    A full disk or a file-size limit never raises: the line is lost (a partly written line is cut off,
+    so the file holds whole lines), counted, and said once through ``warn``; the next lines try again,
+    so writing resumes when space comes back (said once too). ``stats()`` gives the counts.
+    """
+
+    def __init__(
+        self, path: str | Path | None, what: str, warn: Callable[[str], None] | None = None, mode="ab"
+    ) -> None:
+        self.what = what  # how the messages name this log, e.g. "--log-commands FILE"
+        self._warn = warn or (lambda msg: None)
+        self._f: IO = sys.stdout if path is None else open(path, mode, buffering=0)
+        self._end = None if path is None else self._f.seek(0, 2)  # where the next line starts
         self._lock = threading.Lock()
+        self.lines = self.bytes = self.lost = 0
+        self._failing = self._said_fail = self._said_resume = False
+
+    def write_line(self, line: str) -> None:
+        with self._lock:
+            try:
+                if self._end is None:
+                    self._f.write(line + "\n")
+                    self._f.flush()
+                    n = len(line) + 1
+                else:
+                    data = memoryview((line + "\n").encode())
+                    n = 0
+                    while n < len(data):
+                        k = self._f.write(data[n:])
+                        if not k:
+                            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                        n += k
+                    self._end += n
+            except (OSError, ValueError) as e:
+                self._lost(e)
+                return
+            self.lines += 1
+            self.bytes += n
+            if self._failing:
+                self._failing = False
+                if not self._said_resume:
+                    self._said_resume = True
+                    self._warn(f"{self.what}: writing again after {self.lost} lost line(s)")
+
+    def write(self, text: str) -> None:
+        """As a text file's: ``text`` is one line (its newline is added if missing)."""
+        self.write_line(text.rstrip("\n"))
+
+    def _lost(self, e: Exception) -> None:
+        self.lost += 1
+        self._failing = True
+        if self._end is not None:
+            try:
+                self._f.truncate(self._end)  # no half line: the next one starts clean
+            except OSError:
+                pass  # a device (/dev/full) has no length
+        if not self._said_fail:
+            self._said_fail = True
+            why = getattr(e, "strerror", None) or str(e)
+            self._warn(f"{self.what}: cannot write ({why}); lines are lost (and counted) until it can again")
+
+    def stats(self) -> dict:
+        return {"lines": self.lines, "bytes": self.bytes, "lost": self.lost}
+
+    def close(self) -> None:
+        if self._end is not None:
+            with self._lock:
+                self._f.close()
+
+
+class CommandLog(LineLog):
+    """JSON-lines record of every command sent to the motors."""
+
+    def __init__(self, path: str | Path, t0: float | None = None, warn: Callable[[str], None] | None = None) -> None:
+        super().__init__(path, f"--log-commands {path}", warn)
+        self._t0 = time.monotonic() if t0 is None else t0
 
     def write(self, counts: np.ndarray, source: str, t: float | None = None, extra: dict | None = None) -> None:
         """One line; ``extra`` adds keys (e.g. the packet's session and seq) after the three fixed ones."""
@@ -84,13 +159,7 @@ class CommandLog:
                 for k, v in extra.items()
                 if k not in ("t", "counts", "source")
             )
-        line += "}"
-        with self._lock:
-            self._f.write(line + "\n")
-
-    def close(self) -> None:
-        with self._lock:
-            self._f.close()
+        self.write_line(line + "}")
 
 
 _LO = tuple(int(x) for x in MIN_COUNTS)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import queue
 import signal
 import sys
@@ -24,7 +25,7 @@ from ..errors import HardwareError, InputError
 from ..link.receiver import PacketReceiver
 from .backend import MotorBackend
 from .emulation import ClosedAction, EmulationConfig, Emulator
-from .safety import CommandLog, SafetyConfig, SafetyLayer
+from .safety import CommandLog, LineLog, SafetyConfig, SafetyLayer
 
 ON_STOP = ("hold", "torque-off")
 LOG_TIME = ("relative", "monotonic")
@@ -149,29 +150,16 @@ def set_realtime_priority(priority: int) -> str:
         return f"normal (SCHED_FIFO refused: {e})"
 
 
-class EventLog:
-    """Thread-safe JSON lines to a file or stdout (flushed per line)."""
+class EventLog(LineLog):
+    """JSON-lines events to a file or stdout (a line that cannot be written is counted and said once)."""
 
-    def __init__(self, path: str | None, t0: float) -> None:
-        self._own = path is not None
-        self._f: IO[str] = open(path, "a", buffering=1, encoding="utf-8") if path else sys.stdout
+    def __init__(self, path: str | None, t0: float, warn=None) -> None:
+        super().__init__(path, f"--events {path}" if path else "the events on stdout", warn)
         self._t0 = t0
-        self._lock = threading.Lock()
 
     def emit(self, event: str, **fields) -> None:
         rec = {"event": event, "t": round(time.monotonic() - self._t0, 6), **fields}
-        line = json.dumps(rec, default=_jsonable)
-        with self._lock:
-            try:
-                self._f.write(line + "\n")
-                self._f.flush()
-            except (OSError, ValueError):
-                pass  # stdout closed: events are best effort, motors are not affected
-
-    def close(self) -> None:
-        if self._own:
-            with self._lock:
-                self._f.close()
+        self.write_line(json.dumps(rec, default=_jsonable))
 
 
 def _jsonable(o):
@@ -206,8 +194,12 @@ def _result_fields(res) -> dict:
     return out
 
 
+MEMORIZED = ("stored", "duplicate")  # decisions after which the library holds the action
+MAX_RESTARTS = 3  # times a dead memorization process is started again; then memorization stops (said)
+
+
 def _open_library(db_path: str | None, opener=None):
-    """(library or None, why not): a broken library must not stop the robot."""
+    """(library or None, why not): a library that breaks while the robot runs must not stop it."""
     if db_path is None:
         return None, "no --db given: emulation only"
     from ..library import Library
@@ -228,6 +220,22 @@ def _close_library(lib) -> None:
             pass
 
 
+def check_library(db_path: str, opener=None) -> None:
+    """InputError (one line) unless the library opens (or is created) and this process can write it."""
+    lib, why = _open_library(db_path, opener)
+    try:
+        if lib is not None and hasattr(lib, "check_writable"):
+            lib.check_writable("memorize actions in it")
+    except InputError as e:
+        why = e.one_line()
+    except Exception as e:  # noqa: BLE001
+        why = f"cannot write library {db_path}: {type(e).__name__}: {e}"
+    finally:
+        _close_library(lib)
+    if why is not None:
+        raise InputError(f"{why} (--db: fix it, or leave it out to only emulate)")
+
+
 def _memorize_one(lib, why: str | None, a: ClosedAction) -> dict:
     if a.reason == "stop":
         return {"decision": "discarded", "reason": "robot stopped before the action ended"}
@@ -245,13 +253,11 @@ def _memorize_one(lib, why: str | None, a: ClosedAction) -> dict:
     return {**_result_fields(res), "memorize_ms": round((time.perf_counter() - t0) * 1e3, 3)}
 
 
-def _memorize_process_main(db_path: str, in_q, out_q) -> None:
+def _memorize_process_main(db_path: str, in_q, out) -> None:
     """Body of the memorization process: normal scheduling, lower priority, owns the library.
 
     Ctrl-C reaches the whole process group: ignored here, the parent decides when to stop.
     """
-    import os
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -263,16 +269,21 @@ def _memorize_process_main(db_path: str, in_q, out_q) -> None:
         pass
     lib, why = _open_library(db_path)
     try:
-        while True:
-            item = in_q.get()
-            if item is None:
-                break
+        while (item := in_q.get()) is not None:
             idx, a = item
-            if a is None:  # warm-up item
-                continue
-            out_q.put((idx, _memorize_one(lib, why, a)))
+            if a is not None:  # None: the warm-up item
+                out.send((idx, _memorize_one(lib, why, a)))
     finally:
         _close_library(lib)
+
+
+def _how_it_ended(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 
 
 class Memorizer:
@@ -280,91 +291,133 @@ class Memorizer:
 
     A library opened by path lives in its own process, so a long ``memorize`` (hundreds of ms of
     Python and SQLite) never holds the control loop's GIL; an injected ``opener`` (tests) or no
-    library at all runs on a worker thread.
+    library at all runs on a worker thread. A process that dies (OOM killer, kill -9) is noticed at
+    once (its result pipe ends), said, and started again up to MAX_RESTARTS times with the actions
+    it had not answered; the action it was on is retried once, then reported ``not_memorized``.
     """
 
-    def __init__(self, db_path: str | None, events: EventLog, opener=None) -> None:
+    def __init__(self, db_path: str | None, events: EventLog, opener=None, warn=None) -> None:
         self.db_path = db_path
         self.opener = opener  # callable(db_path) -> library; None = keyclone.library.Library.open
         self.events = events
-        self.done = 0
+        self._warn = warn or (lambda msg: None)
+        self.done = 0  # action events emitted
+        self.memorized = 0  # of which the library holds the action (MEMORIZED)
         self.submitted = 0
-        self._pending: dict[int, dict] = {}  # idx -> summary, until its result is emitted
+        self.restarts = 0
+        self.stopped: str | None = None  # why memorization stopped for good
+        self.pid: int | None = None  # the memorization process
+        self._pending: dict[int, tuple[dict, ClosedAction]] = {}  # idx -> (summary, action) until answered
+        self._suspect: int | None = None  # the action the last dead process was on
+        self._closing = False
         self._lock = threading.Lock()
         self.mode = "thread" if (opener is not None or db_path is None) else "process"
         if self.mode == "process":
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")  # fork in a threaded process is unsafe
-            self._in, self._out = ctx.Queue(), ctx.Queue()
-            self._proc = ctx.Process(
-                target=_memorize_process_main,
-                args=(db_path, self._in, self._out),
-                name="keyclone-memorize",
-                daemon=True,
-            )
-            self._proc.start()
-            self._in.put((-1, None))  # starts the queue's feeder thread now, not on the first action
-            self._stop_reader = threading.Event()
+            self._start_process()
             self._thread = threading.Thread(target=self._read_results, name="memorize-results", daemon=True)
         else:
             self._q: queue.Queue = queue.Queue()
             self._thread = threading.Thread(target=self._run_thread, name="memorize", daemon=True)
         self._thread.start()
 
+    def _start_process(self) -> None:
+        """A new process and queue, sent every action not yet answered (a dead one's queue may be locked)."""
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")  # fork in a threaded process is unsafe
+        rx, tx = ctx.Pipe(duplex=False)
+        in_q = ctx.Queue()
+        proc = ctx.Process(target=_memorize_process_main, args=(self.db_path, in_q, tx), name="keyclone-memorize")
+        proc.daemon = True
+        proc.start()
+        tx.close()  # the process holds the only write end: its death ends the pipe
+        in_q.put((-1, None))  # starts the queue's feeder thread now, not on the first action
+        with self._lock:
+            self._proc, self._in, self._rx, self.pid = proc, in_q, rx, proc.pid
+            for idx in sorted(self._pending):
+                in_q.put((idx, self._pending[idx][1]))
+            if self._closing:
+                in_q.put(None)
+
     def submit(self, action: ClosedAction) -> None:
         with self._lock:
             idx = self.submitted
             self.submitted += 1
-            self._pending[idx] = action.summary()
-        if self.mode == "process":
-            if action.reason == "stop" or action.n_frames < 2:  # nothing to store: answer here
-                self._emit(idx, _memorize_one(None, None, action))
-            else:
+            self._pending[idx] = (action.summary(), action)
+            if self.mode == "thread":
+                self._q.put((idx, action))
+                return
+            answer_here = self.stopped is not None or action.reason == "stop" or action.n_frames < 2
+            if not answer_here:
                 self._in.put((idx, action))
-        else:
-            self._q.put((idx, action))
+        if answer_here:  # nothing to store, or nobody to store it
+            self._emit(idx, _memorize_one(None, self.stopped, action))
 
     def _emit(self, idx: int, result: dict) -> None:
         with self._lock:
-            summary = self._pending.pop(idx, None)
-        if summary is None:
+            item = self._pending.pop(idx, None)
+        if item is None:
             return
-        self.events.emit("action", **summary, **result)
+        self.events.emit("action", **item[0], **result)
         with self._lock:
             self.done += 1
+            self.memorized += result.get("decision") in MEMORIZED
 
     def _run_thread(self) -> None:
         lib, why = _open_library(self.db_path, self.opener)
         try:
-            while True:
-                item = self._q.get()
-                if item is None:
-                    break
-                idx, a = item
-                self._emit(idx, _memorize_one(lib, why, a))
+            while (item := self._q.get()) is not None:
+                self._emit(item[0], _memorize_one(lib, why, item[1]))
         finally:
             _close_library(lib)
 
     def _read_results(self) -> None:
-        while not self._stop_reader.is_set():
+        while True:
             try:
-                idx, result = self._out.get(timeout=0.2)
-            except queue.Empty:
-                if not self._proc.is_alive():
-                    self._fail_pending(f"memorization process exited (code {self._proc.exitcode})")
-                    if self._out.empty():
-                        return
+                idx, result = self._rx.recv()
+            except (EOFError, OSError):  # the process ended: asked to (close) or not
+                if self._closing or not self._process_died():
+                    return
                 continue
-            except (EOFError, OSError):
-                return
             self._emit(idx, result)
+
+    def _process_died(self) -> bool:
+        """Say so, give up on an action two processes died on, start another (False: memorization stopped)."""
+        self._proc.join(1.0)
+        self._rx.close()
+        self._in.cancel_join_thread()  # its feeder may be stuck on a pipe nobody reads any more
+        how = _how_it_ended(self._proc.exitcode)
+        with self._lock:
+            head = min(self._pending, default=None)
+        if head is not None and head == self._suspect:
+            self._emit(
+                head, {"decision": "not_memorized", "reason": f"the memorization process died on it twice ({how})"}
+            )
+        self._suspect = head
+        if self.restarts >= MAX_RESTARTS:
+            self.stopped = (
+                f"memorization stopped: its process died {self.restarts + 1} times (last {how}); "
+                "restart the robot to memorize again"
+            )
+            self._warn(self.stopped)
+            self.events.emit("memorization", state="stopped", reason=self.stopped)
+            self._fail_pending(self.stopped)
+            return False
+        old, n = self._proc.pid, self.restarts + 1
+        self._start_process()
+        self._warn(
+            f"the memorization process (pid {old}) died ({how}); started it again as pid {self.pid} "
+            f"(restart {n} of {MAX_RESTARTS}), with the {len(self._pending)} action(s) it had not answered"
+        )
+        self.events.emit("memorization", state="restarted", reason=how, pid=self.pid, restarts=n)
+        self.restarts = n
+        return True
 
     def _fail_pending(self, why: str) -> None:
         with self._lock:
             idxs = sorted(self._pending)
         for idx in idxs:
-            self._emit(idx, {"decision": "error", "reason": why})
+            self._emit(idx, {"decision": "not_memorized", "reason": why})
 
     @property
     def busy(self) -> bool:
@@ -378,23 +431,22 @@ class Memorizer:
             self._thread.join(timeout_s)
             return
         t_end = time.monotonic() + timeout_s
+        while self.busy and self.stopped is None and time.monotonic() < t_end:
+            time.sleep(0.02)  # a process that dies meanwhile is restarted and finishes the work
+        with self._lock:
+            self._closing = True
+            proc, in_q = self._proc, self._in
         try:
-            self._in.put(None)
+            in_q.put(None)
         except (OSError, ValueError):
             pass
-        while self.busy and self._proc.is_alive() and time.monotonic() < t_end:
-            time.sleep(0.02)
-        self._proc.join(max(0.0, t_end - time.monotonic()) + 1.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join(5)
-        time.sleep(0.05)
-        self._stop_reader.set()
+        proc.join(max(0.0, t_end - time.monotonic()) + 1.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(5)
         self._thread.join(2)
         self._fail_pending("robot stopped before memorization finished")
-        for q in (self._in, self._out):
-            q.close()
-            q.join_thread()
+        in_q.cancel_join_thread()
 
 
 class RobotServer:
@@ -432,9 +484,11 @@ class RobotServer:
 
     def start(self) -> None:
         cfg = self.config
+        if cfg.db_path is not None:
+            check_library(cfg.db_path, self._library_opener)
         self.t0 = time.monotonic()
         try:
-            self.events = EventLog(cfg.events_path, self.t0)
+            self.events = EventLog(cfg.events_path, self.t0, self._warn)
         except OSError as e:
             raise InputError(f"cannot write the events file ({e})", path=cfg.events_path) from e
         if self.backend is None:
@@ -444,7 +498,9 @@ class RobotServer:
         log = None
         if cfg.log_commands:
             try:
-                log = CommandLog(cfg.log_commands, t0=0.0 if cfg.log_time == "monotonic" else self.t0)
+                log = CommandLog(
+                    cfg.log_commands, t0=0.0 if cfg.log_time == "monotonic" else self.t0, warn=self._log_warning
+                )
             except OSError as e:
                 raise InputError(f"cannot write the command log ({e})", path=cfg.log_commands) from e
         try:
@@ -462,7 +518,7 @@ class RobotServer:
             raise
         self.safety = SafetyLayer(self.backend, cfg.safety, log)
         self.emulator = Emulator(self.safety, cfg.emulation)
-        self.memorizer = Memorizer(cfg.db_path, self.events, self._library_opener)
+        self.memorizer = Memorizer(cfg.db_path, self.events, self._library_opener, self._warn)
         host, port = self.address
         sched = set_realtime_priority(cfg.realtime_priority) if cfg.realtime_priority else "normal"
         self.events.emit(
@@ -472,6 +528,7 @@ class RobotServer:
             db=cfg.db_path,
             log_commands=cfg.log_commands,
             scheduling=sched,
+            memorize_pid=self.memorizer.pid,
         )
         self.ready.set()
 
@@ -586,8 +643,12 @@ class RobotServer:
                 "p99": round(float(np.percentile(w, 99)), 4) if w.size else None,
                 "max": round(float(w.max()), 4) if w.size else None,
             },
-            "memorized": self.memorizer.done,
+            "memorized": self.memorizer.memorized,
+            "memorize_restarts": self.memorizer.restarts,
+            "logs": {"events": self.events.stats()},
         }
+        if self.safety.log is not None:
+            self.summary["logs"]["commands"] = self.safety.log.stats()
         clipped = int(self.backend.raw_clipped_values) if self.backend is not None else 0
         if clipped:  # goals the servo config's direction/offset put past 0..4095 (a config that loads cannot)
             self.summary["backend"] = {"raw_clipped_values": clipped}
@@ -595,6 +656,10 @@ class RobotServer:
         self.events.close()
         if hold_error is not None:
             raise hold_error
+
+    def _log_warning(self, msg: str) -> None:
+        self._warn(msg)
+        self.events.emit("warning", reason="log", message=msg)
 
     def _warn_rejections(self, rejected) -> None:
         """One rate-limited warning (and event) per kind of rejection that grew; "socket" errors are only counted."""

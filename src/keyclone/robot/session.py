@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT
 from .backend import MotorBackend
 from .replay import ReplayConfig, ReplayReport, interpolate_counts, run_replay
-from .safety import CommandLog, SafetyLayer
+from .safety import CommandLog, LineLog, SafetyLayer
 
 DURATION_WARN = (0.5, 0.25)  # warn when --input and the stored action differ by > 0.5 s and > 25 % of the longer
 # ... or when the key poses are this far (RMS, deg) from --input at their times: an action's own MSR
@@ -194,8 +194,11 @@ def run_session(cfg: SessionConfig, warn: Callable[[str], None] = lambda msg: No
     src = cfg.source
     plan = cfg.replay.plan(src.kp_counts, src.kp_t_s)
     backend = make_backend(cfg.backend, **cfg.backend_options) if isinstance(cfg.backend, str) else cfg.backend
-    log = CommandLog(cfg.log_commands) if cfg.log_commands else None
-    pos_f = open(cfg.log_positions, "w", encoding="utf-8") if cfg.log_positions else None
+    # a log that cannot be written (full disk) is said once and counted: the replay goes on
+    log = CommandLog(cfg.log_commands, warn=warn) if cfg.log_commands else None
+    pos_f = (
+        LineLog(cfg.log_positions, f"--log-positions {cfg.log_positions}", warn, "wb") if cfg.log_positions else None
+    )
     try:
         backend.connect()
         v = cfg.video
