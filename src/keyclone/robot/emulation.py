@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..link.packet import NO_GROUP, Packet
+from ..link.packet import Packet
 from .safety import SafetyLayer
 
 # the watchdog's bounds (ms): below, a frame or two of network jitter holds the arm; above, a lost
@@ -70,7 +70,6 @@ class ClosedAction:
     counts: np.ndarray  # (N, 6) int64
     times_s: np.ndarray  # (N,) float64 source time since the action's first frame
     kp: np.ndarray  # (N,) bool KP bits as received
-    group_ids: np.ndarray  # (N,) int64, -1 where NO_GROUP
     seq_first: int
     seq_last: int
     reason: str  # "end", "next_action", "timeout", "stop", "evicted"
@@ -100,7 +99,7 @@ class ClosedAction:
 class _Buffer:
     session_id: int
     action: int
-    frames: dict = field(default_factory=dict)  # seq -> (frame_time_ms, counts, kp, group)
+    frames: dict = field(default_factory=dict)  # seq -> (frame_time_ms, counts, kp)
     last_rx_s: float = 0.0
     close_at_s: float | None = None  # set when END arrived (or a newer action began)
     close_reason: str | None = None  # "end" or "next_action" once close_at_s is set
@@ -180,7 +179,7 @@ class Emulator:
             b = self._buffers[key] = _Buffer(p.session_id, p.action)
         b.last_rx_s = now_s
         if len(b.frames) < self.config.max_frames_per_action:
-            b.frames[p.seq] = (p.frame_time_ms, p.counts, p.kp, p.group_id)
+            b.frames[p.seq] = (p.frame_time_ms, p.counts, p.kp)
         else:
             self.stats.frames_dropped += 1
         if p.end and b.close_at_s is None:
@@ -207,12 +206,10 @@ class Emulator:
         counts = np.array([rows[i][1] for i in sel], dtype=np.int64).reshape(-1, 6)
         times = ft[keep].astype(np.float64) / 1000.0
         kp = np.array([rows[i][2] for i in sel], dtype=bool)
-        gids = np.array([rows[i][3] for i in sel], dtype=np.int64)
-        gids[gids == NO_GROUP] = -1
         seqs = seqs.tolist()
         self.stats.actions_closed += 1
         return ClosedAction(
-            b.session_id, b.action, counts, times, kp, gids, seqs[0] if seqs else 0, seqs[-1] if seqs else 0, reason
+            b.session_id, b.action, counts, times, kp, seqs[0] if seqs else 0, seqs[-1] if seqs else 0, reason
         )
 
     # --- time ------------------------------------------------------------------------

@@ -8,7 +8,6 @@ lines on stdout or ``events_path``. No exception from wire data ends the loop.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import queue
@@ -162,14 +161,8 @@ class EventLog(LineLog):
 
 
 def _jsonable(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
+    if isinstance(o, (np.generic, np.ndarray)):
         return o.tolist()
-    if dataclasses.is_dataclass(o):
-        return dataclasses.asdict(o)
     return str(o)
 
 
@@ -180,16 +173,13 @@ def _result_fields(res) -> dict:
     """An ``AddResult`` (library) as plain JSON fields (strict JSON: no NaN; long arrays as their size)."""
     out = {}
     for n in RESULT_FIELDS + ("groups_opened",):
-        if not hasattr(res, n):
-            continue
-        v = getattr(res, n)
-        if isinstance(v, np.ndarray):
-            v = v.tolist() if v.size <= 512 else int(v.size)
-        elif isinstance(v, (float, np.floating)):
-            v = float(v) if np.isfinite(v) else None
-        elif isinstance(v, np.integer):
-            v = int(v)
-        out[n] = v
+        if hasattr(res, n):
+            v = getattr(res, n)
+            if isinstance(v, np.ndarray) and v.size > 512:
+                v = int(v.size)
+            elif isinstance(v, (float, np.floating)) and not np.isfinite(v):
+                v = None
+            out[n] = v  # numpy values: EventLog's _jsonable
     return out
 
 
@@ -266,23 +256,18 @@ def _memorize_process_main(db_path: str, in_q, out) -> None:
         os.nice(5)
     except OSError:
         pass
-    lib, why = _open_library(db_path)
+    memorize_loop(db_path, None, in_q.get, out.send)
+
+
+def memorize_loop(db_path: str | None, opener, get, put) -> None:
+    """``put((idx, result))`` for each ``(idx, action)`` that ``get()`` returns, until it returns None."""
+    lib, why = _open_library(db_path, opener)
     try:
-        while (item := in_q.get()) is not None:
-            idx, a = item
-            if a is not None:  # None: the warm-up item
-                out.send((idx, _memorize_one(lib, why, a)))
+        while (item := get()) is not None:
+            if item[1] is not None:  # None: the warm-up item
+                put((item[0], _memorize_one(lib, why, item[1])))
     finally:
         _close_library(lib)
-
-
-def _how_it_ended(code: int | None) -> str:
-    if code is not None and code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
 
 
 class Memorizer:
@@ -297,7 +282,6 @@ class Memorizer:
 
     def __init__(self, db_path: str | None, events: EventLog, opener=None, warn=None) -> None:
         self.db_path = db_path
-        self.opener = opener  # callable(db_path) -> library; None = keyclone.library.Library.open
         self.events = events
         self._warn = warn or (lambda msg: None)
         self.done = 0  # action events emitted
@@ -316,7 +300,8 @@ class Memorizer:
             self._thread = threading.Thread(target=self._read_results, name="memorize-results", daemon=True)
         else:
             self._q: queue.Queue = queue.Queue()
-            self._thread = threading.Thread(target=self._run_thread, name="memorize", daemon=True)
+            args = (db_path, opener, self._q.get, lambda r: self._emit(*r))
+            self._thread = threading.Thread(target=memorize_loop, args=args, name="memorize", daemon=True)
         self._thread.start()
 
     def _start_process(self) -> None:
@@ -362,14 +347,6 @@ class Memorizer:
             self.done += 1
             self.memorized += result.get("decision") in MEMORIZED
 
-    def _run_thread(self) -> None:
-        lib, why = _open_library(self.db_path, self.opener)
-        try:
-            while (item := self._q.get()) is not None:
-                self._emit(item[0], _memorize_one(lib, why, item[1]))
-        finally:
-            _close_library(lib)
-
     def _read_results(self) -> None:
         while True:
             try:
@@ -385,7 +362,8 @@ class Memorizer:
         self._proc.join(1.0)
         self._rx.close()
         self._in.cancel_join_thread()  # its feeder may be stuck on a pipe nobody reads any more
-        how = _how_it_ended(self._proc.exitcode)
+        code = self._proc.exitcode
+        how = f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
         with self._lock:
             head = min(self._pending, default=None)
         if head is not None and head == self._suspect:
