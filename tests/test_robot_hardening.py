@@ -226,3 +226,9 @@ def test_the_watchdog_is_bounded(ms, tmp_path, capsys):
     assert len(err) == 1 and "--watchdog-ms must be within 20..5000 ms" in err[0]
     EmulationConfig(watchdog_ms=20)
     EmulationConfig(watchdog_ms=5000)
+
+
+def test_a_log_that_cannot_be_opened_is_one_line(tmp_path):
+    src = ReplaySource(np.array([BASE, BASE + 50]), np.array([0.0, 0.5]))
+    with pytest.raises(InputError, match=r"--log-positions .*: cannot write it \(Is a directory\)"):
+        run_session(SessionConfig(src, backend=MockBackend(BASE), log_positions=str(tmp_path)))

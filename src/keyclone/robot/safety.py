@@ -22,7 +22,7 @@ from typing import IO
 
 import numpy as np
 
-from ..errors import HardwareError
+from ..errors import HardwareError, InputError
 from ..kinematics.joints import CENTER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS
 from .backend import MotorBackend
 
@@ -81,7 +81,10 @@ class LineLog:
     ) -> None:
         self.what = what  # how the messages name this log, e.g. "--log-commands FILE"
         self._warn = warn or (lambda msg: None)
-        self._f: IO = sys.stdout if path is None else open(path, mode, buffering=0)
+        try:
+            self._f: IO = sys.stdout if path is None else open(path, mode, buffering=0)
+        except OSError as e:
+            raise InputError(f"{what}: cannot write it ({e.strerror or e})") from e
         self._end = None if path is None else self._f.seek(0, 2)  # where the next line starts
         self._lock = threading.Lock()
         self.lines = self.bytes = self.lost = 0

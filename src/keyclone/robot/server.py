@@ -464,22 +464,16 @@ class RobotServer:
         if cfg.db_path is not None:
             check_library(cfg.db_path, self._library_opener)
         self.t0 = time.monotonic()
-        try:
-            self.events = EventLog(cfg.events_path, self.t0, self._warn)
-        except OSError as e:
-            raise InputError(f"cannot write the events file ({e})", path=cfg.events_path) from e
+        self.events = EventLog(cfg.events_path, self.t0, self._warn)
         if self.backend is None:
             from .backends import make_backend
 
             self.backend = make_backend(cfg.backend, **cfg.backend_options)
         log = None
         if cfg.log_commands:
-            try:
-                log = CommandLog(
-                    cfg.log_commands, t0=0.0 if cfg.log_time == "monotonic" else self.t0, warn=self._log_warning
-                )
-            except OSError as e:
-                raise InputError(f"cannot write the command log ({e})", path=cfg.log_commands) from e
+            log = CommandLog(
+                cfg.log_commands, t0=0.0 if cfg.log_time == "monotonic" else self.t0, warn=self._log_warning
+            )
         try:
             self.receiver = PacketReceiver(cfg.key, cfg.listen, max_clock_skew_s=cfg.max_clock_skew_s)
         except OSError as e:
