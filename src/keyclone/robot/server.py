@@ -256,10 +256,10 @@ def _memorize_process_main(db_path: str, in_q, out) -> None:
         os.nice(5)
     except OSError:
         pass
-    memorize_loop(db_path, None, in_q.get, out.send)
+    _memorize_loop(db_path, None, in_q.get, out.send)
 
 
-def memorize_loop(db_path: str | None, opener, get, put) -> None:
+def _memorize_loop(db_path: str | None, opener, get, put) -> None:
     """``put((idx, result))`` for each ``(idx, action)`` that ``get()`` returns, until it returns None."""
     lib, why = _open_library(db_path, opener)
     try:
@@ -301,7 +301,7 @@ class Memorizer:
         else:
             self._q: queue.Queue = queue.Queue()
             args = (db_path, opener, self._q.get, lambda r: self._emit(*r))
-            self._thread = threading.Thread(target=memorize_loop, args=args, name="memorize", daemon=True)
+            self._thread = threading.Thread(target=_memorize_loop, args=args, name="memorize", daemon=True)
         self._thread.start()
 
     def _start_process(self) -> None:
