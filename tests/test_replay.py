@@ -275,8 +275,6 @@ def test_track_goal_leads_with_cb_and_stops_at_the_key_pose_without():
         np.testing.assert_array_equal(goal, base + 500)  # the last key pose: never pushed past it
     with pytest.raises(ValueError):
         ReplayConfig(track_lead_s=0.0)
-    with pytest.raises(ValueError):
-        ReplayConfig(track_speed="fast")
 
 
 def test_track_replay_commands_every_step_through_the_safety_layer():

@@ -262,7 +262,6 @@ def test_replay_track_mode_from_the_cli(capsys):
                 "track",
                 "--track-lead-ms",
                 "65",
-                "--track-anticipate",
                 "--json",
             ]
         )

@@ -329,7 +329,7 @@ from keyclone.robot.replay import ReplayConfig, run_replay  # noqa: E402
     ),
     gaps=st.lists(st.floats(0.0, 0.4), min_size=5, max_size=5),
     continuous=st.booleans(),
-    advance=st.sampled_from(["auto", "taken", "joint", "timed"]),
+    advance=st.sampled_from(["auto", "taken", "joint", "track"]),
     push=st.integers(0, 3000),
 )
 def test_replay_never_sends_a_goal_or_speed_outside_the_limits(kp, gaps, continuous, advance, push):

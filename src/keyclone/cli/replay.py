@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
@@ -11,7 +10,7 @@ from ..errors import InputError
 from .common import check_options, check_parent
 
 BACKENDS = ("sim", "mock", "dynamixel")
-ADVANCES = ("auto", "taken", "joint", "timed", "track")
+ADVANCES = ("auto", "taken", "joint", "track")
 FPS_RANGE = (1.0, 120.0)  # render --fps (simulated-time frames a second)
 # option checks worded as typed: (attribute, option, lo, hi, lo exclusive, unit); ReplayConfig checks again
 REPLAY_CHECKS = (
@@ -30,12 +29,6 @@ SCAN_PROGRESS_EVERY = 32  # IDs between two progress lines (about 1 s at --laten
 def add_track_args(p) -> None:
     lead = "--advance track: how far ahead of now the goal is taken (servo lag), > 0 and <= 1000 (default 50)"
     p.add_argument("--track-lead-ms", type=float, metavar="MS", help=lead)
-    p.add_argument("--track-speed", choices=("arrive", "max"), help="--advance track: reach the goal on time, or max")
-    p.add_argument(
-        "--track-anticipate",
-        action=argparse.BooleanOptionalAction,
-        help="--advance track: follow the 55 rpm-feasible motion, starting too-fast moves early (default: on)",
-    )
 
 
 def replay_config(args, **fields):
@@ -45,10 +38,6 @@ def replay_config(args, **fields):
     extra = {"push_counts": args.push_counts} if args.push_counts is not None else {}
     if args.track_lead_ms is not None:
         extra["track_lead_s"] = args.track_lead_ms / 1000.0
-    if args.track_speed is not None:
-        extra["track_speed"] = args.track_speed
-    if args.track_anticipate is not None:
-        extra["track_anticipate"] = bool(args.track_anticipate)
     try:
         return ReplayConfig(
             speed_factor=args.speed, push_policy=args.push_policy, advance=args.advance, **extra, **fields
@@ -80,8 +69,8 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
         choices=ADVANCES,
         default="auto",
         help="joint: each joint goes on once it took its key pose; taken: the whole pose first; "
-        "timed: on the clock; track: time-aligned goals (the trajectory --track-lead-ms ahead, "
-        "every step, foresighted by default); auto (default): track with the continuous bit, "
+        "track: time-aligned goals (the 55 rpm-feasible trajectory --track-lead-ms ahead, "
+        "every step); auto (default): track with the continuous bit, "
         "taken without (the paper's robot without it)",
     )
     add_track_args(p)

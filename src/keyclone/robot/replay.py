@@ -28,8 +28,7 @@ from .replay_measure import (  # noqa: F401 - the measuring functions, re-export
 from .safety import SafetyLayer
 
 PUSH_POLICIES = ("same_direction", "always")
-ADVANCE_MODES = ("auto", "taken", "joint", "timed", "track")
-TRACK_SPEEDS = ("arrive", "max")
+ADVANCE_MODES = ("auto", "taken", "joint", "track")
 
 
 @dataclass(frozen=True)
@@ -50,8 +49,6 @@ class ReplayConfig:
     start_speed_counts_per_s: float = 600.0  # speed of the unrecorded move to the first key pose
     start_timeout_s: float = 5.0  # longest wait for the first key pose before the clock starts
     track_lead_s: float = 0.05  # advance="track": goal = the key-pose trajectory this far ahead (servo lag; s01-s03)
-    track_speed: str = "arrive"  # track: "arrive" = reach the goal at its time, "max" = no-load speed
-    track_anticipate: bool = True  # track: follow a 55 rpm-feasible version of the trajectory (uses foresight)
 
     def plan(self, kp_counts, kp_t_s) -> ReplayPlan:
         """``plan_replay`` with this config's continuous bit, speed factor and push settings."""
@@ -70,8 +67,6 @@ class ReplayConfig:
             raise ValueError(f"control_period_s must be in [0.001, 1.0] s, got {self.control_period_s}")
         if not (0 < self.track_lead_s <= 1.0):
             raise ValueError(f"track_lead_s must be within 0..1 s (> 0), got {self.track_lead_s}")
-        if self.track_speed not in TRACK_SPEEDS:
-            raise ValueError(f"track_speed must be one of {TRACK_SPEEDS}, got {self.track_speed!r}")
 
 
 @dataclass(frozen=True)
@@ -223,60 +218,24 @@ class _Steps:
         self.prev, self.late = prev, 0
 
 
-class TimedAdvance:
-    """advance="timed": each segment on the clock, open loop, at its planned speed."""
+class TrackAdvance:
+    """advance="track": every step commands the key-pose trajectory's 55 rpm-feasible version
+    ``track_lead_s`` ahead of now. With the continuous bit the goal runs on through key poses, pushed
+    while the joint keeps its way; without it the goal waits at each key pose until its time (Figure 4)."""
 
-    on_clock = True  # the segments follow the clock: the replay ends no earlier than its duration
-    lock_schedule = False
+    on_clock = True  # the replay ends no earlier than its duration
 
     def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
-        self.plan, self.cfg = plan, cfg
-
-    def start(self, backend, safety, clock) -> None:
-        pass
-
-    def advance(self, st: _Steps, t: float, pos) -> None:
-        s_new = np.full(N_JOINTS, min(self.plan.n_segments, self._segment_at(t)))
-        st.fresh |= s_new != st.seg
-        st.seg = s_new
+        self.plan, self.cfg, dt = plan, cfg, cfg.control_period_s
+        self.tg = np.arange(int(np.ceil((plan.duration_s + cfg.track_lead_s + dt) / dt)) + 1) * dt
+        kp = plan.keyposes_counts.astype(np.float64)
+        self.traj = speed_feasible(self.tg, plan.keyposes_t_s, kp, MX28_NO_LOAD_COUNTS_PER_S)
 
     def _segment_at(self, t: float) -> int:
         return int(np.searchsorted(self.plan.keyposes_t_s, t + 1e-9, side="right")) - 1
 
-    def command(self, st: _Steps, t: float, pos) -> None:
-        """The planned goal and speed of each joint whose segment changed (with ``lock_schedule``, the
-        speed that covers what is left to the key pose in the time left: a late segment catches up)."""
-        plan, K, dt = self.plan, self.plan.n_segments, self.cfg.control_period_s
-        for j in np.flatnonzero(st.fresh):
-            s_j = int(st.seg[j])
-            if s_j >= K:
-                st.goal[j] = plan.keyposes_counts[-1, j]
-                st.speed[j] = plan.speed_counts_per_s[-1, j] if K else np.nan
-                continue
-            st.goal[j] = plan.goal[s_j, j]
-            v = plan.speed_counts_per_s[s_j, j]
-            if self.lock_schedule:
-                left = plan.keyposes_t_s[s_j + 1] - t
-                dist = abs(float(plan.target[s_j, j] - pos[j]))
-                v = max(dist / left, 1.0) if left > dt else max(dist / dt, v)
-            st.speed[j] = v
-        st.fresh[:] = False
-
-
-class TrackAdvance(TimedAdvance):
-    """advance="track": every step commands the key-pose trajectory (``track_anticipate``: its 55 rpm-feasible
-    version) ``track_lead_s`` ahead of now. With the continuous bit the goal runs on through key poses, pushed
-    while the joint keeps its way; without it the goal waits at each key pose until its time (Figure 4)."""
-
-    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
-        super().__init__(plan, cfg)
-        dt = cfg.control_period_s
-        self.tg = np.arange(int(np.ceil((plan.duration_s + cfg.track_lead_s + dt) / dt)) + 1) * dt
-        kp = plan.keyposes_counts.astype(np.float64)
-        if cfg.track_anticipate:
-            self.traj = speed_feasible(self.tg, plan.keyposes_t_s, kp, MX28_NO_LOAD_COUNTS_PER_S)
-        else:
-            self.traj = interpolate_counts(plan.keyposes_t_s, kp, self.tg)
+    def advance(self, st: _Steps, t: float, pos) -> None:
+        st.seg[:] = min(self.plan.n_segments, self._segment_at(t))
 
     def start(self, backend, safety, clock) -> None:
         """From rest a servo needs a period or two to get going: the track starts two control periods
@@ -308,10 +267,7 @@ class TrackAdvance(TimedAdvance):
             # a joint still moving the same way one period later has its goal pushed push_counts further
             d = np.where(np.abs(g2 - g) > 0.5, np.sign(g2 - g), 0.0) * (np.sign(g - pos) == np.sign(g2 - g))
             goal = g + d * cfg.push_counts
-        if cfg.track_speed == "max":
-            speed = np.full(N_JOINTS, MX28_NO_LOAD_COUNTS_PER_S)
-        else:
-            speed = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
+        speed = np.clip(np.abs(g - pos) / cfg.track_lead_s, 1.0, MX28_NO_LOAD_COUNTS_PER_S)
         if plan.continuous and prev is not None and plan.n_segments:
             # keep-moving guard: while the recorded motion moves, the joint it moves most is never commanded
             # to crawl (a foresighted goal turns or settles early; a slow crawl sampled once a period looks
@@ -330,7 +286,7 @@ class TrackAdvance(TimedAdvance):
         return np.clip(np.rint(goal), MIN_COUNTS, MAX_COUNTS).astype(np.int64), speed
 
 
-class TakenAdvance(TimedAdvance):
+class TakenAdvance:
     """advance="taken": the next key pose once every joint has taken this one (the paper's robot without
     the CB). A joint has taken its key pose when it passed a pushed one going its way, came within
     ``arrive_tol_counts`` of it (moving, or its time come), or stopped within ``droop_counts`` of it once
@@ -338,7 +294,28 @@ class TakenAdvance(TimedAdvance):
 
     on_clock = False
 
-    lock_schedule = True
+    def __init__(self, plan: ReplayPlan, cfg: ReplayConfig) -> None:
+        self.plan, self.cfg = plan, cfg
+
+    def start(self, backend, safety, clock) -> None:
+        pass
+
+    def command(self, st: _Steps, t: float, pos) -> None:
+        """The planned goal of each joint whose segment changed, at the speed that covers what is left to
+        the key pose in the time left (a late segment catches up)."""
+        plan, K, dt = self.plan, self.plan.n_segments, self.cfg.control_period_s
+        for j in np.flatnonzero(st.fresh):
+            s_j = int(st.seg[j])
+            if s_j >= K:
+                st.goal[j] = plan.keyposes_counts[-1, j]
+                st.speed[j] = plan.speed_counts_per_s[-1, j] if K else np.nan
+                continue
+            st.goal[j] = plan.goal[s_j, j]
+            left = plan.keyposes_t_s[s_j + 1] - t
+            dist = abs(float(plan.target[s_j, j] - pos[j]))
+            v = plan.speed_counts_per_s[s_j, j]
+            st.speed[j] = max(dist / left, 1.0) if left > dt else max(dist / dt, v)
+        st.fresh[:] = False
 
     def reach(self, st: _Steps, s_, target, moving):
         return self.cfg.arrive_tol_counts
@@ -397,7 +374,7 @@ class JointAdvance(TakenAdvance):
         return step if step.any() else None
 
 
-ADVANCES = {"taken": TakenAdvance, "joint": JointAdvance, "timed": TimedAdvance, "track": TrackAdvance}
+ADVANCES = {"taken": TakenAdvance, "joint": JointAdvance, "track": TrackAdvance}
 
 
 def run_replay(
