@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from keyclone.kinematics.joints import CENTER_COUNT, N_JOINTS
 from keyclone.report.html import Figure, render_report, similarity_text
 from keyclone.report.video import side_by_side_video
 
@@ -28,32 +27,9 @@ def _frames(path):
     return frames
 
 
-def test_video_stick_figure_without_renderer(skel, tmp_path):
-    t = np.linspace(0, 1.0, 11)
-    counts = np.tile(np.array([2048, 2048, 2400, 2048, 2048, 1700]), (11, 1))
-    counts[:, 0] = np.linspace(2048, 2800, 11)
-    out = side_by_side_video(skel, t, counts, tmp_path / "v.mp4", fps=10, panel_w=320, panel_h=240)
-    frames = _frames(out)
-    # the longer clock (robot: 1.0 s) at 10 fps, both ends included
-    assert len(frames) == 11
-    assert frames[0].shape == (240, 640, 3)
-    # the robot panel changes as the elbow moves; the left panel shows the skeleton
-    assert np.abs(frames[-1][:, 320:].astype(int) - frames[0][:, 320:].astype(int)).mean() > 0.1
-    assert (frames[0][:, :320] < 100).any()
-
-
 def test_video_uses_given_robot_frames(skel, tmp_path):
     robot = [np.full((200, 320, 3), 30 * k, dtype=np.uint8) for k in range(8)]  # 8 frames at 10 fps = 0.7 s
-    out = side_by_side_video(
-        skel,
-        np.array([0.0]),
-        np.full((1, N_JOINTS), CENTER_COUNT),
-        tmp_path / "v.mp4",
-        fps=10,
-        panel_w=320,
-        panel_h=240,
-        robot_frames=robot,
-    )
+    out = side_by_side_video(skel, robot, tmp_path / "v.mp4", fps=10, panel_w=320, panel_h=240)
     frames = _frames(out)
     assert len(frames) == 8  # the skeleton's 0.73 s at 10 fps
     # below the 40-px label strip the right panel is the given frame (dark at first, lighter later)

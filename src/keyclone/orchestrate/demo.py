@@ -249,7 +249,7 @@ def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video
                 backend.model, backend.data, 480, 360, camera="front", fps=video_fps, keep=True, light=True
             )
             backend.recorder = rec
-        except Exception as e:  # no EGL / OSMesa: the video uses the stick figure
+        except Exception as e:  # no EGL / OSMesa: no video
             render_error = str(e)
     goal_log = SimpleNamespace(write=lambda counts, source, extra=None: goals.append((backend.time_s, list(counts))))
     log = io.StringIO()
@@ -297,7 +297,7 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     for name in _OUTPUTS:  # only what a previous demo wrote; never anything else in the folder
         (cfg.out_dir / name).unlink(missing_ok=True)
     shutil.rmtree(cfg.out_dir / "figures", ignore_errors=True)
-    degraded: list[str] = []  # what ran in a reduced form here (e.g. no OpenGL: stick-figure video)
+    degraded: list[str] = []  # what ran in a reduced form here (e.g. no OpenGL: no video)
     progress.step("PC side: demonstrations -> joint angles -> motor counts")
     actions = load_actions(cfg)
     timings = {"prepare_s": time.monotonic() - t0}

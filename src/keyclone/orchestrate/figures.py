@@ -188,12 +188,6 @@ def make_video(cfg: DemoConfig, rep_act: ActionData, replay: dict, degraded: lis
     from ..report.video import side_by_side_video
 
     if not (frames := replay.get("frames")):
-        degraded.append(f"robot view in the video (no MuJoCo render: {replay.get('render_error')}; stick figure)")
-    return side_by_side_video(
-        rep_act.skeleton,
-        replay["t_s"],
-        replay["measured_counts"],
-        cfg.out_dir / "replay.mp4",
-        fps=cfg.video_fps,
-        robot_frames=frames or None,
-    )
+        degraded.append(f"no replay.mp4 (no MuJoCo render: {replay.get('render_error')})")
+        return None
+    return side_by_side_video(rep_act.skeleton, frames, cfg.out_dir / "replay.mp4", fps=cfg.video_fps)

@@ -1,6 +1,5 @@
 """The demo video: the demonstrator's skeleton (left, front view, matplotlib) beside the simulated
-robot replaying an action (right: MuJoCo frames from ``robot.render``, else a stick figure of the six
-joints), written as H.264 MP4 (yuv420p, plays in browsers) with imageio-ffmpeg's ffmpeg.
+robot replaying an action (right: MuJoCo frames from ``robot.render``), written as H.264 MP4 (yuv420p, plays in browsers) with imageio-ffmpeg's ffmpeg.
 """
 
 from __future__ import annotations
@@ -10,8 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..kinematics.ik import forward_arms
-from ..kinematics.joints import counts_to_angles
 from ..source.skeleton import Skeleton
 
 # Bones of the Kinect skeleton (names from source.skeleton.KINECT_JOINTS); missing joints are skipped.
@@ -83,34 +80,6 @@ class SkeletonPainter:
         return self.cv.rgb()
 
 
-class StickRobotPainter:
-    """FALLBACK robot view (when no MuJoCo renderer is available): the six joints as a stick figure."""
-
-    def __init__(self, width_px: int = 480, height_px: int = 400):
-        self.cv = _Canvas(width_px, height_px)
-        ax = self.cv.ax
-        ax.set_xlim(-0.3 * width_px / height_px, 0.3 * width_px / height_px)
-        ax.set_ylim(-0.3, 0.3)
-        ax.set_aspect("equal")
-        ax.set_axis_off()
-        self.title = ax.set_title("", fontsize=11)
-        ax.plot([0, 0], [0.05, -0.18], "-", lw=14, color="0.55", solid_capstyle="round")  # torso
-        ax.add_patch(__import__("matplotlib.patches", fromlist=["Circle"]).Circle((0, 0.12), 0.045, color="0.55"))
-        ax.plot([-0.07, 0.07], [0.05, 0.05], "-", lw=6, color="0.55")
-        self.arms = [ax.plot([], [], "-o", lw=5, ms=6, color=c)[0] for c in ("tab:blue", "tab:green")]
-        ax.text(0, -0.28, "stick-figure view (MuJoCo renderer unavailable)", ha="center", fontsize=7, color="0.4")
-
-    def frame(self, counts: np.ndarray, label: str = "") -> np.ndarray:
-        ends = forward_arms(counts_to_angles(np.asarray(counts))[None], 0.09, 0.13, roll_offset_deg=0.0)
-        # the robot faces the viewer (its left arm on the image's right), seen obliquely so forward motion shows
-        for line, (sign, side) in zip(self.arms, ((1, "left"), (-1, "right"))):
-            sh = np.array([0.0, sign * 0.07, 0.05])  # (forward, left, up)
-            pts = np.stack([sh, sh + ends[f"elbow_{side}"][0], sh + ends[f"wrist_{side}"][0]])
-            line.set_data(pts[:, 1] + 0.35 * pts[:, 0], pts[:, 2] + 0.2 * pts[:, 0])
-        self.title.set_text(label)
-        return self.cv.rgb()
-
-
 def _fit(img: np.ndarray, h: int, w: int) -> np.ndarray:
     """Pad or crop an RGB image to exactly (h, w) (centred), no resampling."""
     out = np.full((h, w, 3), 255, dtype=np.uint8)
@@ -163,40 +132,29 @@ def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
 
 def side_by_side_video(
     skel: Skeleton,
-    robot_t_s: np.ndarray,
-    robot_counts: np.ndarray,
+    robot_frames: list,
     out_path: str | Path,
     *,
     fps: float = 15.0,
     panel_w: int = 480,
     panel_h: int = 400,
-    robot_frames: list | None = None,
 ) -> Path:
-    """The side-by-side MP4 at ``fps``: the skeleton (left) and the robot (right: ``robot_frames``, its MuJoCo
-    renders, else a stick figure of ``robot_counts`` (M, 6) at ``robot_t_s``); as long as the longer clock."""
-    rt = np.asarray(robot_t_s, dtype=np.float64)
-    rc = np.asarray(robot_counts)
+    """The side-by-side MP4 at ``fps``: the skeleton (left) and ``robot_frames`` (right, the robot's MuJoCo
+    renders at ``fps``); as long as the longer of the two."""
     st = np.asarray(skel.times_s, dtype=np.float64)
-    dur = max(float(st[-1]) if len(st) else 0.0, float(rt[-1]) if len(rt) else 0.0)
-    if robot_frames:
-        dur = max(dur, (len(robot_frames) - 1) / fps)
+    dur = max(float(st[-1]) if len(st) else 0.0, (len(robot_frames) - 1) / fps)
     n = max(1, int(np.floor(dur * fps)) + 1)
     painter = SkeletonPainter(skel, panel_w, panel_h)
     who = "demonstrator" if str(skel.source).startswith("demo") else "person (recording)"
-    stick = None if robot_frames else StickRobotPainter(panel_w, panel_h)
-    header = _label_strip("simulated robot (MuJoCo)", panel_w) if robot_frames else None
+    header = _label_strip("simulated robot (MuJoCo)", panel_w)
 
     def frames():
         for k in range(n):
             t = k / fps
             i = int(np.clip(np.searchsorted(st, t, side="right") - 1, 0, len(st) - 1))
-            j = int(np.clip(np.searchsorted(rt, t, side="right") - 1, 0, len(rt) - 1))
             left = painter.frame(i, f"{who}  t = {t:5.2f} s")
-            if robot_frames:
-                img = np.asarray(robot_frames[min(k, len(robot_frames) - 1)], dtype=np.uint8)
-                right = _fit(np.concatenate([header, img], axis=0), panel_h, panel_w)
-            else:
-                right = stick.frame(rc[j], f"simulated robot  t = {t:5.2f} s")
+            img = np.asarray(robot_frames[min(k, len(robot_frames) - 1)], dtype=np.uint8)
+            right = _fit(np.concatenate([header, img], axis=0), panel_h, panel_w)
             yield np.concatenate([_fit(left, panel_h, panel_w), right], axis=1)
 
     return write_mp4(frames(), out_path, fps)
