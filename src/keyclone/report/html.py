@@ -186,20 +186,6 @@ def _tables(summary: dict) -> str:
                 "what it compares actions by."
             )
         )
-    if link := summary.get("link", {}):
-        s, rs = link.get("stream", {}), link.get("robot_stats", {})
-        rows = [
-            ["how", link.get("mode")],
-            ["PC side", link.get("stream_command")],
-            ["robot side", link.get("robot_command")],
-            ["packets sent", s.get("packets")],
-            ["datagrams received", rs.get("link.datagrams")],
-            ["accepted (authentic, in order)", rs.get("link.accepted")],
-            ["motor commands logged", link.get("commands_logged")],
-            ["values clamped to Table 6", rs.get("safety.clamped_values")],
-            ["robot work per packet, median ms", rs.get("work_ms.median")],
-        ]
-        out += ["<h2>The link</h2>", _table(["", ""], [r for i, r in enumerate(rows) if i < 3 or r[1] is not None])]
     if fb := summary.get("degraded"):
         out.append("<p class='warn'>Ran in a reduced form on this machine: " + _esc(", ".join(fb)) + ".</p>")
     return "\n".join(out)
@@ -217,23 +203,9 @@ figcaption{font-size:.93em;color:#333;margin-top:.3em}
 .verdict{font-size:1.08em;background:#f3f8f1;border-left:4px solid #5a5;padding:.5em .8em}
 .verdict.bad{background:#fbf3ea;border-left-color:#d08a2a}
 video{max-width:100%;border:1px solid #ccd;background:#000}
-dl dt{font-weight:600;margin-top:.4em}.meta{color:#667;font-size:.9em}
+.meta{color:#667;font-size:.9em}
 .toc{font-size:.9em;margin:.8em 0;line-height:1.8}.toc a{color:#2a5db0;text-decoration:none}
 """
-
-_GLOSSARY = {
-    "key pose": "a frame the motion cannot be redrawn without: between key poses the robot moves in a straight "
-    "line (in joint space) over the recorded time.",
-    "group": "key poses closer than a tolerance share a group (a cluster with a centroid). The paper stores an "
-    "action as its series of group IDs plus the time between key poses; keyclone stores per-joint key-pose "
-    "tracks and uses the group-ID series to search for duplicates.",
-    "action": "one demonstration, from the moment the person starts moving until they stop.",
-    "similarity": "how much of two actions' group-ID series they have in common (longest common subsequence, "
-    "divided by the longer length, equation 3).",
-    "continuous bit": "a flag sent with each key pose that says the arm is still moving; the robot then aims "
-    "slightly past the key pose so it does not halt there.",
-    "motor counts": "what a Dynamixel MX-28 understands: 4096 counts a turn, 2048 the centre, 0.088 degrees a count.",
-}
 
 
 def render_report(
@@ -283,10 +255,7 @@ def render_report(
         for f in figures
     ]
     parts.append(
-        "<h2>Words used here</h2><dl>" + "".join(f"<dt>{_esc(k)}</dt><dd>{_esc(v)}</dd>" for k, v in _GLOSSARY.items())
-    )
-    parts.append(
-        "</dl><p class='meta'>Reproduce: <code>keyclone demo --out DIR</code> (or <code>make demo</code>). "
+        "<p class='meta'>Reproduce: <code>keyclone demo --out DIR</code> (or <code>make demo</code>). "
         "The same numbers are in <code>summary.json</code> beside this file.</p></body></html>"
     )
     return _with_contents("\n".join(parts))
