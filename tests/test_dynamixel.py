@@ -325,14 +325,3 @@ def test_positions_come_from_one_bulk_read(protocol):
         with pytest.raises(HardwareError, match=r"servo ID 3 \(r_shoulder_roll\).*no valid answer"):
             b.read_positions()
         assert any(p[1] == READ for p in bus.packets[n0:])
-
-
-def test_single_read_mode():
-    from fake_servo_bus import BULK_READ
-
-    servos = _servos(1)
-    with FakeServoBus(1, servos) as bus:
-        b = _backend(bus, 1, read_mode="single")
-        b.connect()
-        b.read_positions()
-        assert all(p[1] != BULK_READ for p in bus.packets)

@@ -191,7 +191,6 @@ def test_no_clip_no_warning_and_no_field(tmp_path, capsys):
         ("retries = 1.5", "retries", "an integer"),
         ("port = 5", "port", "a string"),
         ("safe_state = 1", "safe_state", "a string"),
-        ("read_mode = false", "read_mode", "a string"),
         ("[joints.l_elbow]\nid = true", "joints.l_elbow.id", "an integer"),
         ('[joints.l_elbow]\nid = "6"', "joints.l_elbow.id", "an integer"),
         ("[joints.r_elbow]\ndirection = true", "joints.r_elbow.direction", "an integer"),

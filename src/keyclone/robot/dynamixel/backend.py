@@ -282,8 +282,8 @@ class DynamixelBackend(MotorBackend):
 
     def _read_present(self) -> np.ndarray:
         t = self.table
-        raw = self._bulk_read_present() if self.config.read_mode == "bulk" else None
-        if raw is None:  # single reads: also what names the servo when a bulk read fails
+        raw = self._bulk_read_present()
+        if raw is None:  # single reads name the servo when the bulk read fails
             raw = np.array(
                 [self._read(js, t.present_position_addr, "read present position") for js in self.config.joints]
             )

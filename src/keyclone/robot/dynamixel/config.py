@@ -30,7 +30,6 @@ TOP_KINDS = {
     "check_model": "bool",
     "safe_state": "str",
     "retries": "int",
-    "read_mode": "str",
 }
 JOINT_KINDS = {"id": "int", "direction": "int", "offset_counts": "int"}
 
@@ -156,7 +155,6 @@ class DynamixelConfig:
     check_model: bool = True  # refuse a servo whose model number is not an MX-28 for this protocol
     safe_state: str = "hold"  # on a bus error: "hold" the last good position, or "torque_off"
     retries: int = 1  # extra attempts of a read before it counts as a timeout
-    read_mode: str = "bulk"  # "bulk": one bulk read for the six positions; "single": one read per servo
 
     def __post_init__(self) -> None:
         if not isinstance(self.port, str) or not self.port:
@@ -179,8 +177,6 @@ class DynamixelConfig:
             raise ValueError(f"check_model must be True or False, got {self.check_model!r}")
         if self.safe_state not in SAFE_STATES:
             raise ValueError(f"safe_state must be one of {SAFE_STATES}, got {self.safe_state!r}")
-        if self.read_mode not in ("bulk", "single"):
-            raise ValueError(f"read_mode must be 'bulk' or 'single', got {self.read_mode!r}")
         if not (_is_kind(self.retries, "int") and 0 <= self.retries <= 10):
             raise ValueError(f"retries must be an integer 0..10, got {self.retries!r}")
 
