@@ -41,67 +41,17 @@ def register(subparsers, bench_subparsers) -> None:
 
 
 def summary_table(summary: dict):
-    """The rich tables of a demo summary (actions; storage; replay)."""
+    """The rich tables of a demo summary (those of report.html: actions; storage; replay)."""
     from rich.table import Table
 
-    from ..report.html import PAPER_EXPECTED, PAPER_TABLE7, similarity_text
+    from ..report.html import demo_tables, fmt
 
-    def table(title: str, cols, rows, left=()) -> Table:
-        t = Table(title=title)
-        for col in cols:
-            t.add_column(col, justify="left" if col in left else "right")
+    tables = []
+    for title, heads, rows in demo_tables(summary).values():
+        t = Table(*heads, title=title)
         for r in rows:
-            t.add_row(*r)
-        return t
-
-    def num(x, fmt: str, unit: str = "") -> str:
-        return "–" if x is None else f"{x:{fmt}}{unit}"
-
-    thr = (summary.get("match") or {}).get("threshold")
-    cols = ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes", "raw counts")
-    rows = [
-        (
-            a["name"],
-            f"{a.get('frames')} → {a.get('keyposes')}",
-            f"250 → {PAPER_TABLE7[a['name']]}" if a["name"] in PAPER_TABLE7 else "–",
-            str(a.get("decision")),
-            a.get("matched") or "–",
-            similarity_text(a, thr),
-            num(a.get("bytes"), ""),
-            str(a.get("raw_bytes")),
-            PAPER_EXPECTED.get(a["name"], "–"),
-        )
-        for a in summary.get("actions", [])
-    ]
-    left = ("action", "frames → key poses", "paper", "decision", "matched", "paper's decision")
-    tables = [table("What the robot learned (Table 7, memorization, Table 2)", (*cols, "paper's decision"), rows, left)]
-    st = summary.get("storage", {})
-    rows = [
-        ("paper (Table 2)", "about 3 KB", "about 100 KB"),
-        (
-            "this run, mean of stored actions",
-            num(st.get("bytes_per_action_mean"), ".0f", " B"),
-            num(st.get("raw_counts_bytes_per_action_mean"), ".0f", " B (uint16, every frame)"),
-        ),
-    ]
-    tables.append(
-        table("Storage per action against the paper's Table 2", ("", "group IDs", "motor counts"), rows, ("",))
-    )
-    if rp := summary.get("replay"):
-        rows = [
-            (
-                label,
-                str(v.get("standstills")),
-                num(v.get("tracking_rms_deg"), ".2f"),
-                num(v.get("duration_s"), ".1f"),
-                str(v.get("commands")),
-            )
-            for key, label in (("no_continuous", "off"), ("continuous", "on"))
-            for v in [rp.get(key) or {}]
-        ]
-        cols = ("continuous bit", "standstills", "tracking RMS (deg)", "duration (s)", "commands")
-        title = f"Replay of Action {rp.get('action')} on the simulated robot (Figures 4 and 7)"
-        tables.append(table(title, cols, rows, ("continuous bit",)))
+            t.add_row(*(fmt(c) for c in r))
+        tables.append(t)
     return tables
 
 

@@ -36,7 +36,7 @@ def _data_uri(path: Path, mime: str) -> str:
     return f"data:{mime};base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
 
 
-def _fmt(x, digits: int = 2) -> str:
+def fmt(x, digits: int = 2) -> str:
     if x is None or (isinstance(x, float) and x != x):
         return "–"
     if isinstance(x, bool):
@@ -46,7 +46,7 @@ def _fmt(x, digits: int = 2) -> str:
 
 def _table(headers: list[str], rows: list[list]) -> str:
     h = "".join(f"<th>{_esc(c)}</th>" for c in headers)
-    body = "".join("<tr>" + "".join(f"<td>{_esc(_fmt(c))}</td>" for c in r) + "</tr>" for r in rows)
+    body = "".join("<tr>" + "".join(f"<td>{_esc(fmt(c))}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -59,12 +59,12 @@ def similarity_text(a: dict, threshold: float | None) -> str:
     sim = a.get("similarity")
     if a.get("decision") == "stored" and not sim and threshold is not None:
         return f"below {threshold:.2f}"
-    return _fmt(sim)
+    return fmt(sim)
 
 
 def _verdict(summary: dict) -> str:
     parts = [
-        f"recognised <b>{_esc(a['name'])}</b> as <b>{_esc(a.get('matched'))}</b> (similarity {_fmt(a.get('similarity'))})"
+        f"recognised <b>{_esc(a['name'])}</b> as <b>{_esc(a.get('matched'))}</b> (similarity {fmt(a.get('similarity'))})"
         if a.get("decision") == "duplicate"
         else f"{_esc(a.get('decision'))} <b>{_esc(a['name'])}</b>"
         for a in summary.get("actions", [])
@@ -77,13 +77,11 @@ def _verdict(summary: dict) -> str:
     return s
 
 
-def _tables(summary: dict) -> str:
+def demo_tables(summary: dict) -> dict[str, tuple[str, list[str], list[list]]]:
+    """The demo's tables that report.html and ``keyclone demo`` both show, by key (learned, storage, table2,
+    replay): (title, headers, rows)."""
     acts, st, rp = summary.get("actions", []), summary.get("storage", {}), summary.get("replay", {})
     thr = (summary.get("match") or {}).get("threshold")
-    bad = " bad" if summary.get("outcome_as_paper") is False else ""
-    out = ["<h2>What the robot learned (Table 7 and the memorization decisions)</h2>"]
-    out.append(f"<p class='verdict{bad}'>{_verdict(summary)}</p>")
-    out += [f"<p class='warn'>{_esc(note)}</p>" for note in summary.get("outcome_notes", [])]
     heads = ["action", "source", "frames → key poses", "paper (Table 7)", "decision", "matched", "similarity"]
     rows = [
         [
@@ -98,32 +96,59 @@ def _tables(summary: dict) -> str:
         ]
         for a in acts
     ]
-    out.append(_table([*heads, "paper's decision"], rows))
+    out = {
+        "learned": (
+            "What the robot learned (Table 7 and the memorization decisions)",
+            [*heads, "paper's decision"],
+            rows,
+        )
+    }
+    rows = [
+        [a.get("name"), a.get("bytes"), a.get("raw_bytes")]
+        + [fmt(a["bytes"] / a["raw_bytes"] * 100, 1) + " %" if a.get("bytes") and a.get("raw_bytes") else "–"]
+        for a in acts
+    ]
+    heads = ["action", "bytes stored", "raw counts (12 bytes a frame)", "stored / raw"]
+    out["storage"] = ("Storage per action (Table 2)", heads, rows)
+    mean = fmt(st.get("bytes_per_action_mean"), 0) + " B (per-joint key-pose tracks: the record a replay decodes)"
+    raw = fmt(st.get("raw_counts_bytes_per_action_mean"), 0) + " B (uint16, every frame)"
+    rows = [
+        ["paper, Table 2 (an action)", "about 3 KB (group IDs)", "about 100 KB"],
+        ["this run (mean over stored actions)", mean, raw],
+    ]
+    out["table2"] = ("Storage per action against the paper's Table 2", ["", "compact form", "motor counts"], rows)
+    if rp:
+        keys = ("standstills", "tracking_rms_deg", "duration_s", "commands")
+        rows = [
+            [label, *[(rp.get(k) or {}).get(f) for f in keys]]
+            for k, label in (("no_continuous", "without continuous bit"), ("continuous", "with continuous bit"))
+        ]
+        heads = ["replay", "standstills", "tracking RMS (deg)", "duration (s)", "motor commands"]
+        out["replay"] = (f"Replay of Action {rp.get('action', 'I')} from the library (Figures 4 and 7)", heads, rows)
+    return out
+
+
+def _tables(summary: dict) -> str:
+    st, rp, tables = summary.get("storage", {}), summary.get("replay", {}), demo_tables(summary)
+    thr = (summary.get("match") or {}).get("threshold")
+    bad = " bad" if summary.get("outcome_as_paper") is False else ""
+    title, heads, rows = tables["learned"]
+    out = [f"<h2>{_esc(title)}</h2>", f"<p class='verdict{bad}'>{_verdict(summary)}</p>"]
+    out += [f"<p class='warn'>{_esc(note)}</p>" for note in summary.get("outcome_notes", [])]
+    out.append(_table(heads, rows))
     out.append(
         _explain(
             "Each action is a few hundred frames of six motor counts; keyclone keeps only its <i>key poses</i> "
             "(the frames needed to redraw the motion by straight lines in time). The robot compares every new "
             "action with those it has stored (longest common subsequence of group IDs, equation 3): at or above "
-            f"the threshold{f' ({_fmt(thr)})' if thr is not None else ''} it is a <i>duplicate</i> and is not "
+            f"the threshold{f' ({fmt(thr)})' if thr is not None else ''} it is a <i>duplicate</i> and is not "
             "stored again. The library reports the similarity of the match it found; for an action it stored, "
             "no stored action reached the threshold."
         )
     )
-    out.append("<h2>Storage per action (Table 2)</h2>")
-    rows = [
-        [a.get("name"), a.get("bytes"), a.get("raw_bytes")]
-        + [_fmt(a["bytes"] / a["raw_bytes"] * 100, 1) + " %" if a.get("bytes") and a.get("raw_bytes") else "–"]
-        for a in acts
-    ]
-    out.append(_table(["action", "bytes stored", "raw counts (12 bytes a frame)", "stored / raw"], rows))
-    mean = _fmt(st.get("bytes_per_action_mean"), 0) + " B (per-joint key-pose tracks: the record a replay decodes)"
-    raw = _fmt(st.get("raw_counts_bytes_per_action_mean"), 0) + " B (uint16, every frame)"
-    rows = [
-        ["paper, Table 2 (an action)", "about 3 KB (group IDs)", "about 100 KB"],
-        ["this run (mean over stored actions)", mean, raw],
-    ]
-    out.append(_table(["", "compact form", "motor counts"], rows))
-    if extra := [f"{k.replace('_', ' ')}: {_fmt(st[k])}" for k in ("groups", "db_bytes", "bytes_per_frame") if k in st]:
+    title, heads, rows = tables["storage"]
+    out += [f"<h2>{_esc(title)}</h2>", _table(heads, rows), _table(*tables["table2"][1:])]
+    if extra := [f"{k.replace('_', ' ')}: {fmt(st[k])}" for k in ("groups", "db_bytes", "bytes_per_frame") if k in st]:
         out.append(
             _explain(
                 "Library: " + _esc("; ".join(extra)) + ". The stored bytes are what the library says an action "
@@ -133,13 +158,8 @@ def _tables(summary: dict) -> str:
         )
     name = _esc(rp.get("action", "I"))
     if rp:
-        out.append(f"<h2>Replay of Action {name} from the library (Figures 4 and 7)</h2>")
-        keys = ("standstills", "tracking_rms_deg", "duration_s", "commands")
-        rows = [
-            [label, *[(rp.get(k) or {}).get(f) for f in keys]]
-            for k, label in (("no_continuous", "without continuous bit"), ("continuous", "with continuous bit"))
-        ]
-        out.append(_table(["replay", "standstills", "tracking RMS (deg)", "duration (s)", "motor commands"], rows))
+        title, heads, rows = tables["replay"]
+        out += [f"<h2>{_esc(title)}</h2>", _table(heads, rows)]
         out.append(
             _explain(
                 "A <i>standstill</i> is an instant in the middle of the action where every motor stopped although "
@@ -181,7 +201,7 @@ def _tables(summary: dict) -> str:
             _explain(
                 "Equation 4 per joint: the replayed motion (key poses joined by straight lines in time) against "
                 "the demonstration as the PC computed it, before its jitter filter (so the filter's smoothing and "
-                f"lag count as error too). Groups are {_fmt(t5.get('tolerance_deg'), 0)} degrees wide (largest "
+                f"lag count as error too). Groups are {fmt(t5.get('tolerance_deg'), 0)} degrees wide (largest "
                 "joint difference to the group centre). keyclone replays the stored key poses; the group IDs are "
                 "what it compares actions by."
             )
@@ -217,7 +237,7 @@ def render_report(
     rep_name = _esc((summary.get("replay") or {}).get("action", "I"))
     inputs = ", ".join(cfg.get("inputs") or []) or f"built-in demonstrator (seed {cfg.get('seed', 0)})"
     meta = f"keyclone {summary.get('keyclone_version', '?')} · {summary.get('created', '')} · input: {inputs} · "
-    meta += f"pace: {cfg.get('pace', '?')} · demo took {_fmt(summary.get('elapsed_s'), 1)} s"
+    meta += f"pace: {cfg.get('pace', '?')} · demo took {fmt(summary.get('elapsed_s'), 1)} s"
     if cfg.get("inputs"):
         who = f"A person recorded with a depth camera ({len(cfg['inputs'])} recordings, one action each) performs the actions"
         paper = ""
