@@ -47,17 +47,8 @@ def _is_kind(value, kind: str) -> bool:
 
 
 def _type_name(value) -> str:
-    for t, name in (
-        (bool, "a boolean"),
-        (int, "an integer"),
-        (float, "a number"),
-        (str, "a string"),
-        (list, "an array"),
-        (dict, "a table/object"),
-    ):
-        if isinstance(value, t):
-            return name
-    return type(value).__name__
+    names = ((bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"), (list, "an array"))
+    return next((n for t, n in (*names, (dict, "a table/object")) if isinstance(value, t)), type(value).__name__)
 
 
 def check_kind(value, kind: str, key: str, source: str) -> None:

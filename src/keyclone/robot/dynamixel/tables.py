@@ -32,62 +32,17 @@ class ControlTable:
         return max(1, min(self.speed_max_raw, raw))
 
 
-#: Protocol 1.0, MX-28 (firmware for protocol 1.0). Moving speed unit 0.114 rpm (0..1023).
-MX28_P1 = ControlTable(
-    protocol=1,
-    model_name="MX-28",
-    model_number=29,
-    firmware_addr=(2, 1),
-    torque_enable_addr=(24, 1),
-    present_position_addr=(36, 2),
-    hardware_error_addr=None,
-    mode_addrs=((6, 2), (8, 2)),
-    speed_unit_rpm=0.114,
-    speed_max_raw=1023,
-    sync_start=30,
-    sync_len=4,
-    goal_first=True,
-)
-
-#: Protocol 2.0, MX-28 (2.0) firmware. Profile velocity unit 0.229 rpm; it sits right
-#: before goal position (112..115, 116..119), so one sync write of 8 bytes covers both.
-MX28_P2 = ControlTable(
-    protocol=2,
-    model_name="MX-28(2.0)",
-    model_number=30,
-    firmware_addr=(6, 1),
-    torque_enable_addr=(64, 1),
-    present_position_addr=(132, 4),
-    hardware_error_addr=(70, 1),
-    mode_addrs=((11, 1),),
-    speed_unit_rpm=0.229,
-    speed_max_raw=1023,
-    sync_start=112,
-    sync_len=8,
-    goal_first=False,
-)
-
+# fields in ControlTable's order. P1: moving speed unit 0.114 rpm (0..1023), goal 30 then moving speed 32.
+# P2: profile velocity unit 0.229 rpm at 112..115, right before goal position 116..119: one 8-byte sync write.
+MX28_P1 = ControlTable(1, "MX-28", 29, (2, 1), (24, 1), (36, 2), None, ((6, 2), (8, 2)), 0.114, 1023, 30, 4, True)
+MX28_P2 = ControlTable(2, "MX-28(2.0)", 30, (6, 1), (64, 1), (132, 4), (70, 1), ((11, 1),), 0.229, 1023, 112, 8, False)
 TABLES = {1: MX28_P1, 2: MX28_P2}
 P2_POSITION_MODE = 3  # Operating Mode value of position control (MX-28 (2.0) default)
 
 #: Model numbers a scan may meet, for naming what answered (ROBOTIS e-manual).
-MODEL_NAMES = {
-    12: "AX-12A",
-    18: "AX-18A",
-    24: "RX-24F",
-    28: "RX-28",
-    29: "MX-28",
-    30: "MX-28(2.0)",
-    310: "MX-64",
-    311: "MX-64(2.0)",
-    320: "MX-106",
-    321: "MX-106(2.0)",
-    1020: "XM430-W350",
-    1030: "XM430-W210",
-    1060: "XL430-W250",
-    1190: "XL330-M077",
-    1200: "XL330-M288",
-}
+MODEL_NAMES = {12: "AX-12A", 18: "AX-18A", 24: "RX-24F", 28: "RX-28", 29: "MX-28", 30: "MX-28(2.0)", 310: "MX-64"}
+MODEL_NAMES |= {311: "MX-64(2.0)", 320: "MX-106", 321: "MX-106(2.0)", 1020: "XM430-W350", 1030: "XM430-W210"}
+MODEL_NAMES |= {1060: "XL430-W250", 1190: "XL330-M077", 1200: "XL330-M288"}
 
 #: Protocol 1.0 status-packet error byte.
 P1_ERROR_BITS = {
@@ -101,15 +56,8 @@ P1_ERROR_BITS = {
 }
 
 #: Protocol 2.0 status error byte: bit 7 = alert (see Hardware Error Status), bits 0-6 = number.
-P2_ERROR_NUMBERS = {
-    1: "result fail",
-    2: "instruction error",
-    3: "CRC error",
-    4: "data range error",
-    5: "data length error",
-    6: "data limit error",
-    7: "access error",
-}
+P2_ERROR_NUMBERS = dict(enumerate(("result fail", "instruction error", "CRC error", "data range error"), 1))
+P2_ERROR_NUMBERS |= {5: "data length error", 6: "data limit error", 7: "access error"}
 P2_ALERT = 0x80
 
 #: Protocol 2.0 Hardware Error Status (address 70) bits.
