@@ -73,7 +73,6 @@ class FrameRecorder:
         self._frames_dir: Path | None = None
         self._next_t = 0.0
         self.n_frames = 0
-        self.video_path: Path | None = None
         self.progress: Callable[[int, float], None] | None = None  # (frames, simulated s so far), now and then
         self._t_start: float | None = None  # simulated time of the first capture
         self._last_progress = time.monotonic()
@@ -89,17 +88,11 @@ class FrameRecorder:
         self._writer = imageio.get_writer(
             str(p), fps=self.fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
         )
-        self.video_path = p
 
     def open_frames(self, folder: str | Path) -> None:
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
         self._frames_dir = d
-
-    def render(self) -> np.ndarray:
-        """One RGB frame (height, width, 3) uint8 of the current state."""
-        self._r.update_scene(self.data, camera=self.camera)
-        return self._r.render()
 
     def maybe_capture(self, t_s: float) -> None:
         if self._writer is None and self._frames_dir is None and self.kept is None:
@@ -114,7 +107,9 @@ class FrameRecorder:
             self.progress(self.n_frames, t_s - self._t_start)
 
     def capture(self) -> np.ndarray:
-        img = self.render()
+        """One RGB frame (height, width, 3) uint8 of the current state, into the sinks."""
+        self._r.update_scene(self.data, camera=self.camera)
+        img = self._r.render()
         if self._writer is not None:
             self._writer.append_data(img)
         if self.kept is not None:

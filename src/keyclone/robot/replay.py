@@ -449,22 +449,7 @@ def run_replay(
     if done_t is None:
         done_t = ts[-1]
         st.late += 1
-    return _measure(
-        np.asarray(ts),
-        np.asarray(meas),
-        plan,
-        cfg,
-        reference,
-        done_t=float(done_t),
-        commands=safety.stats.commands - commands0,
-        late=st.late,
-        backend=getattr(backend, "name", type(backend).__name__),
-    )
-
-
-def _measure(t_arr, m_arr, plan: ReplayPlan, cfg: ReplayConfig, reference, **fields) -> ReplayReport:
-    """The report of a replay measured at ``t_arr`` (``m_arr`` counts) against ``reference`` (t, counts, name)."""
-    rt, rc, ref_name = reference
+    t_arr, m_arr, (rt, rc, ref_name) = np.asarray(ts), np.asarray(meas), reference
     rec_c, rec_t = plan.keyposes_counts, plan.keyposes_t_s
     thresholds = (cfg.still_counts, cfg.moving_counts, cfg.droop_counts)
     n_still, still_s = count_standstills(
@@ -487,15 +472,15 @@ def _measure(t_arr, m_arr, plan: ReplayPlan, cfg: ReplayConfig, reference, **fie
         keypose_rms_deg=rms_deg(interpolate_counts(rec_t, rec_c, t_arr)),
         speed_limited_rms_deg=rms_deg(rate_limited(t_arr, rt, rc, MX28_NO_LOAD_COUNTS_PER_S)),
         ideal_rms_deg=rms_deg(rate_limited(t_arr, rec_t, rec_c, MX28_NO_LOAD_COUNTS_PER_S)),
-        duration_s=fields["done_t"],
+        duration_s=float(done_t),
         scheduled_s=plan.duration_s,
-        commands=fields["commands"],
+        commands=safety.stats.commands - commands0,
         key_poses=int(rec_c.shape[0]),
-        late_key_poses=fields["late"],
+        late_key_poses=st.late,
         continuous=plan.continuous,
         advance=cfg.advance,
         speed_factor=plan.speed_factor,
         control_period_s=cfg.control_period_s,
-        backend=fields["backend"],
+        backend=getattr(backend, "name", type(backend).__name__),
         per_joint_rms_deg={name: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, name in enumerate(JOINT_NAMES)},
     )

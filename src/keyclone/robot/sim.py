@@ -97,14 +97,8 @@ class SimBackend(MotorBackend):
         init = REST_COUNTS if initial_counts is None else np.asarray(initial_counts, dtype=np.float64)
         if init.shape != (N_JOINTS,) or not np.all(np.isfinite(init)):
             raise ValueError(f"initial_counts must be {N_JOINTS} finite counts, got {initial_counts!r}")
-        self.initial_counts, self.model, self.data, self.time_s, self._residual_s, self._torque = (
-            init,
-            None,
-            None,
-            0.0,
-            0.0,
-            False,
-        )
+        self.initial_counts, self.model, self.data = init, None, None
+        self.time_s, self._residual_s, self._torque = 0.0, 0.0, False
         self.recorder = None  # a robot.render.FrameRecorder while a video is written
 
     # -- model access by name -------------------------------------------------------------
