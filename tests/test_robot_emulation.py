@@ -7,7 +7,7 @@ import pytest
 
 from keyclone.errors import InputError
 from keyclone.link.packet import Packet
-from keyclone.robot.backends import backend_names, make_backend
+from keyclone.robot.backends import BACKENDS, make_backend
 from keyclone.robot.emulation import EmulationConfig, Emulator
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.safety import SafetyConfig, SafetyLayer
@@ -126,7 +126,7 @@ def test_emulation_config_validation():
 
 
 def test_make_backend():
-    assert "mock" in backend_names()
+    assert "mock" in BACKENDS
     b = make_backend("mock", max_speed_counts_per_s=1000.0)
     assert isinstance(b, MockBackend) and b.max_speed_counts_per_s == 1000.0
     with pytest.raises(InputError, match="mock, sim, dynamixel"):

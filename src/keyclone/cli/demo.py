@@ -35,7 +35,6 @@ def register(subparsers, bench_subparsers) -> None:
     actions = "demonstrator actions in order, comma-separated (default I,II,III,IV)"
     p.add_argument("--actions", default="I,II,III,IV", metavar="LIST", help=actions)
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
-    p.add_argument("--port", type=int, default=0, help="robot UDP port on 127.0.0.1 (default: a free one)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.set_defaults(func=run)
 
@@ -73,7 +72,6 @@ def run(args) -> int:
         pace=args.pace,
         seed=args.seed,
         video=not args.no_video,
-        port=args.port,
     )
 
     class RichProgress(Progress):

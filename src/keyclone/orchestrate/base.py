@@ -23,7 +23,6 @@ class DemoConfig:
     video: bool = True  # write replay.mp4 (skeleton beside the simulated robot)
     report: bool = True  # write the figures and report.html
     video_fps: float = 15.0  # frames a second of replay.mp4
-    port: int = 0  # robot UDP port on 127.0.0.1; 0 = pick a free one
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -40,8 +39,6 @@ class DemoConfig:
             bad = [n for n in self.names if n not in PAPER_NAMES]
             if bad or not self.names:
                 raise InputError(f"demonstrator actions are {', '.join(PAPER_NAMES)}; got {', '.join(bad) or 'none'}")
-        if not (0 <= self.port <= 65535):
-            raise InputError(f"port must be in 0..65535, got {self.port}")
 
 
 @dataclass

@@ -93,7 +93,7 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
     key, events_path, commands, robot_log = (out / n for n in ("demo.key", *EVENTS, "robot.log"))
     write_key(key)
     # port 0: the robot binds any free port and names it in its "ready" event (no race)
-    robot_args = ["robot", "--listen", f"127.0.0.1:{cfg.port}", "--key", str(key), "--backend", "sim"]
+    robot_args = ["robot", "--listen", "127.0.0.1:0", "--key", str(key), "--backend", "sim"]
     robot_args += ["--db", str(out / "library.sqlite"), "--log-commands", str(commands), "--events", str(events_path)]
     progress.step("robot side: keyclone robot --backend sim (simulated humanoid, fresh library)")
     facts = {
@@ -111,7 +111,7 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
                 if time.monotonic() > deadline:
                     raise KeycloneError(f"keyclone robot did not report it listens within 30 s; see {robot_log}")
                 time.sleep(0.05)
-            port = facts["port"] = int(str(ready[0].get("listen", "")).rpartition(":")[2] or cfg.port)
+            port = facts["port"] = int(str(ready[0].get("listen", "")).rpartition(":")[2] or 0)
             progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
             stream_args = ["stream", *[a.source for a in actions], "--to", f"127.0.0.1:{port}", "--key", str(key)]
             stream_args += ["--pace", cfg.pace]

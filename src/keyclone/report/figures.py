@@ -92,7 +92,7 @@ def plot_clustering(counts, times_s, kp_counts, kp_t_s, clustered_counts, out_pn
 
 
 def plot_groups(
-    keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float | None = None, title: str = ""
+    keyposes_counts, group_ids, centroids_counts, out_png, *, tolerance_deg: float, title: str = ""
 ) -> Path:
     """Figure 3: the stored key poses on the two main directions of joint space (PCA) coloured by group, with
     the centroids; beside it their clustering tree (complete linkage on the largest joint difference), cut at
@@ -123,28 +123,27 @@ def plot_groups(
     a0.grid(alpha=0.3)
     if len(kp) >= 2:
         z = linkage(kp * DEG_PER_COUNT, method="complete", metric="chebyshev")
-        kw = {}
-        if tolerance_deg is not None:
-            kw["color_threshold"] = float(tolerance_deg)
-            a1.axhline(float(tolerance_deg), color="red", ls="--", lw=0.8)
+        a1.axhline(float(tolerance_deg), color="red", ls="--", lw=0.8)
         many = len(kp) > 60
         dendrogram(
-            z, ax=a1, truncate_mode="lastp" if many else None, p=60, no_labels=True, above_threshold_color="0.6", **kw
+            z,
+            ax=a1,
+            truncate_mode="lastp" if many else None,
+            p=60,
+            no_labels=True,
+            above_threshold_color="0.6",
+            color_threshold=float(tolerance_deg),
         )
         a1.set_ylabel("largest joint difference (deg)")
         a1.set_xlabel("key poses" + (" (small branches folded)" if many else ""))
-        a1.set_title(
-            "agglomerative clustering of the key poses"
-            + (f"; cut at {tolerance_deg:g} deg (red)" if tolerance_deg is not None else ""),
-            fontsize=10,
-        )
+        a1.set_title(f"agglomerative clustering of the key poses; cut at {tolerance_deg:g} deg (red)", fontsize=10)
     else:
         a1.text(0.5, 0.5, "fewer than two key poses: no tree to draw", ha="center", va="center")
         a1.set_axis_off()
     return save_figure(fig, out_png)
 
 
-def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: str = "") -> Path:
+def plot_replay(runs: dict, out_png, *, reference: tuple, title: str = "") -> Path:
     """Figures 4 and 7: one row per run (label -> ``t_s`` (M,), ``goal_counts`` (M, 6) or None,
     ``measured_counts`` (M, 6), ``standstill_t_s``), one column per joint; ``reference`` = (times_s, counts)."""
     plt = pyplot()
@@ -161,8 +160,7 @@ def plot_replay(runs: dict, out_png, *, reference: tuple | None = None, title: s
         stills = np.asarray(run.get("standstill_t_s", []), dtype=np.float64).reshape(-1)
         for j in range(N_JOINTS):
             ax = axes[r, j]
-            if reference is not None:
-                ax.plot(reference[0], np.asarray(reference[1])[:, j], color="0.82", lw=2.5, label="demonstration")
+            ax.plot(reference[0], np.asarray(reference[1])[:, j], color="0.82", lw=2.5, label="demonstration")
             if goal is not None:
                 ax.step(t, goal[:, j], where="post", color="tab:orange", lw=0.8, label="commanded goal")
             ax.plot(t, meas[:, j], color="tab:blue", lw=1.1, label="measured")

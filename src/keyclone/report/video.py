@@ -4,7 +4,6 @@ robot replaying an action (right: MuJoCo frames from ``robot.render``), written 
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
@@ -102,31 +101,15 @@ def _label_strip(text: str, width_px: int, height_px: int = 40) -> np.ndarray:
 
 def write_mp4(frames, out_path: str | Path, fps: float) -> Path:
     """Encode an iterable of equal-size RGB uint8 frames as H.264 MP4 (yuv420p)."""
-    import imageio_ffmpeg
+    import imageio.v2 as imageio
 
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    it = iter(frames)
-    first = next(it)
-    h, w = first.shape[:2]
-    writer = imageio_ffmpeg.write_frames(
-        str(out),
-        (w, h),
-        fps=fps,
-        codec="libx264",
-        quality=None,
-        bitrate=None,
-        macro_block_size=16,
-        pix_fmt_out="yuv420p",
-        output_params=["-an", "-crf", "26", "-preset", "veryfast", "-movflags", "+faststart"],
-        ffmpeg_log_level="error",
-    )
-    writer.send(None)
-    try:
-        for f in itertools.chain([first], it):
-            writer.send(np.ascontiguousarray(f, dtype=np.uint8).tobytes())
-    finally:
-        writer.close()
+    opts = ["-an", "-crf", "26", "-preset", "veryfast", "-movflags", "+faststart"]
+    kw = dict(codec="libx264", quality=None, macro_block_size=16, pixelformat="yuv420p", ffmpeg_log_level="error")
+    with imageio.get_writer(str(out), fps=fps, output_params=opts, **kw) as w:
+        for f in frames:
+            w.append_data(np.ascontiguousarray(f, dtype=np.uint8))
     return out
 
 

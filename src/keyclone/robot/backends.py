@@ -15,10 +15,6 @@ BACKENDS: dict[str, tuple[str, str, str]] = {
 }
 
 
-def backend_names() -> tuple[str, ...]:
-    return tuple(BACKENDS)
-
-
 def make_backend(name: str, **options) -> MotorBackend:
     """A new, not yet connected backend. ``options`` go to its constructor."""
     if name not in BACKENDS:

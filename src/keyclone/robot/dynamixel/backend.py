@@ -200,11 +200,13 @@ class DynamixelBackend(MotorBackend):
             raise HardwareError(f"{e} [robot safe state: {done}]") from e
 
     # -- MotorBackend ----------------------------------------------------------------------------
-    def connect(self) -> None:
-        sdk = _sdk()
+    def _open(self) -> None:
         cfg = self.config
         self._port = open_port(cfg.port, cfg.baud, cfg.latency_timer_ms)
-        self._ph = sdk.PacketHandler(float(cfg.protocol))
+        self._ph = _sdk().PacketHandler(float(cfg.protocol))
+
+    def connect(self) -> None:
+        self._open()
         self._guard(self._connect_servos)
         self._connected = True
 
@@ -362,9 +364,7 @@ def read_present(config: DynamixelConfig) -> list[dict]:
     """Ping each configured servo and read its present position, torque untouched (calibration: in the
     reference pose, arms hanging and elbows straight, ``raw - 2048`` is the joint's ``offset_counts``)."""
     b = DynamixelBackend(config=config)
-    sdk = _sdk()
-    b._port = open_port(config.port, config.baud, config.latency_timer_ms)
-    b._ph = sdk.PacketHandler(float(config.protocol))
+    b._open()
     out = []
     try:
         for js in config.joints:
