@@ -255,7 +255,7 @@ def test_scan_arguments_are_checked_before_the_port_opens(tmp_path, capsys, args
 def test_scan_function_refuses_a_bad_baud_before_opening(tmp_path):
     from keyclone.robot.dynamixel import scan
 
-    with pytest.raises(InputError, match="baud rate 12345"):
+    with pytest.raises(InputError, match="baud must be one of .*got 12345"):
         scan(str(tmp_path / "ttyNOPE"), 12345, 1, ids=[1])
     with pytest.raises(InputError, match="latency"):
         scan(str(tmp_path / "ttyNOPE"), 1000000, 1, ids=[1], latency_timer_ms=-1)

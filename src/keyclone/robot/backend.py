@@ -15,7 +15,7 @@ class NotConnectedError(HardwareError):
 
 
 class MotorBackend(ABC):
-    """connect / write goals / read positions / disconnect, usable as a context manager."""
+    """connect / write goals / read positions / disconnect."""
 
     name: str = "backend"
     simulated: bool = True  # ``update`` advances simulated time (a caller may run faster than real time)
@@ -50,10 +50,3 @@ class MotorBackend(ABC):
 
     def update(self, dt_s: float) -> None:  # noqa: B027 (a no-op unless the backend simulates)
         """Advance the backend by one control period (simulated backends step their model)."""
-
-    def __enter__(self) -> MotorBackend:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()

@@ -139,15 +139,12 @@ class SimBackend(MotorBackend):
 
     def joint_angles_rad(self) -> np.ndarray:
         """Measured output angles (motor side + backlash), in ``JOINT_NAMES`` order."""
-        self._require_model()
+        if self.model is None:
+            self._require_connected()
         q = self.data.qpos[self._qadr].copy()
         has_bl = self._blq >= 0
         q[has_bl] += self.data.qpos[self._blq[has_bl]]
         return q
-
-    def _require_model(self) -> None:
-        if self.model is None:
-            self._require_connected()
 
     # -- MotorBackend ---------------------------------------------------------------------
     def connect(self) -> None:

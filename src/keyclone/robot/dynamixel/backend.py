@@ -17,7 +17,7 @@ import numpy as np
 from ...errors import HardwareError, InputError
 from ...kinematics.joints import MAX_COUNT, MX28_NO_LOAD_COUNTS_PER_S, N_JOINTS
 from ..backend import MotorBackend
-from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
+from .config import DynamixelConfig, JointServo, load_config
 from .tables import (
     MODEL_NAMES,
     P2_ALERT,
@@ -333,12 +333,10 @@ def scan(
     """Ping every ID in ``ids``; list what answers with its model and firmware. ``progress(done, total, found)``
     is called after each ping. Bad arguments are an ``InputError`` before the port is opened."""
     ids = [int(i) for i in ids]
-    if protocol not in (1, 2) or isinstance(protocol, bool):
-        raise InputError(f"protocol must be 1 or 2, got {protocol}")
-    if baud not in BAUD_RATES or isinstance(baud, bool):
-        raise InputError(f"baud rate {baud} is not one the MX-28 runs at; use one of {', '.join(map(str, BAUD_RATES))}")
-    if not (0 < float(latency_timer_ms) <= 100):
-        raise InputError(f"latency timer must be > 0 and <= 100 ms, got {latency_timer_ms:g}")
+    try:
+        DynamixelConfig(port=port, baud=baud, protocol=protocol, latency_timer_ms=latency_timer_ms)
+    except ValueError as e:
+        raise InputError(str(e)) from e
     if not ids or min(ids) < 0 or max(ids) > 252:
         raise InputError("servo IDs to scan must be within 0..252")
     sdk = _sdk()
