@@ -5,17 +5,12 @@ from __future__ import annotations
 import argparse
 
 HELP = """\
-Run the paper's experiment on this machine, no hardware needed: the built-in
-demonstrator performs Actions I, II, III and IV; the robot side (simulated humanoid,
-a fresh action library in OUT) and the PC side run as two processes linked by
-authenticated UDP on 127.0.0.1. The robot copies each action live, memorizes the new
-ones and recognises the repeat; then it replays Action I from its memory with and
-without the continuous bit. Writes OUT/summary.json, OUT/report.html (open it in a
-browser) and OUT/replay.mp4.
-
---pace fast (default) sends the frames as fast as the link allows (the whole demo
-takes well under 2 minutes); --pace realtime sends them at the recording's own rate
-(about 15 s an action, as a person would perform them).
+The paper's experiment, no hardware needed: the built-in demonstrator performs Actions
+I-IV; the robot side (simulated humanoid, a fresh library in OUT) and the PC side run as
+two processes over authenticated UDP on 127.0.0.1; the robot memorizes the new actions,
+recognises the repeat, then replays Action I with and without the continuous bit.
+Writes OUT/summary.json, OUT/report.html and OUT/replay.mp4. --pace fast (default): the
+frames as fast as the link allows; realtime: at the recording's rate (about 15 s an action).
 """
 
 
@@ -37,21 +32,6 @@ def register(subparsers, bench_subparsers) -> None:
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.set_defaults(func=run)
-
-
-def summary_table(summary: dict):
-    """The rich tables of a demo summary (those of report.html: actions; storage; replay)."""
-    from rich.table import Table
-
-    from ..report.html import demo_tables, fmt
-
-    tables = []
-    for title, heads, rows in demo_tables(summary).values():
-        t = Table(*heads, title=title)
-        for r in rows:
-            t.add_row(*(fmt(c) for c in r))
-        tables.append(t)
-    return tables
 
 
 def run(args) -> int:
@@ -96,7 +76,14 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 2 if nothing else 0
-    for t in summary_table(summary):
+    from rich.table import Table
+
+    from ..report.html import demo_tables, fmt
+
+    for title, heads, rows in demo_tables(summary).values():  # the tables of report.html
+        t = Table(*heads, title=title)
+        for r in rows:
+            t.add_row(*(fmt(c) for c in r))
         console.print(t)
     if summary.get("outcome_as_paper") is False:
         for n in summary.get("outcome_notes", []):
