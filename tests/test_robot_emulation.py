@@ -38,7 +38,7 @@ def pk(seq, counts=None, session=1, action=1, ft=None, **kw):
 def test_each_newer_packet_becomes_a_goal_reached_by_the_next_frame():
     b, s, em = make()
     em.on_packet(pk(1), 0.0)
-    b.settle()
+    b.update(10.0)  # every joint on its goal
     for seq in range(2, 8):
         c = BASE + np.array([30, -20, 40, 10, -10, 25]) * seq
         out, _ = em.on_packet(pk(seq, c), seq * 0.05)

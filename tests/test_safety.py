@@ -157,7 +157,7 @@ def test_first_command_steps_from_the_measured_position():
 def test_speed_arrives_in_duration_and_caps():
     b, s = layer(step=0)
     s.command([2000, 1500, 2500, 1800, 2000, 1000], source="emulate")
-    b.settle()
+    b.update(10.0)  # every joint on its goal
     s.command_arriving_in([2100, 1500, 2800, 1800, 2000, 1000], 0.1, source="emulate")
     sp = b.commands[-1].speeds_counts_per_s
     assert (

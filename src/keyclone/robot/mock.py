@@ -93,10 +93,3 @@ class MockBackend(MotorBackend):
         d = self.goals - self.positions
         step = np.clip(d, -self.speeds * dt_s, self.speeds * dt_s)
         self.positions = self.positions + step
-
-    def settle(self, max_s: float = 10.0, dt_s: float = 0.01) -> None:
-        """Advance simulated time until every joint sits on its goal (tests)."""
-        t = 0.0
-        while t < max_s and np.any(np.abs(self.goals - self.positions) > 1e-9):
-            self.update(dt_s)
-            t += dt_s

@@ -20,14 +20,15 @@ from ..backend import MotorBackend
 from .config import DynamixelConfig, JointServo, load_config
 from .tables import (
     MODEL_NAMES,
+    P1_ERROR_BITS,
     P2_ALERT,
     P2_ERROR_NUMBERS,
+    P2_HARDWARE_ERROR_BITS,
     P2_POSITION_MODE,
     SHUTDOWN_ERRORS,
     TABLES,
     ControlTable,
-    describe_p1_error,
-    describe_p2_hardware_error,
+    describe_bits,
 )
 
 COMM_SUCCESS = 0
@@ -121,7 +122,7 @@ class DynamixelBackend(MotorBackend):
 
     def _describe_error(self, js: JointServo, error: int) -> list[tuple[str, str]]:
         if self.config.protocol == 1:
-            return describe_p1_error(error)
+            return describe_bits(P1_ERROR_BITS, error)
         out: list[tuple[str, str]] = []
         num = error & 0x7F
         if num:
@@ -129,7 +130,7 @@ class DynamixelBackend(MotorBackend):
         if error & P2_ALERT and self.table.hardware_error_addr is not None:
             addr, _ = self.table.hardware_error_addr
             status, res, _err = self._ph.read1ByteTxRx(self._port, js.servo_id, addr)
-            hw = describe_p2_hardware_error(status) if res == COMM_SUCCESS else []
+            hw = describe_bits(P2_HARDWARE_ERROR_BITS, status) if res == COMM_SUCCESS else []
             out.extend(hw or [("hardware alert", "read Hardware Error Status (address 70) with Dynamixel Wizard")])
         return out
 

@@ -73,9 +73,6 @@ P2_HARDWARE_ERROR_BITS = {
 SHUTDOWN_ERRORS = {"overheating", "overload", "electrical shock", "input voltage", "motor encoder"}
 
 
-def describe_p1_error(error: int) -> list[tuple[str, str]]:
-    return [P1_ERROR_BITS[b] for b in sorted(P1_ERROR_BITS) if error & (1 << b)]
-
-
-def describe_p2_hardware_error(status: int) -> list[tuple[str, str]]:
-    return [P2_HARDWARE_ERROR_BITS[b] for b in sorted(P2_HARDWARE_ERROR_BITS) if status & (1 << b)]
+def describe_bits(bits: dict, value: int) -> list[tuple[str, str]]:
+    """The (problem, hint) of each bit of ``value`` set in ``bits`` (P1_ERROR_BITS, P2_HARDWARE_ERROR_BITS)."""
+    return [bits[b] for b in sorted(bits) if value & (1 << b)]
