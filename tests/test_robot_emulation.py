@@ -7,7 +7,7 @@ import pytest
 
 from keyclone.errors import InputError
 from keyclone.link.packet import Packet
-from keyclone.robot.backends import backend_names, make_backend
+from keyclone.robot.backends import BACKENDS, make_backend
 from keyclone.robot.emulation import EmulationConfig, Emulator
 from keyclone.robot.mock import MockBackend
 from keyclone.robot.safety import SafetyConfig, SafetyLayer
@@ -38,7 +38,7 @@ def pk(seq, counts=None, session=1, action=1, ft=None, **kw):
 def test_each_newer_packet_becomes_a_goal_reached_by_the_next_frame():
     b, s, em = make()
     em.on_packet(pk(1), 0.0)
-    b.settle()
+    b.update(10.0)  # every joint on its goal
     for seq in range(2, 8):
         c = BASE + np.array([30, -20, 40, 10, -10, 25]) * seq
         out, _ = em.on_packet(pk(seq, c), seq * 0.05)
@@ -126,7 +126,7 @@ def test_emulation_config_validation():
 
 
 def test_make_backend():
-    assert "mock" in backend_names()
+    assert "mock" in BACKENDS
     b = make_backend("mock", max_speed_counts_per_s=1000.0)
     assert isinstance(b, MockBackend) and b.max_speed_counts_per_s == 1000.0
     with pytest.raises(InputError, match="mock, sim, dynamixel"):

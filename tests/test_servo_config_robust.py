@@ -191,7 +191,6 @@ def test_no_clip_no_warning_and_no_field(tmp_path, capsys):
         ("retries = 1.5", "retries", "an integer"),
         ("port = 5", "port", "a string"),
         ("safe_state = 1", "safe_state", "a string"),
-        ("read_mode = false", "read_mode", "a string"),
         ("[joints.l_elbow]\nid = true", "joints.l_elbow.id", "an integer"),
         ('[joints.l_elbow]\nid = "6"', "joints.l_elbow.id", "an integer"),
         ("[joints.r_elbow]\ndirection = true", "joints.r_elbow.direction", "an integer"),
@@ -256,7 +255,7 @@ def test_scan_arguments_are_checked_before_the_port_opens(tmp_path, capsys, args
 def test_scan_function_refuses_a_bad_baud_before_opening(tmp_path):
     from keyclone.robot.dynamixel import scan
 
-    with pytest.raises(InputError, match="baud rate 12345"):
+    with pytest.raises(InputError, match="baud must be one of .*got 12345"):
         scan(str(tmp_path / "ttyNOPE"), 12345, 1, ids=[1])
     with pytest.raises(InputError, match="latency"):
         scan(str(tmp_path / "ttyNOPE"), 1000000, 1, ids=[1], latency_timer_ms=-1)

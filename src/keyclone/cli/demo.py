@@ -5,17 +5,12 @@ from __future__ import annotations
 import argparse
 
 HELP = """\
-Run the paper's experiment on this machine, no hardware needed: the built-in
-demonstrator performs Actions I, II, III and IV; the robot side (simulated humanoid,
-a fresh action library in OUT) and the PC side run as two processes linked by
-authenticated UDP on 127.0.0.1. The robot copies each action live, memorizes the new
-ones and recognises the repeat; then it replays Action I from its memory with and
-without the continuous bit. Writes OUT/summary.json, OUT/report.html (open it in a
-browser) and OUT/replay.mp4.
-
---pace fast (default) sends the frames as fast as the link allows (the whole demo
-takes well under 2 minutes); --pace realtime sends them at the recording's own rate
-(about 15 s an action, as a person would perform them).
+The paper's experiment, no hardware needed: the built-in demonstrator performs Actions
+I-IV; the robot side (simulated humanoid, a fresh library in OUT) and the PC side run as
+two processes over authenticated UDP on 127.0.0.1; the robot memorizes the new actions,
+recognises the repeat, then replays Action I with and without the continuous bit.
+Writes OUT/summary.json, OUT/report.html and OUT/replay.mp4. --pace fast (default): the
+frames as fast as the link allows; realtime: at the recording's rate (about 15 s an action).
 """
 
 
@@ -35,74 +30,8 @@ def register(subparsers, bench_subparsers) -> None:
     actions = "demonstrator actions in order, comma-separated (default I,II,III,IV)"
     p.add_argument("--actions", default="I,II,III,IV", metavar="LIST", help=actions)
     p.add_argument("--no-video", action="store_true", help="skip replay.mp4")
-    p.add_argument("--port", type=int, default=0, help="robot UDP port on 127.0.0.1 (default: a free one)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.set_defaults(func=run)
-
-
-def summary_table(summary: dict):
-    """The rich tables of a demo summary (actions; storage; replay)."""
-    from rich.table import Table
-
-    from ..report.html import PAPER_EXPECTED, PAPER_TABLE7, similarity_text
-
-    def table(title: str, cols, rows, left=()) -> Table:
-        t = Table(title=title)
-        for col in cols:
-            t.add_column(col, justify="left" if col in left else "right")
-        for r in rows:
-            t.add_row(*r)
-        return t
-
-    def num(x, fmt: str, unit: str = "") -> str:
-        return "–" if x is None else f"{x:{fmt}}{unit}"
-
-    thr = (summary.get("match") or {}).get("threshold")
-    cols = ("action", "frames → key poses", "paper", "decision", "matched", "similarity", "bytes", "raw counts")
-    rows = [
-        (
-            a["name"],
-            f"{a.get('frames')} → {a.get('keyposes')}",
-            f"250 → {PAPER_TABLE7[a['name']]}" if a["name"] in PAPER_TABLE7 else "–",
-            str(a.get("decision")),
-            a.get("matched") or "–",
-            similarity_text(a, thr),
-            num(a.get("bytes"), ""),
-            str(a.get("raw_bytes")),
-            PAPER_EXPECTED.get(a["name"], "–"),
-        )
-        for a in summary.get("actions", [])
-    ]
-    left = ("action", "frames → key poses", "paper", "decision", "matched", "paper's decision")
-    tables = [table("What the robot learned (Table 7, memorization, Table 2)", (*cols, "paper's decision"), rows, left)]
-    st = summary.get("storage", {})
-    rows = [
-        ("paper (Table 2)", "about 3 KB", "about 100 KB"),
-        (
-            "this run, mean of stored actions",
-            num(st.get("bytes_per_action_mean"), ".0f", " B"),
-            num(st.get("raw_counts_bytes_per_action_mean"), ".0f", " B (uint16, every frame)"),
-        ),
-    ]
-    tables.append(
-        table("Storage per action against the paper's Table 2", ("", "group IDs", "motor counts"), rows, ("",))
-    )
-    if rp := summary.get("replay"):
-        rows = [
-            (
-                label,
-                str(v.get("standstills")),
-                num(v.get("tracking_rms_deg"), ".2f"),
-                num(v.get("duration_s"), ".1f"),
-                str(v.get("commands")),
-            )
-            for key, label in (("no_continuous", "off"), ("continuous", "on"))
-            for v in [rp.get(key) or {}]
-        ]
-        cols = ("continuous bit", "standstills", "tracking RMS (deg)", "duration (s)", "commands")
-        title = f"Replay of Action {rp.get('action')} on the simulated robot (Figures 4 and 7)"
-        tables.append(table(title, cols, rows, ("continuous bit",)))
-    return tables
 
 
 def run(args) -> int:
@@ -123,7 +52,6 @@ def run(args) -> int:
         pace=args.pace,
         seed=args.seed,
         video=not args.no_video,
-        port=args.port,
     )
 
     class RichProgress(Progress):
@@ -148,7 +76,14 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 2 if nothing else 0
-    for t in summary_table(summary):
+    from rich.table import Table
+
+    from ..report.html import demo_tables, fmt
+
+    for title, heads, rows in demo_tables(summary).values():  # the tables of report.html
+        t = Table(*heads, title=title)
+        for r in rows:
+            t.add_row(*(fmt(c) for c in r))
         console.print(t)
     if summary.get("outcome_as_paper") is False:
         for n in summary.get("outcome_notes", []):

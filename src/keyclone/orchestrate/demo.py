@@ -93,7 +93,7 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
     key, events_path, commands, robot_log = (out / n for n in ("demo.key", *EVENTS, "robot.log"))
     write_key(key)
     # port 0: the robot binds any free port and names it in its "ready" event (no race)
-    robot_args = ["robot", "--listen", f"127.0.0.1:{cfg.port}", "--key", str(key), "--backend", "sim"]
+    robot_args = ["robot", "--listen", "127.0.0.1:0", "--key", str(key), "--backend", "sim"]
     robot_args += ["--db", str(out / "library.sqlite"), "--log-commands", str(commands), "--events", str(events_path)]
     progress.step("robot side: keyclone robot --backend sim (simulated humanoid, fresh library)")
     facts = {
@@ -111,7 +111,7 @@ def run_link(cfg: DemoConfig, actions: list[ActionData], progress: Progress) -> 
                 if time.monotonic() > deadline:
                     raise KeycloneError(f"keyclone robot did not report it listens within 30 s; see {robot_log}")
                 time.sleep(0.05)
-            port = facts["port"] = int(str(ready[0].get("listen", "")).rpartition(":")[2] or cfg.port)
+            port = facts["port"] = int(str(ready[0].get("listen", "")).rpartition(":")[2] or 0)
             progress.done(f"robot side ready, listening on 127.0.0.1:{port}")
             stream_args = ["stream", *[a.source for a in actions], "--to", f"127.0.0.1:{port}", "--key", str(key)]
             stream_args += ["--pace", cfg.pace]
@@ -249,7 +249,7 @@ def replay_on_sim(kp_counts, kp_t_s, ref: ActionData, continuous: bool, *, video
                 backend.model, backend.data, 480, 360, camera="front", fps=video_fps, keep=True, light=True
             )
             backend.recorder = rec
-        except Exception as e:  # no EGL / OSMesa: the video uses the stick figure
+        except Exception as e:  # no EGL / OSMesa: no video
             render_error = str(e)
     goal_log = SimpleNamespace(write=lambda counts, source, extra=None: goals.append((backend.time_s, list(counts))))
     log = io.StringIO()
@@ -297,7 +297,7 @@ def run_demo(cfg: DemoConfig, progress: Progress | None = None) -> dict:
     for name in _OUTPUTS:  # only what a previous demo wrote; never anything else in the folder
         (cfg.out_dir / name).unlink(missing_ok=True)
     shutil.rmtree(cfg.out_dir / "figures", ignore_errors=True)
-    degraded: list[str] = []  # what ran in a reduced form here (e.g. no OpenGL: stick-figure video)
+    degraded: list[str] = []  # what ran in a reduced form here (e.g. no OpenGL: no video)
     progress.step("PC side: demonstrations -> joint angles -> motor counts")
     actions = load_actions(cfg)
     timings = {"prepare_s": time.monotonic() - t0}

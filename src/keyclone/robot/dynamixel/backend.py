@@ -17,17 +17,18 @@ import numpy as np
 from ...errors import HardwareError, InputError
 from ...kinematics.joints import MAX_COUNT, MX28_NO_LOAD_COUNTS_PER_S, N_JOINTS
 from ..backend import MotorBackend
-from .config import BAUD_RATES, DynamixelConfig, JointServo, load_config
+from .config import DynamixelConfig, JointServo, load_config
 from .tables import (
     MODEL_NAMES,
+    P1_ERROR_BITS,
     P2_ALERT,
     P2_ERROR_NUMBERS,
+    P2_HARDWARE_ERROR_BITS,
     P2_POSITION_MODE,
     SHUTDOWN_ERRORS,
     TABLES,
     ControlTable,
-    describe_p1_error,
-    describe_p2_hardware_error,
+    describe_bits,
 )
 
 COMM_SUCCESS = 0
@@ -121,7 +122,7 @@ class DynamixelBackend(MotorBackend):
 
     def _describe_error(self, js: JointServo, error: int) -> list[tuple[str, str]]:
         if self.config.protocol == 1:
-            return describe_p1_error(error)
+            return describe_bits(P1_ERROR_BITS, error)
         out: list[tuple[str, str]] = []
         num = error & 0x7F
         if num:
@@ -129,7 +130,7 @@ class DynamixelBackend(MotorBackend):
         if error & P2_ALERT and self.table.hardware_error_addr is not None:
             addr, _ = self.table.hardware_error_addr
             status, res, _err = self._ph.read1ByteTxRx(self._port, js.servo_id, addr)
-            hw = describe_p2_hardware_error(status) if res == COMM_SUCCESS else []
+            hw = describe_bits(P2_HARDWARE_ERROR_BITS, status) if res == COMM_SUCCESS else []
             out.extend(hw or [("hardware alert", "read Hardware Error Status (address 70) with Dynamixel Wizard")])
         return out
 
@@ -200,11 +201,13 @@ class DynamixelBackend(MotorBackend):
             raise HardwareError(f"{e} [robot safe state: {done}]") from e
 
     # -- MotorBackend ----------------------------------------------------------------------------
-    def connect(self) -> None:
-        sdk = _sdk()
+    def _open(self) -> None:
         cfg = self.config
         self._port = open_port(cfg.port, cfg.baud, cfg.latency_timer_ms)
-        self._ph = sdk.PacketHandler(float(cfg.protocol))
+        self._ph = _sdk().PacketHandler(float(cfg.protocol))
+
+    def connect(self) -> None:
+        self._open()
         self._guard(self._connect_servos)
         self._connected = True
 
@@ -282,8 +285,8 @@ class DynamixelBackend(MotorBackend):
 
     def _read_present(self) -> np.ndarray:
         t = self.table
-        raw = self._bulk_read_present() if self.config.read_mode == "bulk" else None
-        if raw is None:  # single reads: also what names the servo when a bulk read fails
+        raw = self._bulk_read_present()
+        if raw is None:  # single reads name the servo when the bulk read fails
             raw = np.array(
                 [self._read(js, t.present_position_addr, "read present position") for js in self.config.joints]
             )
@@ -331,12 +334,10 @@ def scan(
     """Ping every ID in ``ids``; list what answers with its model and firmware. ``progress(done, total, found)``
     is called after each ping. Bad arguments are an ``InputError`` before the port is opened."""
     ids = [int(i) for i in ids]
-    if protocol not in (1, 2) or isinstance(protocol, bool):
-        raise InputError(f"protocol must be 1 or 2, got {protocol}")
-    if baud not in BAUD_RATES or isinstance(baud, bool):
-        raise InputError(f"baud rate {baud} is not one the MX-28 runs at; use one of {', '.join(map(str, BAUD_RATES))}")
-    if not (0 < float(latency_timer_ms) <= 100):
-        raise InputError(f"latency timer must be > 0 and <= 100 ms, got {latency_timer_ms:g}")
+    try:
+        DynamixelConfig(port=port, baud=baud, protocol=protocol, latency_timer_ms=latency_timer_ms)
+    except ValueError as e:
+        raise InputError(str(e)) from e
     if not ids or min(ids) < 0 or max(ids) > 252:
         raise InputError("servo IDs to scan must be within 0..252")
     sdk = _sdk()
@@ -362,9 +363,7 @@ def read_present(config: DynamixelConfig) -> list[dict]:
     """Ping each configured servo and read its present position, torque untouched (calibration: in the
     reference pose, arms hanging and elbows straight, ``raw - 2048`` is the joint's ``offset_counts``)."""
     b = DynamixelBackend(config=config)
-    sdk = _sdk()
-    b._port = open_port(config.port, config.baud, config.latency_timer_ms)
-    b._ph = sdk.PacketHandler(float(config.protocol))
+    b._open()
     out = []
     try:
         for js in config.joints:
