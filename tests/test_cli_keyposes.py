@@ -193,18 +193,6 @@ def test_keyclone_close_to_optimal_on_a_few_real_recordings(msr_files, capsys):
         assert rows[("keyclone", b)]["ratio_to_optimal"] < 1.3
 
 
-def test_evaluate_stream_gap(capsys):
-    assert main(["evaluate", "demo:I", "demo:IV", "--frames", "0:90", "--stream-gap", "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)["rows"]
-    assert [(r["offline"], r["streaming"]) for r in rows] == [
-        ("revised", "revised-live"),
-        ("original", "original-live"),
-    ]
-    for r in rows:
-        assert 0.0 <= r["decisions_differ_fraction"] <= 1.0
-        assert r["mean_keyposes_offline"] >= 2 and r["mean_keyposes_streaming"] >= 2
-
-
 def test_irregular_csv_recording_is_interpolated_in_time(tmp_path, capsys):
     """A CSV with uneven frame times (as UTKinect rows arrive): the error uses the real times."""
     from dataclasses import replace

@@ -86,14 +86,6 @@ def register(subparsers, bench_subparsers) -> None:
     e.add_argument("--algorithm", type=_algorithm_name, action="append", metavar="NAME", help=algorithm)
     e.add_argument("--sweep-threshold", action="store_true", help="Table 4: each detector over a grid of thresholds")
     e.add_argument("--thresholds", metavar="T1,T2,...", help="the grid for --sweep-threshold (default: per detector)")
-    gap = "the paper's detectors: running (streaming) against whole-action statistics, same threshold"
-    e.add_argument("--stream-gap", action="store_true", help=gap)
-    e.add_argument(
-        "--tune",
-        metavar="PARAM=V1,V2,...",
-        help="evaluate variants NAME:PARAM=V of each --algorithm at the budgets and name the best "
-        "(lowest mean ratio to optimal over the budgets); use on training subjects only",
-    )
     e.add_argument("--skip-bad", action="store_true", help="skip unreadable inputs with a warning instead of exit 2")
     e.add_argument("--json", action="store_true", help="one JSON object with the rows and per-file results")
     e.set_defaults(func=cmd_evaluate)
@@ -170,13 +162,6 @@ def cmd_keyposes(args) -> int:
     return 0
 
 
-def _numbers(text: str) -> list[float]:
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        return []
-
-
 def cmd_evaluate(args) -> int:
     from rich.console import Console
     from rich.progress import track
@@ -188,20 +173,12 @@ def cmd_evaluate(args) -> int:
     loaded = [(f, traj.counts, traj.times_s) for f, traj, _ in _each_readable(args)]
     recs = track(loaded, "evaluate", console=Console(stderr=True), transient=True)
     out: dict = {"inputs": len(loaded)}
-    if args.stream_gap:
-        out.update(table="stream-gap", rows=ev.stream_gap(recs))
-    elif args.tune is not None:
-        param, eq, vals = args.tune.partition("=")
-        values = _numbers(vals) if eq and param.strip() else []
-        if not values:
-            raise InputError(f"--tune expects PARAM=V1,V2,... (e.g. deadband_deg=1,2,3), got {args.tune!r}")
-        try:
-            out.update(table="tune", rows=ev.tune(recs, algorithms, param.strip(), values, budgets))
-        except KeyError as e:
-            raise InputError(str(e.args[0])) from None
-    elif args.sweep_threshold:
+    if args.sweep_threshold:
         if args.thresholds is not None:
-            grid = _numbers(args.thresholds)
+            try:
+                grid = [float(x) for x in args.thresholds.split(",") if x.strip()]
+            except ValueError:
+                grid = []
             if not grid:
                 raise InputError(f"--thresholds expects numbers separated by commas, got {args.thresholds!r}")
             grids = {a: grid for a in algorithms}
@@ -214,7 +191,7 @@ def cmd_evaluate(args) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        _print(out, budgets)
+        _print(out)
     return 0
 
 
@@ -236,25 +213,8 @@ def _cells(table: str, r: dict) -> tuple:
     return f"{100 * r['budget']:.0f}%", r["algorithm"], size, err, ratio, med, f"{r['mean_fixup_frames']:.1f}"
 
 
-def _print(out: dict, budgets) -> None:
+def _print(out: dict) -> None:
     n, table = out["inputs"], out["table"]
-    if table == "stream-gap":
-        for r in out["rows"]:
-            print(
-                f"{r['offline']} vs {r['streaming']} at threshold {r['threshold']:g}, {r['files']} recordings: "
-                f"key poses {r['mean_keyposes_offline']:.1f} vs {r['mean_keyposes_streaming']:.1f}, "
-                f"{100 * r['decisions_differ_fraction']:.1f}% of frames decided differently, error "
-                f"{r['mean_error_offline_deg']:.3f} vs {r['mean_error_streaming_deg']:.3f} deg"
-            )
-        return
-    if table == "tune":
-        for r in out["rows"]:
-            print(f"{r['algorithm']}: {r['param']} over {n} recordings, budgets {', '.join(map(str, budgets))}")
-            for v in r["values"]:
-                per = "  ".join(f"{b}: {x:.3f}x" for b, x in v["by_budget"].items())
-                mark = "  <- best" if v["value"] == r["best"] else ""
-                print(f"  {r['param']}={v['value']:g}  mean ratio {v['mean_ratio']:.3f}x  ({per}){mark}")
-        return
     from rich.console import Console
     from rich.table import Table
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from .budget import k_from_budget
 from .optimal import optimal_many
-from .registry import detect, get_detector
+from .registry import detect
 
 # Table 3 / Table 4 defaults: the paper's detectors, the baselines, keyclone's own.
 ALGORITHMS = ("keyclone", "keyclone-d1", "uniform", "revised", "revised-live", "original", "condition")
@@ -27,7 +27,6 @@ SWEEP_GRIDS = {
     "keyclone-d1": _LAM,
     "optimal": (0.5, 1.0, 1.5, 2.0, 3.0),
 }
-STREAM_PAIRS = (("revised", "revised-live"), ("original", "original-live"))
 
 
 def _ratio(err: float, opt: float) -> float:
@@ -106,56 +105,3 @@ def sweep_thresholds(recordings, algorithms, grids) -> list[dict]:
             )
         )
     return rows
-
-
-def stream_gap(recordings) -> list[dict]:
-    """The paper's detectors with whole-action means against running (streaming) means, same threshold."""
-    vals: dict[tuple, list] = {pair: [] for pair in STREAM_PAIRS}
-    for _name, c, t in recordings:
-        for off, live in STREAM_PAIRS:
-            a = detect(c, t, off, threshold=get_detector(off).default_threshold)
-            b = detect(c, t, live, threshold=get_detector(off).default_threshold)
-            differ = len(set(a.indices.tolist()) ^ set(b.indices.tolist()))
-            vals[off, live].append((len(t), len(a.indices), len(b.indices), differ, a.error_deg, b.error_deg))
-    rows = []
-    for (off, live), vs in vals.items():
-        v = np.array(vs, dtype=np.float64)
-        rows.append(
-            dict(
-                offline=off,
-                streaming=live,
-                threshold=float(get_detector(off).default_threshold),
-                files=len(vs),
-                mean_keyposes_offline=float(v[:, 1].mean()),
-                mean_keyposes_streaming=float(v[:, 2].mean()),
-                decisions_differ_fraction=float(v[:, 3].sum() / v[:, 0].sum()),
-                mean_error_offline_deg=float(v[:, 4].mean()),
-                mean_error_streaming_deg=float(v[:, 5].mean()),
-            )
-        )
-    return rows
-
-
-def tune(recordings, algorithms, param: str, values, budgets) -> list[dict]:
-    """Per algorithm, the variants ``NAME:param=V`` at the budgets; ``best`` = the lowest mean ratio to
-    optimal over the budgets. An unknown parameter is a ``KeyError`` (before any run)."""
-    names = {(a, v): f"{a}:{param}={v:g}" for a in algorithms for v in values}
-    for name in names.values():
-        get_detector(name)
-    rows, _ = evaluate_budgets(recordings, list(names.values()), budgets)
-    result = []
-    for a in algorithms:
-        scores = []
-        for v in values:
-            r = [x for x in rows if x["algorithm"] == names[a, v]]
-            scores.append(
-                dict(
-                    value=v,
-                    mean_ratio=sum(x["ratio_to_optimal"] for x in r) / len(r),
-                    by_budget={str(x["budget"]): x["ratio_to_optimal"] for x in r},
-                    fixup_frames={str(x["budget"]): x["mean_fixup_frames"] for x in r},
-                )
-            )
-        best = min(scores, key=lambda x: x["mean_ratio"])
-        result.append(dict(algorithm=a, param=param, best=best["value"], values=scores))
-    return result
