@@ -1,8 +1,4 @@
-"""One shared loop timer with absolute deadlines (relative sleeps drift and jitter).
-
-``Pacer`` waits until ``t0 + offset_s`` on the monotonic clock (``offset_s``: the frame's source
-time, or ``k * period``), so being late never accumulates; only the last 0.2 ms are spun.
-"""
+"""One shared loop timer with absolute deadlines (being late never accumulates)."""
 
 from __future__ import annotations
 

@@ -1,15 +1,6 @@
-"""The keyclone link packet: the paper's Figure 2 fields, made safe to act on.
-
-One UDP datagram per processed frame, PC -> robot: a fixed 64-byte layout in network byte order
-(``_BODY``, documented byte by byte in ``docs/packet-format.md``), 48 bytes of fields and a 16-byte
-truncated HMAC-SHA256 tag under the session's key. A session opens with a handshake: the sender's
-HELLO and the robot's reply, each tagged with the pre-shared key and carrying a fresh random nonce;
-the session key is ``session_key`` of both nonces, so packets captured in another session or robot
-run never verify. ``interval_ms`` on a key pose is the time from the previous key pose (the
-receiver shifts the series by one: ``intervals_to_next``). Decoding is strict and never raises on
-wire data: :class:`PacketCodec` returns a :class:`Packet` or a rejection reason
-(``REJECT_REASONS``); counts outside 0..4095 are rejected here, Table 6 again by ``robot.safety``.
-"""
+"""The keyclone link packet: the paper's Figure 2 fields in 64 bytes with a session HMAC tag, and the
+HELLO/reply handshake (docs/packet-format.md). Decoding never raises on wire data: a ``Packet`` or a
+rejection reason (``REJECT_REASONS``)."""
 
 from __future__ import annotations
 
@@ -41,6 +32,8 @@ FLAG_CB = 0x02  # continuous bit (Figure 2 CB_bit): some joint still moving
 FLAG_START = 0x04  # first frame of an action
 FLAG_END = 0x08  # last frame of an action (repeated by the sender against loss)
 FLAGS_KNOWN = FLAG_KP | FLAG_CB | FLAG_START | FLAG_END
+_FLAG_BITS = {"kp": FLAG_KP, "cb": FLAG_CB, "start": FLAG_START, "end": FLAG_END}
+_HEAD = ("session_id", "seq", "send_time_us", "action", "frame_time_ms")  # the body's fields before the counts
 
 _BODY = struct.Struct("!2sBBIIQII6HII")
 BODY_BYTES = _BODY.size  # 48
@@ -86,15 +79,8 @@ class Packet:
             raise ValueError(f"a packet has {N_JOINTS} counts, got {len(self.counts)}")
         if any((not isinstance(c, int)) or c < 0 or c > MAX_COUNT for c in self.counts):
             raise ValueError(f"counts must be ints in 0..{MAX_COUNT}, got {self.counts}")
-        for name, v, hi in (
-            ("session_id", self.session_id, 0xFFFFFFFF),
-            ("seq", self.seq, 0xFFFFFFFF),
-            ("send_time_us", self.send_time_us, 0xFFFFFFFFFFFFFFFF),
-            ("action", self.action, 0xFFFFFFFF),
-            ("frame_time_ms", self.frame_time_ms, 0xFFFFFFFF),
-            ("group_id", self.group_id, 0xFFFFFFFF),
-            ("interval_ms", self.interval_ms, 0xFFFFFFFF),
-        ):
+        for name in _HEAD + ("group_id", "interval_ms"):
+            v, hi = getattr(self, name), 2**64 - 1 if name == "send_time_us" else 0xFFFFFFFF
             if not (0 <= int(v) <= hi):
                 raise ValueError(f"{name} must be in 0..{hi}, got {v}")
         if not self.kp and self.interval_ms != 0:
@@ -102,12 +88,7 @@ class Packet:
 
     @property
     def flags(self) -> int:
-        return (
-            (FLAG_KP if self.kp else 0)
-            | (FLAG_CB if self.cb else 0)
-            | (FLAG_START if self.start else 0)
-            | (FLAG_END if self.end else 0)
-        )
+        return sum(bit for name, bit in _FLAG_BITS.items() if getattr(self, name))
 
 
 def check_key(key: bytes) -> bytes:
@@ -179,19 +160,8 @@ class PacketCodec:
         return _tag(self._key, body)
 
     def encode(self, p: Packet) -> bytes:
-        body = _BODY.pack(
-            MAGIC,
-            p.version,
-            p.flags,
-            p.session_id,
-            p.seq,
-            p.send_time_us,
-            p.action,
-            p.frame_time_ms,
-            *p.counts,
-            p.group_id,
-            p.interval_ms,
-        )
+        head = (getattr(p, name) for name in _HEAD)
+        body = _BODY.pack(MAGIC, p.version, p.flags, *head, *p.counts, p.group_id, p.interval_ms)
         return body + self.tag(body)
 
     def decode(self, data: bytes) -> Packet | str:
@@ -202,31 +172,16 @@ class PacketCodec:
         body = data[:BODY_BYTES]
         if not hmac.compare_digest(self.tag(body), data[BODY_BYTES:]):
             return "tag"
-        (_, version, flags, session, seq, send_us, action, ftime, c0, c1, c2, c3, c4, c5, gid, interval) = _BODY.unpack(
-            body
-        )
+        _, version, flags, *head, gid, interval = _BODY.unpack(body)
         if flags & ~FLAGS_KNOWN or (not flags & FLAG_KP and interval != 0):
             return "flags"
-        counts = (c0, c1, c2, c3, c4, c5)
+        counts = tuple(head[5:])
         if max(counts) > MAX_COUNT:
             return "counts"
         # every field was range-checked above (struct widths, counts, flags): skip __post_init__
         p = object.__new__(Packet)
-        p.__dict__.update(
-            session_id=session,
-            seq=seq,
-            send_time_us=send_us,
-            action=action,
-            frame_time_ms=ftime,
-            counts=counts,
-            kp=bool(flags & FLAG_KP),
-            cb=bool(flags & FLAG_CB),
-            start=bool(flags & FLAG_START),
-            end=bool(flags & FLAG_END),
-            group_id=gid,
-            interval_ms=interval,
-            version=version,
-        )
+        p.__dict__.update(zip(_HEAD, head[:5]), counts=counts, group_id=gid, interval_ms=interval, version=version)
+        p.__dict__.update({name: bool(flags & bit) for name, bit in _FLAG_BITS.items()})
         return p
 
 

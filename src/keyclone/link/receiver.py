@@ -1,9 +1,5 @@
-"""Robot side of the link: answer handshakes, keep only authentic, fresh, well-formed packets.
-
-``PacketReceiver.accept(data, addr)`` is the gate: a HELLO opens a session (``answer``, replied to
-``addr``); a packet is decoded under its session's key, then the replay window and the optional
-clock check. Every rejection is counted by reason, and nothing a datagram contains can raise out of it.
-"""
+"""Robot side of the link: answer handshakes, keep only authentic, fresh, well-formed packets; nothing
+a datagram contains can raise out of ``PacketReceiver.accept``."""
 
 from __future__ import annotations
 

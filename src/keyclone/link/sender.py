@@ -1,8 +1,4 @@
-"""PC side of the link: turn processed frames into authenticated datagrams on a UDP socket.
-
-``PacketSender`` opens a session with the robot (``open``: HELLO, the robot's reply, the session
-key), then numbers the datagrams of the session, stamps, tags and sends them.
-"""
+"""PC side of the link: open a session with the robot (handshake), then number, tag and send datagrams."""
 
 from __future__ import annotations
 
@@ -123,33 +119,11 @@ class PacketSender:
             )
         return self
 
-    def build(
-        self,
-        counts,
-        *,
-        action: int,
-        frame_time_ms: int,
-        kp: bool = False,
-        cb: bool = False,
-        start: bool = False,
-        end: bool = False,
-        group_id: int = NO_GROUP,
-        interval_ms: int = 0,
-    ) -> Packet:
-        p = Packet(
-            session_id=self.session_id,
-            seq=self.seq,
-            send_time_us=time.time_ns() // 1000,
-            action=action,
-            frame_time_ms=int(frame_time_ms),
-            counts=tuple(int(c) for c in counts),
-            kp=kp,
-            cb=cb,
-            start=start,
-            end=end,
-            group_id=int(group_id),
-            interval_ms=int(interval_ms) if kp else 0,
-        )
+    def build(self, counts, *, action: int, frame_time_ms: int, kp=False, group_id=NO_GROUP, interval_ms=0, **flags):
+        """The next packet; ``flags``: ``cb``, ``start``, ``end``."""
+        t_us, counts, interval_ms = time.time_ns() // 1000, tuple(int(c) for c in counts), int(interval_ms) if kp else 0
+        head = (self.session_id, self.seq, t_us, action, int(frame_time_ms), counts, kp)
+        p = Packet(*head, group_id=int(group_id), interval_ms=interval_ms, **flags)
         self.seq = (self.seq + 1) & 0xFFFFFFFF
         return p
 

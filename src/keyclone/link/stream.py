@@ -1,11 +1,5 @@
-"""PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets.
-
-``ActionPipeline`` is the pure per-action core: pushed one frame of motor counts at a time, it
-returns the frames ready to send with their Figure 2 fields (KP, CB, group ID, interval); a frame
-is ready once the detector has decided on it, so the KP bit on the wire is final.
-``stream_actions`` paces them onto a ``PacketSender`` with absolute deadlines at the source's own
-rate (or ``fast_rate_hz``). The detector and the group lookup are handed in.
-"""
+"""PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets,
+paced onto a ``PacketSender``; a frame goes out once the detector has decided on it (the KP bit is final)."""
 
 from __future__ import annotations
 
