@@ -14,13 +14,8 @@ def register(subparsers, bench_subparsers) -> None:
         "ik-report", help="inverse kinematics on recordings: clamps per joint (how often, how far), rest-pose reading"
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="recording files, directories, or demo:NAME")
-    formats = ("auto", "msr", "utkinect", "csv", "demo")
-    p.add_argument(
-        "--format", default="auto", choices=formats, help="input format (default: auto, by name and content)"
-    )
+    p.add_argument("--format", default="auto", help="auto | msr | utkinect | csv | demo (default: auto)")
     p.add_argument("--frames", default=None, metavar="START:END", help="frame ids to keep, inclusive")
-    first = "frames at the start averaged for the rest-pose reading (default 3)"
-    p.add_argument("--first-frames", type=int, default=3, metavar="N", help=first)
     p.add_argument("--skip-bad", action="store_true", help="report unreadable inputs and go on (default: exit 2)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="one JSON object")
@@ -34,8 +29,6 @@ def cmd_ik_report(args) -> int:
     from ..kinematics.report import clamp_report
     from ..source import load, parse_frames
 
-    if args.first_frames < 1:
-        raise InputError(f"--first-frames must be >= 1, got {args.first_frames}")
     frames = parse_frames(args.frames) if args.frames else None
     per_file: list[dict] = []
     bad: list[str] = []
@@ -51,7 +44,7 @@ def cmd_ik_report(args) -> int:
         if "angles_deg" in sk.meta:  # the demonstrator's ground truth
             item["truth_deg"] = sk.meta["angles_deg"]
         per_file.append(item)
-    rep = clamp_report(per_file, args.first_frames)
+    rep = clamp_report(per_file)
     rep["rejected"] = bad
     print(json.dumps(rep) if args.json else _markdown(rep) if args.markdown else _text(rep))
     if bad and not args.json:

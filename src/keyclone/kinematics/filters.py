@@ -42,11 +42,8 @@ class OneEuroFilter:
 
     def __init__(self, config: OneEuroConfig = OneEuroConfig(), n: int = N_JOINTS) -> None:
         self.cfg, self.n = config, n
-        self.reset()
-
-    def reset(self) -> None:
         self.x_hat: np.ndarray | None = None
-        self.dx_hat = np.zeros(self.n)
+        self.dx_hat = np.zeros(n)
         self.t_prev: float | None = None
 
     def push(self, counts, t_s: float) -> np.ndarray:
@@ -70,9 +67,6 @@ class OneEuroFilter:
 
 class NoFilter:
     """Pass-through with the same interface."""
-
-    def reset(self) -> None:
-        pass
 
     def push(self, counts, t_s: float) -> np.ndarray:
         return np.asarray(counts, dtype=np.float64).reshape(-1).copy()

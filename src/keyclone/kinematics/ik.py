@@ -33,10 +33,7 @@ ARMS: tuple[tuple[int, int, int, int, str, str, str], ...] = tuple(
 )
 
 # Table 6 limits in degrees (low, high) per joint, in JOINT_NAMES order.
-_LIM_A = counts_to_angles(MIN_COUNTS)
-_LIM_B = counts_to_angles(MAX_COUNTS)
-LIMITS_LOW_DEG = np.minimum(_LIM_A, _LIM_B)
-LIMITS_HIGH_DEG = np.maximum(_LIM_A, _LIM_B)
+LIMITS_LOW_DEG, LIMITS_HIGH_DEG = np.sort([counts_to_angles(MIN_COUNTS), counts_to_angles(MAX_COUNTS)], axis=0)
 
 
 @dataclass(frozen=True)
@@ -143,19 +140,21 @@ def _excess(v, lo, hi):
     return max(lo - v, 0.0) + max(v - hi, 0.0)
 
 
+def _up(deg: float) -> float:
+    """An angle from (-270, 270] wrapped into (-90, 270]."""
+    return deg + 360.0 if deg <= -90.0 else deg
+
+
 def _roll_for_pitch(f: float, a: float, u: float, p_deg: float) -> float:
     """Best roll for a given pitch: r = atan2(s l, f sin p - u cos p), wrapped into (-90, 270]."""
     pr = math.radians(p_deg)
-    r = math.degrees(math.atan2(a, f * math.sin(pr) - u * math.cos(pr)))
-    return r + 360.0 if r <= -90.0 else r
+    return _up(math.degrees(math.atan2(a, f * math.sin(pr) - u * math.cos(pr))))
 
 
 def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int, cfg: IKConfig) -> tuple[float, float]:
     """The sequential step for one arm and one frame: (pitch, roll) in degrees from direction (f, s*l, u)."""
-    p_a = math.degrees(math.atan2(f, -u))
-    p_a = p_a + 360.0 if p_a <= -90.0 else p_a
-    p_b = p_a - 180.0
-    p_b = p_b + 360.0 if p_b <= -90.0 else p_b
+    p_a = _up(math.degrees(math.atan2(f, -u)))
+    p_b = _up(p_a - 180.0)
     sigma = math.degrees(math.asin(min(1.0, math.hypot(f, u))))  # angle between the upper arm and the left axis
     lo_p, hi_p = LIMITS_LOW_DEG[ip], LIMITS_HIGH_DEG[ip]
     lo_r, hi_r = LIMITS_LOW_DEG[ir], LIMITS_HIGH_DEG[ir]
@@ -169,12 +168,8 @@ def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int
     da = abs(_wrap180(p_a - prev_p))
     db = abs(_wrap180(p_b - prev_p))
     near, far = (p_a, p_b) if da <= db else (p_b, p_a)
-    if sigma <= cfg.hold_band_deg:
-        w = 0.0
-    elif sigma >= cfg.blend_band_deg:
-        w = 1.0
-    else:
-        w = (sigma - cfg.hold_band_deg) / (cfg.blend_band_deg - cfg.hold_band_deg)
+    hold, blend = cfg.hold_band_deg, cfg.blend_band_deg
+    w = 0.0 if sigma <= hold else 1.0 if sigma >= blend else (sigma - hold) / (blend - hold)
     if w >= 1.0:
         p = far if cost(far) + cfg.branch_hysteresis_deg < cost(near) else near
     else:
@@ -201,9 +196,6 @@ class FrameSolver:
         self.config = config or DEFAULT_CONFIG
         self._last = np.full(N_JOINTS, np.nan)  # last finite answer per joint, NaN before any
         self.last_held = np.zeros(N_JOINTS, dtype=bool)
-
-    def reset(self) -> None:
-        self._last = np.full(N_JOINTS, np.nan)
 
     def step(self, positions_m: np.ndarray, joint_names) -> np.ndarray:
         a = solve_frame(positions_m, joint_names, prev_angles_deg=self._last, config=self.config)

@@ -57,11 +57,6 @@ def rgbd_to_joints(
     return to_kinect_joints(pts, conf)
 
 
-def intrinsics_from_rs(i) -> Intrinsics:
-    """``rs.intrinsics`` (width, height, fx, fy, ppx, ppy) -> :class:`Intrinsics`."""
-    return Intrinsics(int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy))
-
-
 class RealSenseSource(LiveSource):
     """A RealSense colour + aligned depth pipeline feeding the pose estimator and the lifting."""
 
@@ -146,7 +141,10 @@ class RealSenseSource(LiveSource):
                 return
             self.n_read += 1
             if self._intr is None:  # depth is aligned to colour: the colour intrinsics hold for both
-                self._intr = intrinsics_from_rs(color_f.profile.as_video_stream_profile().intrinsics)
+                i = color_f.profile.as_video_stream_profile().intrinsics
+                self._intr = Intrinsics(
+                    int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy)
+                )
             rgb, depth = np.asanyarray(color_f.get_data()), np.asanyarray(depth_f.get_data())
             res = self._estimator.process(rgb)
             if res is None:

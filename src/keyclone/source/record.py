@@ -149,11 +149,8 @@ def run_record(
     ik = [skel.joint_names.index(j) for j in IK_JOINTS if j in skel.joint_names]
     good = float(np.mean(skel.confidence[:, ik] >= 0.5)) if ik else 0.0
     dur = float(skel.times_s[-1]) if skel.n_frames else 0.0
-    why = (
-        " (stopped by Ctrl-C)"
-        if interrupted
-        else f" (stopped at the {MAX_FRAMES}-frame limit)" * (len(frames) == MAX_FRAMES)
-    )
+    why = " (stopped by Ctrl-C)" if interrupted else f" (stopped at the {MAX_FRAMES}-frame limit)"
+    why *= interrupted or len(frames) == MAX_FRAMES
     print(
         f"{path}: {skel.n_frames} frames over {dur:.2f} s from {src.spec}; "
         f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + why,
