@@ -6,19 +6,16 @@ import numpy as np
 import pytest
 
 from keyclone.errors import InputError
-from keyclone.kinematics import (
-    JOINT_NAMES,
+from keyclone.kinematics.ik import (
     FrameSolver,
     IKConfig,
-    counts_to_angles,
     forward_arms,
-    joint_index,
     limit_excess_deg,
     solve,
     solve_angles,
     solve_frame,
 )
-from keyclone.kinematics.joints import within_limits
+from keyclone.kinematics.joints import JOINT_NAMES, counts_to_angles, joint_index, within_limits
 from keyclone.source.skeleton import KINECT_JOINTS, Skeleton
 
 L_P, L_R, L_E = joint_index("l_shoulder_pitch"), joint_index("l_shoulder_roll"), joint_index("l_elbow")

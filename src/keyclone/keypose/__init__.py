@@ -1,10 +1,5 @@
-"""keyclone.keypose: key-pose detectors, the equation-4 error and the optimal DP.
-
-    from keyclone.keypose import detect, get_detector, ALGORITHMS
-    kp = detect(counts, times_s, algorithm="keyclone", budget=0.4)   # -> KeyPoses
-
-Pure cores: nothing here reads files, prints or talks to a robot.
-"""
+"""keyclone.keypose: key-pose detectors, the equation-4 error and the optimal DP. Pure: nothing here reads
+files, prints or talks to a robot."""
 
 from .error import keypose_error_deg, per_joint_error_deg, reconstruct  # noqa: F401
 from .optimal import optimal_error_deg, optimal_indices, optimal_many  # noqa: F401
