@@ -1,32 +1,14 @@
-"""keyclone.source: skeleton readers (MSR Action3D, UTKinect, CSV), the built-in demonstrator.
+"""keyclone.source: skeleton readers (MSR Action3D, UTKinect, CSV) and the built-in demonstrator, each yielding
+a ``Skeleton``; a recording longer than ``MAX_FRAMES`` frames is refused."""
 
-Every source yields a ``Skeleton``; ``load(path, fmt="auto", frames=None, max_gap_frames=3)``
-picks the reader; a recording longer than ``MAX_FRAMES`` frames is refused.
-"""
-
-from .csvsrc import write_csv
-from .loader import FORMATS, detect_format, load, parse_frames
-from .reader import MAX_FRAMES
-from .skeleton import IK_JOINTS, KINECT_JOINTS, Skeleton
-
-__all__ = [
-    "DEMO_ACTIONS",
-    "FORMATS",
-    "IK_JOINTS",
-    "KINECT_JOINTS",
-    "MAX_FRAMES",
-    "Skeleton",
-    "demo_action",
-    "detect_format",
-    "load",
-    "parse_frames",
-    "write_csv",
-]
+from .csvsrc import write_csv  # noqa: F401
+from .loader import FORMATS, detect_format, load, parse_frames  # noqa: F401
+from .reader import MAX_FRAMES  # noqa: F401
+from .skeleton import IK_JOINTS, KINECT_JOINTS, Skeleton  # noqa: F401
 
 
 def __getattr__(name: str):
-    # The demonstrator uses the kinematics' forward model; imported on first use so that
-    # importing keyclone.source never pulls in keyclone.kinematics (no import cycle).
+    # imported on first use: keyclone.source never pulls in keyclone.kinematics (no import cycle)
     if name in ("demo_action", "DEMO_ACTIONS"):
         from . import demonstrator
 

@@ -1,11 +1,5 @@
-"""RGB camera (``camera:INDEX``) and video-file (``video:PATH``) sources: MediaPipe Pose world landmarks
-(metres, hip-centred) as a live skeleton, mapped onto keyclone's joints and axes by ``mediapipe_map``.
-
-Only ``model_complexity=1`` ships inside mediapipe 0.10.21's wheel (the others are downloaded at run time,
-which a robot without internet cannot do). Timestamps: a video's frame index / its frame rate (or the
-decoder's position when the file reports none); a camera's monotonic clock at each grab, from the first
-frame. mediapipe and OpenCV (the ``camera`` extra) are imported only through ``livebase.require``.
-"""
+"""RGB camera (``camera:INDEX``) and video-file (``video:PATH``) sources: MediaPipe Pose world landmarks as a
+live skeleton (docs/camera.md). mediapipe and OpenCV are imported only through ``livebase.require``."""
 
 from __future__ import annotations
 

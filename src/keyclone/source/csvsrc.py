@@ -1,8 +1,5 @@
-"""Generic CSV skeleton reader and writer (the format anyone can record into; docs/csv-format.md):
-``time_s,<joint>_x,<joint>_y,<joint>_z,...`` with optional ``<joint>_c`` confidence and ``frame_id``
-columns, metres, the ``Skeleton`` axes, ``KINECT_JOINTS`` names. An unknown column, a short row, NaN/inf
-text or time going backwards is an ``InputError`` naming the file and line.
-"""
+"""Generic CSV skeleton reader and writer (docs/csv-format.md); bad input is an ``InputError`` naming the
+file and line."""
 
 from __future__ import annotations
 

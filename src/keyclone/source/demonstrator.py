@@ -1,12 +1,5 @@
-"""The built-in demonstrator: a scripted person doing upper-body actions, with ground truth.
-
-Known joint-angle scripts (minimum-jerk moves, inside Table 6, shoulder roll at most 45 deg while the pitch
-moves) through a human-proportioned body and the arm chain the IK inverts (``kinematics.forward_arms``),
-plus seeded Kinect-like noise: white noise (larger in depth), a slow per-joint wobble, a swaying body and
-short bursts of inferred joints. ``meta["angles_deg"]`` holds the truth (frames, 6). The paper's experiment
-(section 3): Action I; II unlike it; III repeating I with natural variation; IV with a longer, busier part
-of its own and then I's later part exactly. About 250 frames at 15 Hz, rests at start and end.
-"""
+"""The built-in demonstrator: a scripted person doing the paper's Actions I-IV (III repeats I with natural
+variation, IV ends with I's later part), seeded Kinect-like noise, the true angles in ``meta["angles_deg"]``."""
 
 from __future__ import annotations
 

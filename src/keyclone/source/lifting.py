@@ -1,7 +1,5 @@
-"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics (the ``realsense`` source),
-then turn the optical axes (x right, y down, z forward) into keyclone's camera frame (a 180 degree turn
-about z). Pure numpy: tested on synthetic depth images with known geometry.
-"""
+"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics, into keyclone's camera
+frame. Pure numpy."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""Live skeleton sources behind one interface: ``with open_live_source(SPEC, **opts) as src:
-for frame in src.frames(): ...`` (``LiveFrame``: t_s, positions_m (J, 3), confidence (J,) for
-``src.joint_names``). Specs: ``camera:INDEX``, ``video:PATH`` (MediaPipe Pose), ``realsense[:SERIAL]``
-(landmarks lifted with depth), ``file:PATH`` and ``demo:NAME`` (a recording replayed as if live). Frames
-without a person are not yielded.
-"""
+"""Live skeleton sources behind one interface, ``with open_live_source(SPEC, **opts) as src: for frame in
+src.frames(): ...``; frames without a person are not yielded."""
 
 from __future__ import annotations
 

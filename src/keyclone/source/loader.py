@@ -1,10 +1,5 @@
-"""One entry point for every skeleton source: ``load(path, fmt="auto", frames=None, max_gap_frames=3)``.
-
-Picks the reader by name and content; anything it cannot read is an ``InputError`` naming the file and,
-where it applies, the line. Frame ids (what ``frames=(START, END)`` selects, inclusive): UTKinect's own
-``frame_id`` column (30 Hz camera frames); MSR's 0-based frame number; CSV's ``frame_id`` column, else
-the 0-based data row; demo: the 0-based frame index.
-"""
+"""One entry point for every skeleton source, ``load(path, fmt="auto", frames=None, max_gap_frames=3)``: picks
+the reader by name and content; what it cannot read is an ``InputError`` naming the file and line."""
 
 from __future__ import annotations
 

@@ -1,10 +1,5 @@
-"""Map MediaPipe Pose's 33 landmarks onto keyclone's (Kinect-named) joints and axes (docs/camera.md).
-
-World landmarks (metres, hip-centred, optical axes) take the depth lifting's 180 degree turn about z and a
-nominal camera distance. MediaPipe's LEFT_* (the person's own left) become ``*_left``; derived joints are
-means of landmarks with the smallest member visibility as confidence. No mediapipe import: a camera test
-checks the landmark names against mediapipe's own enum.
-"""
+"""Map MediaPipe Pose's 33 landmarks onto keyclone's (Kinect-named) joints and axes (docs/camera.md). No
+mediapipe import."""
 
 from __future__ import annotations
 

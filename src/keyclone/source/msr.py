@@ -1,9 +1,5 @@
-"""MSR Action3D ``*_skeleton3D.txt`` reader (real-world coordinates version): 4 numbers a row (``x y z
-c``, metres, Kinect camera frame, ``c`` = tracking confidence in [0, 1]), 20 rows a frame in
-``MSR_JOINT_ORDER`` (the dataset README's), 15 Hz; ``frame_ids`` are the 0-based frame numbers. A
-non-numeric, NaN, short or truncated row, or a confidence outside [0, 1], is an ``InputError`` naming the
-file and the line.
-"""
+"""MSR Action3D ``*_skeleton3D.txt`` reader: ``x y z c`` rows, 20 a frame, 15 Hz; frame ids are the 0-based
+frame numbers. Bad input is an ``InputError`` naming the file and line."""
 
 from __future__ import annotations
 

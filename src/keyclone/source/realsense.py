@@ -1,9 +1,5 @@
-"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe 2D landmarks on the colour image, lifted
-with the depth aligned to it (``lifting.lift_landmarks``) and the colour stream's intrinsics; timestamps
-are the framesets' device timestamps from the first frame. Not run against a camera: written against the
-pyrealsense2 API and tested with a fake SDK and the real SDK's software device (docs/camera.md).
-pyrealsense2 and mediapipe are imported only through ``livebase.require`` (or handed in, for tests).
-"""
+"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe landmarks on the colour image lifted with the
+aligned depth (docs/camera.md). pyrealsense2 and mediapipe are imported only through ``livebase.require``."""
 
 from __future__ import annotations
 

@@ -1,7 +1,5 @@
-"""``keyclone record``: a live source (camera, video, RealSense, replay) saved as a generic CSV, which the
-readers load back like any recording. Stops after ``seconds`` of capture time, ``max_frames`` frames (at most
-the readers' ``MAX_FRAMES``), at the end of a video, on ``q`` in the preview or on Ctrl-C (what was captured
-is still written)."""
+"""``keyclone record``: a live source saved as a generic CSV that the readers load back; what was captured
+is written even on Ctrl-C."""
 
 from __future__ import annotations
 

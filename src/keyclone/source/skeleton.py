@@ -1,9 +1,5 @@
-"""The ``Skeleton`` type every source yields.
-
-Coordinates: metres, right-handed camera frame, y up, z from the sensor towards the
-person, x towards the sensor's left (the Kinect convention). Joint names are the
-Kinect SDK names below; a source may carry a subset (at least what the IK needs).
-"""
+"""The ``Skeleton`` type every source yields: metres, right-handed camera frame, y up, z from the sensor
+towards the person, Kinect SDK joint names."""
 
 from __future__ import annotations
 

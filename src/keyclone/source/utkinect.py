@@ -1,9 +1,5 @@
-"""UTKinect-Action3D ``joints_sXX_eYY.txt`` reader: one row a frame, ``frame_id`` then 20 joints ``x y
-z`` in ``KINECT_JOINTS`` order, metres, the ``Skeleton`` axes. Ids count 30 Hz camera frames but rows arrive
-2-8 ids apart: times are ``(id - first_id) / 30``. Rows out of id order are put in order and a repeated id
-keeps its first row, each with a warning line on stderr. No confidence column: tracked joints get 1,
-untracked (all-zero) ones 0.
-"""
+"""UTKinect-Action3D ``joints_sXX_eYY.txt`` reader: a frame id and 20 joints' ``x y z`` a row; times are
+``(id - first_id) / 30``; rows out of id order are sorted and repeats dropped, with one warning line."""
 
 from __future__ import annotations
 
