@@ -7,10 +7,11 @@ import pytest
 
 from keyclone.errors import InputError
 from keyclone.kinematics.ik import (
+    LIMITS_HIGH_DEG,
+    LIMITS_LOW_DEG,
     FrameSolver,
     IKConfig,
     forward_arms,
-    limit_excess_deg,
     solve,
     solve_angles,
     solve_frame,
@@ -200,7 +201,8 @@ def test_backwards_swing_and_overbent_elbow_are_clamped_and_counted():
     ang = counts_to_angles(traj.counts)
     assert ang[0, L_P] == pytest.approx(0.0, abs=0.1)
     assert ang[1, R_E] == pytest.approx(90.0, abs=0.1)
-    exc = limit_excess_deg(traj.angles_deg)
+    a = traj.angles_deg
+    exc = np.maximum(LIMITS_LOW_DEG - a, 0.0) + np.maximum(a - LIMITS_HIGH_DEG, 0.0)
     assert exc[0, L_P] == pytest.approx(30.0, abs=1e-6) and exc[1, R_E] == pytest.approx(40.0, abs=1e-6)
 
 

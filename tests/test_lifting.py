@@ -11,11 +11,16 @@ from keyclone.source.lifting import (
     deproject_optical,
     lift_landmarks,
     optical_to_keyclone,
-    project_optical,
     robust_depth_m,
 )
 
 INTR = Intrinsics(width=640, height=480, fx=600.0, fy=590.0, cx=320.5, cy=239.0)
+
+
+def project_optical(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Points (..., 3) in optical axes -> pixels (..., 2): the inverse of ``lifting.deproject_optical``."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p[..., 0] / p[..., 2] * intr.fx + intr.cx, p[..., 1] / p[..., 2] * intr.fy + intr.cy], axis=-1)
 
 
 def plane_depth(z_m: float, scale: float = 0.001) -> np.ndarray:

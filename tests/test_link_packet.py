@@ -26,7 +26,6 @@ from keyclone.link.packet import (
     Packet,
     PacketCodec,
     ReplayWindow,
-    intervals_to_next,
     read_key,
     write_key,
 )
@@ -255,11 +254,6 @@ def test_receiver_clock_check():
     assert rx.accept(c.encode(p), now_wall_s=10**9 + 3) is not None
     p2 = Packet(session_id=1, seq=2, send_time_us=10**15, action=0, frame_time_ms=0, counts=(2000,) * 6)
     assert rx.accept(c.encode(p2), now_wall_s=10**9 + 60) is None and rx.stats.rejected["clock"] == 1
-
-
-def test_intervals_to_next():
-    assert intervals_to_next([0, 100, 250]) == [100, 150, 0]
-    assert intervals_to_next([]) == []
 
 
 def test_keygen_mode_and_read_back(tmp_path):

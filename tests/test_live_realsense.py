@@ -15,9 +15,10 @@ import pytest
 
 from keyclone.errors import HardwareError
 from keyclone.source.camera import PoseResult
-from keyclone.source.lifting import Intrinsics, LiftConfig, optical_to_keyclone, project_optical
+from keyclone.source.lifting import Intrinsics, LiftConfig, optical_to_keyclone
 from keyclone.source.mediapipe_map import LIVE_JOINTS, to_kinect_joints
 from keyclone.source.realsense import RealSenseConfig, RealSenseSource, rgbd_to_joints
+from test_lifting import project_optical
 from test_live import mp_person  # tests/ is on sys.path (pytest rootdir insertion)
 
 W, H = 320, 240

@@ -7,7 +7,7 @@ import pytest
 
 from keyclone.errors import InputError
 from keyclone.kinematics import solve
-from keyclone.source import demo_action, detect_format, load, write_csv
+from keyclone.source import demo_action, load, write_csv
 
 
 def test_round_trip_and_ik(tmp_path):
@@ -92,13 +92,12 @@ def test_missing_needed_joint_and_all_zero(tmp_path):
 
 
 def test_format_detection(tmp_path):
-    assert detect_format("demo:I") == "demo"
-    assert detect_format(tmp_path / "a01_s01_e01_skeleton3D.txt") == "msr"
-    assert detect_format(tmp_path / "joints_s01_e01.txt") == "utkinect"
-    assert detect_format(tmp_path / "x.csv") == "csv"
     q = tmp_path / "noext"
-    q.write_text("time_s,a\n")
-    assert detect_format(q) == "csv"
+    write_csv(demo_action("I"), q)
+    assert load(q).meta["format"] == "csv"  # by content
+    (tmp_path / "joints_s01_e01.txt").write_text(q.read_text())
+    with pytest.raises(InputError, match="UTKinect"):  # by name, before the content
+        load(tmp_path / "joints_s01_e01.txt")
     r = tmp_path / "blob.bin"
     r.write_text("hello world\n")
     with pytest.raises(InputError, match="unknown skeleton format"):

@@ -236,12 +236,6 @@ def hold_invalid(angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, bad
 
 
-def limit_excess_deg(angles_deg: np.ndarray) -> np.ndarray:
-    """How far (degrees, >= 0) each angle (..., 6) lies outside its Table 6 range; NaN stays NaN."""
-    a = np.asarray(angles_deg, dtype=np.float64)
-    return np.maximum(LIMITS_LOW_DEG - a, 0.0) + np.maximum(a - LIMITS_HIGH_DEG, 0.0)
-
-
 def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajectory:
     """Angles (frames, 6) -> ``JointTrajectory`` with counts after Table 6 limits; a non-finite angle is
     held at the joint's last finite value and counted as clamped."""

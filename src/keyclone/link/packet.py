@@ -235,11 +235,6 @@ class ReplayWindow:
         self.evicted.add(session)
 
 
-def intervals_to_next(times_ms: list[int]) -> list[int]:
-    """Key-pose times (ms) -> the paper's Time field: ms from each key pose to the next (last: 0)."""
-    return [b - a for a, b in zip(times_ms, times_ms[1:])] + ([0] if times_ms else [])
-
-
 # --- keys -------------------------------------------------------------------------------
 
 

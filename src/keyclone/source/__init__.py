@@ -2,7 +2,7 @@
 a ``Skeleton``; a recording longer than ``MAX_FRAMES`` frames is refused."""
 
 from .csvsrc import write_csv  # noqa: F401
-from .loader import FORMATS, detect_format, load, parse_frames  # noqa: F401
+from .loader import FORMATS, load, parse_frames  # noqa: F401
 from .reader import MAX_FRAMES  # noqa: F401
 from .skeleton import IK_JOINTS, KINECT_JOINTS, Skeleton  # noqa: F401
 

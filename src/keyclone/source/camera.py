@@ -130,11 +130,10 @@ class CameraSource(LiveSource):
         if self.source_spec.kind == "camera":
             index = int(self.source_spec.arg)
             cap = cv2.VideoCapture(index)
-            for prop, v in ((cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width), (cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height)):
+            sizes = ((cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width), (cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height))
+            for prop, v in (*sizes, (cv2.CAP_PROP_FPS, self.cfg.fps)):
                 if v:
                     cap.set(prop, v)
-            if self.cfg.fps:
-                cap.set(cv2.CAP_PROP_FPS, self.cfg.fps)
             if not cap.isOpened():
                 est.close()
                 raise HardwareError(

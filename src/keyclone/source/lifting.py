@@ -105,12 +105,6 @@ def deproject_optical(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, intr: Intri
     return np.stack([x, y, z], axis=-1)
 
 
-def project_optical(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """Inverse of :func:`deproject_optical`: points (..., 3) optical -> pixels (..., 2)."""
-    p = np.asarray(points, dtype=np.float64)
-    return np.stack([p[..., 0] / p[..., 2] * intr.fx + intr.cx, p[..., 1] / p[..., 2] * intr.fy + intr.cy], axis=-1)
-
-
 def lift_landmarks(
     uv_px: np.ndarray,
     confidence: np.ndarray,

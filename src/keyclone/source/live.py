@@ -21,24 +21,16 @@ def parse_spec(spec: str) -> SourceSpec:
     """``"camera:0"`` -> SourceSpec("camera", "0"); raises InputError listing the forms."""
     s = str(spec).strip()
     kind, _, arg = s.partition(":")
-    kind = kind.lower()
-    if kind == "camera":
-        arg = arg or "0"
-        if not arg.isdigit():
-            raise InputError(f"--source {s!r}: the camera index must be a whole number, as in camera:0")
-        return SourceSpec("camera", arg)
-    if kind in ("video", "file"):
-        if not arg:
-            ext = "mp4" if kind == "video" else "csv"
-            raise InputError(f"--source {s!r}: give a path, as in {kind}:recording.{ext}")
-        return SourceSpec(kind, arg)
-    if kind == "demo":
-        if not arg:
-            raise InputError(f"--source {s!r}: name the demonstration, as in demo:wave")
-        return SourceSpec("demo", arg)
-    if kind == "realsense":
-        return SourceSpec("realsense", arg)
-    raise InputError(f"--source {s!r} is not a live source; expected one of: {', '.join(SPEC_FORMS)}")
+    kind, arg = kind.lower(), arg or ("0" if kind.lower() == "camera" else "")
+    need = {"video": "give a path, as in video:recording.mp4", "file": "give a path, as in file:recording.csv"}
+    need["demo"] = "name the demonstration, as in demo:wave"
+    if kind == "camera" and not arg.isdigit():
+        raise InputError(f"--source {s!r}: the camera index must be a whole number, as in camera:0")
+    if kind in need and not arg:
+        raise InputError(f"--source {s!r}: {need[kind]}")
+    if kind not in ("camera", "realsense", *need):
+        raise InputError(f"--source {s!r} is not a live source; expected one of: {', '.join(SPEC_FORMS)}")
+    return SourceSpec(kind, arg)
 
 
 def build_config(cls, opts: dict, spec: str):

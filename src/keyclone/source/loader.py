@@ -61,14 +61,6 @@ def _by_content(lines: Iterator[tuple[int, str]], s: str) -> tuple[str, Iterator
     return kind, chain(head, lines)
 
 
-def detect_format(path: str | os.PathLike) -> str:
-    """``msr``, ``utkinect``, ``csv`` or ``demo`` from the name, then from the first data line."""
-    s = str(path)
-    if s.startswith("demo:"):
-        return "demo"
-    return _by_name(s) or _by_content(read_lines(s), s)[0]
-
-
 def load(
     path: str | os.PathLike, fmt: str = "auto", frames: tuple[int, int] | None = None, max_gap_frames: int = 3
 ) -> Skeleton:
