@@ -31,14 +31,13 @@ class Pacer:
         if self.t0 is None:
             self.t0 = self._clock()
         target = self.t0 + offset_s
-        now = self._clock()
-        if now >= target:
-            late = now - target
-            if late > 0:
-                self.stats.late += 1
-                self.stats.max_late_s = max(self.stats.max_late_s, late)
-                if self.reanchor_after_s is not None and late > self.reanchor_after_s:
-                    self.t0 += late
+        late = self._clock() - target
+        if late > 0:
+            self.stats.late += 1
+            self.stats.max_late_s = max(self.stats.max_late_s, late)
+            if self.reanchor_after_s is not None and late > self.reanchor_after_s:
+                self.t0 += late
+        if late >= 0:
             return late
         while True:
             remaining = target - self._clock()

@@ -3,6 +3,7 @@ a datagram contains can raise out of ``PacketReceiver.accept``."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import socket
@@ -57,10 +58,8 @@ class PacketReceiver:
         if bind is not None:
             fam = socket.AF_INET6 if ":" in bind[0] else socket.AF_INET
             self.sock = socket.socket(fam, socket.SOCK_DGRAM)
-            try:
+            with contextlib.suppress(OSError):
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
-            except OSError:
-                pass
             self.sock.bind(bind)
             self.sock.setblocking(False)
 

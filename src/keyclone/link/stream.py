@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,8 +115,7 @@ class ActionPipeline:
             last = final and not self._pending
             kp = i == 0 or last or i in self._keys
             self._keys.discard(i)
-            interval = 0
-            gid = NO_GROUP
+            interval, gid = 0, NO_GROUP
             if kp:
                 if self._last_kp_t is not None:
                     interval = max(0, int(round((t - self._last_kp_t) * 1000)))
@@ -134,10 +133,8 @@ class ActionPipeline:
 
 
 class FallbackDetector:
-    """A minimal stand-in detector (``--algorithm fallback``; the link tests use it so they do
-    not depend on keypose tuning): a frame
-    is a key pose where some joint reverses direction or starts/stops moving (deadband in
-    counts/frame). Decides frame i when frame i+1 arrives (delay_frames = 1)."""
+    """``--algorithm fallback``: a key pose where some joint reverses or starts/stops moving (deadband in
+    counts/frame), decided when the next frame arrives; the link tests use it (no keypose tuning)."""
 
     delay_frames = 1
 
@@ -194,13 +191,11 @@ class StreamResult:
         return dict(self.__dict__)
 
 
-def _frames(action) -> Iterator[tuple[np.ndarray, float]]:
+def _frames(action) -> Iterable[tuple[np.ndarray, float]]:
+    """An action given as ``(counts (N, 6), times (N,))`` arrays or as ``(counts, t_s)`` frames."""
     if isinstance(action, tuple) and len(action) == 2 and isinstance(action[0], np.ndarray):
-        counts, times = action
-        for i in range(counts.shape[0]):
-            yield counts[i], float(times[i])
-    else:
-        yield from action
+        return zip(action[0], map(float, action[1]))
+    return action
 
 
 def stream_actions(
@@ -221,7 +216,10 @@ def stream_actions(
     fast = cfg.pace == "fast"
     rate = RatePacer(cfg.fast_rate_hz, reanchor_after_s=2.0 / cfg.fast_rate_hz)
     rt = Pacer(reanchor_after_s=0.25)  # after a stall, shift the schedule instead of sending a burst
-    _warm_up(make_pipeline)  # JIT-compiled detectors compile here, not on the first real frame
+    warm = make_pipeline()  # JIT-compiled detectors compile here, not on the first real frame
+    for i in range(12):
+        warm.push(2048.0 + 40.0 * np.sin(i / 2.0) * np.ones(N_JOINTS), i / 15.0)
+    warm.finish()
     offset_s = 0.0  # source time of the current action's first frame on the realtime clock
 
     def send(fr: OutFrame, action_no: int, repeat: bool = False) -> None:
@@ -269,15 +267,6 @@ def stream_actions(
         offset_s += last_t + cfg.rest_s
     res.max_late_ms = round(max(rt.stats.max_late_s, rate.stats.max_late_s) * 1e3, 3)
     return res
-
-
-def _warm_up(make_pipeline: Callable[[], ActionPipeline]) -> None:
-    """Run a throwaway pipeline over a few synthetic frames (first-call costs happen here)."""
-    pipe = make_pipeline()
-    base = np.clip(np.array([2048.0] * N_JOINTS), MIN_COUNTS, MAX_COUNTS)
-    for i in range(12):
-        pipe.push(base + 40.0 * np.sin(i / 2.0), i / 15.0)
-    pipe.finish()
 
 
 def _frame_period(pipe: ActionPipeline) -> float:

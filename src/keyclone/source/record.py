@@ -3,6 +3,7 @@ is written even on Ctrl-C."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Callable
@@ -87,10 +88,8 @@ class Preview:
 
     def close(self) -> None:
         if self.active:
-            try:
+            with contextlib.suppress(self.cv2.error):
                 self.cv2.destroyWindow(PREVIEW_WINDOW)
-            except self.cv2.error:
-                pass
 
 
 def run_record(
