@@ -114,10 +114,7 @@ def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
         for key in _META_KEYS:
             if key in skel.meta:
                 fh.write(f"# {key} = {float(skel.meta[key])}\n")
-        fh.write(",".join(head) + "\n")
-        for k in range(skel.n_frames):
-            row = [f"{skel.times_s[k]:.6f}"] + ([str(int(skel.frame_ids[k]))] if has_ids else [])
-            for j in range(len(skel.joint_names)):
-                x, y, z = skel.positions_m[k, j]
-                row += [f"{x:.6f}", f"{y:.6f}", f"{z:.6f}", f"{skel.confidence[k, j]:.3f}"]
-            fh.write(",".join(row) + "\n")
+        xyzc = np.concatenate([skel.positions_m, skel.confidence[..., None]], axis=2).reshape(skel.n_frames, -1)
+        cols = [skel.times_s] + ([skel.frame_ids] if has_ids else []) + [xyzc]
+        fmt = ["%.6f"] + ["%d"] * has_ids + ["%.6f", "%.6f", "%.6f", "%.3f"] * len(skel.joint_names)
+        np.savetxt(fh, np.column_stack(cols), fmt=fmt, delimiter=",", header=",".join(head), comments="")

@@ -111,17 +111,13 @@ def script_angles(steps: list[Step], rate_hz: float) -> np.ndarray:
     n = int(round(total * rate_hz))
     t = np.arange(n) / rate_hz
     pose = np.array([REST_DEG[k] for k in sorted(_K, key=_K.get)], dtype=np.float64)
-    knots_t = [0.0]
-    knots = [pose.copy()]
-    for dur, tgt in steps:
-        nxt = knots[-1].copy()
-        for k, v in tgt.items():
-            nxt[_K[k]] = v
-        knots_t.append(knots_t[-1] + dur)
-        knots.append(nxt)
+    knots_t, knots = np.concatenate([[0.0], np.cumsum([d for d, _ in steps])]), [pose]
+    for _, tgt in steps:
+        knots.append(knots[-1].copy())
+        knots[-1][[_K[k] for k in tgt]] = list(tgt.values())
     seg = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(steps) - 1)
-    t0 = np.asarray(knots_t)[seg]
-    d = np.asarray(knots_t)[seg + 1] - t0
+    t0 = knots_t[seg]
+    d = knots_t[seg + 1] - t0
     tau = np.clip((t - t0) / np.where(d > 0, d, 1.0), 0.0, 1.0)
     s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
     a = np.asarray(knots)
@@ -157,15 +153,11 @@ _ARM_JOINTS = ("elbow_left", "wrist_left", "hand_left", "elbow_right", "wrist_ri
 def _rot(axis: str, deg: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) about a camera axis."""
     r = np.radians(np.asarray(deg, dtype=np.float64))
-    c, s = np.cos(r), np.sin(r)
-    o, z = np.ones_like(r), np.zeros_like(r)
-    if axis == "x":
-        m = [[o, z, z], [z, c, -s], [z, s, c]]
-    elif axis == "y":
-        m = [[c, z, s], [z, o, z], [-s, z, c]]
-    else:
-        m = [[c, -s, z], [s, c, z], [z, z, o]]
-    return np.moveaxis(np.array(m), (0, 1), (-2, -1))
+    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
+    m = np.broadcast_to(np.eye(3), r.shape + (3, 3)).copy()
+    m[..., i, i] = m[..., j, j] = np.cos(r)
+    m[..., i, j], m[..., j, i] = -np.sin(r), np.sin(r)
+    return m
 
 
 def body_positions(angles_deg: np.ndarray, rng: np.random.Generator, noise: bool, rate_hz: float):

@@ -102,10 +102,8 @@ def frames_to_skeleton(
     frames: list[LiveFrame], joint_names: tuple[str, ...], *, source: str = "", rate_hz: float = 0.0
 ) -> Skeleton:
     """Collect live frames into a :class:`Skeleton` (times re-based, non-increasing ones dropped)."""
-    kept: list[LiveFrame] = []
-    for f in frames:
-        if not kept or f.t_s > kept[-1].t_s:
-            kept.append(f)
+    t_all = np.array([f.t_s for f in frames], dtype=np.float64)
+    kept = [f for f, ok in zip(frames, t_all > np.maximum.accumulate(np.r_[-np.inf, t_all[:-1]])) if ok]
     n, j = len(kept), len(joint_names)
     pos = np.array([f.positions_m for f in kept], dtype=np.float64).reshape(n, j, 3)
     conf = np.array([f.confidence for f in kept], dtype=np.float64).reshape(n, j)
