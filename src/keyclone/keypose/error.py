@@ -24,9 +24,11 @@ def check_inputs(counts: np.ndarray, times_s: np.ndarray) -> tuple[np.ndarray, n
     return c, t
 
 
-def check_indices(indices, n_frames: int) -> np.ndarray:
-    """Sorted unique int64 key-pose indices that include the first and last frame."""
-    idx = np.asarray(indices, dtype=np.int64).ravel()
+def reconstruct(counts: np.ndarray, times_s: np.ndarray, indices) -> np.ndarray:
+    """The motion rebuilt from the key poses (sorted, the first and last frame among them), linear in time
+    between them: (frames, joints) float64 counts."""
+    c, t = check_inputs(counts, times_s)
+    n_frames, idx = c.shape[0], np.asarray(indices, dtype=np.int64).ravel()
     if idx.size == 0:
         raise ValueError("at least one key pose is needed")
     if np.any(np.diff(idx) <= 0):
@@ -35,13 +37,6 @@ def check_indices(indices, n_frames: int) -> np.ndarray:
         raise ValueError(
             f"key poses must include the first (0) and last ({n_frames - 1}) frame, got {idx[0]}..{idx[-1]}"
         )
-    return idx
-
-
-def reconstruct(counts: np.ndarray, times_s: np.ndarray, indices) -> np.ndarray:
-    """The motion rebuilt from the key poses, linear in time between them: (frames, joints) float64 counts."""
-    c, t = check_inputs(counts, times_s)
-    idx = check_indices(indices, c.shape[0])
     if idx.size == 1:
         return c.copy()
     out = np.empty_like(c)

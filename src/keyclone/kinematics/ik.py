@@ -223,19 +223,6 @@ def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.nd
     return out
 
 
-def hold_invalid(angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(angles with each non-finite one replaced by the joint's last finite value (0 before any), mask)``."""
-    a = np.array(angles_deg, dtype=np.float64, copy=True)
-    bad = ~np.isfinite(a)
-    if bad.any():
-        n = a.shape[0]
-        idx = np.where(~bad, np.arange(n)[:, None], -1)
-        idx = np.maximum.accumulate(idx, axis=0)
-        filled = np.take_along_axis(np.where(bad, 0.0, a), np.maximum(idx, 0), axis=0)
-        a = np.where(idx < 0, 0.0, filled)
-    return a, bad
-
-
 def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajectory:
     """Angles (frames, 6) -> ``JointTrajectory`` with counts after Table 6 limits; a non-finite angle is
     held at the joint's last finite value and counted as clamped."""
@@ -245,7 +232,9 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
     t = np.asarray(times_s, dtype=np.float64)
     if t.shape != (len(a),):
         raise ValueError(f"times_s must be ({len(a)},) -- one time per frame of angles_deg {a.shape} -- got {t.shape}")
-    held, bad = hold_invalid(a)
+    bad = ~np.isfinite(a)  # held at the joint's last finite value (0 before any)
+    last = np.maximum.accumulate(np.where(~bad, np.arange(len(a))[:, None], -1), axis=0)
+    held = np.where(last < 0, 0.0, np.take_along_axis(np.where(bad, 0.0, a), np.maximum(last, 0), axis=0))
     counts, clamped = clamp_counts(angles_to_counts_float(held))
     return JointTrajectory(angles_deg=held, counts=counts, times_s=t.copy(), clamped=clamped | bad)
 

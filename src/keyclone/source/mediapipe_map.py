@@ -45,17 +45,10 @@ JOINT_SOURCES: dict[str, tuple[str, ...]] = {
 LIVE_JOINTS: tuple[str, ...] = tuple(j for j in KINECT_JOINTS if j in JOINT_SOURCES)
 
 
-def _weights() -> np.ndarray:
-    w = np.zeros((len(LIVE_JOINTS), N_MP))
-    for i, j in enumerate(LIVE_JOINTS):
-        src = JOINT_SOURCES[j]
-        for name in src:
-            w[i, MP_LANDMARKS.index(name)] = 1.0 / len(src)
-    return w
-
-
-_W = _weights()
 _MEMBERS = [np.array([MP_LANDMARKS.index(n) for n in JOINT_SOURCES[j]]) for j in LIVE_JOINTS]
+_W = np.zeros((len(LIVE_JOINTS), N_MP))  # joint = mean of its landmarks
+for _i, _m in enumerate(_MEMBERS):
+    _W[_i, _m] = 1.0 / len(_m)
 
 
 def world_to_keyclone(world_xyz: np.ndarray, nominal_depth_m: float = 2.0) -> np.ndarray:
