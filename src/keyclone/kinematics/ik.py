@@ -181,9 +181,8 @@ def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int
 def solve_frame(
     positions_m: np.ndarray, joint_names, *, prev_angles_deg: np.ndarray | None = None, config: IKConfig | None = None
 ) -> np.ndarray:
-    """Six angles (JOINT_NAMES order, degrees, before limits) for one frame (joints, 3); ``prev_angles_deg``
-    is the previous frame's answer (continuity, the singular hold), None on the first frame. NaN where the
-    frame is degenerate or missing (``FrameSolver`` holds those)."""
+    """Six angles (degrees, before limits) for one frame (joints, 3) after ``prev_angles_deg`` (None: the first
+    frame); NaN where the frame is degenerate (``FrameSolver`` holds those)."""
     p = np.asarray(positions_m, dtype=np.float64)[None]
     return _solve(p, tuple(joint_names), config or DEFAULT_CONFIG, prev_angles_deg)[0]
 
@@ -206,8 +205,7 @@ class FrameSolver:
 
 
 def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None = None) -> np.ndarray:
-    """Angles (frames, 6) for a sequence (frames, joints, 3), NaN where a frame is degenerate: ``solve_frame``
-    frame by frame."""
+    """``solve_frame`` over a sequence (frames, joints, 3) -> angles (frames, 6)."""
     return _solve(np.asarray(positions_m, dtype=np.float64), tuple(joint_names), config or DEFAULT_CONFIG, None)
 
 

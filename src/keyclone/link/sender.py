@@ -69,8 +69,7 @@ class PacketSender:
         session_id: int | None = None,
         on_first_error: Callable[[OSError], None] | None = None,
     ) -> None:
-        """``on_first_error``: called once, with the error, the first time a packet cannot be sent
-        (the stream goes on; ``stats.send_errors`` counts them all; ``open`` names a HELLO's send error instead)."""
+        """``on_first_error(e)``: called the first time a packet cannot be sent (the stream goes on)."""
         self.key = check_key(key)
         self.to = to
         self.session_id = int.from_bytes(os.urandom(4), "big") if session_id is None else session_id
@@ -93,8 +92,7 @@ class PacketSender:
         return robot_nonce is not None
 
     def open(self, timeout_s: float = HELLO_TIMEOUT_S) -> PacketSender:
-        """Send the HELLO every ``HELLO_RETRY_S`` until the robot's authentic reply; NoAnswerError
-        after ``timeout_s``."""
+        """Send the HELLO every ``HELLO_RETRY_S`` until the robot's authentic reply; NoAnswerError after ``timeout_s``."""
         t_end, error = time.monotonic() + timeout_s, None
         while self.codec is None and time.monotonic() < t_end:
             try:

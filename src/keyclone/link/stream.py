@@ -159,9 +159,8 @@ class FallbackDetector:
 
 
 def make_detector(name: str | None = None):
-    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (None = keypose's
-    default; "fallback" = :class:`FallbackDetector`). Raises ``KeyError`` (unknown name) or
-    ``ValueError`` (no streaming form)."""
+    """A fresh ``get_detector(name).stream()`` (None: the default; "fallback": :class:`FallbackDetector`);
+    ``KeyError`` for an unknown name, ``ValueError`` for one without a streaming form."""
     if name == "fallback":
         return FallbackDetector()
     from ..keypose import DEFAULT_ALGORITHM, get_detector
@@ -207,10 +206,8 @@ def stream_actions(
     live: bool = False,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> StreamResult:
-    """Send each action (one ``ActionPipeline`` each, numbered 1, 2, ...) paced by ``config.pace``.
-
-    ``live``: the frames come from a live source that paces itself; no waiting here.
-    """
+    """Send each action (one ``ActionPipeline`` each, numbered 1, 2, ...) paced by ``config.pace``; ``live``:
+    the source paces itself."""
     cfg = config or StreamConfig()
     res = StreamResult(session_id=sender.session_id)
     fast = cfg.pace == "fast"
@@ -278,9 +275,8 @@ def _frame_period(pipe: ActionPipeline) -> float:
 
 
 def stream_counts(counts, times_s) -> np.ndarray:
-    """The counts ``keyclone stream`` puts on the wire for one action by default (``ActionPipeline``
-    with the default ``StreamConfig``: the One Euro filter, rounded and clipped to Table 6).
-    Only the counts matter here, so the stand-in detector is enough. -> (N, 6) int64, one row a frame."""
+    """The (N, 6) int64 counts ``keyclone stream`` puts on the wire for one action by default (the default
+    ``StreamConfig``; the stand-in detector, as only the counts matter)."""
     pipe = ActionPipeline(FallbackDetector(), StreamConfig())
     frames = []
     for c, t in zip(np.asarray(counts), np.asarray(times_s, dtype=np.float64)):

@@ -107,12 +107,9 @@ def lift_landmarks(
     intr: Intrinsics,
     cfg: LiftConfig = LiftConfig(),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """2D landmarks (N, 2) pixels + their confidence (N,) -> keyclone points (N, 3) and confidence (N,).
-
-    ``depth`` (height, width) is in ``cfg.depth_scale_m`` units, aligned to the landmarks' image. The 2D
-    confidence is scaled down when fewer than half of the depth window (or ``min_valid_fraction``, if
-    higher) agreed, and is 0 without depth: such a landmark stays on its pixel ray at the median depth of
-    the others (an "inferred" joint, like Kinect's); when none got depth, every point is NaN."""
+    """2D landmarks (N, 2) pixels + confidence (N,) on the image ``depth`` (``cfg.depth_scale_m`` units) is
+    aligned to -> keyclone points (N, 3) and confidence (N,); a landmark without depth sits on its pixel ray
+    at the others' median depth with confidence 0 (docs/camera.md); none with depth: all NaN."""
     uv = np.asarray(uv_px, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2:

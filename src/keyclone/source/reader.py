@@ -160,12 +160,9 @@ def finish(
     max_gap_frames: int,
     meta: dict | None = None,
 ) -> Skeleton:
-    """The rules every reader shares, applied to parsed arrays (``Parsed``'s fields). ``missing`` (frames,
-    joints) marks joints not tracked; a frame with every joint missing, or its arm joints at one point, is
-    lost; ``lines`` holds each frame's first line for errors. Selection by ``frames`` (ids, inclusive) comes
-    first; then leading and trailing lost frames are trimmed; inner gaps up to ``max_gap_frames`` are
-    interpolated in time (confidence 0) and longer ones of ``GAP_CHECKED_JOINTS`` are rejected; other joints
-    are always filled."""
+    """The rules every reader shares, on ``Parsed``'s fields: select ``frames`` (ids, inclusive), trim lost
+    frames at both ends, interpolate inner gaps up to ``max_gap_frames`` (confidence 0), refuse longer ones
+    of ``GAP_CHECKED_JOINTS``; ``lines`` (each frame's first line) name the line of an error."""
     path = str(path)
     pos = np.asarray(positions_m, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
@@ -197,14 +194,10 @@ def finish(
     _check_runs(lost, max_gap_frames, ln, path, "frames lost (all zeros or arm joints at one point)")
     dt = np.diff(t)  # (a Skeleton's times increase: say where, not a ValueError)
 
-    def too_close(k: int) -> str:
-        how = "not" if not dt[k] > 0 else f"only {dt[k]:.3g} s"
-        rule = f"by at least {MIN_FRAME_STEP_S * 1e3:g} ms (no skeleton tracker runs at 1 kHz)"
-        return (
-            f"frame time {t[k + 1]:g} s is {how} after the previous frame's ({t[k]:g} s); times must increase, {rule}"
-        )
-
-    refuse(~(dt >= MIN_FRAME_STEP_S), ln[1:], path, too_close)
+    rule = f"times must increase, by at least {MIN_FRAME_STEP_S * 1e3:g} ms (no skeleton tracker runs at 1 kHz)"
+    how = lambda k: "not" if not dt[k] > 0 else f"only {dt[k]:.3g} s"  # noqa: E731
+    msg = lambda k: f"frame time {t[k + 1]:g} s is {how(k)} after the previous frame's ({t[k]:g} s); {rule}"  # noqa: E731
+    refuse(~(dt >= MIN_FRAME_STEP_S), ln[1:], path, msg)
     msg = f"pass between this frame and the one before (at most {MAX_FRAME_GAP_S:g} s); cut the recording with --frames"
     refuse(~(dt <= MAX_FRAME_GAP_S), ln[1:], path, lambda k: f"{dt[k]:g} s {msg}")  # stream/replay would wait that long
     for j, name in enumerate(joint_names):
