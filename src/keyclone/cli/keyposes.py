@@ -85,7 +85,10 @@ def register(subparsers, bench_subparsers) -> None:
     algorithm = f"detector (repeatable; default {', '.join(ALGORITHMS)})"
     e.add_argument("--algorithm", type=_algorithm_name, action="append", metavar="NAME", help=algorithm)
     e.add_argument("--sweep-threshold", action="store_true", help="Table 4: each detector over a grid of thresholds")
-    e.add_argument("--thresholds", metavar="T1,T2,...", help="the grid for --sweep-threshold (default: per detector)")
+    grid = _number(lambda s: [float(x) for x in s.split(",") if x.strip()], bool, "numbers separated by commas")
+    e.add_argument(
+        "--thresholds", type=grid, metavar="T1,T2,...", help="the grid of --sweep-threshold (default: per detector)"
+    )
     e.add_argument("--skip-bad", action="store_true", help="skip unreadable inputs with a warning instead of exit 2")
     e.add_argument("--json", action="store_true", help="one JSON object with the rows and per-file results")
     e.set_defaults(func=cmd_evaluate)
@@ -174,16 +177,7 @@ def cmd_evaluate(args) -> int:
     recs = track(loaded, "evaluate", console=Console(stderr=True), transient=True)
     out: dict = {"inputs": len(loaded)}
     if args.sweep_threshold:
-        if args.thresholds is not None:
-            try:
-                grid = [float(x) for x in args.thresholds.split(",") if x.strip()]
-            except ValueError:
-                grid = []
-            if not grid:
-                raise InputError(f"--thresholds expects numbers separated by commas, got {args.thresholds!r}")
-            grids = {a: grid for a in algorithms}
-        else:
-            grids = {a: ev.SWEEP_GRIDS.get(a.partition(":")[0], ()) for a in algorithms}
+        grids = {a: args.thresholds or ev.SWEEP_GRIDS.get(a.partition(":")[0], ()) for a in algorithms}
         out.update(table="4", rows=ev.sweep_thresholds(recs, algorithms, grids))
     else:
         rows, per_file = ev.evaluate_budgets(recs, algorithms, budgets)

@@ -84,11 +84,8 @@ class ActionPipeline:
             raw = np.where(np.isnan(raw), self._prev, raw)  # a lost joint holds its last value
         f = self.filter.push(np.nan_to_num(raw, nan=2048.0), t_s)
         c = np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
-        cb = False
-        if self._prev is not None and self._prev_t is not None:
-            dt = t_s - self._prev_t
-            if dt > 0:
-                cb = bool(np.max(np.abs(c - self._prev)) / dt > self.cfg.cb_speed_counts_per_s)
+        dt = t_s - self._prev_t if self._prev_t is not None else 0.0  # (_prev and _prev_t are set together)
+        cb = bool(dt > 0 and np.max(np.abs(c - self._prev)) / dt > self.cfg.cb_speed_counts_per_s)
         self._prev, self._prev_t = c.astype(np.float64), t_s
         i = self._n
         self._n += 1
@@ -253,7 +250,8 @@ def stream_actions(
         for fr in final:
             send(fr, a_no)
         if final:
-            period = _frame_period(pipe)
+            p = pipe._prev_t / (pipe._n - 1) if pipe._prev_t is not None and pipe._n > 1 else 0.0
+            period = min(p, 0.5) if math.isfinite(p) and p > 0 else 1.0 / 15  # the action's own frame period
             for k in range(cfg.end_repeats):
                 if not (fast or live):
                     rt.wait_until(offset_s + last_t + (k + 1) * period / 2)
@@ -264,14 +262,6 @@ def stream_actions(
         offset_s += last_t + cfg.rest_s
     res.max_late_ms = round(max(rt.stats.max_late_s, rate.stats.max_late_s) * 1e3, 3)
     return res
-
-
-def _frame_period(pipe: ActionPipeline) -> float:
-    if pipe._prev_t is not None and pipe._n > 1:
-        p = pipe._prev_t / (pipe._n - 1)
-        if math.isfinite(p) and p > 0:
-            return min(p, 0.5)
-    return 1.0 / 15
 
 
 def stream_counts(counts, times_s) -> np.ndarray:
