@@ -1,5 +1,4 @@
-"""Helpers of several command modules: inputs given as folders, and option checks worded as the user typed
-them. No I/O beyond looking at paths, no heavy import."""
+"""Helpers of several command modules: inputs given as folders, option checks worded as typed. No heavy import."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""``keyclone keyposes``, ``keyclone evaluate`` and ``keyclone plot``: parse, load, call
-:mod:`keyclone.keypose`, print. Bad input -> ``InputError`` (one line, exit 2)."""
+"""``keyclone keyposes``, ``evaluate`` and ``plot``: parse, load, call ``keyclone.keypose``, print."""
 
 from __future__ import annotations
 

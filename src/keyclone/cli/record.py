@@ -1,5 +1,4 @@
-"""``keyclone record --source SPEC --out FILE.csv [--seconds S] [--max-frames N] [--preview]``
-(``keyclone.source.record``)."""
+"""``keyclone record``: parse, then ``keyclone.source.record.run_record``."""
 
 from __future__ import annotations
 
@@ -9,10 +8,7 @@ from pathlib import Path
 def cmd_record(args) -> int:
     from ..source.record import RecordConfig, run_record
 
-    cfg = RecordConfig(
-        source=args.source, out=Path(args.out), seconds=args.seconds, preview=args.preview, max_frames=args.max_frames
-    )
-    return run_record(cfg)
+    return run_record(RecordConfig(args.source, Path(args.out), args.seconds, args.preview, args.max_frames))
 
 
 def register(subparsers, bench_subparsers) -> None:

@@ -1,6 +1,5 @@
-"""Budget mode of the threshold detectors: exactly K key poses. Search the detector's own threshold (a grid, then
-bisection: the count is not monotone in it), then fix up to K by the detector's own score, never the error
-(``params["fixup_frames"]``; docs/keypose.md). Pure."""
+"""Budget mode of the threshold detectors, exactly K key poses: the detector's own threshold searched, then
+fixed up to K by its own score, never the error (docs/keypose.md). Pure."""
 
 from __future__ import annotations
 
@@ -50,7 +49,8 @@ MAX_RUNS = 200  # detector runs per search, the grid included
 def search_threshold(
     run: Callable[[float], np.ndarray], k: int, grid: np.ndarray, score: np.ndarray
 ) -> tuple[np.ndarray, float, int]:
-    """Steps 1 and 2 above. Returns ``(indices, threshold_used, fixup_frames)``."""
+    """A grid, then bisection (the count is not monotone in the threshold), then the fix-up to ``k``:
+    ``(indices, threshold_used, fixup_frames)``."""
     grid = np.unique(np.asarray(grid, dtype=np.float64))
     if grid.size == 0:
         raise ValueError("empty threshold grid")

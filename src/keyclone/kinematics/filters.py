@@ -1,7 +1,5 @@
-"""Jitter filters for commanded motor counts (PC side, before the key-pose detector): the One Euro filter
-(Casiez, Roussel, Vogel, CHI 2012), a low-pass whose cutoff rises with speed; its output is a convex
-combination of its inputs, so it never leaves their range. Also the measures ``jitter_rms`` and ``lag_ms``
-(docs/benchmarks/link.md). Pure."""
+"""Jitter filters for commanded motor counts: the One Euro filter (Casiez, Roussel, Vogel, CHI 2012), whose
+output never leaves its inputs' range, and the measures ``jitter_rms`` and ``lag_ms``. Pure."""
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
-"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, shoulder roll and elbow (``joints.py``'s
-convention), then MX-28 counts through the joint table (every clamp counted, NaN/inf never passes). The geometry
-(torso frame, the two shoulder solutions, the hold near the singular pose) is in docs/kinematics.md. Pure."""
+"""Inverse kinematics: a human skeleton -> the six joint angles, then MX-28 counts within Table 6 (every clamp
+counted, NaN/inf never passes); the geometry is in docs/kinematics.md. Pure."""
 
 from __future__ import annotations
 

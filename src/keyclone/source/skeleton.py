@@ -19,8 +19,7 @@ IK_JOINTS: tuple[str, ...] = tuple(
     "shoulder_left shoulder_right shoulder_center elbow_left elbow_right wrist_left wrist_right".split()
 )
 
-# The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
-# is the sensor's guess; on MSR Action3D most repetitions keyclone cannot recognise have one).
+# The joints whose tracking decides whether the arms were seen (an inferred one is the sensor's guess).
 ARM_TRACKING_JOINTS: tuple[str, ...] = ("elbow_left", "elbow_right", "wrist_left", "wrist_right")
 # ``library add`` and ``stream`` warn above this fraction of frames with an arm joint inferred
 INFERRED_WARN_FRACTION = 0.3
