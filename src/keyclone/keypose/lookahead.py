@@ -1,6 +1,5 @@
-"""keyclone's own streaming key-pose detector: minimise ``sum |error| + lam * (key poses)`` online, a Lagrangian
-DP with a truncated traceback that decides frame i when frame i + D arrives; segments never exceed W frames
-(docs/keypose.md). One numba kernel serves the offline run and the streaming class. Pure."""
+"""keyclone's own streaming key-pose detector: ``sum |error| + lam * (key poses)`` minimised online, frame i
+decided when frame i + D arrives, segments at most W frames (docs/keypose.md). Pure."""
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
-"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or 1 (``original``, ref [18]), the
-speed / direction ``condition`` detector (ref [17]) and ``uniform`` sampling; the exact readings of the equations
-are in docs/keypose.md. Streaming forms decide frame i when frame i+1 arrives. Pure."""
+"""The paper's key-pose detectors: Algorithm 1 with equation 2 (``revised``) or 1 (``original``), ``condition``
+(ref [17]) and ``uniform`` sampling, as read in docs/keypose.md. Pure."""
 
 from __future__ import annotations
 

@@ -186,11 +186,8 @@ class PacketCodec:
 
 
 class ReplayWindow:
-    """Per-session sliding window of accepted sequence numbers (like IPsec's, RFC 4303).
-
-    A seq is accepted once: newer than the highest seen, or inside the window and not
-    yet seen. An evicted session's packets are rejected as stale for ever after.
-    """
+    """Per-session sliding window of accepted sequence numbers (like IPsec's, RFC 4303): a seq is accepted once;
+    an evicted session's packets are stale for ever after."""
 
     def __init__(self, window: int = 1024) -> None:
         if window < 1:
@@ -239,8 +236,7 @@ class ReplayWindow:
 
 
 def write_key(path: str | Path, *, overwrite: bool = False) -> Path:
-    """Write a new random key (hex, one line) readable by its owner only (mode 0600), atomically:
-    a temporary file in the same folder, synced, then renamed over ``path`` (never written through)."""
+    """Write a new random key (hex) with mode 0600, atomically (a synced temporary file renamed over ``path``)."""
     p = Path(path)
     if not p.parent.is_dir():
         raise InputError(f"folder {p.parent} does not exist: create it first", path=str(p))

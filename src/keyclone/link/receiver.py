@@ -69,8 +69,7 @@ class PacketReceiver:
         return self.sock.getsockname()[:2]
 
     def answer(self, data: bytes) -> bytes | None:
-        """The reply to a HELLO, opening its session with a fresh nonce of ours; the same reply to
-        the same HELLO again (the sender retries); else None, the reason counted."""
+        """The reply to a HELLO (the same one to a retried HELLO), opening its session; else None, reason counted."""
         got = read_hello(self.key, data)
         if isinstance(got, str):
             self.stats.rejected[got] += 1
@@ -103,8 +102,7 @@ class PacketReceiver:
         return self.sessions[sid][2].decode(data)
 
     def accept(self, data: bytes, addr=None, now_wall_s: float | None = None) -> Packet | None:
-        """The packet if it passes every check (and mark it seen), else None (reason counted).
-        A HELLO is answered to ``addr`` on our socket (and gives None)."""
+        """The packet if it passes every check (marked seen), else None (reason counted); a HELLO is answered."""
         self.stats.datagrams += 1
         try:
             if data[:2] == HELLO_MAGIC:

@@ -92,8 +92,7 @@ def pose_to_joints(res: PoseResult, nominal_depth_m: float) -> tuple[np.ndarray,
 
 @dataclass(frozen=True)
 class CameraConfig(PoseConfig):
-    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``): the pose
-    settings and these."""
+    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``)."""
 
     nominal_depth_m: float = 2.0  # hips' distance from the camera (world landmarks are hip-centred)
     width: int = 0  # requested capture width in pixels (0 = device default; cameras only)

@@ -98,10 +98,7 @@ def read_csv(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
 
 
 def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
-    """Write ``skel`` as a generic CSV: ``time_s``, ``frame_id`` (when known), then every joint's x, y, z, c.
-
-    A skeleton without frames is an :class:`InputError` (nothing is written): ``load`` refuses such a file.
-    """
+    """Write ``skel`` as a generic CSV (one without frames is an ``InputError``: ``load`` could not read it)."""
     if skel.n_frames == 0:
         raise InputError(
             "the skeleton has no frames: a CSV without frames cannot be loaded back; nothing written", path=str(path)

@@ -1,5 +1,4 @@
-"""The types every live source shares (``live``, ``camera``, ``realsense``), and :func:`require`, the one
-way they import their optional packages (mediapipe, OpenCV, pyrealsense2), never at module level."""
+"""The types every live source shares, and :func:`require`, the one way they import their optional packages."""
 
 from __future__ import annotations
 
@@ -45,8 +44,7 @@ class LiveFrame:
 
 
 class LiveSource:
-    """A context manager whose ``frames()`` yields :class:`LiveFrame` in capture order (opening it if
-    needed) until the source ends or the caller stops; ``open`` / ``close`` are idempotent."""
+    """A context manager whose ``frames()`` yields :class:`LiveFrame` in capture order; idempotent open/close."""
 
     spec: str = ""
     joint_names: tuple[str, ...] = ()

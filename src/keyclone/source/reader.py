@@ -79,8 +79,7 @@ def read_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
 
 
 def refuse(mask: np.ndarray, lines: np.ndarray, path: str, message: Callable[..., str]) -> None:
-    """``InputError`` on the line of the first row where ``mask`` (rows, ...) holds, saying
-    ``message(row, *other indices)``."""
+    """``InputError`` on the line of the first row where ``mask`` holds, saying ``message(row, *other indices)``."""
     if mask.any():
         k, *rest = (int(x) for x in np.argwhere(mask)[0])
         raise InputError(message(k, *rest), path=path, line=int(lines[k]))

@@ -108,8 +108,7 @@ class Skeleton:
         return self.positions_m[:, k, :]
 
     def inferred_fraction(self, joints: tuple[str, ...] = ARM_TRACKING_JOINTS) -> float:
-        """Fraction of frames in which any of ``joints`` the skeleton has is inferred (confidence 0, gap-filled
-        frames too); 0.0 for an empty skeleton or when it has none of them."""
+        """Fraction of frames in which any of ``joints`` is inferred (confidence 0); 0.0 without them or frames."""
         ks = [self.joint_names.index(n) for n in joints if n in self.joint_names]
         if not ks or self.n_frames == 0:
             return 0.0
