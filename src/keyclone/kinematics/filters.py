@@ -1,7 +1,5 @@
-"""Jitter filters for commanded motor counts (PC side, before the key-pose detector): the One Euro filter
-(Casiez, Roussel, Vogel, CHI 2012), a low-pass whose cutoff rises with speed; its output is a convex
-combination of its inputs, so it never leaves their range. Also the measures ``jitter_rms`` and ``lag_ms``
-(docs/benchmarks/link.md). Pure."""
+"""Jitter filters for commanded motor counts: the One Euro filter (Casiez, Roussel, Vogel, CHI 2012), whose
+output never leaves its inputs' range, and the measures ``jitter_rms`` and ``lag_ms``. Pure."""
 
 from __future__ import annotations
 
@@ -42,11 +40,8 @@ class OneEuroFilter:
 
     def __init__(self, config: OneEuroConfig = OneEuroConfig(), n: int = N_JOINTS) -> None:
         self.cfg, self.n = config, n
-        self.reset()
-
-    def reset(self) -> None:
         self.x_hat: np.ndarray | None = None
-        self.dx_hat = np.zeros(self.n)
+        self.dx_hat = np.zeros(n)
         self.t_prev: float | None = None
 
     def push(self, counts, t_s: float) -> np.ndarray:
@@ -70,9 +65,6 @@ class OneEuroFilter:
 
 class NoFilter:
     """Pass-through with the same interface."""
-
-    def reset(self) -> None:
-        pass
 
     def push(self, counts, t_s: float) -> np.ndarray:
         return np.asarray(counts, dtype=np.float64).reshape(-1).copy()

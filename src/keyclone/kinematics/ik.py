@@ -1,6 +1,5 @@
-"""Inverse kinematics: a human skeleton -> L/R shoulder pitch, shoulder roll and elbow (``joints.py``'s
-convention), then MX-28 counts through the joint table (every clamp counted, NaN/inf never passes). The geometry
-(torso frame, the two shoulder solutions, the hold near the singular pose) is in docs/kinematics.md. Pure."""
+"""Inverse kinematics: a human skeleton -> the six joint angles, then MX-28 counts within Table 6 (every clamp
+counted, NaN/inf never passes); the geometry is in docs/kinematics.md. Pure."""
 
 from __future__ import annotations
 
@@ -33,10 +32,7 @@ ARMS: tuple[tuple[int, int, int, int, str, str, str], ...] = tuple(
 )
 
 # Table 6 limits in degrees (low, high) per joint, in JOINT_NAMES order.
-_LIM_A = counts_to_angles(MIN_COUNTS)
-_LIM_B = counts_to_angles(MAX_COUNTS)
-LIMITS_LOW_DEG = np.minimum(_LIM_A, _LIM_B)
-LIMITS_HIGH_DEG = np.maximum(_LIM_A, _LIM_B)
+LIMITS_LOW_DEG, LIMITS_HIGH_DEG = np.sort([counts_to_angles(MIN_COUNTS), counts_to_angles(MAX_COUNTS)], axis=0)
 
 
 @dataclass(frozen=True)
@@ -143,19 +139,21 @@ def _excess(v, lo, hi):
     return max(lo - v, 0.0) + max(v - hi, 0.0)
 
 
+def _up(deg: float) -> float:
+    """An angle from (-270, 270] wrapped into (-90, 270]."""
+    return deg + 360.0 if deg <= -90.0 else deg
+
+
 def _roll_for_pitch(f: float, a: float, u: float, p_deg: float) -> float:
     """Best roll for a given pitch: r = atan2(s l, f sin p - u cos p), wrapped into (-90, 270]."""
     pr = math.radians(p_deg)
-    r = math.degrees(math.atan2(a, f * math.sin(pr) - u * math.cos(pr)))
-    return r + 360.0 if r <= -90.0 else r
+    return _up(math.degrees(math.atan2(a, f * math.sin(pr) - u * math.cos(pr))))
 
 
 def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int, cfg: IKConfig) -> tuple[float, float]:
     """The sequential step for one arm and one frame: (pitch, roll) in degrees from direction (f, s*l, u)."""
-    p_a = math.degrees(math.atan2(f, -u))
-    p_a = p_a + 360.0 if p_a <= -90.0 else p_a
-    p_b = p_a - 180.0
-    p_b = p_b + 360.0 if p_b <= -90.0 else p_b
+    p_a = _up(math.degrees(math.atan2(f, -u)))
+    p_b = _up(p_a - 180.0)
     sigma = math.degrees(math.asin(min(1.0, math.hypot(f, u))))  # angle between the upper arm and the left axis
     lo_p, hi_p = LIMITS_LOW_DEG[ip], LIMITS_HIGH_DEG[ip]
     lo_r, hi_r = LIMITS_LOW_DEG[ir], LIMITS_HIGH_DEG[ir]
@@ -169,12 +167,8 @@ def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int
     da = abs(_wrap180(p_a - prev_p))
     db = abs(_wrap180(p_b - prev_p))
     near, far = (p_a, p_b) if da <= db else (p_b, p_a)
-    if sigma <= cfg.hold_band_deg:
-        w = 0.0
-    elif sigma >= cfg.blend_band_deg:
-        w = 1.0
-    else:
-        w = (sigma - cfg.hold_band_deg) / (cfg.blend_band_deg - cfg.hold_band_deg)
+    hold, blend = cfg.hold_band_deg, cfg.blend_band_deg
+    w = 0.0 if sigma <= hold else 1.0 if sigma >= blend else (sigma - hold) / (blend - hold)
     if w >= 1.0:
         p = far if cost(far) + cfg.branch_hysteresis_deg < cost(near) else near
     else:
@@ -186,9 +180,8 @@ def _select(f: float, a: float, u: float, prev_p: float | None, ip: int, ir: int
 def solve_frame(
     positions_m: np.ndarray, joint_names, *, prev_angles_deg: np.ndarray | None = None, config: IKConfig | None = None
 ) -> np.ndarray:
-    """Six angles (JOINT_NAMES order, degrees, before limits) for one frame (joints, 3); ``prev_angles_deg``
-    is the previous frame's answer (continuity, the singular hold), None on the first frame. NaN where the
-    frame is degenerate or missing (``FrameSolver`` holds those)."""
+    """Six angles (degrees, before limits) for one frame (joints, 3) after ``prev_angles_deg`` (None: the first
+    frame); NaN where the frame is degenerate (``FrameSolver`` holds those)."""
     p = np.asarray(positions_m, dtype=np.float64)[None]
     return _solve(p, tuple(joint_names), config or DEFAULT_CONFIG, prev_angles_deg)[0]
 
@@ -202,9 +195,6 @@ class FrameSolver:
         self._last = np.full(N_JOINTS, np.nan)  # last finite answer per joint, NaN before any
         self.last_held = np.zeros(N_JOINTS, dtype=bool)
 
-    def reset(self) -> None:
-        self._last = np.full(N_JOINTS, np.nan)
-
     def step(self, positions_m: np.ndarray, joint_names) -> np.ndarray:
         a = solve_frame(positions_m, joint_names, prev_angles_deg=self._last, config=self.config)
         bad = ~np.isfinite(a)
@@ -214,8 +204,7 @@ class FrameSolver:
 
 
 def solve_angles(positions_m: np.ndarray, joint_names, config: IKConfig | None = None) -> np.ndarray:
-    """Angles (frames, 6) for a sequence (frames, joints, 3), NaN where a frame is degenerate: ``solve_frame``
-    frame by frame."""
+    """``solve_frame`` over a sequence (frames, joints, 3) -> angles (frames, 6)."""
     return _solve(np.asarray(positions_m, dtype=np.float64), tuple(joint_names), config or DEFAULT_CONFIG, None)
 
 
@@ -231,25 +220,6 @@ def _solve(p: np.ndarray, names: tuple[str, ...], cfg: IKConfig, prev_deg: np.nd
     return out
 
 
-def hold_invalid(angles_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(angles with each non-finite one replaced by the joint's last finite value (0 before any), mask)``."""
-    a = np.array(angles_deg, dtype=np.float64, copy=True)
-    bad = ~np.isfinite(a)
-    if bad.any():
-        n = a.shape[0]
-        idx = np.where(~bad, np.arange(n)[:, None], -1)
-        idx = np.maximum.accumulate(idx, axis=0)
-        filled = np.take_along_axis(np.where(bad, 0.0, a), np.maximum(idx, 0), axis=0)
-        a = np.where(idx < 0, 0.0, filled)
-    return a, bad
-
-
-def limit_excess_deg(angles_deg: np.ndarray) -> np.ndarray:
-    """How far (degrees, >= 0) each angle (..., 6) lies outside its Table 6 range; NaN stays NaN."""
-    a = np.asarray(angles_deg, dtype=np.float64)
-    return np.maximum(LIMITS_LOW_DEG - a, 0.0) + np.maximum(a - LIMITS_HIGH_DEG, 0.0)
-
-
 def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajectory:
     """Angles (frames, 6) -> ``JointTrajectory`` with counts after Table 6 limits; a non-finite angle is
     held at the joint's last finite value and counted as clamped."""
@@ -259,7 +229,9 @@ def to_trajectory(angles_deg: np.ndarray, times_s: np.ndarray) -> JointTrajector
     t = np.asarray(times_s, dtype=np.float64)
     if t.shape != (len(a),):
         raise ValueError(f"times_s must be ({len(a)},) -- one time per frame of angles_deg {a.shape} -- got {t.shape}")
-    held, bad = hold_invalid(a)
+    bad = ~np.isfinite(a)  # held at the joint's last finite value (0 before any)
+    last = np.maximum.accumulate(np.where(~bad, np.arange(len(a))[:, None], -1), axis=0)
+    held = np.where(last < 0, 0.0, np.take_along_axis(np.where(bad, 0.0, a), np.maximum(last, 0), axis=0))
     counts, clamped = clamp_counts(angles_to_counts_float(held))
     return JointTrajectory(angles_deg=held, counts=counts, times_s=t.copy(), clamped=clamped | bad)
 

@@ -1,8 +1,4 @@
-"""One shared loop timer with absolute deadlines (relative sleeps drift and jitter).
-
-``Pacer`` waits until ``t0 + offset_s`` on the monotonic clock (``offset_s``: the frame's source
-time, or ``k * period``), so being late never accumulates; only the last 0.2 ms are spun.
-"""
+"""One shared loop timer with absolute deadlines (being late never accumulates)."""
 
 from __future__ import annotations
 
@@ -35,14 +31,13 @@ class Pacer:
         if self.t0 is None:
             self.t0 = self._clock()
         target = self.t0 + offset_s
-        now = self._clock()
-        if now >= target:
-            late = now - target
-            if late > 0:
-                self.stats.late += 1
-                self.stats.max_late_s = max(self.stats.max_late_s, late)
-                if self.reanchor_after_s is not None and late > self.reanchor_after_s:
-                    self.t0 += late
+        late = self._clock() - target
+        if late > 0:
+            self.stats.late += 1
+            self.stats.max_late_s = max(self.stats.max_late_s, late)
+            if self.reanchor_after_s is not None and late > self.reanchor_after_s:
+                self.t0 += late
+        if late >= 0:
             return late
         while True:
             remaining = target - self._clock()

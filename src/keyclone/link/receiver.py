@@ -1,12 +1,9 @@
-"""Robot side of the link: answer handshakes, keep only authentic, fresh, well-formed packets.
-
-``PacketReceiver.accept(data, addr)`` is the gate: a HELLO opens a session (``answer``, replied to
-``addr``); a packet is decoded under its session's key, then the replay window and the optional
-clock check. Every rejection is counted by reason, and nothing a datagram contains can raise out of it.
-"""
+"""Robot side of the link: answer handshakes, keep only authentic, fresh, well-formed packets; nothing
+a datagram contains can raise out of ``PacketReceiver.accept``."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import socket
@@ -61,10 +58,8 @@ class PacketReceiver:
         if bind is not None:
             fam = socket.AF_INET6 if ":" in bind[0] else socket.AF_INET
             self.sock = socket.socket(fam, socket.SOCK_DGRAM)
-            try:
+            with contextlib.suppress(OSError):
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
-            except OSError:
-                pass
             self.sock.bind(bind)
             self.sock.setblocking(False)
 
@@ -74,8 +69,7 @@ class PacketReceiver:
         return self.sock.getsockname()[:2]
 
     def answer(self, data: bytes) -> bytes | None:
-        """The reply to a HELLO, opening its session with a fresh nonce of ours; the same reply to
-        the same HELLO again (the sender retries); else None, the reason counted."""
+        """The reply to a HELLO (the same one to a retried HELLO), opening its session; else None, reason counted."""
         got = read_hello(self.key, data)
         if isinstance(got, str):
             self.stats.rejected[got] += 1
@@ -108,8 +102,7 @@ class PacketReceiver:
         return self.sessions[sid][2].decode(data)
 
     def accept(self, data: bytes, addr=None, now_wall_s: float | None = None) -> Packet | None:
-        """The packet if it passes every check (and mark it seen), else None (reason counted).
-        A HELLO is answered to ``addr`` on our socket (and gives None)."""
+        """The packet if it passes every check (marked seen), else None (reason counted); a HELLO is answered."""
         self.stats.datagrams += 1
         try:
             if data[:2] == HELLO_MAGIC:

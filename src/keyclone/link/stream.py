@@ -1,17 +1,11 @@
-"""PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets.
-
-``ActionPipeline`` is the pure per-action core: pushed one frame of motor counts at a time, it
-returns the frames ready to send with their Figure 2 fields (KP, CB, group ID, interval); a frame
-is ready once the detector has decided on it, so the KP bit on the wire is final.
-``stream_actions`` paces them onto a ``PacketSender`` with absolute deadlines at the source's own
-rate (or ``fast_rate_hz``). The detector and the group lookup are handed in.
-"""
+"""PC side pipeline (``keyclone stream``): counts -> jitter filter -> streaming key poses -> packets,
+paced onto a ``PacketSender``; a frame goes out once the detector has decided on it (the KP bit is final)."""
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,11 +84,8 @@ class ActionPipeline:
             raw = np.where(np.isnan(raw), self._prev, raw)  # a lost joint holds its last value
         f = self.filter.push(np.nan_to_num(raw, nan=2048.0), t_s)
         c = np.clip(np.rint(f), MIN_COUNTS, MAX_COUNTS).astype(np.int64)
-        cb = False
-        if self._prev is not None and self._prev_t is not None:
-            dt = t_s - self._prev_t
-            if dt > 0:
-                cb = bool(np.max(np.abs(c - self._prev)) / dt > self.cfg.cb_speed_counts_per_s)
+        dt = t_s - self._prev_t if self._prev_t is not None else 0.0  # (_prev and _prev_t are set together)
+        cb = bool(dt > 0 and np.max(np.abs(c - self._prev)) / dt > self.cfg.cb_speed_counts_per_s)
         self._prev, self._prev_t = c.astype(np.float64), t_s
         i = self._n
         self._n += 1
@@ -121,8 +112,7 @@ class ActionPipeline:
             last = final and not self._pending
             kp = i == 0 or last or i in self._keys
             self._keys.discard(i)
-            interval = 0
-            gid = NO_GROUP
+            interval, gid = 0, NO_GROUP
             if kp:
                 if self._last_kp_t is not None:
                     interval = max(0, int(round((t - self._last_kp_t) * 1000)))
@@ -140,10 +130,8 @@ class ActionPipeline:
 
 
 class FallbackDetector:
-    """A minimal stand-in detector (``--algorithm fallback``; the link tests use it so they do
-    not depend on keypose tuning): a frame
-    is a key pose where some joint reverses direction or starts/stops moving (deadband in
-    counts/frame). Decides frame i when frame i+1 arrives (delay_frames = 1)."""
+    """``--algorithm fallback``: a key pose where some joint reverses or starts/stops moving (deadband in
+    counts/frame), decided when the next frame arrives; the link tests use it (no keypose tuning)."""
 
     delay_frames = 1
 
@@ -168,9 +156,8 @@ class FallbackDetector:
 
 
 def make_detector(name: str | None = None):
-    """A fresh streaming detector: ``keyclone.keypose.get_detector(name).stream()`` (None = keypose's
-    default; "fallback" = :class:`FallbackDetector`). Raises ``KeyError`` (unknown name) or
-    ``ValueError`` (no streaming form)."""
+    """A fresh ``get_detector(name).stream()`` (None: the default; "fallback": :class:`FallbackDetector`);
+    ``KeyError`` for an unknown name, ``ValueError`` for one without a streaming form."""
     if name == "fallback":
         return FallbackDetector()
     from ..keypose import DEFAULT_ALGORITHM, get_detector
@@ -200,13 +187,11 @@ class StreamResult:
         return dict(self.__dict__)
 
 
-def _frames(action) -> Iterator[tuple[np.ndarray, float]]:
+def _frames(action) -> Iterable[tuple[np.ndarray, float]]:
+    """An action given as ``(counts (N, 6), times (N,))`` arrays or as ``(counts, t_s)`` frames."""
     if isinstance(action, tuple) and len(action) == 2 and isinstance(action[0], np.ndarray):
-        counts, times = action
-        for i in range(counts.shape[0]):
-            yield counts[i], float(times[i])
-    else:
-        yield from action
+        return zip(action[0], map(float, action[1]))
+    return action
 
 
 def stream_actions(
@@ -218,16 +203,17 @@ def stream_actions(
     live: bool = False,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> StreamResult:
-    """Send each action (one ``ActionPipeline`` each, numbered 1, 2, ...) paced by ``config.pace``.
-
-    ``live``: the frames come from a live source that paces itself; no waiting here.
-    """
+    """Send each action (one ``ActionPipeline`` each, numbered 1, 2, ...) paced by ``config.pace``; ``live``:
+    the source paces itself."""
     cfg = config or StreamConfig()
     res = StreamResult(session_id=sender.session_id)
     fast = cfg.pace == "fast"
     rate = RatePacer(cfg.fast_rate_hz, reanchor_after_s=2.0 / cfg.fast_rate_hz)
     rt = Pacer(reanchor_after_s=0.25)  # after a stall, shift the schedule instead of sending a burst
-    _warm_up(make_pipeline)  # JIT-compiled detectors compile here, not on the first real frame
+    warm = make_pipeline()  # JIT-compiled detectors compile here, not on the first real frame
+    for i in range(12):
+        warm.push(2048.0 + 40.0 * np.sin(i / 2.0) * np.ones(N_JOINTS), i / 15.0)
+    warm.finish()
     offset_s = 0.0  # source time of the current action's first frame on the realtime clock
 
     def send(fr: OutFrame, action_no: int, repeat: bool = False) -> None:
@@ -264,7 +250,8 @@ def stream_actions(
         for fr in final:
             send(fr, a_no)
         if final:
-            period = _frame_period(pipe)
+            p = pipe._prev_t / (pipe._n - 1) if pipe._prev_t is not None and pipe._n > 1 else 0.0
+            period = min(p, 0.5) if math.isfinite(p) and p > 0 else 1.0 / 15  # the action's own frame period
             for k in range(cfg.end_repeats):
                 if not (fast or live):
                     rt.wait_until(offset_s + last_t + (k + 1) * period / 2)
@@ -277,27 +264,9 @@ def stream_actions(
     return res
 
 
-def _warm_up(make_pipeline: Callable[[], ActionPipeline]) -> None:
-    """Run a throwaway pipeline over a few synthetic frames (first-call costs happen here)."""
-    pipe = make_pipeline()
-    base = np.clip(np.array([2048.0] * N_JOINTS), MIN_COUNTS, MAX_COUNTS)
-    for i in range(12):
-        pipe.push(base + 40.0 * np.sin(i / 2.0), i / 15.0)
-    pipe.finish()
-
-
-def _frame_period(pipe: ActionPipeline) -> float:
-    if pipe._prev_t is not None and pipe._n > 1:
-        p = pipe._prev_t / (pipe._n - 1)
-        if math.isfinite(p) and p > 0:
-            return min(p, 0.5)
-    return 1.0 / 15
-
-
 def stream_counts(counts, times_s) -> np.ndarray:
-    """The counts ``keyclone stream`` puts on the wire for one action by default (``ActionPipeline``
-    with the default ``StreamConfig``: the One Euro filter, rounded and clipped to Table 6).
-    Only the counts matter here, so the stand-in detector is enough. -> (N, 6) int64, one row a frame."""
+    """The (N, 6) int64 counts ``keyclone stream`` puts on the wire for one action by default (the default
+    ``StreamConfig``; the stand-in detector, as only the counts matter)."""
     pipe = ActionPipeline(FallbackDetector(), StreamConfig())
     frames = []
     for c, t in zip(np.asarray(counts), np.asarray(times_s, dtype=np.float64)):

@@ -1,11 +1,5 @@
-"""RGB camera (``camera:INDEX``) and video-file (``video:PATH``) sources: MediaPipe Pose world landmarks
-(metres, hip-centred) as a live skeleton, mapped onto keyclone's joints and axes by ``mediapipe_map``.
-
-Only ``model_complexity=1`` ships inside mediapipe 0.10.21's wheel (the others are downloaded at run time,
-which a robot without internet cannot do). Timestamps: a video's frame index / its frame rate (or the
-decoder's position when the file reports none); a camera's monotonic clock at each grab, from the first
-frame. mediapipe and OpenCV (the ``camera`` extra) are imported only through ``livebase.require``.
-"""
+"""RGB camera (``camera:INDEX``) and video-file (``video:PATH``) sources: MediaPipe Pose world landmarks as a
+live skeleton (docs/camera.md). mediapipe and OpenCV are imported only through ``livebase.require``."""
 
 from __future__ import annotations
 
@@ -98,8 +92,7 @@ def pose_to_joints(res: PoseResult, nominal_depth_m: float) -> tuple[np.ndarray,
 
 @dataclass(frozen=True)
 class CameraConfig(PoseConfig):
-    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``): the pose
-    settings and these."""
+    """Options of the ``camera:`` and ``video:`` sources (``open_live_source(spec, **opts)``)."""
 
     nominal_depth_m: float = 2.0  # hips' distance from the camera (world landmarks are hip-centred)
     width: int = 0  # requested capture width in pixels (0 = device default; cameras only)
@@ -136,11 +129,10 @@ class CameraSource(LiveSource):
         if self.source_spec.kind == "camera":
             index = int(self.source_spec.arg)
             cap = cv2.VideoCapture(index)
-            for prop, v in ((cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width), (cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height)):
+            sizes = ((cv2.CAP_PROP_FRAME_WIDTH, self.cfg.width), (cv2.CAP_PROP_FRAME_HEIGHT, self.cfg.height))
+            for prop, v in (*sizes, (cv2.CAP_PROP_FPS, self.cfg.fps)):
                 if v:
                     cap.set(prop, v)
-            if self.cfg.fps:
-                cap.set(cv2.CAP_PROP_FPS, self.cfg.fps)
             if not cap.isOpened():
                 est.close()
                 raise HardwareError(

@@ -1,8 +1,5 @@
-"""Generic CSV skeleton reader and writer (the format anyone can record into; docs/csv-format.md):
-``time_s,<joint>_x,<joint>_y,<joint>_z,...`` with optional ``<joint>_c`` confidence and ``frame_id``
-columns, metres, the ``Skeleton`` axes, ``KINECT_JOINTS`` names. An unknown column, a short row, NaN/inf
-text or time going backwards is an ``InputError`` naming the file and line.
-"""
+"""Generic CSV skeleton reader and writer (docs/csv-format.md); bad input is an ``InputError`` naming the
+file and line."""
 
 from __future__ import annotations
 
@@ -101,10 +98,7 @@ def read_csv(lines: Iterable[tuple[int, str]], path: str) -> Parsed:
 
 
 def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
-    """Write ``skel`` as a generic CSV: ``time_s``, ``frame_id`` (when known), then every joint's x, y, z, c.
-
-    A skeleton without frames is an :class:`InputError` (nothing is written): ``load`` refuses such a file.
-    """
+    """Write ``skel`` as a generic CSV (one without frames is an ``InputError``: ``load`` could not read it)."""
     if skel.n_frames == 0:
         raise InputError(
             "the skeleton has no frames: a CSV without frames cannot be loaded back; nothing written", path=str(path)
@@ -117,10 +111,7 @@ def write_csv(skel: Skeleton, path: str | os.PathLike) -> None:
         for key in _META_KEYS:
             if key in skel.meta:
                 fh.write(f"# {key} = {float(skel.meta[key])}\n")
-        fh.write(",".join(head) + "\n")
-        for k in range(skel.n_frames):
-            row = [f"{skel.times_s[k]:.6f}"] + ([str(int(skel.frame_ids[k]))] if has_ids else [])
-            for j in range(len(skel.joint_names)):
-                x, y, z = skel.positions_m[k, j]
-                row += [f"{x:.6f}", f"{y:.6f}", f"{z:.6f}", f"{skel.confidence[k, j]:.3f}"]
-            fh.write(",".join(row) + "\n")
+        xyzc = np.concatenate([skel.positions_m, skel.confidence[..., None]], axis=2).reshape(skel.n_frames, -1)
+        cols = [skel.times_s] + ([skel.frame_ids] if has_ids else []) + [xyzc]
+        fmt = ["%.6f"] + ["%d"] * has_ids + ["%.6f", "%.6f", "%.6f", "%.3f"] * len(skel.joint_names)
+        np.savetxt(fh, np.column_stack(cols), fmt=fmt, delimiter=",", header=",".join(head), comments="")

@@ -1,7 +1,5 @@
-"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics (the ``realsense`` source),
-then turn the optical axes (x right, y down, z forward) into keyclone's camera frame (a 180 degree turn
-about z). Pure numpy: tested on synthetic depth images with known geometry.
-"""
+"""Lift 2D landmarks to 3D with an aligned depth image and pinhole intrinsics, into keyclone's camera
+frame. Pure numpy."""
 
 from __future__ import annotations
 
@@ -33,13 +31,8 @@ class Intrinsics:
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
-        for name in ("fx", "fy"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be a positive focal length in pixels, got {v}")
-        for name in ("cx", "cy"):
-            if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+        if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.fx, self.fy, self.cx, self.cy]).all()):
+            raise ValueError(f"fx, fy must be positive focal lengths in pixels and cx, cy finite, got {self}")
 
 
 @dataclass(frozen=True)
@@ -107,12 +100,6 @@ def deproject_optical(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, intr: Intri
     return np.stack([x, y, z], axis=-1)
 
 
-def project_optical(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """Inverse of :func:`deproject_optical`: points (..., 3) optical -> pixels (..., 2)."""
-    p = np.asarray(points, dtype=np.float64)
-    return np.stack([p[..., 0] / p[..., 2] * intr.fx + intr.cx, p[..., 1] / p[..., 2] * intr.fy + intr.cy], axis=-1)
-
-
 def lift_landmarks(
     uv_px: np.ndarray,
     confidence: np.ndarray,
@@ -120,12 +107,9 @@ def lift_landmarks(
     intr: Intrinsics,
     cfg: LiftConfig = LiftConfig(),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """2D landmarks (N, 2) pixels + their confidence (N,) -> keyclone points (N, 3) and confidence (N,).
-
-    ``depth`` (height, width) is in ``cfg.depth_scale_m`` units, aligned to the landmarks' image. The 2D
-    confidence is scaled down when fewer than half of the depth window (or ``min_valid_fraction``, if
-    higher) agreed, and is 0 without depth: such a landmark stays on its pixel ray at the median depth of
-    the others (an "inferred" joint, like Kinect's); when none got depth, every point is NaN."""
+    """2D landmarks (N, 2) pixels + confidence (N,) on the image ``depth`` (``cfg.depth_scale_m`` units) is
+    aligned to -> keyclone points (N, 3) and confidence (N,); a landmark without depth sits on its pixel ray
+    at the others' median depth with confidence 0 (docs/camera.md); none with depth: all NaN."""
     uv = np.asarray(uv_px, dtype=np.float64)
     conf = np.asarray(confidence, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2:

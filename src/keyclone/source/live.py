@@ -1,9 +1,5 @@
-"""Live skeleton sources behind one interface: ``with open_live_source(SPEC, **opts) as src:
-for frame in src.frames(): ...`` (``LiveFrame``: t_s, positions_m (J, 3), confidence (J,) for
-``src.joint_names``). Specs: ``camera:INDEX``, ``video:PATH`` (MediaPipe Pose), ``realsense[:SERIAL]``
-(landmarks lifted with depth), ``file:PATH`` and ``demo:NAME`` (a recording replayed as if live). Frames
-without a person are not yielded.
-"""
+"""Live skeleton sources behind one interface, ``with open_live_source(SPEC, **opts) as src: for frame in
+src.frames(): ...``; frames without a person are not yielded."""
 
 from __future__ import annotations
 
@@ -25,24 +21,16 @@ def parse_spec(spec: str) -> SourceSpec:
     """``"camera:0"`` -> SourceSpec("camera", "0"); raises InputError listing the forms."""
     s = str(spec).strip()
     kind, _, arg = s.partition(":")
-    kind = kind.lower()
-    if kind == "camera":
-        arg = arg or "0"
-        if not arg.isdigit():
-            raise InputError(f"--source {s!r}: the camera index must be a whole number, as in camera:0")
-        return SourceSpec("camera", arg)
-    if kind in ("video", "file"):
-        if not arg:
-            ext = "mp4" if kind == "video" else "csv"
-            raise InputError(f"--source {s!r}: give a path, as in {kind}:recording.{ext}")
-        return SourceSpec(kind, arg)
-    if kind == "demo":
-        if not arg:
-            raise InputError(f"--source {s!r}: name the demonstration, as in demo:wave")
-        return SourceSpec("demo", arg)
-    if kind == "realsense":
-        return SourceSpec("realsense", arg)
-    raise InputError(f"--source {s!r} is not a live source; expected one of: {', '.join(SPEC_FORMS)}")
+    kind, arg = kind.lower(), arg or ("0" if kind.lower() == "camera" else "")
+    need = {"video": "give a path, as in video:recording.mp4", "file": "give a path, as in file:recording.csv"}
+    need["demo"] = "name the demonstration, as in demo:wave"
+    if kind == "camera" and not arg.isdigit():
+        raise InputError(f"--source {s!r}: the camera index must be a whole number, as in camera:0")
+    if kind in need and not arg:
+        raise InputError(f"--source {s!r}: {need[kind]}")
+    if kind not in ("camera", "realsense", *need):
+        raise InputError(f"--source {s!r} is not a live source; expected one of: {', '.join(SPEC_FORMS)}")
+    return SourceSpec(kind, arg)
 
 
 def build_config(cls, opts: dict, spec: str):
@@ -114,10 +102,8 @@ def frames_to_skeleton(
     frames: list[LiveFrame], joint_names: tuple[str, ...], *, source: str = "", rate_hz: float = 0.0
 ) -> Skeleton:
     """Collect live frames into a :class:`Skeleton` (times re-based, non-increasing ones dropped)."""
-    kept: list[LiveFrame] = []
-    for f in frames:
-        if not kept or f.t_s > kept[-1].t_s:
-            kept.append(f)
+    t_all = np.array([f.t_s for f in frames], dtype=np.float64)
+    kept = [f for f, ok in zip(frames, t_all > np.maximum.accumulate(np.r_[-np.inf, t_all[:-1]])) if ok]
     n, j = len(kept), len(joint_names)
     pos = np.array([f.positions_m for f in kept], dtype=np.float64).reshape(n, j, 3)
     conf = np.array([f.confidence for f in kept], dtype=np.float64).reshape(n, j)

@@ -1,9 +1,5 @@
-"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe 2D landmarks on the colour image, lifted
-with the depth aligned to it (``lifting.lift_landmarks``) and the colour stream's intrinsics; timestamps
-are the framesets' device timestamps from the first frame. Not run against a camera: written against the
-pyrealsense2 API and tested with a fake SDK and the real SDK's software device (docs/camera.md).
-pyrealsense2 and mediapipe are imported only through ``livebase.require`` (or handed in, for tests).
-"""
+"""Intel RealSense source (``realsense[:SERIAL]``): MediaPipe landmarks on the colour image lifted with the
+aligned depth (docs/camera.md). pyrealsense2 and mediapipe are imported only through ``livebase.require``."""
 
 from __future__ import annotations
 
@@ -55,11 +51,6 @@ def rgbd_to_joints(
     """Pure: 33 landmark pixels + visibility, aligned depth, intrinsics -> (LIVE_JOINTS, 3), (LIVE_JOINTS,)."""
     pts, conf = lift_landmarks(pixels33, visibility33, depth, intr, cfg)
     return to_kinect_joints(pts, conf)
-
-
-def intrinsics_from_rs(i) -> Intrinsics:
-    """``rs.intrinsics`` (width, height, fx, fy, ppx, ppy) -> :class:`Intrinsics`."""
-    return Intrinsics(int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy))
 
 
 class RealSenseSource(LiveSource):
@@ -146,7 +137,10 @@ class RealSenseSource(LiveSource):
                 return
             self.n_read += 1
             if self._intr is None:  # depth is aligned to colour: the colour intrinsics hold for both
-                self._intr = intrinsics_from_rs(color_f.profile.as_video_stream_profile().intrinsics)
+                i = color_f.profile.as_video_stream_profile().intrinsics
+                self._intr = Intrinsics(
+                    int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy)
+                )
             rgb, depth = np.asanyarray(color_f.get_data()), np.asanyarray(depth_f.get_data())
             res = self._estimator.process(rgb)
             if res is None:

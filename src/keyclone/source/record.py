@@ -1,10 +1,9 @@
-"""``keyclone record``: a live source (camera, video, RealSense, replay) saved as a generic CSV, which the
-readers load back like any recording. Stops after ``seconds`` of capture time, ``max_frames`` frames (at most
-the readers' ``MAX_FRAMES``), at the end of a video, on ``q`` in the preview or on Ctrl-C (what was captured
-is still written)."""
+"""``keyclone record``: a live source saved as a generic CSV that the readers load back; what was captured
+is written even on Ctrl-C."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Callable
@@ -89,10 +88,8 @@ class Preview:
 
     def close(self) -> None:
         if self.active:
-            try:
+            with contextlib.suppress(self.cv2.error):
                 self.cv2.destroyWindow(PREVIEW_WINDOW)
-            except self.cv2.error:
-                pass
 
 
 def run_record(
@@ -149,11 +146,8 @@ def run_record(
     ik = [skel.joint_names.index(j) for j in IK_JOINTS if j in skel.joint_names]
     good = float(np.mean(skel.confidence[:, ik] >= 0.5)) if ik else 0.0
     dur = float(skel.times_s[-1]) if skel.n_frames else 0.0
-    why = (
-        " (stopped by Ctrl-C)"
-        if interrupted
-        else f" (stopped at the {MAX_FRAMES}-frame limit)" * (len(frames) == MAX_FRAMES)
-    )
+    why = " (stopped by Ctrl-C)" if interrupted else f" (stopped at the {MAX_FRAMES}-frame limit)"
+    why *= interrupted or len(frames) == MAX_FRAMES
     print(
         f"{path}: {skel.n_frames} frames over {dur:.2f} s from {src.spec}; "
         f"IK joints confident (>= 0.5) {100 * good:.0f}% of the time" + why,

@@ -1,9 +1,5 @@
-"""The ``Skeleton`` type every source yields.
-
-Coordinates: metres, right-handed camera frame, y up, z from the sensor towards the
-person, x towards the sensor's left (the Kinect convention). Joint names are the
-Kinect SDK names below; a source may carry a subset (at least what the IK needs).
-"""
+"""The ``Skeleton`` type every source yields: metres, right-handed camera frame, y up, z from the sensor
+towards the person, Kinect SDK joint names."""
 
 from __future__ import annotations
 
@@ -23,8 +19,7 @@ IK_JOINTS: tuple[str, ...] = tuple(
     "shoulder_left shoulder_right shoulder_center elbow_left elbow_right wrist_left wrist_right".split()
 )
 
-# The joints whose tracking decides whether the arms were seen (an inferred elbow or wrist
-# is the sensor's guess; on MSR Action3D most repetitions keyclone cannot recognise have one).
+# The joints whose tracking decides whether the arms were seen (an inferred one is the sensor's guess).
 ARM_TRACKING_JOINTS: tuple[str, ...] = ("elbow_left", "elbow_right", "wrist_left", "wrist_right")
 # ``library add`` and ``stream`` warn above this fraction of frames with an arm joint inferred
 INFERRED_WARN_FRACTION = 0.3
@@ -113,8 +108,7 @@ class Skeleton:
         return self.positions_m[:, k, :]
 
     def inferred_fraction(self, joints: tuple[str, ...] = ARM_TRACKING_JOINTS) -> float:
-        """Fraction of frames in which any of ``joints`` the skeleton has is inferred (confidence 0, gap-filled
-        frames too); 0.0 for an empty skeleton or when it has none of them."""
+        """Fraction of frames in which any of ``joints`` is inferred (confidence 0); 0.0 without them or frames."""
         ks = [self.joint_names.index(n) for n in joints if n in self.joint_names]
         if not ks or self.n_frames == 0:
             return 0.0
