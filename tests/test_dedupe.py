@@ -114,9 +114,10 @@ def test_two_stage_rejects_a_candidate_whose_motion_differs():
     other[:, 0] += 180  # about 16 deg on one joint: close enough for the codebook, not for stage 2
     stored = {}
     idx = SearchIndex()
+    series_of = {}
     for aid, kp in ((1, up), (2, other)):
-        g, series = ev.label_action(kp, t, None, cb, "tracks", cfg)
-        idx.add(aid, series)
+        g, series_of[aid] = ev.label_action(kp, t, None, cb, "tracks", cfg)
+        idx.add(aid, series_of[aid])
         stored[aid] = decision_motion(kp, t, cfg)
     q_motion = decision_motion(other, t, cfg)
     _, q_series = ev.label_action(other, t, None, cb, "tracks", cfg)
@@ -126,7 +127,8 @@ def test_two_stage_rejects_a_candidate_whose_motion_differs():
     assert res.action_id == 2 and res.similarity == 1.0
     assert verify_similarity(q_motion, stored[1], cfg) < 0.8
     del stored[2]
-    idx.remove(2)
+    idx = SearchIndex()  # (a library rebuilds its index when an action is deleted)
+    idx.add(1, series_of[1])
     res = find_duplicate(q_series, idx, cb, cfg, motion=q_motion, stored_motion=stored.__getitem__)
     assert res.action_id is None
 

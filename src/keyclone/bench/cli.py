@@ -17,6 +17,7 @@ BENCH_MODULES = (
     "keyclone.bench.link",  # bench link
     "keyclone.bench.replay",  # bench replay
     "keyclone.bench.camera",  # bench camera
+    "keyclone.bench.memory",  # bench memory
 )
 
 

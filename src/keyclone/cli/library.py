@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 
 # keyclone.source.FORMATS (not imported here: the CLI imports numpy only in handlers; a test keeps them equal)
 SOURCE_FORMATS = ("auto", "msr", "utkinect", "csv", "demo")
@@ -20,6 +21,11 @@ def _parse_frames(text):
     from ..source import parse_frames
 
     return parse_frames(text)
+
+
+def _safe(text) -> str:
+    """``text`` with control characters escaped (``\\x1b``): a stored name never drives the terminal."""
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in str(text))
 
 
 def _name(text: str) -> str:
@@ -256,9 +262,10 @@ def cmd_add(args) -> int:
     try:
         for inp, name in zip(args.inputs, _names(args.name, len(args.inputs))):
             try:
-                skel = None
+                inferred = None
                 skel = load(inp, fmt=args.format, frames=frames)
-                traj = solve(skel)
+                inferred = skel.inferred_fraction()
+                traj, skel = solve(skel), None  # (the skeleton is not needed while the action is memorized)
                 res = lib.memorize(
                     traj.counts, traj.times_s, name=name, source=str(inp), tags=tuple(args.tag), force=args.force
                 )
@@ -273,7 +280,6 @@ def cmd_add(args) -> int:
             row = _row(inp, res)
             if res.error_deg == res.error_deg:
                 row["error_deg"] = round(res.error_deg, 3)
-            inferred = skel.inferred_fraction() if skel is not None else None
             warn = ""
             if inferred is not None:
                 row["inferred"] = round(inferred, 3)
@@ -325,7 +331,8 @@ def cmd_list(args) -> int:
         print(
             json.dumps(r)
             if args.json
-            else f"{r['id']:>6}  {r['name']:<24} {r['keyposes']:>4} key poses {r['bytes']:>5} bytes  {r['source']}"
+            else f"{r['id']:>6}  {_safe(r['name']):<24} {r['keyposes']:>4} key poses {r['bytes']:>5} bytes  "
+            + _safe(r["source"])
         )
     return 0
 
@@ -363,7 +370,11 @@ def cmd_show(args) -> int:
             err = replay_error_deg(a.keyposes_counts, a.keyposes_t_s, ref[1], ref[0])
             title += f"; {err:.2f} deg from {args.input}"
             print(f"eq.-4 error against {args.input}: {err:.3f} deg (mean over its frames and joints)")
-        print(f"wrote {plot_stored_action(a.keyposes_t_s, a.keyposes_counts, args.plot, reference=ref, title=title)}")
+        with tempfile.TemporaryDirectory() as d:  # drawn aside, then written here: a failed write is an OSError
+            png = plot_stored_action(a.keyposes_t_s, a.keyposes_counts, f"{d}/a.png", reference=ref, title=title)
+            with open(args.plot, "wb") as f:
+                f.write(png.read_bytes())
+        print(f"wrote {args.plot}")
     return 0
 
 
@@ -395,33 +406,10 @@ def cmd_export(args) -> int:
     return 0
 
 
-def _read_export(inp: str):
-    """An export file's JSON document; InputError naming the file (a CSV export says so)."""
-    from ..errors import InputError
-    from ..library.exchange import looks_like_csv_export
-
-    try:
-        with open(inp, encoding="utf-8") as f:
-            text = f.read()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read an exported action ({getattr(e, 'strerror', None) or e})", path=inp) from e
-    try:
-        return json.loads(text)
-    except ValueError as e:
-        if looks_like_csv_export(text):
-            raise InputError(
-                "CSV exports cannot be imported; export with --json "
-                "(`keyclone library --db DB export ID --json --out FILE`)",
-                path=inp,
-            ) from None
-        raise InputError(
-            f"not a JSON export ({e}); `keyclone library --db DB export ID --json` writes one", path=inp
-        ) from None
-
-
 def cmd_import(args) -> int:
     from ..errors import InputError
     from ..library import AddResult
+    from ..library.exchange import read_export
     from ..library.store import LibraryAccessError
 
     lib = _open(args, create=True, write="import actions")
@@ -429,7 +417,7 @@ def cmd_import(args) -> int:
     try:
         for inp in args.inputs:
             try:
-                res = lib.import_json(_read_export(inp), force=args.force, where=str(inp))
+                res = lib.import_json(read_export(inp), force=args.force, where=str(inp))
             except InputError as e:
                 if isinstance(e, LibraryAccessError):
                     raise

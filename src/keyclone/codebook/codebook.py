@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import DEG_PER_COUNT, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
@@ -225,40 +226,49 @@ class Codebook:
         return (np.abs(c[:, None, :] - c[None, :, :]).max(axis=2) * DEG_PER_COUNT) <= tolerance_deg + 1e-9
 
 
+@njit(cache=True)
+def _within(c, xs, tol, ptr, out, fill):
+    k = 0
+    for a in range(xs.shape[0]):
+        for g in range(c.shape[0]):
+            j = 0
+            while j < c.shape[1] and abs(c[g, j] - c[xs[a], j]) <= tol:
+                j += 1
+            if j == c.shape[1]:
+                if fill:
+                    out[k] = g
+                k += 1
+        ptr[a + 1] = k
+
+
 class CentroidMatch:
     """Similarity table of a codebook: ``rel[x, y]`` True when centroids x and y are within tolerance.
 
-    Indexing ``rel[x, :n]`` gives one row without building the whole (groups x groups) table.
+    ``row(x)`` computes one row when it is asked for (nothing is kept: never the groups x groups table).
     """
 
     def __init__(self, centroids: np.ndarray, tolerance_deg: float):
         self.c = np.asarray(centroids, dtype=np.int64)
         self.tol_counts = tolerance_deg / DEG_PER_COUNT + 1e-9
         self.shape = (len(self.c), len(self.c))
-        self._rows: dict[int, np.ndarray] = {}
 
     def row(self, x: int) -> np.ndarray:
-        r = self._rows.get(x)
-        if r is None:
-            r = np.abs(self.c - self.c[x]).max(axis=1) <= self.tol_counts
-            self._rows[x] = r
-        return r
+        return np.abs(self.c - self.c[x]).max(axis=1) <= self.tol_counts
 
-    def rows(self, ids) -> np.ndarray:
-        """(len(ids), groups) boolean rows (cached per group)."""
-        ids = np.asarray(ids, dtype=np.int64)
-        missing = [int(x) for x in np.unique(ids) if int(x) not in self._rows]
-        if missing:
-            d = np.abs(self.c[missing][:, None, :] - self.c[None, :, :]).max(axis=2) <= self.tol_counts
-            for x, r in zip(missing, d):
-                self._rows[x] = r
-        if len(ids) == 0:
-            return np.zeros((0, len(self.c)), dtype=bool)
-        return np.stack([self._rows[int(x)] for x in ids])
+    def neighbours(self, xs) -> list[np.ndarray]:
+        """For each group x of ``xs`` the groups within tolerance of it, in ID order (compiled, two passes)."""
+        xs = np.asarray(xs, dtype=np.int64)
+        ptr = np.zeros(len(xs) + 1, dtype=np.int64)
+        _within(self.c, xs, self.tol_counts, ptr, ptr, False)
+        out = np.empty(int(ptr[-1]), dtype=np.int64)
+        _within(self.c, xs, self.tol_counts, ptr, out, True)
+        return np.split(out, ptr[1:-1])
 
     def __getitem__(self, key):
         x, y = key
-        return self.row(int(x))[y]
+        if isinstance(y, slice):
+            return self.row(int(x))[y]
+        return bool(np.abs(self.c[int(x)] - self.c[int(y)]).max() <= self.tol_counts)
 
 
 def build_codebook(poses_counts: np.ndarray, config: CodebookConfig = CodebookConfig()) -> Codebook:

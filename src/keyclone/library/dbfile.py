@@ -45,6 +45,7 @@ class LibraryAccessError(InputError):
 
 
 _SQLITE_READONLY, _SQLITE_CANTOPEN, _SQLITE_CORRUPT, _SQLITE_NOTADB = 8, 14, 11, 26
+DAMAGED = "the file is damaged: restore a backup, or `keyclone library export` the actions that still read"
 
 
 def db_error(e: sqlite3.Error, path: str, doing: str = "read the library") -> InputError:
@@ -79,7 +80,7 @@ def db_error(e: sqlite3.Error, path: str, doing: str = "read the library") -> In
             path=path,
         )
     if primary in (_SQLITE_CORRUPT, _SQLITE_NOTADB):
-        return InputError(f"cannot {doing} ({e}); the file is truncated or corrupt: restore a backup", path=path)
+        return InputError(f"cannot {doing} ({e}); truncated or corrupt: {DAMAGED}", path=path)
     if primary in (5, 6):  # SQLITE_BUSY, SQLITE_LOCKED
         return LibraryAccessError(
             f"cannot {doing}: the library is locked by another process (waited 30 s); try again when it is done",

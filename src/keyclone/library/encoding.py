@@ -68,26 +68,28 @@ def zigzag(d: int) -> int:
 
 
 class BitWriter:
-    """MSB-first bit stream; the last byte is padded with zero bits."""
+    """MSB-first bit stream; the last byte is padded with zero bits (whole bytes go out as they fill)."""
 
     def __init__(self):
-        self.parts: list[str] = []
+        self.out, self.acc, self.n = bytearray(), 0, 0
 
     def put(self, value: int, width: int) -> None:
-        if width:
-            self.parts.append(format(value & ((1 << width) - 1), f"0{width}b"))
+        self.acc = (self.acc << width) | (value & ((1 << width) - 1))
+        self.n += width
+        if self.n >= 64:
+            k = self.n // 8
+            self.n -= 8 * k
+            self.out += (self.acc >> self.n).to_bytes(k, "big")
+            self.acc &= (1 << self.n) - 1
 
     def exp_golomb(self, v: int, k: int = 0) -> None:
         """Exp-Golomb code of order k for v >= 0: (bitlen-1-k) zeros then v + 2^k in binary."""
         x = v + (1 << k)
-        nb = x.bit_length()
-        self.put(0, nb - 1 - k)
-        self.put(x, nb)
+        self.put(x, 2 * x.bit_length() - 1 - k)
 
     def to_bytes(self) -> bytes:
-        s = "".join(self.parts)
-        s += "0" * (-len(s) % 8)
-        return int(s, 2).to_bytes(len(s) // 8, "big") if s else b""
+        pad = -self.n % 8
+        return bytes(self.out) + (self.acc << pad).to_bytes((self.n + pad) // 8, "big")
 
 
 class BitReader:
@@ -201,7 +203,8 @@ def encode_tracks(tr: Tracks) -> bytes:
         if v[0] < 0 or v[0] >= (1 << gb):
             raise ValueError(f"joint {j}: first value {v[0]} is off the grid")
         ivs.append(np.diff(f)[:-1] - 1)
-        dvs.append(np.array([zigzag(int(d)) for d in np.diff(v)], dtype=np.int64))
+        d = np.diff(v)
+        dvs.append(np.where(d >= 0, 2 * d, -2 * d - 1))
     out = bytearray([KIND_TRACKS])
     if tr.period_us in PERIODS_US:
         out.append(PERIODS_US.index(tr.period_us) + 1)

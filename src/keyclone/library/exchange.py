@@ -1,39 +1,34 @@
 """Checking an exported action before it is imported, and giving its key poses back exactly.
 
-For: ``Library.import_json`` (store.py). :func:`parse_export` turns an export document
-(``keyclone library export ID --json``) into key poses, microsecond times and the
-optional exact record, or raises :class:`InputError` naming the import file and the key
-pose; :func:`exact_tracks` builds tracks whose decoded key poses and times are exactly
-the given ones (on the coarsest microsecond grid the times sit on, each joint keeping
-only the breakpoints it needs).
-
-What an import refuses (and why):
-- no key poses; a count that is not an integer or lies outside Table 6 (an export only
-  ever holds counts a replay commands, inside Table 6: anything else was edited or made
-  by another tool, and clamping it silently would replay a different motion);
-- a NaN / inf time, times that do not increase (by at least 1 us);
-- an implausible duration or interval (``MAX_DURATION_S``, ``MAX_INTERVAL_S``): ``t_s``
-  is in seconds, and times given in milliseconds would otherwise be stored as an
-  hour-long action.
-
-Must never: touch the database, guess units, or return key poses other than the ones given.
-Pure: no I/O.
+For ``Library.import_json``: :func:`read_export` reads the file (bounded), :func:`parse_export` turns
+the document into key poses, microsecond times and the optional exact record, or raises
+:class:`InputError` naming the file and the key pose: no key poses or more than ``MAX_KEYPOSES``, a
+count not an integer or outside Table 6 (nothing is clamped: that would replay another motion), a
+NaN / inf / huge time, times not increasing by 1 us, an implausible duration or interval (``t_s`` is in
+seconds: milliseconds would give an hour-long action). :func:`exact_tracks` builds tracks decoding to
+exactly the given key poses. Must never touch the database, guess units or change a key pose.
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
+import json
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
 from . import encoding as enc
 from .encoding import MAX_LAST_FRAME
 
+MAX_FRAMES = 100_000  # frames of one action (55 minutes at 30 Hz): a longer recording is refused, not stored
+MAX_KEYPOSES = 100_000  # key poses of one imported action
+MAX_EXPORT_BYTES = 64 << 20  # an export file larger than this is refused before it is parsed
 MAX_DURATION_S = 3600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s: 1,000-5,000 "s")
 MAX_INTERVAL_S = 60.0  # longest gap between two key poses an import accepts
 CSV_HEADER = "t_s,interval_ms,group,"  # how `export --csv` starts (cannot be imported)
@@ -70,17 +65,48 @@ def check_plausible_seconds(t_s: np.ndarray, *, action: str, item: str, unit_hin
         )
 
 
-def looks_like_csv_export(text: str) -> bool:
-    """True when ``text`` starts like an ``export --csv`` file."""
-    return text.lstrip("\ufeff \t\r\n").startswith(CSV_HEADER)
+def check_size(n: int, limit: int, what: str, where: str) -> None:
+    """InputError, before anything is allocated for them, when an action has more than ``limit`` ``what``."""
+    if n > limit:
+        raise InputError(
+            f"{n:,} {what}: more than the {limit:,} one action may have; split the recording into shorter actions",
+            path=where,
+        )
+
+
+def read_export(path: str):
+    """An export file's JSON document, read in 1 MB chunks up to ``MAX_EXPORT_BYTES`` (a device such as
+    /dev/zero is refused after that much); :class:`InputError` naming the file for anything it is not."""
+    try:
+        with open(path, "rb") as f:
+            chunks, size = [], os.fstat(f.fileno()).st_size  # (0 for a device or a pipe: read to find out)
+            while size <= MAX_EXPORT_BYTES and (b := f.read(1 << 20)):
+                chunks.append(b)
+                size = max(size, sum(map(len, chunks)))
+        if size > MAX_EXPORT_BYTES:
+            raise InputError(f"larger than {MAX_EXPORT_BYTES >> 20} MB: not an export of one action", path=path)
+        text = b"".join(chunks).decode("utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read an exported action ({getattr(e, 'strerror', None) or e})", path=path) from e
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise InputError("JSON nested too deep: not an export; `export ID --json` writes one", path=path) from None
+    except ValueError as e:
+        if text.lstrip("\ufeff \t\r\n").startswith(CSV_HEADER):
+            msg = "CSV exports cannot be imported; export with --json (`keyclone library --db DB export ID --json`)"
+            raise InputError(msg, path=path) from None
+        raise InputError(
+            f"not a JSON export ({e}); `keyclone library --db DB export ID --json` writes one", path=path
+        ) from None
 
 
 def _number(x, what: str, where: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise InputError(f"{what} must be a number, got {x!r}", path=where)
-    v = float(x)
+    v = float(x) if not isinstance(x, int) or abs(x) < 2**1000 else math.inf
     if not math.isfinite(v):
-        raise InputError(f"{what} is {x!r} (NaN or inf); give a finite number", path=where)
+        raise InputError(f"{what} is {x!r:.40} (NaN, inf or too large); give a finite number", path=where)
     return v
 
 
@@ -97,6 +123,7 @@ def parse_export(doc, where: str) -> ParsedExport:
         )
     if not kps:
         raise InputError("the action has no key poses ('keyposes' is empty): nothing to store", path=where)
+    check_size(len(kps), MAX_KEYPOSES, "key poses", where)
     counts = np.zeros((len(kps), N_JOINTS), dtype=np.int64)
     t_s = np.zeros(len(kps))
     for k, kp in enumerate(kps):
@@ -156,8 +183,8 @@ def parse_export(doc, where: str) -> ParsedExport:
     if not isinstance(source, str):
         raise InputError(f"'source' must be a string, got {source!r:.80}", path=where)
     frames = doc.get("frames", 0) or 0
-    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
-        raise InputError(f"'frames' must be a non-negative integer, got {frames!r}", path=where)
+    if isinstance(frames, bool) or not isinstance(frames, int) or not 0 <= frames <= MAX_FRAMES:
+        raise InputError(f"'frames' must be an integer 0..{MAX_FRAMES:,}, got {frames!r:.40}", path=where)
     return ParsedExport(counts, t_us, record, name, tuple(tags), source, int(frames))
 
 
@@ -175,24 +202,25 @@ def record_keyposes(record: bytes, counts: np.ndarray, t_us: np.ndarray, where: 
     return (kp, kt), ""
 
 
-def _joint_breakpoints(frames: np.ndarray, v: np.ndarray, lo: int, hi: int, must: np.ndarray) -> np.ndarray:
-    """Indices (into ``frames``) a joint needs so that its linear interpolation, rounded and clamped, is ``v`` exactly."""
-    keep = [0]
-    a = 0
-    i = 1
+@njit(cache=True)
+def _joint_breakpoints(frames, v, lo, hi, must):
+    """Indices (into ``frames``) a joint needs so that its linear interpolation, rounded and clamped, is ``v``
+    exactly (a line spans at most 64 key poses: time linear in them; ``exact_tracks`` checks the result)."""
     n = len(frames)
-    while i < n:
-        if must[i] or i == n - 1:
-            ok = False
-        else:
-            seg = slice(a + 1, i + 1)  # would a line a -> i+1 give back every point strictly between?
-            y = np.interp(frames[seg], [frames[a], frames[i + 1]], [float(v[a]), float(v[i + 1])])
-            ok = bool(np.array_equal(np.clip(np.rint(y), lo, hi), v[seg]))
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    a = 0
+    for i in range(1, n):
+        ok = not (must[i] or i == n - 1 or i - a >= 64)
+        slope = (v[i + 1] - v[a]) / (frames[i + 1] - frames[a]) if ok else 0.0
+        for m in range(a + 1, i + 1 if ok else a + 1):  # would a line a -> i+1 give back every point between?
+            if min(max(np.rint(slope * (frames[m] - frames[a]) + v[a]), lo), hi) != v[m]:
+                ok = False
+                break
         if not ok:
-            keep.append(i)
+            keep[i] = True
             a = i
-        i += 1
-    return np.asarray(keep, dtype=np.int64)
+    return np.flatnonzero(keep)
 
 
 def exact_tracks(counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[enc.Tracks, str]:
@@ -225,7 +253,7 @@ def exact_tracks(counts: np.ndarray, t_us: np.ndarray, where: str) -> tuple[enc.
     keeps = []
     for j in range(N_JOINTS):  # the last joint keeps every time no other joint kept (the union stays the same)
         must = ~covered if j == N_JOINTS - 1 else np.zeros(len(fr), dtype=bool)
-        kj = _joint_breakpoints(fr, c[:, j], int(MIN_COUNTS[j]), int(MAX_COUNTS[j]), must)
+        kj = _joint_breakpoints(fr, c[:, j].astype(np.float64), float(MIN_COUNTS[j]), float(MAX_COUNTS[j]), must)
         covered[kj] = True
         keeps.append(kj)
     lean = enc.Tracks(period, int(fr[-1]), 1, tuple(fr[k] for k in keeps), tuple(c[k, j] for j, k in enumerate(keeps)))

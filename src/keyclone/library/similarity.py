@@ -99,36 +99,41 @@ def lcss_of_hits(hits: np.ndarray, window: float) -> int:
     return int(_LCSS_DP(h, float(window)))
 
 
-_POSE_HITS = None
+_POSE_LCSS = None
 
 
 def lcss(a: np.ndarray, b: np.ndarray, tolerance_counts, window: float) -> int:
     """Longest common subsequence of two pose series (rows of joint counts): sample i of ``a`` matches sample j
     of ``b`` when every joint is within ``tolerance_counts`` (one number, or one per joint) and both lie at about
-    the same relative time -- a repetition is the same poses in the same order at about the same phase (numba:
-    which samples are within tolerance, then :func:`lcss_of_hits`);
-    ``tolerance_counts`` one number or one per joint."""
-    global _POSE_HITS
-    if _POSE_HITS is None:
+    the same relative time -- a repetition is the same poses in the same order at about the same phase. The DP
+    of :func:`lcss_of_hits` with each match decided as it is needed (numba; memory linear in the samples)."""
+    global _POSE_LCSS
+    if _POSE_LCSS is None:
         import numba
 
         @numba.njit(cache=True)
-        def _kernel(a, b, tol):
-            hits = np.ones((a.shape[0], b.shape[0]), dtype=np.bool_)
-            for i in range(a.shape[0]):
-                for j in range(b.shape[0]):
-                    for k in range(a.shape[1]):
+        def _kernel(a, b, tol, window):
+            n, m = a.shape[0], b.shape[0]
+            prev = np.zeros(m + 1, dtype=np.int64)
+            cur = np.zeros(m + 1, dtype=np.int64)
+            lim = 2 * window * n * m + 1e-9
+            for i in range(n):
+                for j in range(m):
+                    hit = abs((2 * i + 1) * m - (2 * j + 1) * n) <= lim
+                    for k in range(a.shape[1] if hit else 0):
                         if abs(a[i, k] - b[j, k]) > tol[k]:
-                            hits[i, j] = False
+                            hit = False
                             break
-            return hits
+                    cur[j + 1] = prev[j] + 1 if hit else max(prev[j + 1], cur[j])
+                prev[:] = cur
+            return prev[m]
 
-        _POSE_HITS = _kernel
+        _POSE_LCSS = _kernel
     a = np.ascontiguousarray(a, dtype=np.int64)
     b = np.ascontiguousarray(b, dtype=np.int64)
     if len(a) == 0 or len(b) == 0:
         return 0
-    return lcss_of_hits(_POSE_HITS(a, b, joint_tolerances(tolerance_counts, a.shape[1])), window)
+    return int(_POSE_LCSS(a, b, joint_tolerances(tolerance_counts, a.shape[1]), float(window)))
 
 
 # --------------------------------------------------------------------------------------
@@ -151,12 +156,12 @@ def _kernels():
         return int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
 
     @numba.njit(cache=True)
-    def _lcs_one(pm, nwords, m, seq, start, stop, v):
+    def _lcs_one(pm, row, nwords, m, seq, start, stop, v):
         ones = np.uint64(0xFFFFFFFFFFFFFFFF)
         for w in range(nwords):
             v[w] = ones
         for j in range(start, stop):
-            s = seq[j]
+            s = row[seq[j]]
             carry = np.uint64(0)
             for w in range(nwords):
                 mk = pm[s, w]
@@ -178,37 +183,6 @@ def _kernels():
             zeros += rem - _popcount(v[full] & lowmask)
         return zeros
 
-    @numba.njit(cache=True, parallel=True)
-    def _scan(pm, nwords, m, seq, offsets, lengths, cand, mode, threshold, out):
-        # out[k] = LCS of candidate cand[k], or -1 when a bound proves it cannot reach threshold
-        nc = cand.shape[0]
-        for k in numba.prange(nc):
-            v = np.empty(nwords, dtype=np.uint64)
-            r = cand[k]
-            n = lengths[r]
-            if mode == 0:
-                nn = max(m, n)
-            elif mode == 1:
-                nn = min(m, n)
-            else:
-                nn = m
-            need = int(np.ceil(threshold * nn - 1e-9))
-            if need < 0:
-                need = 0
-            start = offsets[r]
-            hits = 0
-            for j in range(start, start + n):
-                s = seq[j]
-                for w in range(nwords):
-                    if pm[s, w] != 0:
-                        hits += 1
-                        break
-            ub = hits if hits < m else m
-            if ub < need or nn == 0:
-                out[k] = -1
-                continue
-            out[k] = _lcs_one(pm, nwords, m, seq, start, start + n, v)
-
     @numba.njit(cache=True)
     def _count_postings(syms, ptr, prow, hits):
         for g in syms:
@@ -216,24 +190,18 @@ def _kernels():
                 hits[prow[p]] += 1
 
     @numba.njit(cache=True)
-    def _count_direct(pm, nwords, seq, offsets, lengths, r0, r1, hits):
+    def _count_direct(row, seq, offsets, lengths, r0, r1, hits):
         for r in range(r0, r1):
             h = 0
             for j in range(offsets[r], offsets[r] + lengths[r]):
-                s = seq[j]
-                for w in range(nwords):
-                    if pm[s, w] != 0:
-                        h += 1
-                        break
+                h += row[seq[j]] != 0
             hits[r] = h
 
     @numba.njit(cache=True)
-    def _select(hits, lengths, alive, m, mode, threshold, out):
+    def _select(hits, lengths, m, mode, threshold, out):
         # rows whose match-count bound min(hits, m) can reach the threshold, in row order
         k = 0
         for r in range(hits.shape[0]):
-            if not alive[r]:
-                continue
             n = lengths[r]
             if mode == 0:
                 nn = max(m, n)
@@ -251,18 +219,18 @@ def _kernels():
         return k
 
     @numba.njit(cache=True, parallel=True)
-    def _lcs_many(pm, nwords, m, seq, offsets, lengths, rows, out):
+    def _lcs_many(pm, row, nwords, m, seq, offsets, lengths, rows, out):
         for k in numba.prange(rows.shape[0]):
             v = np.empty(nwords, dtype=np.uint64)
             r = rows[k]
-            out[k] = _lcs_one(pm, nwords, m, seq, offsets[r], offsets[r] + lengths[r], v)
+            out[k] = _lcs_one(pm, row, nwords, m, seq, offsets[r], offsets[r] + lengths[r], v)
 
     @numba.njit(cache=True)
-    def _lcs_many_serial(pm, nwords, m, seq, offsets, lengths, rows, out):
+    def _lcs_many_serial(pm, row, nwords, m, seq, offsets, lengths, rows, out):
         v = np.empty(nwords, dtype=np.uint64)
         for k in range(rows.shape[0]):
             r = rows[k]
-            out[k] = _lcs_one(pm, nwords, m, seq, offsets[r], offsets[r] + lengths[r], v)
+            out[k] = _lcs_one(pm, row, nwords, m, seq, offsets[r], offsets[r] + lengths[r], v)
 
     @numba.njit(cache=True)
     def _build_csr(seq, offsets, lengths, nsym, ptr, prow):
@@ -279,34 +247,34 @@ def _kernels():
                 prow[fill[g]] = r
                 fill[g] += 1
 
-    _KERNELS = (_lcs_one, _scan, _count_postings, _count_direct, _select, _lcs_many, _lcs_many_serial, _build_csr)
+    _KERNELS = (_lcs_one, _count_postings, _count_direct, _select, _lcs_many, _lcs_many_serial, _build_csr)
     return _KERNELS
 
 
-def match_masks(query: np.ndarray, n_symbols: int, match) -> np.ndarray:
-    """Per-symbol match masks (n_symbols, words) uint64: bit i of M[s] set when query[i] matches s.
-
-    ``match`` is None (equal IDs), a boolean matrix, or an object with ``rows(ids)``
-    returning the (len(ids), n) boolean rows of the relation (``CentroidMatch``).
-    """
+def match_masks(query: np.ndarray, n_symbols: int, match) -> tuple[np.ndarray, np.ndarray]:
+    """``(pm, row)``: bit i of ``pm[row[s]]`` (uint64 words) set when query[i] matches symbol s; row 0 is all zero
+    (symbols nothing matches). Memory: matched symbols x words. ``match``: None (equal IDs), a boolean matrix,
+    or an object whose ``neighbours(xs)`` lists the symbols each of xs matches (``CentroidMatch``)."""
     q = np.asarray(query, dtype=np.int64)
-    m = len(q)
-    nwords = max(1, (m + 63) // 64)
-    pm = np.zeros((max(n_symbols, 1), nwords), dtype=np.uint64)
+    nwords = max(1, (len(q) + 63) // 64)
+    order = np.argsort(q, kind="stable")
+    syms, starts = np.unique(q[order], return_index=True)
+    groups = [(x, pos) for x, pos in zip(syms, np.split(order, starts[1:])) if 0 <= x < n_symbols]
     if match is None:
-        for i, x in enumerate(q):
-            if 0 <= x < n_symbols:
-                pm[x, i // 64] |= np.uint64(1) << np.uint64(i % 64)
-        return pm
-    rows = match.rows(q) if hasattr(match, "rows") else np.asarray(match)[q]
-    rows = np.asarray(rows, dtype=bool)[:, :n_symbols]
-    weights = np.uint64(1) << np.arange(64, dtype=np.uint64)
-    for w in range(nwords):
-        block = rows[64 * w : 64 * (w + 1)]  # (<=64, n)
-        nz = np.nonzero(block.any(axis=0))[0]
-        if len(nz):
-            pm[nz, w] = (block[:, nz].astype(np.uint64) * weights[: len(block), None]).sum(axis=0, dtype=np.uint64)
-    return pm
+        hits = [np.array([x]) for x, _ in groups]
+    elif hasattr(match, "neighbours"):
+        hits = [h[h < n_symbols] for h in match.neighbours([x for x, _ in groups])]
+    else:
+        hits = [np.flatnonzero(np.asarray(match)[x][:n_symbols]) for x, _ in groups]
+    used = np.unique(np.concatenate(hits)) if hits else np.zeros(0, dtype=np.int64)
+    row = np.zeros(max(n_symbols, 1), dtype=np.int64)
+    row[used] = np.arange(1, len(used) + 1)
+    pm = np.zeros((len(used) + 1, nwords), dtype=np.uint64)
+    for (_, pos), h in zip(groups, hits):
+        own = np.zeros(nwords, dtype=np.uint64)
+        np.bitwise_or.at(own, pos // 64, np.uint64(1) << (pos % 64).astype(np.uint64))
+        pm[row[h]] |= own
+    return pm, row
 
 
 def lcs_bitparallel(a, b, match: np.ndarray | None = None, n_symbols: int | None = None) -> int:
@@ -317,10 +285,9 @@ def lcs_bitparallel(a, b, match: np.ndarray | None = None, n_symbols: int | None
         return 0
     if n_symbols is None:
         n_symbols = int(max(a.max(), b.max())) + 1 if match is None else match.shape[0]
-    pm = match_masks(a, n_symbols, match)
-    lcs_one = _kernels()[0]
+    pm, row = match_masks(a, n_symbols, match)
     v = np.empty(pm.shape[1], dtype=np.uint64)
-    return int(lcs_one(pm, pm.shape[1], len(a), b.astype(np.int32), 0, len(b), v))
+    return int(_kernels()[0](pm, row, pm.shape[1], len(a), b.astype(np.int32), 0, len(b), v))
 
 
 @dataclass
@@ -344,7 +311,6 @@ class SearchIndex:
         self._off = np.zeros(0, dtype=np.int64)
         self._len = np.zeros(0, dtype=np.int64)
         self._ids = np.zeros(0, dtype=np.int64)
-        self._alive = np.zeros(0, dtype=bool)
         self._pending: list[tuple[int, np.ndarray]] = []
         self._csr_rows = 0
         self._ptr = np.zeros(1, dtype=np.int64)
@@ -363,21 +329,15 @@ class SearchIndex:
             ids, lengths, offs = ids[order], lengths[order], offs[order]
         idx._seq = np.ascontiguousarray(flat, dtype=np.int32)
         idx._off, idx._len, idx._ids = offs, lengths, ids
-        idx._alive = np.ones(len(ids), dtype=bool)
         idx._csr_rows = 0
         return idx
 
     def __len__(self) -> int:
         self._flush()
-        return int(self._alive.sum())
+        return len(self._ids)
 
     def add(self, action_id: int, series: np.ndarray) -> None:
         self._pending.append((int(action_id), np.asarray(series, dtype=np.int32)))
-
-    def remove(self, action_id: int) -> None:
-        self._flush()
-        hit = np.nonzero(self._ids == action_id)[0]
-        self._alive[hit] = False
 
     def _flush(self) -> None:
         if not self._pending:
@@ -389,23 +349,22 @@ class SearchIndex:
         self._ids = np.concatenate([self._ids, new_ids])
         self._len = np.concatenate([self._len, new_len])
         self._off = np.concatenate([self._off, new_off])
-        self._alive = np.concatenate([self._alive, np.ones(len(new_ids), dtype=bool)])
         if len(self._ids) > 1 and np.any(np.diff(self._ids) <= 0):
             o = np.argsort(self._ids, kind="stable")
-            self._ids, self._len, self._off, self._alive = self._ids[o], self._len[o], self._off[o], self._alive[o]
+            self._ids, self._len, self._off = self._ids[o], self._len[o], self._off[o]
             self._csr_rows = 0  # row numbers changed: rebuild the inverted index
         self._pending = []
 
     def series(self, action_id: int) -> np.ndarray:
         self._flush()
         r = int(np.searchsorted(self._ids, action_id))
-        if r >= len(self._ids) or self._ids[r] != action_id or not self._alive[r]:
+        if r >= len(self._ids) or self._ids[r] != action_id:
             raise KeyError(action_id)
         return self._seq[self._off[r] : self._off[r] + self._len[r]]
 
     def items(self):
         self._flush()
-        for r in np.nonzero(self._alive)[0]:
+        for r in range(len(self._ids)):
             yield int(self._ids[r]), self._seq[self._off[r] : self._off[r] + self._len[r]]
 
     def prepare(self) -> None:
@@ -426,11 +385,11 @@ class SearchIndex:
         nsym = int(self._seq.max()) + 1 if total else 1
         self._ptr = np.zeros(nsym + 1, dtype=np.int64)
         self._prow = np.empty(total, dtype=np.int32)
-        _kernels()[7](self._seq, self._off, self._len, nsym, self._ptr, self._prow)
+        _kernels()[6](self._seq, self._off, self._len, nsym, self._ptr, self._prow)
         self._csr_rows = r
 
     def _scan_rows(self, query, match, n_symbols, threshold, normaliser):
-        """(ids, lcs, nn, computed) of every live row reaching the threshold, in id order."""
+        """(ids, lcs, nn, computed) of every row reaching the threshold, in id order."""
         self._flush()
         q = np.asarray(query, dtype=np.int64)
         m = len(q)
@@ -443,23 +402,23 @@ class SearchIndex:
         if n_symbols is None:
             n_symbols = match.shape[0] if match is not None else int(max(q.max(), self._seq.max(initial=0))) + 1
         self._ensure_postings()
-        _, _, count_postings, count_direct, select, lcs_par, lcs_serial, _ = _kernels()
-        pm = match_masks(q, max(n_symbols, len(self._ptr) - 1), match)
+        _, count_postings, count_direct, select, lcs_par, lcs_serial, _ = _kernels()
+        pm, row = match_masks(q, max(n_symbols, len(self._ptr) - 1, int(self._seq.max(initial=0)) + 1), match)
         nw = pm.shape[1]
-        syms = np.nonzero(pm[: len(self._ptr) - 1].any(axis=1))[0].astype(np.int64)
+        syms = np.flatnonzero(row[: len(self._ptr) - 1]).astype(np.int64)
         r = len(self._ids)
         hits = np.zeros(r, dtype=np.int64)
         count_postings(syms, self._ptr, self._prow, hits)
         if self._csr_rows < r:
-            count_direct(pm, nw, self._seq, self._off, self._len, self._csr_rows, r, hits)
+            count_direct(row, self._seq, self._off, self._len, self._csr_rows, r, hits)
         rows = np.empty(r, dtype=np.int64)
-        k = select(hits, self._len, self._alive, m, mode, float(threshold), rows)
+        k = select(hits, self._len, m, mode, float(threshold), rows)
         rows = rows[:k]
         if k == 0:
             return (*empty, 0)
         out = np.empty(k, dtype=np.int64)
         # threads only pay off on many rows (and stall on a busy 2-core machine otherwise)
-        (lcs_par if k >= 20_000 else lcs_serial)(pm, nw, m, self._seq, self._off, self._len, rows, out)
+        (lcs_par if k >= 20_000 else lcs_serial)(pm, row, nw, m, self._seq, self._off, self._len, rows, out)
         n_ok = self._len[rows]
         nn = {0: np.maximum(m, n_ok), 1: np.minimum(m, n_ok), 2: np.full_like(n_ok, m)}[mode]
         need = np.maximum(0, np.ceil(threshold * nn - 1e-9)).astype(np.int64)
@@ -476,7 +435,7 @@ class SearchIndex:
         normaliser: str = "longer",
         limit: int | None = None,
     ) -> list[tuple[int, float]]:
-        """Every live action with similarity >= threshold as (id, similarity), best first, ties by id.
+        """Every action with similarity >= threshold as (id, similarity), best first, ties by id.
 
         Exactly what the plain programme gives (tests/similarity_reference.py) (the first one is :meth:`search`'s
         answer); ``limit`` keeps the first ``limit`` of them.
@@ -495,7 +454,7 @@ class SearchIndex:
     def search(
         self, query, *, match=None, n_symbols: int | None = None, threshold: float = 0.8, normaliser: str = "longer"
     ) -> SearchResult:
-        """The best action reaching the threshold over every live row (ties to the lowest id), exactly."""
+        """The best action reaching the threshold over every row (ties to the lowest id), exactly."""
         ids, l_g, nn_g, k = self._scan_rows(query, match, n_symbols, threshold, normaliser)
         if len(ids) == 0:
             return SearchResult(None, 0.0, 0, k, k)

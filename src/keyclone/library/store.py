@@ -20,6 +20,7 @@ Never decides similarity itself (``dedupe``/``similarity``) and never moves a ro
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import operator
 import os
@@ -210,11 +211,13 @@ class Library:
 
     @classmethod
     def reindex(cls, path) -> dict:
-        """Check every row of the library: its CRC, its record, its series against the codebook (the match
-        series are checked by opening it). Writes nothing; raises :class:`InputError` naming the first action
-        that fails. Returns ``{"actions": n, "groups": n}``."""
+        """Check the file (SQLite's integrity_check), then every row: CRC, record, series against the codebook.
+        Writes nothing; :class:`InputError` naming what fails first. Returns ``{"actions": n, "groups": n}``."""
         with cls.open(path, create=False, read_only=True) as lib:
             try:
+                why = lib._conn.execute("PRAGMA integrity_check").fetchone()[0]  # (raises when it is malformed)
+                if why != "ok":
+                    raise InputError(f"SQLite's integrity check fails ({why}); {dbfile.DAMAGED}", path=lib.path)
                 for row in lib._conn.execute(f"SELECT {_ROW} FROM actions ORDER BY id"):
                     lib._decode_row(row)
             except sqlite3.DatabaseError as e:
@@ -248,8 +251,7 @@ class Library:
         except (KeyError, ValueError, TypeError) as e:
             conn.close()
             raise InputError(
-                f"cannot read the library's meta table ({type(e).__name__}: {e}); the file is corrupt: "
-                "restore a backup",
+                f"cannot read the library's meta table ({type(e).__name__}: {e}); {dbfile.DAMAGED}",
                 path=path,
             ) from e
         return conn, cfg
@@ -305,7 +307,7 @@ class Library:
             rows = c.execute(
                 "SELECT id, centroid FROM groups WHERE id >= ? ORDER BY id", (len(self.codebook),)
             ).fetchall()
-            fix = ": the file is corrupt; restore a backup"
+            fix = f": {dbfile.DAMAGED}"
             crc = self._codebook_crc
             if rows:
                 if rows[0][0] != len(self.codebook) or rows[-1][0] != len(self.codebook) + len(rows) - 1:
@@ -329,7 +331,8 @@ class Library:
             raise db_error(e, self.path) from e
         finally:
             if own and c.in_transaction:
-                c.execute("COMMIT")
+                with contextlib.suppress(sqlite3.Error):  # a read snapshot: nothing to commit, nothing to mask
+                    c.execute("ROLLBACK")
         if rows:
             ids = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
             lens = np.fromiter((len(r[1]) for r in rows), dtype=np.int64, count=len(rows))
@@ -356,6 +359,7 @@ class Library:
         """Store a whole demonstration (every frame) unless the library already knows it."""
         where = source or "demonstration"
         try:
+            exchange.check_size(len(counts), exchange.MAX_FRAMES, "frames", where)
             c = np.asarray(counts, dtype=np.float64)
             t = np.asarray(times_s, dtype=np.float64)
             if c.ndim != 2 or c.shape[1] != N_JOINTS or t.shape != (len(c),):
@@ -371,7 +375,7 @@ class Library:
             _check_seconds(t, where)
             c = clamp_counts(c)[0].astype(np.float64)
             if self.config.representation == "tracks":
-                tr, _ = choose_tracks(c, t, self.config.tracks, where)
+                tr, grid_err = choose_tracks(c, t, self.config.tracks, where)
                 data = enc.encode_tracks(tr)
                 kp, kt = tr.keyposes()
             else:
@@ -379,10 +383,13 @@ class Library:
 
                 idx = detect(c, t, algorithm=self.config.keypose_algorithm or "revised").indices
                 kp, kt = c[idx].astype(np.int64), t[idx] - t[0]
-                data = None
+                data, grid_err = None, 0.0
         except InputError as e:
             return AddResult("rejected", None, None, 0.0, 0, 0, reason=e.one_line())
         err = replay_error_deg(kp, kt, c, t)
+        if not grid_err <= self.config.tracks.max_error_deg + 1e-9:  # (the values' grid alone misses the bound)
+            why = f"{where}: the stored motion would be {grid_err:.2f} deg from it, past the bound"
+            return AddResult("rejected", None, None, 0.0, 0, 0, reason=why, error_deg=err)
         about = dict(name=name, source=source, tags=tags, force=force)
         return self._add(kp, kt, None, data, frames=len(c), error_deg=err, original=(c, t), **about)
 
@@ -472,7 +479,7 @@ class Library:
                 if original is not None:
                     error_deg = replay_error_deg(kp, kt, *original)
             motion = decision_motion(kp, kt, self.config.match)
-            args = (series, self.index, self.codebook, self.config.match, self._relation())
+            args = (series, self.index, self.codebook, self.config.match)
             res = find_duplicate(*args, motion=motion, stored_motion=self._stored_motion)
             opened = len(self.codebook) - n_groups0
             if res.action_id is not None and not force:
@@ -669,18 +676,7 @@ class Library:
             raise ValueError(
                 f"search: group ID {bad} is not in this library's codebook (IDs 0..{len(self.codebook) - 1})"
             )
-        return find_duplicate(s, self.index, self.codebook, self.config.match, self._relation())
-
-    def _relation(self):
-        """The similarity table, cached while the codebook keeps its size (it only ever grows)."""
-        tol = self.config.match.match_tolerance_deg
-        if not tol:
-            return None
-        key = (id(self.codebook), self.codebook.version, len(self.codebook))
-        if getattr(self, "_rel_key", None) != key:
-            self._rel = self.codebook.match_relation(tol)
-            self._rel_key = key
-        return self._rel
+        return find_duplicate(s, self.index, self.codebook, self.config.match)
 
     # -- figures -------------------------------------------------------------------------------
     def stats(self) -> dict:

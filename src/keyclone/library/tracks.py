@@ -58,6 +58,11 @@ def uniform_grid(counts: np.ndarray, times_s: np.ndarray, where: str = "input") 
         raise InputError("frame times must increase strictly", path=where)
     period = float(np.median(dt))
     period_us = max(1, int(round(period * 1e6)))
+    if abs(period_us - period * 1e6) > 0.01 * period * 1e6:  # the grid would not be the demonstration's timing
+        raise InputError(
+            f"frames come {period:.3g} s apart (median), finer than the record's 1 us grid: times are seconds",
+            path=where,
+        )
     n = int(round((t[-1] - t[0]) / (period_us * 1e-6))) + 1
     grid = t[0] + np.arange(n) * period_us * 1e-6
     if n == len(t) and np.allclose(grid, t, atol=period * 0.02):
@@ -73,43 +78,47 @@ def _quantise(x: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray]:
     return g, v
 
 
-def _dp(cost: np.ndarray, penalty: float) -> list[np.ndarray]:
-    """Per-joint breakpoints (frames per joint) minimising cost + penalty*count."""
-    n, lp1, _ = cost.shape
-    frames = []
+_DP = None
+
+
+def _dp(x: np.ndarray, v: np.ndarray, lmax: int, penalty: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per joint, the breakpoints minimising cost + penalty * count and each segment's cost: the sum over the
+    frames inside it of |clamp(line of the stored v) - x|, computed as needed (numba; memory linear)."""
+    global _DP
+    if _DP is None:
+        import numba
+
+        @numba.njit(cache=True)
+        def kernel(x, u, lo_c, hi_c, lmax, penalty, back, seg):
+            n = x.shape[0]
+            f = np.empty(n)
+            f[0] = 0.0
+            for k in range(1, n):
+                best = np.inf
+                for ln in range(min(lmax, k), 0, -1):  # start frames in increasing order: ties to the earliest
+                    i = k - ln
+                    c = 0.0
+                    for m in range(1, ln):
+                        c += abs(min(max(u[i] + (m / ln) * (u[k] - u[i]), lo_c), hi_c) - x[i + m])
+                    cand = f[i] + c + penalty
+                    if cand < best:
+                        best, back[k], seg[k] = cand, i, c
+                f[k] = best
+
+        _DP = kernel
+    n = len(x)
+    frames, costs = [], []
     for j in range(N_JOINTS):
-        f = np.full(n, np.inf)
-        f[0] = 0.0
-        back = np.zeros(n, dtype=np.int64)
-        cj = cost[:, :, j]
-        for k in range(1, n):
-            lo = max(0, k - lp1 + 1)
-            cand = f[lo:k] + cj[k, k - np.arange(lo, k)] + penalty
-            b = int(np.argmin(cand))
-            f[k] = cand[b]
-            back[k] = lo + b
+        back, seg = np.zeros(n, dtype=np.int64), np.zeros(n)
+        xj, vj = np.ascontiguousarray(x[:, j]), np.ascontiguousarray(v[:, j])
+        _DP(xj, vj, float(MIN_COUNTS[j]), float(MAX_COUNTS[j]), lmax, float(penalty), back, seg)
         idx = [n - 1]
         while idx[-1] != 0:
             idx.append(int(back[idx[-1]]))
-        frames.append(np.array(idx[::-1], dtype=np.int64))
-    return frames
-
-
-def _segment_costs(x: np.ndarray, u: np.ndarray, lmax: int) -> np.ndarray:
-    """cost[k, l, j]: sum over frames strictly between k-l and k of |clamp(line of the stored u) - x| (as decoded)."""
-    n = len(x)
-    cost = np.full((n, lmax + 1, N_JOINTS), np.inf)
-    cost[:, 1, :] = 0.0
-    for length in range(2, lmax + 1):
-        k = np.arange(length, n)
-        if len(k) == 0:
-            break
-        i = k - length
-        w = np.arange(1, length) / length
-        line = np.clip(u[i][:, None, :] + w[None, :, None] * (u[k] - u[i])[:, None, :], MIN_COUNTS, MAX_COUNTS)
-        mid = x[i[:, None] + np.arange(1, length)[None, :]]
-        cost[k, length, :] = np.abs(line - mid).sum(axis=1)
-    return cost
+        fr = np.array(idx[::-1], dtype=np.int64)
+        frames.append(fr)
+        costs.append(seg[fr[1:]])
+    return frames, costs
 
 
 def choose_tracks(
@@ -124,25 +133,26 @@ def choose_tracks(
         zero = tuple(np.zeros(1, np.int64) for _ in range(N_JOINTS))
         tr = Tracks(period_us, 0, q, zero, tuple(g[0:1, j] for j in range(N_JOINTS)))
         return tr, float(np.abs(v[0] - x[0]).mean() * DEG_PER_COUNT)
-    cost = _segment_costs(x, v, min(config.max_segment_frames, n - 1))
+    lmax = min(config.max_segment_frames, n - 1)
     endpoint_err = np.abs(v - x)  # breakpoints carry their own quantisation error
     budget = config.max_error_deg / DEG_PER_COUNT * N_JOINTS * n
 
-    def err_of(frames):
-        return sum(cost[fr[1:], np.diff(fr), j].sum() + endpoint_err[fr, j].sum() for j, fr in enumerate(frames))
+    def err_of(found):
+        return sum(c.sum() + endpoint_err[fr, j].sum() for j, (fr, c) in enumerate(zip(*found)))
 
     lo, hi = 0.0, 4.0 * budget + 1.0
-    best = _dp(cost, lo)
-    if err_of(best) <= budget:
+    found = _dp(x, v, lmax, lo)
+    if err_of(found) <= budget:
         for _ in range(14):  # bisect the penalty: the largest one whose tracks keep the bound
             mid = 0.5 * (lo + hi)
-            fr = _dp(cost, mid)
+            fr = _dp(x, v, lmax, mid)
             if err_of(fr) <= budget:
-                lo, best = mid, fr
+                lo, found = mid, fr
             else:
                 hi = mid
+    best = found[0]
     tr = Tracks(period_us, n - 1, q, tuple(best), tuple(g[best[j], j] for j in range(N_JOINTS)))
-    return tr, float(err_of(best) * DEG_PER_COUNT / (N_JOINTS * n))
+    return tr, float(err_of(found) * DEG_PER_COUNT / (N_JOINTS * n))
 
 
 def tracks_from_keyposes(
