@@ -11,7 +11,7 @@ Pure: no I/O.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -142,6 +142,8 @@ def choose_tracks(
 
     lo, hi = 0.0, 4.0 * budget + 1.0
     found = _dp(x, v, lmax, lo)
+    if err_of(found) > budget and q > 1:  # the value grid alone misses the bound: store exact counts
+        return choose_tracks(counts, times_s, replace(config, quantum_deg=DEG_PER_COUNT), where)
     if err_of(found) <= budget:
         for _ in range(14):  # bisect the penalty: the largest one whose tracks keep the bound
             mid = 0.5 * (lo + hi)
