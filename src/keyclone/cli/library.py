@@ -156,7 +156,8 @@ def register(subparsers, bench_subparsers) -> None:
         "(the same bytes); else the key poses are stored exactly. Refused, naming the file "
         "and the key pose: no key poses, counts outside Table 6 or not integers (nothing "
         "is clamped), NaN times, times that do not increase, an action longer than 3,600 s "
-        "or key poses more than 60 s apart (t_s is in seconds), CSV exports.",
+        "or key poses more than 60 s apart (t_s is in seconds), more than 100,000 key poses or a file over "
+        "64 MB, CSV exports.",
     )
     im.add_argument("inputs", nargs="+", metavar="FILE", help="JSON files from `export --json` (one action each)")
     im.add_argument("--force", action="store_true", help="store even when the library already knows the action")
