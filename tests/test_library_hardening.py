@@ -81,14 +81,17 @@ def test_long_inputs_stay_within_memory_and_linear_time(tmp_path, lib_path):
     code = (
         "import resource, sys, numpy as np\n"
         "from keyclone.library import Library\n"
-        "n, f = 40_000, np.linspace(0.05, 0.5, 6)\n"
+        "n, f = int(sys.argv[2]), np.linspace(0.05, 0.5, 6)\n"
         "c = 2000 + 400 * np.sin(2 * np.pi * f * np.arange(n)[:, None] / 30)\n"
         "res = Library.open(sys.argv[1]).memorize(c, np.arange(n) / 30, force=True)\n"
         "assert res.decision == 'stored', res\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
     )
+    subprocess.run([sys.executable, "-c", code, str(lib_path), "300"], check=True)  # (numba's cache filled)
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code, str(lib_path)], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(lib_path), "40000"], capture_output=True, text=True, check=True
+    )
     assert float(out.stdout) < 400, out.stdout  # MB
     assert time.perf_counter() - t0 < 60
     same = export_file(tmp_path, "same", {"keyposes": [{"t_s": k * 0.03, "counts": MID} for k in range(100_000)]})
