@@ -79,13 +79,13 @@ def test_long_inputs_stay_within_memory_and_linear_time(tmp_path, lib_path):
     """A 40,000-frame demonstration (22 minutes at 30 Hz) memorized into a non-empty library, and 100,000
     identical key poses imported, each in a child process: peak RSS and wall time bounded."""
     code = (
-        "import resource, sys, numpy as np\n"
+        "import sys, numpy as np\n"
         "from keyclone.library import Library\n"
         "n, f = int(sys.argv[2]), np.linspace(0.05, 0.5, 6)\n"
         "c = 2000 + 400 * np.sin(2 * np.pi * f * np.arange(n)[:, None] / 30)\n"
         "res = Library.open(sys.argv[1]).memorize(c, np.arange(n) / 30, force=True)\n"
         "assert res.decision == 'stored', res\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
+        "print([int(x.split()[1]) for x in open('/proc/self/status') if x[:6] == 'VmHWM:'][0] / 1024)\n"
     )
     subprocess.run([sys.executable, "-c", code, str(lib_path), "300"], check=True)  # (numba's cache filled)
     t0 = time.perf_counter()

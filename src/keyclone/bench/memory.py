@@ -1,6 +1,6 @@
 """``keyclone bench memory``: peak memory and wall time of the commands that take a whole recording or export.
 
-Each case runs in its own child process (peak RSS from ``os.wait4``) on synthetic inputs the bench
+Each case runs in its own child process (its peak RSS, VmHWM, read as it exits) on synthetic inputs the bench
 writes: CSV recordings of smooth random arm motion at 30 Hz (``keyclone.source.write_csv``) and
 exports of N key poses. Figures: docs/benchmarks/library.md.
 """
@@ -81,7 +81,20 @@ def write_export(path: str, n: int) -> None:
         f.write("]}\n")
 
 
-MEMORIZE = """
+WRITE = """
+import sys
+from keyclone.bench.memory import write_export, write_recording
+write_recording(sys.argv[1], int(sys.argv[3]))
+write_export(sys.argv[2], int(sys.argv[3]))
+"""
+# every case reports its own peak (VmHWM) at exit: a child's ru_maxrss counts its parent's memory at the fork
+PEAK = """import atexit, sys
+atexit.register(lambda: print("peak_kb", *[x.split()[1] for x in open("/proc/self/status") if x[:6] == "VmHWM:"]))
+"""
+CLI = PEAK + "from keyclone.cli.main import main\nsys.exit(main(sys.argv[1:]))"
+MEMORIZE = (
+    PEAK
+    + """
 import sys, numpy as np
 from keyclone.bench.memory import arm_angles
 from keyclone.library import Library
@@ -91,6 +104,7 @@ res = Library.open(sys.argv[1]).memorize(c, np.arange(n) / 30.0, source="stream"
 print(res.decision, res.reason)
 sys.exit(0 if res.decision != "rejected" else 2)
 """
+)
 
 
 def run_case(argv: list[str]) -> dict:
@@ -99,22 +113,23 @@ def run_case(argv: list[str]) -> dict:
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     out = p.stdout.read()
     _, status, ru = os.wait4(p.pid, 0)
-    lines = [x for x in out.splitlines() if x.strip()]
-    return dict(rc=os.waitstatus_to_exitcode(status), mb=ru.ru_maxrss / 1024, s=time.perf_counter() - t0, out=lines)
+    lines = [x for x in out.splitlines() if x.strip() and not x.startswith("peak_kb")]
+    peak = [float(x.split()[1]) for x in out.splitlines() if x.startswith("peak_kb ")] or [ru.ru_maxrss]
+    return dict(rc=os.waitstatus_to_exitcode(status), mb=peak[-1] / 1024, s=time.perf_counter() - t0, out=lines)
 
 
 def bench_memory(max_frames: int, folder: str) -> list[dict]:
     import shutil
 
-    kc = [sys.executable, "-m", "keyclone"]
+    kc = [sys.executable, "-c", CLI]
     seed_db = os.path.join(folder, "seed.sqlite")
     subprocess.run([*kc, "library", "--db", seed_db, "add", "demo:I", "demo:II"], check=True, capture_output=True)
     rows = []
     n = 1000
     while n <= max_frames:
         rec, exp, db = (os.path.join(folder, f"{x}-{n}") for x in ("rec.csv", "export.json", "lib.sqlite"))
-        write_recording(rec, n)
-        write_export(exp, n)
+        # written by a child too: a child's peak RSS starts at its parent's at the fork
+        subprocess.run([sys.executable, "-c", WRITE, rec, exp, str(n)], check=True)
         cases = [
             ("keyposes FILE", [*kc, "keyposes", rec]),
             ("library add FILE", [*kc, "library", "--db", db, "add", rec]),
