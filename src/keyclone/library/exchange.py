@@ -23,10 +23,10 @@ from numba import njit
 
 from ..errors import InputError
 from ..kinematics.joints import JOINT_NAMES, MAX_COUNTS, MIN_COUNTS, N_JOINTS, clamp_counts
+from ..source.reader import MAX_FRAMES  # frames of one action: the readers' limit, refused here too
 from . import encoding as enc
 from .encoding import MAX_LAST_FRAME
 
-MAX_FRAMES = 100_000  # frames of one action (55 minutes at 30 Hz): a longer recording is refused, not stored
 MAX_KEYPOSES = 100_000  # key poses of one imported action
 MAX_EXPORT_BYTES = 64 << 20  # an export file larger than this is refused before it is parsed
 MAX_DURATION_S = 3600.0  # longest action an import accepts (MSR actions last 1-5 s; ms taken for s: 1,000-5,000 "s")
