@@ -23,10 +23,4 @@ BENCH_MODULES = (
 
 def register(bench_subparsers) -> None:
     for name in BENCH_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as e:  # not moved here yet: its command group still registers it
-            if e.name == name:
-                continue
-            raise
-        mod.register(bench_subparsers)
+        importlib.import_module(name).register(bench_subparsers)

@@ -14,7 +14,7 @@ frames as fast as the link allows; realtime: at the recording's rate (about 15 s
 """
 
 
-def register(subparsers, bench_subparsers) -> None:
+def register(subparsers) -> None:
     p = subparsers.add_parser(
         "demo",
         help="the whole system in one command (make demo)",

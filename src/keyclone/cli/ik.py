@@ -9,7 +9,7 @@ import sys
 from .common import expand_inputs
 
 
-def register(subparsers, bench_subparsers) -> None:
+def register(subparsers) -> None:
     p = subparsers.add_parser(
         "ik-report", help="inverse kinematics on recordings: clamps per joint (how often, how far), rest-pose reading"
     )

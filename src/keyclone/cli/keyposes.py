@@ -64,7 +64,7 @@ def _add_common(p, *, one_detector: bool = True) -> None:
     g.add_argument("--threshold", type=finite, metavar="T", help="the detector's native threshold (docs/keypose.md)")
 
 
-def register(subparsers, bench_subparsers) -> None:
+def register(subparsers) -> None:
     from ..keypose.evaluate import ALGORITHMS, BUDGETS
 
     p = subparsers.add_parser("keyposes", help="detect key poses in recordings (one line or JSON object per input)")

@@ -34,7 +34,7 @@ def _name(text: str) -> str:
     return text
 
 
-def register(subparsers, bench_subparsers) -> None:
+def register(subparsers) -> None:
     p = subparsers.add_parser(
         "library",
         help="the action library: add (with the duplicate check), list, show, stats, "

@@ -31,7 +31,7 @@ ROBOT_CHECKS = (
 )
 
 
-def register(sub, bench_sub) -> None:
+def register(sub) -> None:
     p = sub.add_parser("keygen", help="write a new random link key (mode 0600) for stream and robot")
     p.add_argument("file", metavar="FILE")
     p.add_argument("--force", action="store_true", help="replace an existing key file")

@@ -1,8 +1,8 @@
 """``keyclone`` command line: one module per command group, composed here.
 
-Each module in ``COMMAND_MODULES`` has ``register(subparsers, bench_subparsers)``
-which adds its commands (and its ``keyclone bench ...`` entries) and sets
-``func(args) -> int`` on each. Heavy imports (mujoco, matplotlib) happen inside the
+Each module in ``COMMAND_MODULES`` has ``register(subparsers)``, which adds its
+commands and sets ``func(args) -> int`` on each; ``keyclone bench ...`` comes from
+``keyclone.bench.cli``. Heavy imports (mujoco, matplotlib) happen inside the
 handlers so ``keyclone --help`` stays fast.
 """
 
@@ -15,9 +15,9 @@ import sys
 from ..errors import InputError, KeycloneError
 
 COMMAND_MODULES = (
-    "keyclone.cli.keyposes",  # keyposes, evaluate, plot, bench keyposes
+    "keyclone.cli.keyposes",  # keyposes, evaluate, plot
     "keyclone.cli.library",  # library ...
-    "keyclone.cli.link",  # keygen, stream, robot, bench link
+    "keyclone.cli.link",  # keygen, stream, robot
     "keyclone.cli.replay",  # replay, servos, render
     "keyclone.cli.demo",  # demo
     "keyclone.cli.record",  # record (live sources)
@@ -61,13 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = bench.add_subparsers(dest="bench_command", metavar="WHAT")
     bench.set_defaults(func=lambda a: (bench.print_help(), 2)[1])
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as e:  # a command group not written yet
-            if e.name == name:
-                continue
-            raise
-        mod.register(sub, bench_sub)
+        importlib.import_module(name).register(sub)
     from ..bench.cli import register as register_bench
 
     register_bench(bench_sub)

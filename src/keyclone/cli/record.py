@@ -11,7 +11,7 @@ def cmd_record(args) -> int:
     return run_record(RecordConfig(args.source, Path(args.out), args.seconds, args.preview, args.max_frames))
 
 
-def register(subparsers, bench_subparsers) -> None:
+def register(subparsers) -> None:
     p = subparsers.add_parser(
         "record",
         help="record a live source (camera, video, RealSense) to a skeleton CSV",

@@ -81,7 +81,7 @@ def _add_replay_args(p, *, backend: bool = True) -> None:
     p.add_argument("--log-commands", metavar="FILE", help="JSON line per motor command: t, counts, source")
 
 
-def register(sub, bench_sub) -> None:
+def register(sub) -> None:
     p = sub.add_parser("replay", help="replay a stored action (or a recording) on sim, mock or the real servos")
     _add_replay_args(p)
     p.add_argument("--video", metavar="FILE.mp4", help="sim only: write an MP4 of the replay")
