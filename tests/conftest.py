@@ -23,3 +23,21 @@ def msr_dir() -> Path:
 @pytest.fixture(scope="session")
 def msr_files(msr_dir: Path) -> list[Path]:
     return sorted(msr_dir.glob("*_skeleton3D.txt"))
+
+
+@pytest.fixture
+def close_senders(monkeypatch):
+    """Close every link PacketSender the test made (no ResourceWarning for open sockets)."""
+    from keyclone.link.sender import PacketSender
+
+    made = []
+    orig = PacketSender.__init__
+
+    def init(self, *a, **kw):
+        orig(self, *a, **kw)
+        made.append(self)
+
+    monkeypatch.setattr(PacketSender, "__init__", init)
+    yield
+    for tx in made:
+        tx.close()

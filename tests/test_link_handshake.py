@@ -35,19 +35,8 @@ BASE = [2000, 1500, 2500, 1800, 2000, 1000]
 
 
 @pytest.fixture(autouse=True)
-def _close_senders(monkeypatch):
-    """Close every PacketSender a test made (no ResourceWarning for open sockets)."""
-    made = []
-    orig = PacketSender.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        made.append(self)
-
-    monkeypatch.setattr(PacketSender, "__init__", init)
-    yield
-    for tx in made:
-        tx.close()
+def _close_senders(close_senders):
+    """Every PacketSender a test makes is closed after it (conftest.close_senders)."""
 
 
 def mac(body: bytes, key: bytes = KEY) -> bytes:

@@ -28,19 +28,8 @@ LossySender, send_fuzz_batch = bench_link.LossySender, bench_link.send_fuzz_batc
 
 
 @pytest.fixture(autouse=True)
-def _close_senders(monkeypatch):
-    """Close every PacketSender a test made (no ResourceWarning for open sockets)."""
-    made = []
-    orig = PacketSender.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        made.append(self)
-
-    monkeypatch.setattr(PacketSender, "__init__", init)
-    yield
-    for tx in made:
-        tx.close()
+def _close_senders(close_senders):
+    """Every PacketSender a test makes is closed after it (conftest.close_senders)."""
 
 
 def wait_for(cond, timeout_s=10.0, step_s=0.01):
