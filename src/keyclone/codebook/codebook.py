@@ -89,6 +89,8 @@ class Codebook:
         self._n = len(self._c)
         self.opened: list[int] = []  # IDs of groups opened by assign() since construction
         self.version = 0  # bumped whenever the set of groups changes (open, truncate)
+        self._relation_key: tuple | None = None  # (version, groups, tolerance) of the cached match relation
+        self._relation: CentroidMatch | None = None
         self._grid = CentroidGrid(tolerance_counts(self.tolerance_deg), max(16, self._n))  # kept by _open/truncate
         self._grid.insert(self._c, 0, self._n)
 
@@ -213,7 +215,10 @@ class Codebook:
         """The similarity table as a lazy relation (rows computed on demand); None = equal IDs."""
         if not tolerance_deg:
             return None
-        return CentroidMatch(self._c[: self._n].copy(), tolerance_deg)
+        key = (self.version, self._n, float(tolerance_deg))
+        if self._relation_key != key:  # groups opened or dropped: a new relation
+            self._relation_key, self._relation = key, CentroidMatch(self._c[: self._n].copy(), tolerance_deg)
+        return self._relation
 
     def match_matrix(self, tolerance_deg: float | None) -> np.ndarray | None:
         """Boolean (groups, groups) similarity table: centroids within ``tolerance_deg``.
@@ -244,13 +249,15 @@ def _within(c, xs, tol, ptr, out, fill):
 class CentroidMatch:
     """Similarity table of a codebook: ``rel[x, y]`` True when centroids x and y are within tolerance.
 
-    ``row(x)`` computes one row when it is asked for (nothing is kept: never the groups x groups table).
+    ``row(x)`` computes one row when it is asked for (never the groups x groups table); ``neighbours`` keeps
+    each group's list of neighbours once computed (the centroids are fixed: memory is the matching pairs).
     """
 
     def __init__(self, centroids: np.ndarray, tolerance_deg: float):
         self.c = np.asarray(centroids, dtype=np.int64)
         self.tol_counts = tolerance_deg / DEG_PER_COUNT + 1e-9
         self.shape = (len(self.c), len(self.c))
+        self._neighbours: dict[int, np.ndarray] = {}
 
     def row(self, x: int) -> np.ndarray:
         return np.abs(self.c - self.c[x]).max(axis=1) <= self.tol_counts
@@ -258,11 +265,14 @@ class CentroidMatch:
     def neighbours(self, xs) -> list[np.ndarray]:
         """For each group x of ``xs`` the groups within tolerance of it, in ID order (compiled, two passes)."""
         xs = np.asarray(xs, dtype=np.int64)
-        ptr = np.zeros(len(xs) + 1, dtype=np.int64)
-        _within(self.c, xs, self.tol_counts, ptr, ptr, False)
-        out = np.empty(int(ptr[-1]), dtype=np.int64)
-        _within(self.c, xs, self.tol_counts, ptr, out, True)
-        return np.split(out, ptr[1:-1])
+        new = np.array(sorted({int(x) for x in xs} - self._neighbours.keys()), dtype=np.int64)
+        if len(new):
+            ptr = np.zeros(len(new) + 1, dtype=np.int64)
+            _within(self.c, new, self.tol_counts, ptr, ptr, False)
+            out = np.empty(int(ptr[-1]), dtype=np.int64)
+            _within(self.c, new, self.tol_counts, ptr, out, True)
+            self._neighbours.update(zip(new.tolist(), np.split(out, ptr[1:-1])))
+        return [self._neighbours[int(x)] for x in xs]
 
     def __getitem__(self, key):
         x, y = key
